@@ -21,7 +21,7 @@ from .design import DesignError, design_controller, load_design, load_gains, wri
 from .analysis.plots import bode_figure, step_figure
 from .bench import run_benchmarks
 from .report import make_report
-from .verify import ScenarioKind, builtin_scenario, simulate, simulate_linear
+from .verify import Engine, ScenarioKind, builtin_scenario, simulate, simulate_linear
 from .verify.scenarios import find_scenario
 from .verify.check import check_file
 from .errors import LineError, LineFileError, OperatingPointError, ScalingError
@@ -343,11 +343,13 @@ def margins(file: str, names: tuple[str, ...], material: str | None, fmt: str) -
 @click.option("--material", type=click.Choice([m.value for m in MaterialKind]), default=None,
               help="Plant law (default: the line's).")
 @click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None, help="Simulated time, s.")
+@click.option("--engine", type=click.Choice([e.value for e in Engine]), default=Engine.AUTO.value, show_default=True,
+              help="compiled (PI, LQR), python (any controller; the reference), or auto.")
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=str), default=None,
               help="Folder for run.csv and run.json.")
 @_bad_input
 def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, material: str | None,
-                 duration: float | None, output: str | None) -> None:
+                 duration: float | None, engine: str, output: str | None) -> None:
     """Run a controller on the nonlinear plant of FILE through a scenario (default: a setpoint
     step in every tension zone, then a line-speed ramp) and print its metrics."""
     spec = load_design(file)
@@ -360,11 +362,17 @@ def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, materia
         run = find_scenario(scenario, spec.line, spec.scenarios, duration)
     except LineError as exc:
         raise LineFileError(file, exc.path, exc.problem) from None
-    res = simulate(spec.line, ctrl, run, material=material)
+    try:
+        res = simulate(spec.line, ctrl, run, material=material, engine=engine)
+    except ValueError as exc:
+        if Engine(engine) is not Engine.COMPILED:
+            raise
+        raise click.BadParameter(str(exc), param_hint="--engine")
     rows = [[z, m["iae"], m["peak_deviation_pct"], m["overshoot_pct"], m["settling_time"], m["peak_torque"],
              m["elastodynamic_ratio"]] for z, m in res.metrics.items()]
     click.echo(f"{spec.line.name} / {ctrl.name} / {res.meta['scenario']} on the {res.meta['plant_material']} plant: "
-               f"status {res.status}, {len(res.events)} event(s), {res.counters['wall_time']:.2f} s wall")
+               f"status {res.status}, {len(res.events)} event(s), {res.counters['wall_time']:.2f} s wall "
+               f"({res.meta['engine']} engine)")
     click.echo(format_table(["zone", "IAE N s", "peak dev %", "overshoot %", "settle s", "peak torque",
                              "elastodyn./t"], rows))
     for e in res.events[:20]:

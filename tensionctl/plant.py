@@ -223,6 +223,17 @@ class NonlinearPlant:
         E[np.arange(self.n_rollers), np.arange(self.n_rollers)] = R / J
         return E
 
+    def kernel_arrays(self) -> tuple:
+        """The plant's parameters in the layout of the compiled kernels
+        (:mod:`tensionctl._plant_kernel`): ``(radius, inertia, friction, gain, roll_sign, core,
+        length, [c_h, k_rho, law, stiffness, transport, lam_wound])``."""
+        a = self._arr
+        law = 0.0 if self.law.kind is MaterialKind.NEO_HOOKEAN else 1.0
+        stiffness = self.law.GA if law == 0.0 else self.law.EA
+        scalars = np.array([a.c_h, a.k_rho, law, stiffness,
+                            0.0 if self.transport is Transport.KINEMATIC else 1.0, self._lam_wound], float)
+        return (a.radius, a.inertia, a.friction, a.gain, a.roll_sign, a.core, a.length, scalars)
+
     def signals(self, x: ArrayLike) -> dict[str, float]:
         """Named values at state ``x``: the states plus the tensions ``t_<span>``."""
         x = np.asarray(x, float)

@@ -1,7 +1,7 @@
 """Verification layer: closed loop on the nonlinear plant, scenarios, results."""
 
 from .scenarios import Ramp, Scenario, ScenarioKind, Step, builtin_scenario
-from .simulate import Event, SimulationResult, simulate, simulate_linear
+from .simulate import Engine, Event, SimulationResult, simulate, simulate_linear
 
-__all__ = ["Event", "Ramp", "Scenario", "ScenarioKind", "SimulationResult", "Step", "builtin_scenario",
+__all__ = ["Engine", "Event", "Ramp", "Scenario", "ScenarioKind", "SimulationResult", "Step", "builtin_scenario",
            "simulate", "simulate_linear"]

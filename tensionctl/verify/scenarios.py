@@ -30,6 +30,10 @@ class Step:
     def __call__(self, t: float) -> float:
         return self.size if t >= self.time else 0.0
 
+    def on(self, t: np.ndarray) -> np.ndarray:
+        """The profile at every time in ``t`` (the same values as calling it at each)."""
+        return np.where(t >= self.time, self.size, 0.0)
+
 
 @dataclass(frozen=True)
 class Ramp:
@@ -45,6 +49,11 @@ class Ramp:
         if t >= self.end:
             return self.size
         return self.size * (t - self.start) / (self.end - self.start)
+
+    def on(self, t: np.ndarray) -> np.ndarray:
+        """The profile at every time in ``t`` (the same values as calling it at each)."""
+        mid = self.size * (t - self.start) / (self.end - self.start)
+        return np.where(t <= self.start, 0.0, np.where(t >= self.end, self.size, mid))
 
 
 @dataclass(frozen=True)
@@ -91,6 +100,32 @@ class Scenario:
     def disturbance(self, t: float, rollers: tuple[str, ...]) -> np.ndarray:
         """Torque disturbance on every roller at ``t``, N m."""
         return np.array([sum(f(t) for f in self.torque_disturbances.get(r, ())) for r in rollers], float)
+
+    def tables(self, times: np.ndarray, spans: tuple[str, ...], base_tension: Mapping[str, float],
+               base_speed: float, rollers: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`references` and :meth:`disturbance` at every time of ``times`` at once.
+
+        Returns
+        -------
+        r_t : ndarray (n_times, n_spans)
+            Setpoints of the load-cell ``spans`` (in that order), N.
+        r_v : ndarray (n_times,)
+            Line speed, m/s.
+        d : ndarray (n_times, n_rollers)
+            Torque disturbance on every roller of ``rollers``, N m.
+        """
+        t = np.asarray(times, float)
+
+        def total(base: float, profiles) -> np.ndarray:
+            acc = np.zeros_like(t)  # summed in the order references() sums, from 0
+            for f in profiles:
+                acc = acc + f.on(t)
+            return base + acc
+
+        r_t = np.stack([total(base_tension[s], self.tension_changes.get(s, ())) for s in spans], axis=1) \
+            if spans else np.zeros((len(t), 0))
+        d = np.stack([total(0.0, self.torque_disturbances.get(r, ())) for r in rollers], axis=1)
+        return r_t, total(base_speed, self.speed_changes), d
 
 
 class ScenarioKind(str, enum.Enum):

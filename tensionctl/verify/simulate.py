@@ -15,6 +15,7 @@ stops), saturation and, for MPC, solver failures.
 from __future__ import annotations
 
 import csv
+import enum
 import json
 import math
 import time as _time
@@ -31,7 +32,7 @@ from ..operating import operating_point
 from ..plant import NonlinearPlant
 from .scenarios import Scenario
 
-__all__ = ["Event", "SimulationResult", "simulate", "simulate_linear", "zone_metrics"]
+__all__ = ["Engine", "Event", "SimulationResult", "simulate", "simulate_linear", "zone_metrics"]
 
 
 @dataclass(frozen=True)
@@ -103,14 +104,66 @@ class SimulationResult:
         return csv_path, json_path
 
 
+class Engine(str, enum.Enum):
+    """How :func:`simulate` runs the loop.
+
+    ``compiled``: plant, integrator and controller step compiled with numba (PI and LQR);
+    ``python``: the reference loop in numpy, the controller's own :meth:`~Controller.step`
+    (any controller, MPC included); ``auto``: compiled when the controller has a compiled step
+    and numba is importable, else python.
+    """
+
+    AUTO = "auto"
+    COMPILED = "compiled"
+    PYTHON = "python"
+
+
+@dataclass
+class _Run:
+    """Everything a loop needs, set up once; and the raw record a loop fills."""
+
+    line: Line
+    plant: NonlinearPlant
+    Ts: float
+    substeps: int
+    n: int
+    tracked: list[str]
+    meas_kind: np.ndarray  # 0 span tension, 1 roller speed, 2 roll radius
+    meas_index: np.ndarray
+    is_t: np.ndarray
+    lc_pole: float
+    r: np.ndarray  # (n, n_refs): tension setpoints of the tracked zones, then the line speed
+    d: np.ndarray  # (n, n_rollers) torque disturbances
+    noise: np.ndarray  # (n, n_meas) noise samples, or (0, n_meas) for none
+    speed_limit: float
+    tension_limit: float
+    X: np.ndarray = field(init=False)
+    U: np.ndarray = field(init=False)
+    HIT: np.ndarray = field(init=False)
+    DLAM: np.ndarray = field(init=False)
+    last: int = 0
+    rhs_calls: int = 0
+    controller_events: list[tuple[int, str]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        p, m = self.plant, self.plant.n_inputs  # rows past ``last`` are never read
+        self.X = np.empty((self.n, p.n_states))
+        self.U = np.empty((self.n, m))
+        self.HIT = np.zeros((self.n, m), bool)
+        self.DLAM = np.empty((self.n, p.n_spans))
+
+
 def _rk4(f, x, h, n):
+    """``n`` classical RK4 steps of ``h``; returns the new state and ``f`` at the initial one."""
+    k1_first = None
     for _ in range(n):
         k1 = f(x)
+        k1_first = k1 if k1_first is None else k1_first
         k2 = f(x + 0.5 * h * k1)
         k3 = f(x + 0.5 * h * k2)
         k4 = f(x + h * k3)
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return x
+    return x, k1_first
 
 
 def _setup(line: Line, controller: Controller, scenario: Scenario):
@@ -130,6 +183,7 @@ def simulate(
     transport: Transport | str | None = None,
     sample_time: float | None = None,
     substeps: int | None = None,
+    engine: Engine | str = Engine.AUTO,
 ) -> SimulationResult:
     """Run ``controller`` on the nonlinear plant of ``line`` through ``scenario``.
 
@@ -145,110 +199,162 @@ def simulate(
         Controller period, s (default the controller's; 1 ms for continuous designs).
     substeps : int, optional
         RK4 steps per sample (default sized to the stiffest plant mode).
+    engine : Engine or str
+        ``auto`` (default), ``compiled`` or ``python`` (see :class:`Engine`); both engines give
+        the same run to rounding.
     """
+    engine = Engine(engine)
     line, tracked, base_t = _setup(line, controller, scenario)
     plant = NonlinearPlant(line, material=material, transport=transport)
     Ts = sample_time or controller.sample_time or 1e-3
     if substeps is None:
         rho = float(np.abs(np.linalg.eigvals(plant.jacobian(0.0, plant.x0, plant.u0))).max())
         substeps = max(1, math.ceil(Ts * rho / 0.5))
-    h = Ts / substeps
     n = int(round(scenario.duration / Ts)) + 1
     rollers = tuple(r.name for r in line.rollers)
     meas_names = controller.measurement_names
-    idx = _measurement_index(plant, meas_names)
-    rng = np.random.default_rng(scenario.seed)
-    noise = np.array([scenario.noise.get(m[0], 0.0) if m[0] in "tv" else 0.0 for m in meas_names])
-    is_t = np.array([m[0] == "t" for m in meas_names])
-    lc_pole = math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0
-    y_filt: np.ndarray | None = None
-    setpoint_max = max(base_t.values()) if base_t else 1.0
-
-    x = plant.x0.copy()
-    out = {f"t_{s.name}": np.full(n, np.nan) for s in line.spans}
-    out.update({f"v_{r}": np.full(n, np.nan) for r in rollers})
-    out.update({nm: np.full(n, np.nan) for nm in controller.input_names})
-    out.update({f"R_{line.rollers[i].name}": np.full(n, np.nan) for i in line.iter_rolls()})
-    out.update({f"r_t_{s}": np.full(n, np.nan) for s in tracked})
-    out["r_v"] = np.full(n, np.nan)
-    lam_rate = np.full((n, line.n_spans), np.nan)
-    lam_hist = np.full((n, line.n_spans), np.nan)
-    events: list[Event] = []
-    slack_now = np.zeros(line.n_spans, bool)
-    status = "ok"
-    rhs_calls = 0
+    kind, index = _measurement_index(plant, meas_names)
+    noise_std = np.array([scenario.noise.get(m[0], 0.0) if m[0] in "tv" else 0.0 for m in meas_names])
+    times = np.arange(n) * Ts
+    r_t, r_v, d = scenario.tables(times, tuple(tracked), base_t, line.speed, rollers)
+    noise = (noise_std * np.random.default_rng(scenario.seed).standard_normal((n, len(meas_names)))
+             if np.any(noise_std) else np.zeros((0, len(meas_names))))
+    run = _Run(line, plant, Ts, int(substeps), n, tracked, kind, index,
+               np.array([m[0] == "t" for m in meas_names]),
+               math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0,
+               np.column_stack([r_t, r_v]), d, noise, 10 * line.speed + 10,
+               100 * (max(base_t.values()) if base_t else 1.0))
     controller.reset()
     t0_wall = _time.perf_counter()
-    seen_sat: set[str] = set()
-    last = n
-    for k in range(n):
+    used = _run_compiled(run, controller, engine) if engine is not Engine.PYTHON else None
+    if used is None:
+        _run_python(run, controller)
+        used = Engine.PYTHON
+    return _result(run, controller, scenario, rollers, used, _time.perf_counter() - t0_wall)
+
+
+def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine | None:
+    """Run the loop compiled if the controller and machine allow; None if not (auto)."""
+    from .._jit import available
+    from ..design._kernel_arrays import compiled_step
+
+    cs = compiled_step(controller) if available() else None
+    if cs is None:
+        if engine is Engine.COMPILED:
+            why = "numba is not importable" if not available() else \
+                f"controller {controller.name!r} ({controller.settings.method.value}) has no compiled step"
+            raise ValueError(f"engine 'compiled' is not available: {why}; use engine 'python' or 'auto'")
+        return None
+    from ..design._kernel_arrays import KernelKind, finish_compiled_step
+    from ._loop_kernels import run_lqr, run_pi
+
+    kernel = run_pi if cs.kind is KernelKind.PI else run_lqr
+    x = run.plant.x0.copy()
+    args = (run.Ts / run.substeps, np.int64(run.substeps), run.Ts, run.speed_limit,
+            run.tension_limit, run.lc_pole, np.asarray(run.line.driven, np.int64))
+    last, calls = kernel(x, run.plant.kernel_arrays(), args, (run.meas_kind, run.meas_index, run.is_t),
+                         (run.r, run.d, run.noise), (run.X, run.U, run.HIT, run.DLAM),
+                         cs.params, cs.state, cs.feedforward)
+    run.last, run.rhs_calls = int(last), int(calls)
+    hit = run.HIT[: run.last]
+    finish_compiled_step(controller, cs, run.last, int(hit.any(axis=1).sum()),
+                         hit[-1] if run.last else np.zeros(run.U.shape[1], bool))
+    return Engine.COMPILED
+
+
+def _run_python(run: _Run, controller: Controller) -> None:
+    """The reference loop: numpy plant, RK4 in numpy, the controller's own step."""
+    plant, Ts, h = run.plant, run.Ts, run.Ts / run.substeps
+    x = plant.x0.copy()
+    y_filt: np.ndarray | None = None
+    nr, ns = plant.n_rollers, plant.n_spans
+    run.last = run.n
+    for k in range(run.n):
         t = k * Ts
         tens = plant.tensions(x)
-        v, lam, _ = plant.split(x)
-        if not (np.all(np.isfinite(x)) and np.all(np.abs(v) < 10 * line.speed + 10)
-                and np.all(tens < 100 * setpoint_max)):
-            events.append(Event(t, "diverged", "state left the physical range; run stopped"))
-            status, last = "diverged", k
+        if not (np.all(np.isfinite(x)) and np.all(np.abs(x[:nr]) < run.speed_limit)
+                and np.all(tens < run.tension_limit)):
+            run.last = k
             break
-        slack = lam < 1.0
-        for j in np.nonzero(slack & ~slack_now)[0]:
-            events.append(Event(t, "slack", f"span {line.spans[j].name} went slack"))
-            status = "slack" if status == "ok" else status
-        for j in np.nonzero(~slack & slack_now)[0]:
-            events.append(Event(t, "slack-end", f"span {line.spans[j].name} taut again"))
-        slack_now = slack
-        ref_t, ref_v = scenario.references(t, base_t, line.speed)
-        r = np.array([ref_t[s] for s in tracked] + [ref_v])
-        y = _measure(plant, x, tens, idx)
-        y = y + noise * rng.standard_normal(len(y))
-        if lc_pole:  # first-order load-cell filter on the measured tensions
-            y_filt = y.copy() if y_filt is None else np.where(is_t, lc_pole * y_filt + (1 - lc_pole) * y, y)
+        run.X[k] = x
+        y = np.where(run.meas_kind == 0, tens[np.minimum(run.meas_index, ns - 1)],
+                     np.where(run.meas_kind == 1, x[np.minimum(run.meas_index, nr - 1)],
+                              x[nr + ns + np.minimum(run.meas_index, 1)]))
+        if len(run.noise):
+            y = y + run.noise[k]
+        if run.lc_pole:  # first-order load-cell filter on the measured tensions
+            p = run.lc_pole
+            y_filt = y.copy() if y_filt is None else np.where(run.is_t, p * y_filt + (1 - p) * y, y)
             y = y_filt
-        u = controller.step(y, r, dt=Ts)
-        for nm in controller.info.saturated:
-            if nm not in seen_sat:
-                seen_sat.add(nm)
-                events.append(Event(t, "saturation", f"{nm} at its limit"))
+        u = controller.step(y, run.r[k], dt=Ts)
+        run.U[k] = u
+        run.HIT[k] = [nm in controller.info.saturated for nm in controller.input_names]
         if controller.info.status not in ("ok", "solved", "solved inaccurate"):
-            events.append(Event(t, "controller", f"{controller.name}: {controller.info.status}"))
-        for j, s in enumerate(line.spans):
-            out[f"t_{s.name}"][k] = tens[j]
-        for i, rname in enumerate(rollers):
-            out[f"v_{rname}"][k] = v[i]
-        for j, nm in enumerate(controller.input_names):
-            out[nm][k] = u[j]
-        out[f"R_{line.rollers[0].name}"][k] = x[-2]
-        out[f"R_{line.rollers[-1].name}"][k] = x[-1]
-        for s in tracked:
-            out[f"r_t_{s}"][k] = ref_t[s]
-        out["r_v"][k] = ref_v
-        d = scenario.disturbance(t, rollers)
-        dx = plant.rhs(t, x, u, d)
-        lam_rate[k] = dx[plant._lam]
-        lam_hist[k] = lam
-        if k == n - 1:
+            run.controller_events.append((k, f"{controller.name}: {controller.info.status}"))
+        if k == run.n - 1:
+            run.DLAM[k] = plant.rhs(t, x, u, run.d[k])[plant._lam]
+            run.rhs_calls += 1
             break
-        x = _rk4(lambda z: plant.rhs(t, z, u, d), x, h, substeps)
-        rhs_calls += 4 * substeps + 1
-    time = np.arange(n) * Ts
-    if last < n:
-        time = time[:last]
-        out = {k2: v2[:last] for k2, v2 in out.items()}
-        lam_rate, lam_hist = lam_rate[:last], lam_hist[:last]
-    for j, s in enumerate(line.spans):
-        out[f"e_{s.name}"] = elastodynamic_term(line, lam_hist[:, j], lam_rate[:, j], Ts)
+        x, k1 = _rk4(lambda z: plant.rhs(t, z, u, run.d[k]), x, h, run.substeps)
+        run.DLAM[k] = k1[plant._lam]
+        run.rhs_calls += 4 * run.substeps
+
+
+def _events(run: _Run, controller: Controller) -> tuple[list[Event], str]:
+    """Events and status from the record, in the order a step-by-step loop meets them."""
+    line, Ts, last = run.line, run.Ts, run.last
+    lam = run.X[:last, run.plant._lam]
+    slack = lam < 1.0
+    prev = np.vstack([np.zeros((1, line.n_spans), bool), slack[:-1]]) if last else slack
+    found: list[tuple[int, int, int, Event]] = []
+    for k, j in zip(*np.nonzero(slack & ~prev)):
+        found.append((k, 0, j, Event(k * Ts, "slack", f"span {line.spans[j].name} went slack")))
+    for k, j in zip(*np.nonzero(~slack & prev)):
+        found.append((k, 1, j, Event(k * Ts, "slack-end", f"span {line.spans[j].name} taut again")))
+    hit = run.HIT[:last]
+    for a, nm in enumerate(controller.input_names):
+        ks = np.nonzero(hit[:, a])[0]
+        if ks.size:
+            found.append((ks[0], 2, a, Event(ks[0] * Ts, "saturation", f"{nm} at its limit")))
+    for i, (k, detail) in enumerate(run.controller_events):
+        found.append((k, 3, i, Event(k * Ts, "controller", detail)))
+    if last < run.n:
+        found.append((last, 4, 0, Event(last * Ts, "diverged", "state left the physical range; run stopped")))
+    found.sort(key=lambda e: e[:3])
+    events = [e[3] for e in found]
+    status = "diverged" if last < run.n else ("slack" if slack.any() else "ok")
+    return events, status
+
+
+def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tuple[str, ...], engine: Engine,
+            wall: float) -> SimulationResult:
+    line, plant, last = run.line, run.plant, run.last
+    X = run.X[:last].T.copy()  # one row per state: every signal below is a contiguous row
+    lam = X[plant._lam]
+    tens = np.asarray(plant.law.tension(lam), float).reshape(lam.shape)
+    U, r = run.U[:last].T.copy(), run.r[:last].T.copy()
+    ed = elastodynamic_term(line, lam, run.DLAM[:last].T, run.Ts)
+    out: dict[str, np.ndarray] = {f"t_{s.name}": tens[j] for j, s in enumerate(line.spans)}
+    out.update({f"v_{name}": X[i] for i, name in enumerate(rollers)})
+    out.update({nm: U[a] for a, nm in enumerate(controller.input_names)})
+    out[f"R_{line.rollers[0].name}"] = X[-2]
+    out[f"R_{line.rollers[-1].name}"] = X[-1]
+    out.update({f"r_t_{s}": r[k] for k, s in enumerate(run.tracked)})
+    out["r_v"] = r[-1]
+    out.update({f"e_{s.name}": ed[j] for j, s in enumerate(line.spans)})
+    events, status = _events(run, controller)
     res = SimulationResult(
-        time=time,
+        time=np.arange(last) * run.Ts,
         signals=out,
         status=status,
         events=events,
         counters={
             "controller_steps": controller.info.steps,
-            "rhs_evaluations": rhs_calls,
+            "rhs_evaluations": run.rhs_calls,
             "saturated_steps": controller.info.saturated_steps,
             "failed_steps": controller.info.failed_steps,
-            "substeps": substeps,
-            "wall_time": _time.perf_counter() - t0_wall,
+            "substeps": run.substeps,
+            "wall_time": wall,
         },
         meta={
             "line": line.name,
@@ -258,50 +364,47 @@ def simulate(
             "plant_material": plant.law.kind.value,
             "transport": plant.transport.value,
             "scenario": scenario.name,
-            "sample_time": Ts,
+            "sample_time": run.Ts,
+            "engine": engine.value,
         },
     )
     res.metrics = zone_metrics(res, line, controller)
     return res
 
 
-def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> list[tuple[str, int]]:
-    out = []
+def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``(kind, index)`` of each measurement: kind 0 span tension, 1 roller speed, 2 roll radius
+    (index 0 unwind, 1 rewind)."""
+    kind, index = [], []
     for nm in names:
-        kind, _, element = nm.partition("_")
-        if kind == "t":
-            out.append(("t", plant.line.span_index(element)))
-        elif kind == "v":
-            out.append(("v", plant.line.roller_index(element)))
+        k, _, element = nm.partition("_")
+        if k == "t":
+            kind.append(0)
+            index.append(plant.line.span_index(element))
+        elif k == "v":
+            kind.append(1)
+            index.append(plant.line.roller_index(element))
         else:
-            out.append(("R", 0 if element == plant.line.rollers[0].name else 1))
-    return out
-
-
-def _measure(plant: NonlinearPlant, x: np.ndarray, tens: np.ndarray, idx) -> np.ndarray:
-    y = np.empty(len(idx))
-    for k, (kind, i) in enumerate(idx):
-        if kind == "t":
-            y[k] = tens[i]
-        elif kind == "v":
-            y[k] = x[i]
-        else:
-            y[k] = x[-2 + i]
-    return y
+            kind.append(2)
+            index.append(0 if element == plant.line.rollers[0].name else 1)
+    return np.array(kind, np.int64), np.array(index, np.int64)
 
 
 def elastodynamic_term(line: Line, lam: np.ndarray, lam_dot: np.ndarray, dt: float) -> np.ndarray:
     """The tension term the paper drops (Eq. 15): ``-(ρ/12) √λ (1/√λ)'' A (h² + b²) / λ³``, N.
 
     ``(1/√λ)'' = ¾ λ^{-5/2} λ̇² - ½ λ^{-3/2} λ̈``, with λ̇ from the plant and λ̈ by central
-    differences of λ̇ over the samples.
+    differences of λ̇ over the samples (the last axis: ``lam`` and ``lam_dot`` are (n,) or
+    (n_spans, n)).  Written as ``-(ρ/12) A (h² + b²) (¾ λ̇²/λ - ½ λ̈) / λ⁴``.
     """
-    if len(lam) < 3:
+    lam, lam_dot = np.asarray(lam, float), np.asarray(lam_dot, float)
+    if lam.shape[-1] < 3:
         return np.zeros_like(lam)
     w = line.web
-    lam_ddot = np.gradient(lam_dot, dt)
-    f2 = 0.75 * lam**-2.5 * lam_dot**2 - 0.5 * lam**-1.5 * lam_ddot
-    return -(w.density / 12.0) * np.sqrt(lam) * f2 * w.area * (w.thickness**2 + w.width**2) / lam**3
+    lam_ddot = np.gradient(lam_dot, dt, axis=-1)
+    lam2 = lam * lam
+    f = 0.75 * lam_dot * lam_dot / lam - 0.5 * lam_ddot
+    return -(w.density / 12.0) * w.area * (w.thickness**2 + w.width**2) * f / (lam2 * lam2)
 
 
 def zone_metrics(res: SimulationResult, line: Line, controller: Controller) -> dict[str, dict[str, float]]:

@@ -1,0 +1,141 @@
+"""Gains, schedules and memory of the PI and LQR controllers as the arrays the compiled steps
+(:mod:`tensionctl.design._step_kernels`) take, and back.  Plain numpy: importing this module
+does not import numba."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Controller, Feedforward
+
+__all__ = ["CompiledStep", "KernelKind", "compiled_step", "finish_compiled_step"]
+
+
+class KernelKind(enum.Enum):
+    """Which compiled step a controller runs."""
+
+    PI = "pi"
+    LQR = "lqr"
+
+
+@dataclass(frozen=True)
+class CompiledStep:
+    """A controller's compiled step: its kind, constant arrays, memory (updated in place by the
+    kernel) and feed-forward arrays (layouts in :mod:`tensionctl.design._step_kernels`)."""
+
+    kind: KernelKind
+    params: tuple
+    state: tuple
+    feedforward: tuple
+
+
+def _i(values) -> np.ndarray:
+    return np.asarray(values, dtype=np.int64).reshape(-1)
+
+
+def _feedforward(ff: Feedforward, enabled: bool, u0: np.ndarray) -> tuple:
+    a = ff._arr
+    return (a.radius, a.inertia, a.friction, a.gain, a.roll_sign, a.core, ff._t0, ff._ratio,
+            _i(ff._zone_of_span), _i(ff._setpoint), _i(ff.line.driven),
+            np.array([a.c_h, a.k_rho, 1.0 if enabled else 0.0]), np.asarray(u0, float))
+
+
+def _padded(rows: list[np.ndarray], width: int) -> np.ndarray:
+    """Stack 1-D arrays of different lengths, each padded with its last value."""
+    out = np.empty((len(rows), width))
+    for k, r in enumerate(rows):
+        out[k, : len(r)] = r
+        out[k, len(r):] = r[-1]
+    return out
+
+
+def _pi(ctrl) -> tuple[tuple, tuple]:
+    zones, tz = ctrl.zones, ctrl._tz
+    width = max(len(z.radii) for z in zones)
+    radii = _padded([np.asarray(z.radii, float) for z in zones], width)
+    kv = np.stack([_padded([np.array([g.kp for g in z.speed]), np.array([g.ki for g in z.speed])], width).T
+                   for z in zones])
+    kt = np.stack([_padded([np.array([g.kp for g in zones[k].tension]), np.array([g.ki for g in zones[k].tension])],
+                           width).T for k in tz]).reshape(len(tz), width, 2)
+
+    def cutoffs(which: str) -> np.ndarray:
+        rows = [np.array(getattr(zones[k], which), float) if getattr(zones[k], which) is not None
+                else np.array([math.inf]) for k in tz]
+        return _padded(rows, width) if rows else np.zeros((0, width))
+
+    params = (_i(tz), np.asarray(ctrl._ratio, float), _i([-1 if c is None else c for c in ctrl._roll_col]),
+              _i([len(z.radii) for z in zones]), radii, kv, kt, cutoffs("tension_filter"),
+              cutoffs("reference_filter"), np.asarray(ctrl.limits, float))
+    nt, nd = len(tz), len(zones)
+    first = ctrl._tf is None
+    state = (ctrl._It.copy(), ctrl._Iv.copy(),
+             np.zeros(nt) if first else ctrl._tf.copy(), np.zeros(nt) if first else ctrl._rf.copy(),
+             np.array([math.nan if ctrl._last_v_ref is None else ctrl._last_v_ref, 1.0 if first else 0.0]),
+             np.zeros((8, max(nt, nd, 1))), np.zeros(ctrl.line.n_spans))
+    return params, state
+
+
+def _lqr(ctrl) -> tuple[tuple, tuple]:
+    line, blocks = ctrl.line, ctrl.blocks
+    kind = _i([0 if n[0] == "t" else 1 for n in ctrl._layout])
+    elem = _i([line.span_index(n[2:]) if n[0] == "t" else line.roller_index(n[2:]) for n in ctrl._layout])
+    int_state = _i([ctrl._state_index[n] for n in ctrl._integrals])
+    nb = len(blocks)
+    bns, bni, bnu = (_i([len(getattr(b, f)) for b in blocks]) for f in ("states", "integrals", "inputs"))
+    width = max(len(b.radii) for b in blocks)
+    mx, mu = int(bns.max()), int(bnu.max())
+    mc = int((bns + bni).max())
+    xrows, urows = np.zeros((nb, mx), np.int64), np.zeros((nb, mu), np.int64)
+    K = np.zeros((nb, width, mu, mc))
+    for b, blk in enumerate(blocks):
+        xrows[b, : bns[b]] = ctrl._x_rows[b]
+        urows[b, : bnu[b]] = ctrl._u_rows[b]
+        n = len(blk.radii)
+        K[b, :n, : bnu[b], : bns[b] + bni[b]] = blk.K
+        K[b, n:] = K[b, n - 1]
+    zoff = _i(np.concatenate(([0], np.cumsum(bni)[:-1])))
+    params = (kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff,
+              _i([-1 if c is None else c for c in ctrl._roll_col]), _i([len(b.radii) for b in blocks]),
+              _padded([np.asarray(b.radii, float) for b in blocks], width), K, np.asarray(ctrl.limits, float))
+    state = (ctrl._z.copy(), np.array([math.nan if ctrl._last_v_ref is None else ctrl._last_v_ref]),
+             np.zeros(len(kind)), np.zeros(len(int_state)), np.zeros(len(ctrl.input_names)),
+             np.zeros(line.n_spans))
+    return params, state
+
+
+def compiled_step(ctrl: Controller) -> CompiledStep | None:
+    """The compiled form of ``ctrl``'s step, from its current memory; None for controllers
+    without one (MPC, whose step is a QP solve)."""
+    from .lqr import LQRController
+    from .pi import PIController
+
+    if isinstance(ctrl, PIController):
+        kind, (params, state) = KernelKind.PI, _pi(ctrl)
+    elif isinstance(ctrl, LQRController):
+        kind, (params, state) = KernelKind.LQR, _lqr(ctrl)
+    else:
+        return None
+    return CompiledStep(kind, params, state, _feedforward(ctrl.ff, bool(ctrl.settings.feedforward), ctrl.u0))
+
+
+def finish_compiled_step(ctrl: Controller, cs: CompiledStep, steps: int, saturated_steps: int,
+                         last_hit: np.ndarray) -> None:
+    """Write the memory the kernel left in ``cs`` back into ``ctrl`` and count its steps, so that
+    the controller is in the state its own :meth:`~Controller.step` would have left."""
+    if steps == 0:
+        return
+    if cs.kind is KernelKind.PI:
+        It, Iv, tf, rf, mem = cs.state[:5]
+        ctrl._It, ctrl._Iv, ctrl._tf, ctrl._rf = It.copy(), Iv.copy(), tf.copy(), rf.copy()
+    else:
+        z, mem = cs.state[:2]
+        ctrl._z = z.copy()
+    ctrl._last_v_ref = None if math.isnan(mem[0]) else float(mem[0])
+    info = ctrl.info
+    info.steps += steps
+    info.saturated_steps += saturated_steps
+    info.saturated = tuple(n for n, h in zip(ctrl.input_names, last_hit) if h)

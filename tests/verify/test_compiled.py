@@ -1,0 +1,161 @@
+"""The compiled simulator against the numpy reference, piece by piece and whole runs: the plant
+kernel against :meth:`NonlinearPlant.rhs`, the compiled PI and LQR steps against the
+controllers' own ``step``, and whole closed-loop runs of both engines (signals, events,
+status, counters, controller memory)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lines import FILM, NONWOVEN, build
+from tensionctl import NonlinearPlant
+from tensionctl.design import LQRSettings, MPCSettings, PISettings, design_controller, load_design
+from tensionctl.design._kernel_arrays import KernelKind, compiled_step
+from tensionctl.verify import Scenario, Step, builtin_scenario, simulate
+from tensionctl.verify.scenarios import Ramp
+
+pytest.importorskip("numba")  # a dependency; this names the failure if it is missing
+from tensionctl._plant_kernel import rhs_into  # noqa: E402
+from tensionctl.design._step_kernels import lqr_step, pi_step  # noqa: E402
+
+DESIGNS = sorted((Path(__file__).parents[2] / "designs").glob("*.yaml"))
+EPS = np.finfo(float).eps
+
+
+def _controllers():
+    out = []
+    for path in DESIGNS:
+        design = load_design(path)
+        for s in design.controllers:
+            if s.method.value != "mpc":
+                out.append(pytest.param(path, s.name, id=f"{path.stem}-{s.name}"))
+    return out
+
+
+@pytest.mark.parametrize("path", DESIGNS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("material", ["neo-hookean", "hookean"])
+@pytest.mark.parametrize("transport", ["kinematic", "mass-balance"])
+def test_plant_kernel_equals_the_numpy_plant(path, material, transport):
+    plant = NonlinearPlant(load_design(path).line, material=material, transport=transport)
+    rng = np.random.default_rng(7)
+    P = plant.kernel_arrays()
+    out, tens = np.empty(plant.n_states), np.empty(plant.n_spans)
+    for _ in range(20):
+        x = plant.x0 * (1 + 1e-3 * rng.standard_normal(plant.n_states))
+        x[plant.n_rollers] = 0.999  # one slack span: the law's zero branch
+        u = plant.u0 * (1 + rng.standard_normal(plant.n_inputs))
+        d = rng.standard_normal(plant.n_rollers)
+        ref = plant.rhs(0.0, x, u, d)
+        rhs_into(x, plant._torque(u, d), P, tens, out)
+        # each component is a handful of roundings of terms no larger than the largest term
+        scale = np.abs(ref).max()
+        np.testing.assert_allclose(out, ref, rtol=1e-13, atol=64 * EPS * scale)
+        np.testing.assert_array_equal(tens, plant.tensions(x))
+
+
+@pytest.mark.parametrize("path,name", _controllers())
+def test_compiled_steps_equal_the_controllers_own(path, name):
+    design = load_design(path)
+    ctrl = design_controller(design.controller(name), design.line)
+    ctrl.reset()
+    cs = compiled_step(ctrl)
+    step = pi_step if cs.kind is KernelKind.PI else lqr_step
+    y0, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
+    dt = ctrl.sample_time or 1e-3
+    rng = np.random.default_rng(3)
+    u, hit = np.empty(len(ctrl.input_names)), np.zeros(len(ctrl.input_names), bool)
+    line = design.line
+    lo = np.array([line.rollers[0].core_radius, line.rollers[-1].core_radius])
+    hi = np.array([line.rollers[0].full_radius, line.rollers[-1].full_radius])
+    saturated = 0
+    for k in range(400):
+        y = y0 * (1 + 2e-3 * rng.standard_normal(len(y0)))
+        y[-2:] = lo + (hi - lo) * rng.random(2) * 1.2 - 0.1 * (hi - lo)  # across (and past) the schedules
+        r = r0 * (1 + 2e-3 * rng.standard_normal(len(r0)))
+        if k % 40 == 20:
+            y[:-2] *= 3.0  # a kick that saturates, so the anti-windup branches run
+        ref = ctrl.step(y, r, dt=dt)
+        step(y, r, dt, cs.params, cs.state, cs.feedforward, u, hit)
+        np.testing.assert_allclose(u, ref, rtol=1e-12, atol=1e-12 * np.abs(ctrl.limits).max())
+        assert tuple(n for n, h in zip(ctrl.input_names, hit) if h) == ctrl.info.saturated
+        saturated += bool(hit.any())
+    assert 0 < saturated < 400  # both branches exercised
+
+
+def _run_both(line, ctrl, sc, **kw):
+    a = simulate(line, ctrl, sc, engine="python", **kw)
+    memory_py = compiled_step(ctrl).state
+    b = simulate(line, ctrl, sc, engine="compiled", **kw)
+    memory_jit = compiled_step(ctrl).state
+    return a, b, memory_py, memory_jit
+
+
+def _assert_same_run(a, b, memory_py, memory_jit):
+    assert b.meta["engine"] == "compiled" and a.meta["engine"] == "python"
+    assert a.status == b.status
+    assert [(e.time, e.kind, e.detail) for e in a.events] == [(e.time, e.kind, e.detail) for e in b.events]
+    assert set(a.signals) == set(b.signals)
+    np.testing.assert_array_equal(a.time, b.time)
+    for name in a.signals:
+        scale = np.abs(a[name]).max()
+        # the elastodynamic term is a second difference of the stretch rate: rounding amplified by
+        # 1/dt; everything else is the same arithmetic up to summation order
+        tol = 1e-6 if name.startswith("e_") else 1e-9
+        np.testing.assert_allclose(b[name], a[name], rtol=0, atol=tol * scale + 1e-300, err_msg=name)
+    for key in ("controller_steps", "saturated_steps", "rhs_evaluations", "substeps"):
+        assert a.counters[key] == b.counters[key], key
+    for mp, mj in zip(memory_py, memory_jit):  # the controller is left as its own steps leave it
+        if mp.ndim == 1 and mp.size < 64:
+            np.testing.assert_allclose(mj, mp, rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.parametrize("path,name", _controllers())
+def test_both_engines_give_the_same_run(path, name):
+    design = load_design(path)
+    line = design.line
+    ctrl = design_controller(design.controller(name), line)
+    base = builtin_scenario("default", line, 3.0)
+    # noise and a load-cell filter on top of the setpoint step and speed ramp
+    sc = Scenario("noisy", 3.0, base.tension_changes, (Ramp(1.5, 2.5, 0.2 * line.speed),),
+                  noise={"t": 0.01 * line.spans[line.zones[0].setpoint_span or 0].tension, "v": 1e-4},
+                  seed=11, load_cell_filter=0.005)
+    _assert_same_run(*_run_both(line, ctrl, sc))
+
+
+def test_both_engines_report_saturation_slack_and_divergence_alike():
+    line = build(FILM)
+    ctrl = design_controller(LQRSettings(name="lqr"), line)
+    _assert_same_run(*_run_both(line, ctrl, Scenario("slacken", 1.5, {"s1": (Step(0.1, -20.0),)})))
+    huge = {"unwind": 1e6, "lead": 1e6, "rewind": 1e6}
+    bad = design_controller(PISettings(name="pi", torque_limits=huge,
+                                       loops={"lead": {"kp_speed": -50.0, "ki_speed": -500.0}}), line)
+    a, b, *mem = _run_both(line, bad, Scenario("sign-flip", 3.0))
+    assert a.status == "diverged" and len(a.time) < 3001
+    _assert_same_run(a, b, *mem)
+    weak = design_controller(PISettings(name="pi", torque_limits={"unwind": 1.0, "lead": 0.04, "rewind": 0.5}), line)
+    a, b, *mem = _run_both(line, weak, builtin_scenario("speed-ramp", line, 4.0))
+    assert any(e.kind == "saturation" for e in a.events)
+    _assert_same_run(a, b, *mem)
+
+
+def test_schedules_and_mass_balance_on_a_large_strain_line():
+    line = build(NONWOVEN)
+    ctrl = design_controller(PISettings(name="pi", schedule_points=4), line)
+    sc = builtin_scenario("run-down", line, 2.0)
+    _assert_same_run(*_run_both(line, ctrl, sc, transport="mass-balance", material="hookean"))
+
+
+def test_engine_choice():
+    line = build(FILM)
+    mpc = design_controller(MPCSettings(name="mpc", sample_time=0.01, horizon=10), line)
+    sc = Scenario("short", 0.1)
+    assert simulate(line, mpc, sc).meta["engine"] == "python"
+    with pytest.raises(ValueError, match="no compiled step"):
+        simulate(line, mpc, sc, engine="compiled")
+    with pytest.raises(ValueError):
+        simulate(line, mpc, sc, engine="fortran")
+    pi = design_controller(PISettings(name="pi"), line)
+    assert simulate(line, pi, sc).meta["engine"] == "compiled"
