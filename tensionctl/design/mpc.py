@@ -16,9 +16,11 @@ QP over the horizon N (decision vector ``[x̃_1..x̃_N, ũ_0..ũ_{N-1}, ε]``)::
          band_lo - ε ≤ x / scale ≤ band_hi + ε   (soft: every span tension and roller speed)
          ε ≥ 0
 
-The constraint matrix and Hessian are built once; each step updates only vectors (the
-equality right-hand side from x̃_0 and d̂, the linear cost from the reference and the last
-input) and warm-starts.
+The constraint matrix and Hessian are built once; each step writes only the vectors that change
+into preallocated buffers (the equality right-hand side from x̃_0 and d̂, the linear cost from the
+reference and the last input), passes them to OSQP in one update and warm-starts: from the previous
+solution shifted one step along the horizon (primal and dual) when the state moved as that plan
+predicted, else from the previous solution as it is (see :meth:`MPCController._warm_start`).
 """
 
 from __future__ import annotations
@@ -37,6 +39,23 @@ from .base import Controller, check_material
 from .settings import MPCSettings
 
 __all__ = ["MPCController", "design_mpc", "MPCPrediction", "cvxpy_problem"]
+
+_CHECK_TERMINATION = 5
+"""OSQP evaluates its termination criteria (same ``eps_abs``/``eps_rel``) every this many
+iterations. Its default, 25, makes every warm-started solve last at least 25 iterations where 5 to
+10 reach the tolerance; a check costs about half an iteration, so checking every iteration is no
+faster than every 5th."""
+
+_SHIFT_FACTOR = 0.5
+"""The shifted warm start is taken only when it misses the new QP by less than this fraction of
+what the unshifted one misses (see :meth:`MPCController._warm_start`)."""
+
+
+def _shift_index(blocks: int, width: int) -> np.ndarray:
+    """Indices that move ``blocks`` consecutive blocks of ``width`` entries one block earlier,
+    repeating the last block (the shift of a trajectory along the horizon)."""
+    idx = np.arange(blocks * width).reshape(blocks, width)
+    return np.concatenate([idx[1:], idx[-1:]]).ravel()
 
 
 @dataclass(frozen=True)
@@ -58,6 +77,16 @@ class MPCPrediction:
     x: np.ndarray
     u: np.ndarray
     slack: np.ndarray
+    status: str
+
+
+@dataclass(frozen=True)
+class _Solution:
+    """The last successful QP solve (scaled): its initial state ``x0``, primal ``z``, dual ``y``."""
+
+    x0: np.ndarray
+    z: np.ndarray
+    y: np.ndarray
     status: str
 
 
@@ -143,28 +172,65 @@ class MPCController(Controller):
         self.P_qp = sp.block_diag([sp.kron(sp.eye(N), 2.0 * sp.csc_matrix(Px)), 2.0 * Pu, 2e-2 * rho * sp.eye(nE)],
                                   format="csc")
         self._q_eps = np.full(nE, rho)
+        # per-step vectors: preallocated; each step overwrites only the entries that change
+        self._q = np.concatenate([np.zeros(nX + nU), self._q_eps])
+        self._l, self._u = self._l_fixed.copy(), self._u_fixed.copy()
+        self._ref_gain = -2.0 * self.Cy_s.T @ self.Qy  # q of every x̃_k = ref_gain @ ỹ_ref
+        self._rate_gain = -2.0 * self.Rd_s  # q of ũ_0 = rate_gain @ ũ_{-1}
+        self._y_op = self.Cy @ self.x_op
+        self._master_ratio = float(self.ff.speed_ratio[self.line.master_index])
+        # shifted warm start: the last solution one step further along the horizon
+        nC = self.A_qp.shape[0]
+        self._shift_x = np.concatenate([_shift_index(N, n), nX + _shift_index(N, m), np.arange(nX + nU, nX + nU + nE)])
+        self._shift_y = np.concatenate([
+            _shift_index(N, n), nX + _shift_index(N, m), nX + nU + _shift_index(N, n),
+            2 * nX + nU + _shift_index(N, n), np.arange(3 * nX + nU, nC),
+        ])
+        # cold start: x = 0 and the duals every solve has while no band binds (ε = 0 and its
+        # bound's multiplier balancing the penalty ρ); the all-zero default leaves OSQP to find them
+        self._cold_y = np.zeros(nC)
+        self._cold_y[3 * nX + nU :] = -self._q_eps
         self.solver = osqp.OSQP()
-        q0 = np.concatenate([np.zeros(nX + nU), self._q_eps])
         self.solver.setup(
-            self.P_qp, q0, self.A_qp, self._l_fixed.copy(), self._u_fixed.copy(),
+            self.P_qp, self._q.copy(), self.A_qp, self._l_fixed.copy(), self._u_fixed.copy(),
             eps_abs=self.settings.eps, eps_rel=self.settings.eps, max_iter=self.settings.max_iter,
-            warm_starting=True, polishing=False, verbose=False,
+            check_termination=_CHECK_TERMINATION, warm_starting=True, polishing=False, verbose=False,
         )
 
-    def qp_vectors(self, x0: np.ndarray, d: np.ndarray, u_last: np.ndarray, y_ref: np.ndarray):
-        """``(q, l, u)`` of the QP (scaled: state ``x0``, disturbance ``d``, last input
-        ``u_last``, tracked-output reference ``y_ref``)."""
-        nX, nU, nE = self._sizes
-        N, n, m = self.horizon, self.n, self.m
-        qx = np.tile(-2.0 * self.Cy_s.T @ self.Qy @ y_ref, N)
-        qu = np.zeros(nU)
-        qu[:m] = -2.0 * self.Rd_s @ u_last
-        q = np.concatenate([qx, qu, self._q_eps])
-        l, u = self._l_fixed.copy(), self._u_fixed.copy()
-        rhs = np.tile(d, N)
-        rhs[:n] += self.As @ x0
-        l[:nX], u[:nX] = rhs, rhs
-        return q, l, u
+    def _fill_vectors(self, x0: np.ndarray, d: np.ndarray, u_last: np.ndarray, y_ref: np.ndarray) -> None:
+        """Write the per-step entries of ``q``, ``l``, ``u`` into the preallocated buffers (the
+        fixed entries were set once by :meth:`_build`); arguments as :meth:`qp_vectors`."""
+        nX, n, m = self._sizes[0], self.n, self.m
+        self._q[:nX].reshape(self.horizon, n)[:] = self._ref_gain @ y_ref
+        self._q[nX : nX + m] = self._rate_gain @ u_last
+        rhs = self._l[:nX].reshape(self.horizon, n)
+        rhs[:] = d
+        rhs[0] += self.As @ x0
+        self._u[:nX] = self._l[:nX]
+
+    def qp_vectors(
+        self, x0: np.ndarray, d: np.ndarray, u_last: np.ndarray, y_ref: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The QP's per-step vectors, as :meth:`step` passes them to OSQP.
+
+        Parameters
+        ----------
+        x0 : ndarray (n_states,)
+            Measured state deviation x̃_0, scaled (state / its scale).
+        d : ndarray (n_states,)
+            Disturbance estimate d̂, scaled like ``x0``.
+        u_last : ndarray (n_inputs,)
+            Last applied input deviation ũ_{-1}, scaled (torque / its limit).
+        y_ref : ndarray (n_tracked,)
+            Tracked-output reference deviation ỹ_ref, physical units (N, m/s).
+
+        Returns
+        -------
+        q, l, u : ndarray
+            Linear cost and constraint bounds (fresh copies).
+        """
+        self._fill_vectors(x0, d, u_last, y_ref)
+        return self._q.copy(), self._l.copy(), self._u.copy()
 
     # ------------------------------------------------------------ control
     @property
@@ -175,12 +241,30 @@ class MPCController(Controller):
         self._x_prev: np.ndarray | None = None  # last measured x̃, scaled
         self._u_prev = np.zeros(self.m)  # last applied ũ, scaled
         self._d = np.zeros(self.n)  # disturbance estimate, scaled
-        self.prediction: MPCPrediction | None = None
+        self._solution: _Solution | None = None  # last successful solve
+        self._prediction: MPCPrediction | None = None
+
+    @property
+    def prediction(self) -> MPCPrediction | None:
+        """The last successful solve's prediction (None before one); built on first access."""
+        if self._prediction is None and self._solution is not None:
+            z, status = self._solution.z, self._solution.status
+            nX, nU, _ = self._sizes
+            self._prediction = MPCPrediction(
+                x=z[:nX].reshape(self.horizon, self.n) * self.scale + self.x_op,
+                u=z[nX : nX + nU].reshape(self.horizon, self.m) * self.limits + self.u0,
+                slack=z[nX + nU :].copy(),
+                status=status,
+            )
+        return self._prediction
 
     def _y_ref(self, r: np.ndarray) -> np.ndarray:
-        r_t, v_line = r[:-1], r[-1]
-        y = np.concatenate([r_t, [self.ff.speed_ratio[self.line.master_index] * v_line]])
-        return y - self.Cy @ self.x_op
+        """Tracked-output reference deviation ỹ_ref (N, m/s) from a reference vector ``r``."""
+        y = np.empty(len(r))
+        y[:-1] = r[:-1]
+        y[-1] = self._master_ratio * r[-1]
+        y -= self._y_op
+        return y
 
     def estimate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Scaled ``(x̃_0, d̂)`` from a measured state ``x`` (absolute); updates the estimate."""
@@ -196,30 +280,52 @@ class MPCController(Controller):
         y = self._vector(measurements, self.measurement_names)
         r = self._vector(references, self.reference_names)
         xs, d = self.estimate(y[:-2])
-        q, l, u = self.qp_vectors(xs, d, self._u_prev, self._y_ref(r))
-        self.solver.update(q=q, l=l, u=u)
+        self._fill_vectors(xs, d, self._u_prev, self._y_ref(r))
+        solver = self.solver
+        solver.update(q=self._q, l=self._l, u=self._u)
+        self._warm_start(xs)
         t0 = time.perf_counter()
-        res = self.solver.solve(raise_error=False)
+        res = solver.solve(raise_error=False)
         self.info.solve_time = time.perf_counter() - t0
         status = str(res.info.status)
         self.info.status = status
-        nX, nU, nE = self._sizes
-        ok = status in ("solved", "solved inaccurate") and res.x is not None and np.all(np.isfinite(res.x))
-        if ok:
-            U = res.x[nX : nX + nU].reshape(self.horizon, self.m)
-            u0s = U[0]
-            self.prediction = MPCPrediction(
-                x=res.x[:nX].reshape(self.horizon, self.n) * self.scale + self.x_op,
-                u=U * self.limits + self.u0,
-                slack=res.x[nX + nU :].copy(),
-                status=status,
-            )
+        z = res.x
+        if status in ("solved", "solved inaccurate") and z is not None and np.all(np.isfinite(z)):
+            nX = self._sizes[0]
+            u0s = z[nX : nX + self.m].copy()
+            self._solution = _Solution(x0=xs, z=z.copy(), y=res.y.copy(), status=status)
+            self._prediction = None
         else:
             self.info.failed_steps += 1
             u0s = self._u_prev  # hold the last input
+            self._solution = None  # the next solve starts cold
         u_sat, _ = self._saturate(self.u0 + u0s * self.limits)
         self._u_prev = (u_sat - self.u0) / self.limits
         return u_sat
+
+    def _warm_start(self, x0: np.ndarray) -> None:
+        """Warm-start OSQP for the QP from state ``x0`` (scaled) with the better of two guesses.
+
+        The last solution shifted one step along the horizon (primal and dual, the last stage
+        repeated) is the right guess when the state moved as that plan predicted and the plan
+        ends at rest; the last solution as it is (OSQP's own warm start, kept by not calling
+        ``warm_start``) is the right one when the state barely moved. The shifted guess is taken
+        when it misses the new constraints clearly less: the largest of ``|x̃_1 - x̃_0|`` and
+        ``|x̃_N - x̃_{N-1}|`` (old plan) below ``_SHIFT_FACTOR`` times ``|x̃_0 - x̃_0^old|`` (scaled
+        units). A finite horizon without terminal cost can keep planning a move it never makes;
+        shifting such a plan every step costs ten times the iterations. Near steady state the
+        unshifted guess lets the iterate keep converging from step to step (shifting there would
+        leave each step's answer only just inside the tolerance, a small tracking offset).
+        Without a previous solution: x = 0 and the duals of the unbound bands (``_cold_y``).
+        """
+        last = self._solution
+        if last is None:
+            self.solver.warm_start(x=np.zeros(self.A_qp.shape[1]), y=self._cold_y)
+            return
+        X = last.z[: self._sizes[0]].reshape(self.horizon, self.n)
+        shifted_miss = max(np.abs(X[0] - x0).max(), np.abs(X[-1] - X[-2]).max()) if self.horizon > 1 else np.inf
+        if shifted_miss < _SHIFT_FACTOR * np.abs(last.x0 - x0).max():
+            self.solver.warm_start(x=last.z[self._shift_x], y=last.y[self._shift_y])
 
     def as_statespace(self, discrete: bool | None = None) -> control.StateSpace:
         """The unconstrained MPC law (no active bounds) as a discrete linear system, deviations.
@@ -248,9 +354,9 @@ class MPCController(Controller):
         PU = self.P_qp[nX : nX + nU, nX : nX + nU].toarray()
         Hess = H.T @ PX @ H + PU
         # linear terms: q_X = Qr y_ref (stacked), q_U = Uq u_last (first block)
-        Qr = np.tile(-2.0 * self.Cy_s.T @ self.Qy, (N, 1))
+        Qr = np.tile(self._ref_gain, (N, 1))
         Uq = np.zeros((nU, m))
-        Uq[:m] = -2.0 * self.Rd_s
+        Uq[:m] = self._rate_gain
         first = np.linalg.solve(Hess, np.hstack([H.T @ PX @ Fx, H.T @ PX @ Fd, Uq, H.T @ Qr]))[:m]
         Kx, Kd, Ku, Kr = (-first[:, :n], -first[:, n : 2 * n], -first[:, 2 * n : 2 * n + m], -first[:, 2 * n + m :])
         # ũ0 = Kx xs + Kd d + Ku u_prev + Kr yr  (scaled), with yr = R_sel δr / (C_y scale)

@@ -88,6 +88,39 @@ def test_osqp_and_cvxpy_give_the_same_solution(line4):
     assert res.info.obj_val + const == pytest.approx(prob.value, rel=1e-6, abs=1e-9)
 
 
+def test_closed_loop_first_move_agrees_with_cvxpy(line4):
+    """Every step of a closed-loop run (warm starts and all) applies the first move of the cvxpy
+    problem, solved by Clarabel, for the estimate the step used."""
+    import cvxpy as cp
+
+    eps = 1e-6
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, eps=eps, max_iter=200000), line4)
+    prob, par, (X, U, _) = cvxpy_problem(ctrl)
+    y_op, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
+    # OSQP stops on residuals relative to the largest cost terms: the soft-band penalty (100)
+    # lets the dual residual reach ~100 eps and the input-rate weight (1e-2) turns that into an
+    # input error of up to ~1e4 eps (measured: largest 1.5e-3 of the limit at eps 1e-6)
+    tol = ctrl.settings.soft_penalty / ctrl.settings.input_rate_weight * eps
+    x = np.zeros(ctrl.n)
+    moves = []
+    for k in range(40):
+        r = r0.copy()
+        if k >= 5:
+            r[1] *= 1.05  # setpoint step on the second tension zone
+        u_last = ctrl._u_prev.copy()
+        u = ctrl.step(np.concatenate([y_op[:-2] + x, y_op[-2:]]), r)
+        par["x0"].value, par["d"].value, par["u_last"].value, par["y_ref"].value = (
+            ctrl._x_prev, ctrl._d, u_last, ctrl._y_ref(r))
+        prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+        first = ctrl.prediction.u[0]
+        np.testing.assert_allclose(first, U.value[0] * ctrl.limits + ctrl.u0, rtol=0, atol=tol * ctrl.limits.max(),
+                                   err_msg=f"step {k}")
+        moves.append(first)
+        x = ctrl.Ad @ x + ctrl.Bd @ (u - ctrl.u0)
+    assert ctrl.info.failed_steps == 0
+    assert np.ptp(moves, axis=0).max() > 10 * tol * ctrl.limits.max()  # the step moved the inputs
+
+
 def test_unconstrained_law_equals_the_linear_form(line4):
     ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, eps=1e-10, max_iter=200000,
                                   tension_band=(0.01, 100.0), speed_band=(0.0, 100.0)), line4)
