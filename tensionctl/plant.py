@@ -225,7 +225,7 @@ class NonlinearPlant:
 
     def kernel_arrays(self) -> tuple:
         """The plant's parameters in the layout of the compiled kernels
-        (:mod:`tensionctl._plant_kernel`): ``(radius, inertia, friction, gain, roll_sign, core,
+        (:mod:`tensionctl._kernels`): ``(radius, inertia, friction, gain, roll_sign, core,
         length, [c_h, k_rho, law, stiffness, transport, lam_wound])``."""
         a = self._arr
         law = 0.0 if self.law.kind is MaterialKind.NEO_HOOKEAN else 1.0

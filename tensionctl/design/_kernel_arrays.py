@@ -1,5 +1,5 @@
 """Gains, schedules and memory of the PI and LQR controllers as the arrays the compiled steps
-(:mod:`tensionctl.design._step_kernels`) take, and back.  Plain numpy: importing this module
+(:mod:`tensionctl._kernels`) take, and back.  Plain numpy: importing this module
 does not import numba."""
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ class KernelKind(enum.Enum):
 @dataclass(frozen=True)
 class CompiledStep:
     """A controller's compiled step: its kind, constant arrays, memory (updated in place by the
-    kernel) and feed-forward arrays (layouts in :mod:`tensionctl.design._step_kernels`)."""
+    kernel) and feed-forward arrays (layouts in :mod:`tensionctl._kernels`)."""
 
     kind: KernelKind
     params: tuple

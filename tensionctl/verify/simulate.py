@@ -246,7 +246,7 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
             raise ValueError(f"engine 'compiled' is not available: {why}; use engine 'python' or 'auto'")
         return None
     from ..design._kernel_arrays import KernelKind, finish_compiled_step
-    from ._loop_kernels import run_lqr, run_pi
+    from .._kernels import run_lqr, run_pi
 
     kernel = run_pi if cs.kind is KernelKind.PI else run_lqr
     x = run.plant.x0.copy()

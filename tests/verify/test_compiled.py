@@ -18,8 +18,7 @@ from tensionctl.verify import Scenario, Step, builtin_scenario, simulate
 from tensionctl.verify.scenarios import Ramp
 
 pytest.importorskip("numba")  # a dependency; this names the failure if it is missing
-from tensionctl._plant_kernel import rhs_into  # noqa: E402
-from tensionctl.design._step_kernels import lqr_step, pi_step  # noqa: E402
+from tensionctl._kernels import lqr_step, pi_step, rhs_into  # noqa: E402
 
 DESIGNS = sorted((Path(__file__).parents[2] / "designs").glob("*.yaml"))
 EPS = np.finfo(float).eps

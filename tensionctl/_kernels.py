@@ -1,0 +1,456 @@
+"""The compiled kernels of the closed-loop simulator: the nonlinear plant's right-hand side and
+RK4 step, the PI and LQR controllers' sampled-data steps (with their feed-forward), and the
+closed loop that runs them sample by sample.
+
+One module on purpose: numba caches each compiled function against its own source file, and
+the loop inlines the plant and the steps, so they must live in the file the cache checks.
+
+Everything here is plain numerical Python written element by element without allocation;
+:func:`tensionctl._jit.njit` compiles it.  The numpy code stays the reference: the plant kernel
+equals :meth:`tensionctl.NonlinearPlant.rhs` (paper Eqs. 1-5 and 12, or the mass balance; see
+:mod:`tensionctl._physics`), the steps equal :meth:`PIController.step` and
+:meth:`LQRController.step`, and tests check each of them and whole runs against the numpy loop
+of :func:`tensionctl.verify.simulate`.
+
+Array layouts (float64 unless marked int):
+
+* plant ``P = (radius, inertia, friction, gain, roll_sign, core, length, scalars)``, from
+  :meth:`NonlinearPlant.kernel_arrays`, with ``scalars = [c_h, k_rho, law, stiffness,
+  transport, lam_wound]``: ``law`` 0 Neo-Hookean (``stiffness`` = G A), 1 Hookean (E A);
+  ``transport`` 0 kinematic, 1 mass balance;
+* feed-forward ``FF = (radius, inertia, friction, gain, roll_sign, core, t0, ratio,
+  zone_of_span (int), setpoint (int), driven (int), [c_h, k_rho, enabled], u0)``;
+* gain schedules: ``radii`` (rows, P) padded, ``npts`` (int, rows) valid points per row, ``col``
+  (int, rows) the roll whose radius schedules the row (0 unwind, 1 rewind, -1 none: the row's
+  first radius);
+* the controllers' arrays as :mod:`tensionctl.design._kernel_arrays` packs them (see
+  :func:`pi_step`, :func:`lqr_step`);
+* the loop: ``run = (h, substeps (int), Ts, speed_limit, tension_limit, lc_pole, driven (int))``;
+  ``meas = (kind (int), index (int), is_tension (bool))`` with ``kind`` 0 span tension,
+  1 roller speed, 2 roll radius; ``tables = (r (n, n_refs), d (n, n_rollers), noise (n or 0,
+  n_meas))``; ``rec = (X (n, n_states), U (n, n_inputs), HIT (n, n_inputs) bool,
+  DLAM (n, n_spans))``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import njit
+
+__all__ = ["feedforward_into", "lqr_step", "pi_step", "rhs_into", "rk4_into", "run_lqr", "run_pi", "tension"]
+
+
+# ------------------------------------------------------------------------------------ plant
+@njit(inline=True)
+def tension(lam: float, law: float, stiffness: float) -> float:
+    """Span tension at stretch ``lam``, N: Eq. 17 (Neo-Hookean) or Eq. 18 (Hookean), 0 if slack."""
+    if lam < 1.0:
+        return 0.0
+    if law == 0.0:
+        return stiffness * (lam - 1.0 / (lam * lam))
+    return stiffness * (lam - 1.0)
+
+
+@njit(inline=True)
+def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray) -> None:
+    """``out = ẋ`` at state ``x`` with roller torques ``tau`` (N m; motor plus disturbance).
+
+    ``tens`` (n_spans,) is scratch space; on return it holds the span tensions at ``x``.
+    """
+    radius, inertia, friction, _, roll_sign, core, length, sc = P
+    c_h, k_rho, law, stiff, transport, lam_wound = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
+    nr = radius.shape[0]
+    ns = length.shape[0]
+    for j in range(ns):
+        tens[j] = tension(x[nr + j], law, stiff)
+    R0 = x[nr + ns]
+    Rn = x[nr + ns + 1]
+    for i in range(nr):
+        R = radius[i]
+        J = inertia[i]
+        if i == 0:
+            R = R0
+            J += 0.25 * k_rho * (R**4 - core[i] ** 4)
+        elif i == nr - 1:
+            R = Rn
+            J += 0.25 * k_rho * (R**4 - core[i] ** 4)
+        v = x[i]
+        t_down = tens[i] if i < ns else 0.0
+        t_up = tens[i - 1] if i >= 1 else 0.0
+        R2 = R * R
+        wound = roll_sign[i] * c_h * (J / R2 - k_rho * R2) * (v * v)
+        load = -friction[i] * v + wound + (t_down - t_up) * R2
+        out[i] = (load + tau[i] * R) / J
+    for j in range(ns):
+        lam = x[nr + j]
+        if transport == 0.0:
+            out[nr + j] = lam * (x[j + 1] - x[j]) / length[j]
+        else:
+            lam_in = lam_wound if j == 0 else x[nr + j - 1]
+            out[nr + j] = lam / length[j] * (x[j + 1] - x[j] * lam / lam_in)
+    out[nr + ns] = -c_h * x[0] / R0
+    out[nr + ns + 1] = c_h * x[nr - 1] / Rn
+
+
+@njit(inline=True)
+def rk4_into(x: np.ndarray, tau: np.ndarray, P: tuple, h: float, steps: int, k1_out: np.ndarray,
+             work: np.ndarray, tens: np.ndarray) -> int:
+    """Advance ``x`` in place by ``steps`` classical RK4 steps of ``h`` s with ``tau`` held.
+
+    ``k1_out`` receives ``ẋ`` at the initial state (the first stage); ``work`` is scratch of
+    shape (5, n_states): the four stages and the stage state.  One call site of the
+    right-hand side (the stages loop), so that it is compiled once.  Returns the number of
+    right-hand-side evaluations.
+    """
+    n = x.shape[0]
+    xt = work[4]
+    for s in range(steps):
+        for i in range(n):
+            xt[i] = x[i]
+        for stage in range(4):
+            k = work[stage]
+            rhs_into(xt, tau, P, tens, k)
+            c = h if stage == 2 else 0.5 * h
+            if stage < 3:
+                for i in range(n):
+                    xt[i] = x[i] + c * k[i]
+        if s == 0:
+            for i in range(n):
+                k1_out[i] = work[0, i]
+        for i in range(n):
+            x[i] = x[i] + (h / 6.0) * (work[0, i] + 2.0 * work[1, i] + 2.0 * work[2, i] + work[3, i])
+    return 4 * steps
+
+
+# ------------------------------------------------------------------------------ controllers
+@njit(inline=True)
+def _sign(a: float) -> float:
+    if a > 0.0:
+        return 1.0
+    if a < 0.0:
+        return -1.0
+    return a  # 0 (or nan), as np.sign
+
+
+@njit(inline=True)
+def _where(radii: np.ndarray, npts: int, R: float) -> tuple:
+    """``(k, w, exact)`` of :func:`tensionctl.design.base.interpolate` on ``radii[:npts]``:
+    the value is ``v[k]`` if ``exact`` else ``v[k] + w (v[k+1] - v[k])``."""
+    if npts == 1 or R <= radii[0]:
+        return 0, 0.0, True
+    if R >= radii[npts - 1]:
+        return npts - 1, 0.0, True
+    k = 0
+    while radii[k] < R:  # searchsorted (left)
+        k += 1
+    k = min(k - 1, npts - 2)
+    return k, (R - radii[k]) / (radii[k + 1] - radii[k]), False
+
+
+@njit(inline=True)
+def _at(v0: float, v1: float, w: float, exact: bool) -> float:
+    return v0 if exact else v0 + w * (v1 - v0)
+
+
+@njit(inline=True)
+def _radius(col: int, first: float, R0: float, Rn: float) -> float:
+    if col == 0:
+        return R0
+    if col == 1:
+        return Rn
+    return first
+
+
+@njit(inline=True)
+def _ff_tensions(FF: tuple, r_t: np.ndarray, out: np.ndarray) -> None:
+    """Steady span tensions for zone setpoints ``r_t`` (:meth:`Feedforward.tensions`)."""
+    t0, zone_of_span, setpoint = FF[6], FF[8], FF[9]
+    for j in range(t0.shape[0]):
+        z = zone_of_span[j]
+        out[j] = t0[j] + (r_t[z] - t0[setpoint[z]])
+
+
+@njit(inline=True)
+def feedforward_into(FF: tuple, r_t: np.ndarray, v_line: float, accel: float, R0: float, Rn: float,
+                     t_work: np.ndarray, out: np.ndarray) -> None:
+    """Feed-forward input of every driven roller (:class:`Feedforward`), or the steady input
+    ``u0`` when the design has feed-forward off."""
+    radius, inertia, friction, gain, roll_sign, core = FF[0], FF[1], FF[2], FF[3], FF[4], FF[5]
+    ratio, driven, sc, u0 = FF[7], FF[10], FF[11], FF[12]
+    if sc[2] == 0.0:
+        for a in range(driven.shape[0]):
+            out[a] = u0[a]
+        return
+    c_h, k_rho = sc[0], sc[1]
+    nr = radius.shape[0]
+    ns = t_work.shape[0]
+    _ff_tensions(FF, r_t, t_work)
+    for a in range(driven.shape[0]):
+        i = driven[a]
+        R = radius[i]
+        J = inertia[i]
+        if i == 0:
+            R = R0
+            J += 0.25 * k_rho * (R**4 - core[i] ** 4)
+        elif i == nr - 1:
+            R = Rn
+            J += 0.25 * k_rho * (R**4 - core[i] ** 4)
+        v = ratio[i] * v_line
+        t_down = t_work[i] if i < ns else 0.0
+        t_up = t_work[i - 1] if i >= 1 else 0.0
+        R2 = R * R
+        wound = roll_sign[i] * c_h * (J / R2 - k_rho * R2) * (v * v)
+        load = -friction[i] * v + wound + (t_down - t_up) * R2
+        out[a] = (-load + J * ratio[i] * accel) / (R * gain[i])
+
+
+@njit(inline=True)
+def _acceleration(mem: np.ndarray, v_line: float, dt: float) -> float:
+    """Line acceleration from the speed reference's change (``mem[0]``: last reference, nan at start)."""
+    accel = 0.0 if math.isnan(mem[0]) else (v_line - mem[0]) / dt
+    mem[0] = v_line
+    return accel
+
+
+@njit(inline=True)
+def _saturate(u: np.ndarray, limits: np.ndarray, hit: np.ndarray, push: np.ndarray) -> None:
+    """Clip ``u`` in place at ±limits; ``hit`` where clipped, ``push`` the sign of the excess."""
+    for a in range(u.shape[0]):
+        s = min(max(u[a], -limits[a]), limits[a])
+        hit[a] = s != u[a]
+        push[a] = _sign(u[a] - s)
+        u[a] = s
+
+
+@njit(inline=True)
+def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tuple,
+            u: np.ndarray, hit: np.ndarray) -> None:
+    """One step of the cascaded PI (:meth:`PIController.step`).
+
+    ``C = (tz (int), ratio, col (int), npts (int), radii, kv (nd, P, 2), kt (nt, P, 2),
+    tcut (nt, P), rcut (nt, P), limits)``: tension zones' driven index, steady speed ratios,
+    schedules, PI gains, load-cell filter and prefilter cut-offs (rad/s, inf: none), torque
+    limits.  ``S = (It, Iv, tf, rf, mem, work, t_work)``: integrators, filter states,
+    ``mem = [last speed reference (nan at start), 1 before the first step]``, scratch
+    ``work`` (8, max(nd, nt)) and ``t_work`` (n_spans,).
+    """
+    tz, ratio, col, npts, radii, kv, kt, tcut, rcut, limits = C
+    It, Iv, tf, rf, mem, work, t_work = S
+    nt, nd = tz.shape[0], ratio.shape[0]
+    R0, Rn = y[nt + nd], y[nt + nd + 1]
+    v_line = r[nt]
+    dv, kpv, push, e_t, kpt, kit, kiv, e_v = work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7]
+    for a in range(nd):
+        dv[a] = 0.0
+    first = mem[1] != 0.0
+    for k in range(nt):
+        zi = tz[k]
+        n = npts[zi]
+        R = _radius(col[zi], radii[zi, 0], R0, Rn)
+        j, w, exact = _where(radii[zi], n, R)
+        j1 = min(j + 1, n - 1)
+        kpt[k] = _at(kt[k, j, 0], kt[k, j1, 0], w, exact)
+        kit[k] = _at(kt[k, j, 1], kt[k, j1, 1], w, exact)
+        cut = math.inf if math.isinf(tcut[k, 0]) else _at(tcut[k, j], tcut[k, j1], w, exact)
+        rc = math.inf if math.isinf(rcut[k, 0]) else _at(rcut[k, j], rcut[k, j1], w, exact)
+        if first:
+            tf[k] = y[k]
+            rf[k] = r[k]
+        pole = math.exp(-cut * dt)
+        tf[k] = pole * tf[k] + (1.0 - pole) * y[k]
+        rpole = math.exp(-rc * dt)
+        rf[k] = rpole * rf[k] + (1.0 - rpole) * r[k]
+        e_t[k] = rf[k] - tf[k]
+        dv[zi] = kpt[k] * e_t[k] + It[k]
+    mem[1] = 0.0
+    accel = _acceleration(mem, v_line, dt)
+    feedforward_into(FF, rf, v_line, accel, R0, Rn, t_work, u)
+    for a in range(nd):
+        n = npts[a]
+        R = _radius(col[a], radii[a, 0], R0, Rn)
+        j, w, exact = _where(radii[a], n, R)
+        j1 = min(j + 1, n - 1)
+        kpv[a] = _at(kv[a, j, 0], kv[a, j1, 0], w, exact)
+        kiv[a] = _at(kv[a, j, 1], kv[a, j1, 1], w, exact)
+        e_v[a] = ratio[a] * v_line + dv[a] - y[nt + a]
+        u[a] = u[a] + kpv[a] * e_v[a] + Iv[a]
+    _saturate(u, limits, hit, push)
+    for a in range(nd):  # anti-windup: hold an integrator that would push a clipped input further
+        if not (hit[a] and _sign(kiv[a] * e_v[a]) == push[a]):
+            Iv[a] += dt * kiv[a] * e_v[a]
+    for k in range(nt):
+        zi = tz[k]
+        if not (hit[zi] and _sign(kit[k] * e_t[k] * kpv[zi]) == push[zi]):
+            It[k] += dt * kit[k] * e_t[k]
+
+
+@njit(inline=True)
+def _gain(K: np.ndarray, b: int, j: int, j1: int, w: float, exact: bool, a: int, c: int) -> float:
+    return _at(K[b, j, a, c], K[b, j1, a, c], w, exact)
+
+
+@njit(inline=True)
+def lqr_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tuple,
+             u: np.ndarray, hit: np.ndarray) -> None:
+    """One step of the LQR with integral action (:meth:`LQRController.step`).
+
+    ``C = (kind (int, nx), elem (int, nx), int_state (int, nz), ns (int, nb), ni (int, nb),
+    nu (int, nb), xrows (int, nb × max ns), urows (int, nb × max nu), zoff (int, nb),
+    col (int, nb), npts (int, nb), radii (nb, P), K (nb, P, max nu, max ns + max ni),
+    limits)``: the layout of the measured states (``kind`` 0 tension of span ``elem``, 1 speed
+    of roller ``elem``), the integrated states, and each block's rows, columns and gain
+    schedule.  ``S = (z, mem, x_ref, e_int, push, t_work)``: integrals, ``mem = [last speed
+    reference (nan at start)]`` and scratch.
+    """
+    kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff, col, npts, radii, K, limits = C
+    z, mem, x_ref, e_int, push, t_work = S
+    nx = kind.shape[0]
+    R0, Rn = y[nx], y[nx + 1]
+    v_line = r[r.shape[0] - 1]
+    ratio = FF[7]
+    _ff_tensions(FF, r, t_work)
+    for i in range(nx):
+        x_ref[i] = t_work[elem[i]] if kind[i] == 0 else ratio[elem[i]] * v_line
+    accel = _acceleration(mem, v_line, dt)
+    feedforward_into(FF, r, v_line, accel, R0, Rn, t_work, u)
+    for q in range(int_state.shape[0]):
+        e_int[q] = y[int_state[q]] - x_ref[int_state[q]]
+    for b in range(bns.shape[0]):
+        n = npts[b]
+        j, w, exact = _where(radii[b], n, _radius(col[b], radii[b, 0], R0, Rn))
+        j1 = min(j + 1, n - 1)
+        ns, ni = bns[b], bni[b]
+        for a in range(bnu[b]):
+            acc_x = 0.0
+            for c in range(ns):
+                s = xrows[b, c]
+                acc_x += _gain(K, b, j, j1, w, exact, a, c) * (y[s] - x_ref[s])
+            acc_z = 0.0
+            for c in range(ni):
+                acc_z += _gain(K, b, j, j1, w, exact, a, ns + c) * z[zoff[b] + c]
+            u[urows[b, a]] -= acc_x + acc_z
+    _saturate(u, limits, hit, push)
+    for b in range(bns.shape[0]):  # anti-windup: hold an integral that would push a clipped input further
+        n = npts[b]
+        j, w, exact = _where(radii[b], n, _radius(col[b], radii[b, 0], R0, Rn))
+        j1 = min(j + 1, n - 1)
+        ns = bns[b]
+        for c in range(bni[b]):
+            q = zoff[b] + c
+            dz = dt * e_int[q]
+            worsen = False
+            for a in range(bnu[b]):
+                effect = -_gain(K, b, j, j1, w, exact, a, ns + c)
+                i = urows[b, a]
+                if hit[i] and effect != 0.0 and _sign(effect * dz) == push[i]:
+                    worsen = True
+            if not worsen:
+                z[q] += dz
+
+
+# ------------------------------------------------------------------------------------- loop
+@njit(inline=True)
+def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple,
+             y: np.ndarray, y_filt: np.ndarray) -> bool:
+    """Record the state of sample ``k`` and form the measurements ``y``; False if the state has
+    left the physical range (the run stops there)."""
+    radius, sc = P[0], P[7]
+    nr, ns = radius.shape[0], P[6].shape[0]
+    speed_limit, tension_limit, lc_pole = run[3], run[4], run[5]
+    kind, index, is_t = meas
+    X = rec[0]
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+    for i in range(nr):
+        if not abs(x[i]) < speed_limit:
+            return False
+    for j in range(ns):
+        if not tension(x[nr + j], sc[2], sc[3]) < tension_limit:
+            return False
+    for i in range(x.shape[0]):
+        X[k, i] = x[i]
+    noise = tables[2]
+    for m in range(y.shape[0]):
+        if kind[m] == 0:
+            y[m] = tension(x[nr + index[m]], sc[2], sc[3])
+        elif kind[m] == 1:
+            y[m] = x[index[m]]
+        else:
+            y[m] = x[nr + ns + index[m]]
+        if noise.shape[0] > 0:
+            y[m] = y[m] + noise[k, m]
+        if lc_pole != 0.0:
+            if k > 0 and is_t[m]:
+                y_filt[m] = lc_pole * y_filt[m] + (1 - lc_pole) * y[m]
+            else:
+                y_filt[m] = y[m]
+            y[m] = y_filt[m]
+    return True
+
+
+@njit(inline=True)
+def _advance(k: int, x: np.ndarray, u: np.ndarray, hit: np.ndarray, P: tuple, run: tuple, tables: tuple,
+             rec: tuple, tau: np.ndarray, k1: np.ndarray, work: np.ndarray, tens: np.ndarray) -> int:
+    """Record the inputs of sample ``k`` and integrate to the next sample with them held;
+    returns the right-hand-side evaluations spent."""
+    gain = P[3]
+    h, substeps, driven = run[0], run[1], run[6]
+    d = tables[1]
+    _, U, HIT, DLAM = rec
+    nr = tau.shape[0]
+    ns = DLAM.shape[1]
+    for a in range(u.shape[0]):
+        U[k, a] = u[a]
+        HIT[k, a] = hit[a]
+    for i in range(nr):
+        tau[i] = d[k, i]
+    for a in range(driven.shape[0]):
+        tau[driven[a]] = gain[driven[a]] * u[a] + d[k, driven[a]]
+    if k == U.shape[0] - 1:  # last sample: only its stretch rates
+        rhs_into(x, tau, P, tens, k1)
+        calls = 1
+    else:
+        calls = rk4_into(x, tau, P, h, substeps, k1, work, tens)
+    for j in range(ns):
+        DLAM[k, j] = k1[nr + j]
+    return calls
+
+
+@njit(inline=True)
+def _scratch(x: np.ndarray, P: tuple, meas: tuple, rec: tuple) -> tuple:
+    ny, m = meas[0].shape[0], rec[1].shape[1]
+    return (np.empty(ny), np.empty(ny), np.empty(m), np.zeros(m, np.bool_), np.empty(P[0].shape[0]),
+            np.empty(x.shape[0]), np.empty((5, x.shape[0])), np.empty(rec[3].shape[1]))
+
+
+@njit
+def run_pi(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
+           FF: tuple) -> tuple:
+    """The closed loop under the PI step (``C``, ``S``, ``FF``: its arrays) from state ``x``
+    (advanced in place); returns ``(samples completed, right-hand-side evaluations)``."""
+    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+    calls = 0
+    for k in range(rec[1].shape[0]):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt):
+            return k, calls
+        pi_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
+    return rec[1].shape[0], calls
+
+
+@njit
+def run_lqr(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
+            FF: tuple) -> tuple:
+    """As :func:`run_pi`, under the LQR step."""
+    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+    calls = 0
+    for k in range(rec[1].shape[0]):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt):
+            return k, calls
+        lqr_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
+    return rec[1].shape[0], calls
