@@ -1,0 +1,95 @@
+"""The fast loop report (one closed loop, input sensitivity S_ii for every loop) against the
+dense reference (one state-space loop per actuator, :func:`actuator_loop` + :func:`loop_margins`,
+and :func:`disk_margin` on :func:`input_loop`).
+
+Tolerances: crossover, phase, gain and delay margins to 1e-6 relative (both paths refine every
+crossing by bisection to 1e-12; what is left is the difference between evaluating ``L_i``
+through the modal ``S_ii`` and through the dense loop, ~1e-9 here); infinite margins must agree
+exactly.  The reference grid has 8000 points instead of 4000: at 4000 the dense grid of the
+winder's MPC loop at u_traction steps over a pair of real phase crossings 1 % apart (161.3 and
+162.9 rad/s, GM 28.6 dB) that the fast grid (300 points per decade) finds.  The disk margins
+are compared on the same 800-point grid to 1e-6 relative.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tensionctl import design_controller, load_design
+from tensionctl.analysis.loops import (InputSensitivity, _grid, actuator_loop, disk_margin, input_loop,
+                                       loop_model, loop_report)
+from tensionctl.analysis.margins import loop_margins, response
+from tensionctl.bench import generated_line
+from tensionctl.design.settings import LQRSettings, PISettings
+
+ROOT = Path(__file__).resolve().parents[2]
+DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))
+RTOL = 1e-6
+
+
+def _same(a: float, b: float, what: str) -> None:
+    if math.isinf(a) or math.isinf(b) or math.isnan(a) or math.isnan(b):
+        assert (a == b) or (math.isnan(a) and math.isnan(b)), f"{what}: {a} != {b}"
+    else:
+        assert a == pytest.approx(b, rel=RTOL), what
+
+
+def _compare_with_dense(ctrl, inputs: list[int] | None = None) -> None:
+    lm = loop_model(ctrl)
+    rep = loop_report(ctrl)
+    w = _grid(lm)
+    for i in range(len(lm.inputs)) if inputs is None else inputs:
+        L = actuator_loop(lm, i)
+        ref = loop_margins(L, points=8000)
+        got = rep.actuators[i].margins
+        tag = f"{ctrl.name} {lm.inputs[i]}"
+        assert got.stable == ref.stable == rep.stable, tag
+        _same(got.crossover, ref.crossover, f"{tag} crossover")
+        _same(got.phase_margin_deg, ref.phase_margin_deg, f"{tag} phase margin")
+        _same(got.gain_margin_db, ref.gain_margin_db, f"{tag} gain margin")
+        _same(got.delay_margin, ref.delay_margin, f"{tag} delay margin")
+        assert len(got.gain_crossovers) == len(ref.gain_crossovers), tag
+        np.testing.assert_allclose(got.gain_crossovers, ref.gain_crossovers, rtol=RTOL, err_msg=tag)
+        siso = 1.0 / float(np.max(np.abs(1.0 / (1.0 + response(L, w)) - 0.5)))
+        _same(rep.actuators[i].disk_margin, siso, f"{tag} SISO disk margin")
+    dm, method = disk_margin(input_loop(lm), w)
+    assert rep.disk_method == method
+    _same(rep.disk_margin, dm, f"{ctrl.name} MIMO disk margin")
+
+
+@pytest.mark.parametrize("path", DESIGNS, ids=lambda p: p.stem)
+def test_shipped_designs_fast_report_matches_dense_loops(path):
+    spec = load_design(path)
+    for settings in spec.controllers:
+        _compare_with_dense(design_controller(settings, spec.line))
+
+
+@pytest.mark.parametrize("settings", [LQRSettings(name="lqr", schedule_points=1),
+                                      PISettings(name="pi", schedule_points=1)], ids=["lqr", "pi"])
+def test_generated_line_fast_report_matches_dense_loops(settings):
+    line = generated_line(11)  # 6 zones
+    _compare_with_dense(design_controller(settings, line))
+
+
+def test_twenty_zone_line_one_actuator_matches_dense():
+    line = generated_line(39)
+    ctrl = design_controller(LQRSettings(name="lqr", schedule_points=1), line)
+    assert InputSensitivity(loop_model(ctrl)).modal  # the fast (modal) evaluation is the one tested
+    _compare_with_dense(ctrl, inputs=[7])
+
+
+def test_ill_conditioned_closed_loop_falls_back_to_dense_solves():
+    # 40 identical zones: eigenvector condition ~1e12, the modal sum is off by ~1e-5 relative;
+    # the sensitivity must then come from dense solves, and agree with them
+    lm = loop_model(design_controller(LQRSettings(name="lqr", schedule_points=1), generated_line(79)))
+    sens = InputSensitivity(lm)
+    assert not sens.modal
+    w = np.array([0.3, 20.0, 900.0])
+    i = 5
+    ref = response(actuator_loop(lm, i), w)
+    np.testing.assert_allclose(sens.loop(w, np.full(3, i)), ref, rtol=1e-8)
+    np.testing.assert_allclose(sens.loops(w)[:, i], ref, rtol=1e-8)
