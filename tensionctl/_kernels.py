@@ -226,6 +226,16 @@ def _saturate(u: np.ndarray, limits: np.ndarray, hit: np.ndarray, push: np.ndarr
 
 
 @njit(inline=True)
+def _pole(cache: np.ndarray, k: int, at: int, cut: float, dt: float) -> float:
+    """``exp(-cut dt)``, the pole of a first-order filter sampled at ``dt``, recomputed only when
+    ``cut`` or ``dt`` changed since the last call for row ``k``: a filter without a schedule
+    costs no exponential per step."""
+    if cache[k, at] != cut or cache[k, at + 1] != dt:
+        cache[k, at], cache[k, at + 1], cache[k, at + 2] = cut, dt, math.exp(-cut * dt)
+    return cache[k, at + 2]
+
+
+@njit(inline=True)
 def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tuple,
             u: np.ndarray, hit: np.ndarray) -> None:
     """One step of the cascaded PI (:meth:`PIController.step`).
@@ -233,12 +243,13 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
     ``C = (tz (int), ratio, col (int), npts (int), radii, kv (nd, P, 2), kt (nt, P, 2),
     tcut (nt, P), rcut (nt, P), limits)``: tension zones' driven index, steady speed ratios,
     schedules, PI gains, load-cell filter and prefilter cut-offs (rad/s, inf: none), torque
-    limits.  ``S = (It, Iv, tf, rf, mem, work, t_work)``: integrators, filter states,
+    limits.  ``S = (It, Iv, tf, rf, mem, work, t_work, poles)``: integrators, filter states,
     ``mem = [last speed reference (nan at start), 1 before the first step]``, scratch
-    ``work`` (8, max(nd, nt)) and ``t_work`` (n_spans,).
+    ``work`` (8, max(nd, nt)) and ``t_work`` (n_spans,), and the filter poles of the last
+    cut-offs and step (``poles`` (nt, 6), nan at start; see :func:`_pole`).
     """
     tz, ratio, col, npts, radii, kv, kt, tcut, rcut, limits = C
-    It, Iv, tf, rf, mem, work, t_work = S
+    It, Iv, tf, rf, mem, work, t_work, poles = S
     nt, nd = tz.shape[0], ratio.shape[0]
     R0, Rn = y[nt + nd], y[nt + nd + 1]
     v_line = r[nt]
@@ -259,9 +270,9 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
         if first:
             tf[k] = y[k]
             rf[k] = r[k]
-        pole = math.exp(-cut * dt)
+        pole = _pole(poles, k, 0, cut, dt)
         tf[k] = pole * tf[k] + (1.0 - pole) * y[k]
-        rpole = math.exp(-rc * dt)
+        rpole = _pole(poles, k, 3, rc, dt)
         rf[k] = rpole * rf[k] + (1.0 - rpole) * r[k]
         e_t[k] = rf[k] - tf[k]
         dv[zi] = kpt[k] * e_t[k] + It[k]

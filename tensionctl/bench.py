@@ -84,6 +84,8 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
     ctrl = design_controller(settings, line)
     span = line.spans[line.zones[0].setpoint_span].name
     sc = Scenario("step", duration, {span: (Step(0.5, 1.0),)})
+    # the first call in a process compiles the loop (or loads it from numba's cache): timed apart
+    t_first, _ = _timed(lambda: simulate(line, ctrl, Scenario("warm-up", 0.01), sample_time=1e-3))
     t_ours, res = _timed(lambda: simulate(line, ctrl, sc, sample_time=1e-3))
     # the same closed loop as one python-control nlsys: plant + continuous PI (linear form)
     plant = NonlinearPlant(line)
@@ -122,7 +124,8 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
         ">= 20x faster than python-control and real-time factor >= 1000",
         bool(ratio >= 20 and rtf >= 1000),
         f"{duration:g} s simulated; real-time factor {rtf:.0f}; trajectories agree to {agree:.2e} N "
-        f"(step 1 N; sampled-data PI at 1 kHz against the continuous PI)",
+        f"(step 1 N; sampled-data PI at 1 kHz against the continuous PI); {res.meta['engine']} engine, "
+        f"first call in the process (compile or cache load) {t_first:.2f} s, not counted",
     )
 
 
@@ -135,6 +138,7 @@ def bench_scaling(duration: float, sizes=(5, 20, 50, 100, 200)) -> BenchResult:
     for n in sizes:
         line = generated_line(n)
         ctrl = design_controller(LQRSettings(name="lqr", schedule_points=1), line)
+        simulate(line, ctrl, Scenario("warm-up", 0.01))  # compile or cache load, not counted
         t, _ = _timed(lambda: simulate(line, ctrl, Scenario("hold", duration)))
         cost[n] = t / duration
     growth = cost[sizes[-1]] / cost[sizes[0]]

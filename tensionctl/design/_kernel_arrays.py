@@ -75,7 +75,7 @@ def _pi(ctrl) -> tuple[tuple, tuple]:
     state = (ctrl._It.copy(), ctrl._Iv.copy(),
              np.zeros(nt) if first else ctrl._tf.copy(), np.zeros(nt) if first else ctrl._rf.copy(),
              np.array([math.nan if ctrl._last_v_ref is None else ctrl._last_v_ref, 1.0 if first else 0.0]),
-             np.zeros((8, max(nt, nd, 1))), np.zeros(ctrl.line.n_spans))
+             np.zeros((8, max(nt, nd, 1))), np.zeros(ctrl.line.n_spans), np.full((nt, 6), math.nan))
     return params, state
 
 

@@ -166,6 +166,26 @@ def _rk4(f, x, h, n):
     return x, k1_first
 
 
+def _stiffest_rate(plant: NonlinearPlant) -> float:
+    """Largest |eigenvalue| of the plant's Jacobian at its operating point, 1/s: dense for short
+    lines, by ARPACK on the sparse (block-tridiagonal) Jacobian for long ones, whose dense
+    eigendecomposition would cost more than the run."""
+    jac = plant.jacobian(0.0, plant.x0, plant.u0)
+    if jac.shape[0] > 80:
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs
+
+        try:
+            # the modes of a long line cluster near the largest: a wide Krylov space converges
+            # in a few restarts (1e-6 relative is ample for sizing a step)
+            vals = eigs(csr_matrix(jac), k=1, which="LM", tol=1e-6, ncv=40, return_eigenvectors=False,
+                        v0=np.ones(jac.shape[0]))
+            return float(np.abs(vals).max())
+        except (ArpackNoConvergence, ArpackError):
+            pass
+    return float(np.abs(np.linalg.eigvals(jac)).max())
+
+
 def _setup(line: Line, controller: Controller, scenario: Scenario):
     if scenario.radii:
         line = line.with_radii(dict(scenario.radii))
@@ -208,8 +228,7 @@ def simulate(
     plant = NonlinearPlant(line, material=material, transport=transport)
     Ts = sample_time or controller.sample_time or 1e-3
     if substeps is None:
-        rho = float(np.abs(np.linalg.eigvals(plant.jacobian(0.0, plant.x0, plant.u0))).max())
-        substeps = max(1, math.ceil(Ts * rho / 0.5))
+        substeps = max(1, math.ceil(Ts * _stiffest_rate(plant) / 0.5))
     n = int(round(scenario.duration / Ts)) + 1
     rollers = tuple(r.name for r in line.rollers)
     meas_names = controller.measurement_names
