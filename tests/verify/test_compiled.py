@@ -158,3 +158,13 @@ def test_engine_choice():
         simulate(line, mpc, sc, engine="fortran")
     pi = design_controller(PISettings(name="pi"), line)
     assert simulate(line, pi, sc).meta["engine"] == "compiled"
+
+
+def test_step_sizing_on_long_lines_matches_the_dense_spectrum():
+    from tensionctl.bench import generated_line
+    from tensionctl.verify.simulate import _stiffest_rate
+
+    for n in (60, 120):  # past the dense/ARPACK switch
+        plant = NonlinearPlant(generated_line(n))
+        dense = np.abs(np.linalg.eigvals(plant.jacobian(0.0, plant.x0, plant.u0))).max()
+        assert _stiffest_rate(plant) == pytest.approx(dense, rel=1e-5)
