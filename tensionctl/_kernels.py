@@ -25,7 +25,7 @@ Array layouts (float64 unless marked int):
   first radius);
 * the controllers' arrays as :mod:`tensionctl.design._kernel_arrays` packs them (see
   :func:`pi_step`, :func:`lqr_step`);
-* the loop: ``run = (h, substeps (int), Ts, speed_limit, tension_limit, lc_pole, driven (int))``;
+* the loop: ``run = (h, substeps (int), Ts, speed_limit, stretch_limit, lc_pole, driven (int))``;
   ``meas = (kind (int), index (int), is_tension (bool))`` with ``kind`` 0 span tension,
   1 roller speed, 2 roll radius; ``tables = (r (n, n_refs), d (n, n_rollers), noise (n or 0,
   n_meas))``; ``rec = (X (n, n_states), U (n, n_inputs), HIT (n, n_inputs) bool,
@@ -178,12 +178,13 @@ def feedforward_into(FF: tuple, r_t: np.ndarray, v_line: float, accel: float, R0
                      t_work: np.ndarray, out: np.ndarray) -> None:
     """Feed-forward input of every driven roller (:class:`Feedforward`), or the steady input
     ``u0`` when the design has feed-forward off."""
-    radius, inertia, friction, gain, roll_sign, core = FF[0], FF[1], FF[2], FF[3], FF[4], FF[5]
-    ratio, driven, sc, u0 = FF[7], FF[10], FF[11], FF[12]
-    if sc[2] == 0.0:
-        for a in range(driven.shape[0]):
+    if FF[11][2] == 0.0:  # checked before the tuple is unpacked: the unpacking costs as much
+        u0 = FF[12]
+        for a in range(u0.shape[0]):
             out[a] = u0[a]
         return
+    radius, inertia, friction, gain, roll_sign, core = FF[0], FF[1], FF[2], FF[3], FF[4], FF[5]
+    ratio, driven, sc = FF[7], FF[10], FF[11]
     c_h, k_rho = sc[0], sc[1]
     nr = radius.shape[0]
     ns = t_work.shape[0]
@@ -370,7 +371,7 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
     left the physical range (the run stops there)."""
     radius, sc = P[0], P[7]
     nr, ns = radius.shape[0], P[6].shape[0]
-    speed_limit, tension_limit, lc_pole = run[3], run[4], run[5]
+    speed_limit, stretch_limit, lc_pole = run[3], run[4], run[5]
     kind, index, is_t = meas
     X = rec[0]
     for i in range(x.shape[0]):
@@ -380,7 +381,7 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
         if not abs(x[i]) < speed_limit:
             return False
     for j in range(ns):
-        if not tension(x[nr + j], sc[2], sc[3]) < tension_limit:
+        if not x[nr + j] < stretch_limit:  # the tension limit, through the monotonic law
             return False
     for i in range(x.shape[0]):
         X[k, i] = x[i]

@@ -136,7 +136,7 @@ class _Run:
     d: np.ndarray  # (n, n_rollers) torque disturbances
     noise: np.ndarray  # (n, n_meas) noise samples, or (0, n_meas) for none
     speed_limit: float
-    tension_limit: float
+    stretch_limit: float  # the stretch at the tension limit: the divergence check compares stretches
     X: np.ndarray = field(init=False)
     U: np.ndarray = field(init=False)
     HIT: np.ndarray = field(init=False)
@@ -242,7 +242,7 @@ def simulate(
                np.array([m[0] == "t" for m in meas_names]),
                math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0,
                np.column_stack([r_t, r_v]), d, noise, 10 * line.speed + 10,
-               100 * (max(base_t.values()) if base_t else 1.0))
+               float(plant.law.stretch(100 * (max(base_t.values()) if base_t else 1.0))))
     controller.reset()
     t0_wall = _time.perf_counter()
     used = _run_compiled(run, controller, engine) if engine is not Engine.PYTHON else None
@@ -270,7 +270,7 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
     kernel = run_pi if cs.kind is KernelKind.PI else run_lqr
     x = run.plant.x0.copy()
     args = (run.Ts / run.substeps, np.int64(run.substeps), run.Ts, run.speed_limit,
-            run.tension_limit, run.lc_pole, np.asarray(run.line.driven, np.int64))
+            run.stretch_limit, run.lc_pole, np.asarray(run.line.driven, np.int64))
     last, calls = kernel(x, run.plant.kernel_arrays(), args, (run.meas_kind, run.meas_index, run.is_t),
                          (run.r, run.d, run.noise), (run.X, run.U, run.HIT, run.DLAM),
                          cs.params, cs.state, cs.feedforward)
@@ -292,7 +292,7 @@ def _run_python(run: _Run, controller: Controller) -> None:
         t = k * Ts
         tens = plant.tensions(x)
         if not (np.all(np.isfinite(x)) and np.all(np.abs(x[:nr]) < run.speed_limit)
-                and np.all(tens < run.tension_limit)):
+                and np.all(x[nr:nr + ns] < run.stretch_limit)):
             run.last = k
             break
         run.X[k] = x
