@@ -7,6 +7,13 @@ controller runs sampled-data: at each sample it reads the measurements (with opt
 noise), returns saturated inputs, and these are held (zero-order hold) until the next sample.
 A plant law and span model different from the design's are allowed; that is the point.
 
+Two engines run the same loop (:class:`Engine`): PI and LQR designs run compiled
+(:mod:`tensionctl._kernels`: plant, RK4 and controller step in machine code, about a
+microsecond per 1 ms sample on a 5-span line), MPC and anything else in numpy with the
+controller's own :meth:`~Controller.step`, which is also the reference the compiled engine is
+tested against.  Both fill the same raw record, and one post-processing turns it into signals,
+events, status and metrics.
+
 Non-physical states are reported, never silent: a span going slack (stretch below 1), a
 diverging run (non-finite state, or speeds or tensions far outside any sensible range: the run
 stops), saturation and, for MPC, solver failures.
