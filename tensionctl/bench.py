@@ -203,7 +203,7 @@ def run_benchmarks(quick: bool = False, only: str | None = None) -> list[BenchRe
     """Run the benchmarks (``quick``: shorter runs and smaller sizes, for a smoke test)."""
     jobs = {
         "nonlinear-closed-loop": lambda: bench_nonlinear_closed_loop(2.0 if quick else 60.0),
-        "scaling": lambda: bench_scaling(0.2 if quick else 2.0, (5, 20) if quick else (5, 20, 50, 100, 200)),
+        "scaling": lambda: bench_scaling(0.2 if quick else 5.0, (5, 20) if quick else (5, 20, 50, 100, 200)),
         "mpc-step": lambda: bench_mpc(30 if quick else 400),
         "design-at-scale": lambda: bench_design(5 if quick else 100),
     }

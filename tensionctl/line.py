@@ -14,6 +14,7 @@ code as well (``Line(name=..., web=Web(...), ...)``).
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import re
 from dataclasses import dataclass, field, replace
@@ -476,19 +477,24 @@ class Line:
                     )
 
     # ----------------------------------------------------------- look-ups
+    @functools.cached_property
+    def _index(self) -> tuple[dict[str, int], dict[str, int]]:
+        """Roller and span positions by name (built once: the line is immutable)."""
+        return {r.name: i for i, r in enumerate(self.rollers)}, {s.name: j for j, s in enumerate(self.spans)}
+
     def roller_index(self, name: str) -> int:
         """Index of the roller called ``name`` (KeyError if there is none)."""
-        for i, r in enumerate(self.rollers):
-            if r.name == name:
-                return i
-        raise KeyError(f"line {self.name!r} has no roller {name!r}")
+        try:
+            return self._index[0][name]
+        except KeyError:
+            raise KeyError(f"line {self.name!r} has no roller {name!r}") from None
 
     def span_index(self, name: str) -> int:
         """Index of the span called ``name`` (KeyError if there is none)."""
-        for j, s in enumerate(self.spans):
-            if s.name == name:
-                return j
-        raise KeyError(f"line {self.name!r} has no span {name!r}")
+        try:
+            return self._index[1][name]
+        except KeyError:
+            raise KeyError(f"line {self.name!r} has no span {name!r}") from None
 
     def zone(self, name: str) -> Zone:
         """The zone owned by the driven roller ``name``."""
