@@ -27,6 +27,7 @@ from ..linear import linearize
 from ..linear.model import zoh
 from ..materials import MaterialKind
 from .margins import Margins, frequency_range, grid_margins, loop_margins, response
+from .sensitivity import InputSensitivity, PlantModalSensitivity, closed_matrices as _closed
 
 __all__ = ["LoopModel", "loop_model", "closed_loop_poles", "actuator_loop", "input_loop", "disk_margin",
            "disturbance_to_tension", "InputSensitivity",
@@ -55,12 +56,20 @@ class LoopModel:
     states: tuple[str, ...] = ()
     """Plant state names (``t_<span>``, ``v_<roller>``)."""
     disturbances: tuple[str, ...] = ()
+    Ac: np.ndarray | None = None
+    """Continuous plant state matrix (1/s), shape (n, n); ``A`` is its zero-order hold when sampled."""
+    Bc: np.ndarray | None = None
+    """Continuous plant input matrix, shape (n, m), columns in ``inputs`` order."""
 
 
 def loop_model(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None,
-               discrete: bool | None = None) -> LoopModel:
+               discrete: bool | None = None, disturbances: bool = True) -> LoopModel:
     """The loop of ``controller`` around the linear model of ``line`` (default the controller's)
-    with the plant law ``material`` (default the line's)."""
+    with the plant law ``material`` (default the line's).
+
+    ``disturbances=False`` leaves ``Bd`` out (None): its zero-order hold is a third of the cost
+    of the model on long lines and only :func:`disturbance_to_tension` needs it.
+    """
     line = controller.line if line is None else line
     K = controller.as_statespace(discrete=discrete)
     dt = K.dt if K.isdtime(strict=True) else None
@@ -72,26 +81,17 @@ def loop_model(controller: Controller, line: Line | None = None, material: Mater
     for k, name in enumerate(meas):
         Cm[k, model.states.index(name)] = 1.0
     order = [model.inputs.index(u) for u in K.output_labels]
-    B = B[:, order]
-    Bd = model.B_d.toarray() / model.M[:, None]
-    m = B.shape[1]
+    Ac, Bc = A, B[:, order]
+    Bd = model.B_d.toarray() / model.M[:, None] if disturbances else None
+    A, B = Ac, Bc
     if dt:
-        A, BB = zoh(A, np.hstack([B, Bd]), dt)
-        B, Bd = BB[:, :m], BB[:, m:]
+        m = Bc.shape[1]
+        A, BB = zoh(Ac, Bc if Bd is None else np.hstack([Bc, Bd]), dt)
+        B, Bd = BB[:, :m], (None if Bd is None else BB[:, m:])
     nm = len(meas)
     return LoopModel(A, B, Cm, np.asarray(K.A, float), np.asarray(K.B, float)[:, :nm],
                      np.asarray(K.C, float), np.asarray(K.D, float)[:, :nm], dt, tuple(K.output_labels),
-                     Bd, model.states, model.disturbances)
-
-
-def _closed(lm: LoopModel, open_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """State matrices with the inputs in ``open_mask`` not fed back; returns (A, Bw, Cz, Dz) with
-    w injected at every plant input and z the controller outputs."""
-    S = np.diag((~open_mask).astype(float))
-    A = np.block([[lm.A + lm.B @ S @ lm.Dk @ lm.Cm, lm.B @ S @ lm.Ck], [lm.Bk @ lm.Cm, lm.Ak]])
-    Bw = np.vstack([lm.B, np.zeros((lm.Ak.shape[0], lm.B.shape[1]))])
-    Cz = np.hstack([lm.Dk @ lm.Cm, lm.Ck])
-    return A, Bw, Cz, np.zeros((Cz.shape[0], Bw.shape[1]))
+                     Bd, model.states, model.disturbances, Ac, Bc)
 
 
 def _ss(A, B, C, D, dt):
@@ -99,7 +99,8 @@ def _ss(A, B, C, D, dt):
 
 
 def closed_loop_poles(lm: LoopModel) -> np.ndarray:
-    """Poles with every loop closed (1/s, or z for discrete loops)."""
+    """Poles with every loop closed (1/s, or z for discrete loops); ill-conditioned on long
+    lines (see :func:`loop_report`)."""
     A, *_ = _closed(lm, np.zeros(len(lm.inputs), bool))
     return np.linalg.eigvals(A)
 
@@ -126,6 +127,8 @@ def input_loop(lm: LoopModel) -> control.StateSpace:
 def disturbance_to_tension(lm: LoopModel, roller: str, span: str) -> control.StateSpace:
     """Closed loop (all loops closed) from the torque disturbance on ``roller`` (N m) to the
     tension of ``span`` (N)."""
+    if lm.Bd is None:
+        raise ValueError("loop model built without disturbance inputs (loop_model(..., disturbances=True))")
     A, *_ = _closed(lm, np.zeros(len(lm.inputs), bool))
     nk = lm.Ak.shape[0]
     Bw = np.vstack([lm.Bd[:, [lm.disturbances.index(f"d_{roller}")]], np.zeros((nk, 1))])
@@ -217,134 +220,33 @@ class LoopReport:
         return min(a.margins.delay_margin for a in self.actuators)
 
 
-_TINY_S = np.finfo(float).tiny
 _PHASE_TRUST = 1e-6 / np.finfo(float).eps
 """|L_i| above which the phase of the loop-at-a-time response from ``S_ii`` is not trusted."""
-_MODAL_COND = 1e10
-"""Largest eigenvector condition number for the modal evaluation (as :func:`margins.response`)."""
-_MODAL_RTOL = 1e-7
-"""Largest relative error of the modal sensitivity against dense solves at the check frequencies."""
 _DISK_BUDGET = 2e9
-"""Complex multiply-adds allowed for the full S(ω) of the MIMO disk margin on the 800-point grid;
-beyond it a coarser grid is refined around its worst frequencies (see :func:`_mimo_disk_margin`)."""
+"""Complex multiply-adds allowed for ``S(ω)`` (and its SVD) on the 800-point disk-margin grid;
+beyond it a coarser grid is refined around its worst frequencies (see :func:`_disk_margins`)."""
+_MARGIN_BUDGET = 2e9
+"""Complex multiply-adds allowed for the ``S_ii(ω)`` of the crossing search on its grid; beyond it
+every ``stride``-th point is evaluated first (see :func:`_sampled_loops`)."""
+_BEND = 0.05
+"""Largest change of slope of ``ln L_i`` (complex, per coarse interval) that the coarse crossing
+grid may step over; where any loop bends more, the fine points in between are evaluated."""
 
 
-class InputSensitivity:
-    """Input sensitivity ``S(ω) = (I + L(ω))⁻¹`` at the plant inputs, every loop closed.
+def _stride(points: int, flops: float, budget: float) -> int:
+    """Every how many grid points to evaluate first so that ``points`` evaluations at ``flops``
+    each stay within ``budget``."""
+    return max(1, int(math.ceil(points * flops / budget)))
 
-    ``T = S - I`` is the closed-loop transfer from a disturbance ``w`` added at the plant inputs to
-    the controller outputs ``z``; the loop broken at input ``i`` with every other loop closed
-    (:func:`actuator_loop`, ``L_i = -z_i / w_i``) is ``L_i = 1 / S_ii - 1 = -T_ii / (1 + T_ii)``.
-    The closed loop is diagonalised once, ``A_cl = W Λ W⁻¹``, so that one ``S_ii(ω)`` costs O(n)
-    and every ``S_ii(ω)`` O(n m); when ``W`` is ill-conditioned, or the modal sum disagrees with
-    dense solves at a few check frequencies by more than ``_MODAL_RTOL``, every evaluation is a
-    dense solve of ``(zI - A_cl) X = B_w`` instead (exact but O(n³) per frequency).
 
-    Parameters
-    ----------
-    lm : LoopModel
-        Plant and controller, ``n`` closed-loop states, ``m`` plant inputs.
+def _coarse(points: int, stride: int) -> np.ndarray:
+    return np.unique(np.r_[np.arange(0, points, stride), points - 1])
 
-    Attributes
-    ----------
-    poles : ndarray, shape (n,)
-        Closed-loop poles (1/s, or z for sampled loops).
-    modal : bool
-        Evaluation by the modal sum (else dense solves).
-    """
 
-    def __init__(self, lm: LoopModel):
-        self.dt = lm.dt
-        self.m = len(lm.inputs)
-        self.A, self.Bw, self.Cz, _ = _closed(lm, np.zeros(self.m, bool))
-        self.poles, W = np.linalg.eig(self.A)
-        self.modal = False
-        if self.A.shape[0] and np.linalg.cond(W) < _MODAL_COND:
-            self._P = self.Cz @ W  # (m, n)
-            self._Q = np.linalg.solve(W, self.Bw)  # (n, m)
-            self._R = self._P * self._Q.T  # (m, n): residues of T_ii
-            self.modal = True
-            self.modal = self._modal_agrees()
-
-    def _z(self, w: np.ndarray) -> np.ndarray:
-        w = np.asarray(w, float)
-        return np.exp(1j * w * self.dt) if self.dt else 1j * w
-
-    def _dense_T(self, zk: complex, cols: np.ndarray | slice = slice(None)) -> np.ndarray:
-        n = self.A.shape[0]
-        return self.Cz @ np.linalg.solve(zk * np.eye(n) - self.A, self.Bw[:, cols])
-
-    def _modal_agrees(self) -> bool:
-        """Modal ``T`` against dense solves at the frequency of the pole nearest the stability
-        boundary and at three frequencies spread over the band."""
-        p = self.poles
-        if self.dt:
-            k = np.argmax(np.abs(p))
-            top = math.pi / self.dt * 0.9
-            w_pole = abs(np.angle(p[k])) / self.dt
-        else:
-            k = np.argmax(p.real)
-            top = max(float(np.abs(p).max()), 1.0)
-            w_pole = abs(p[k].imag)
-        check = np.concatenate([[max(w_pole, 1e-3)], np.geomspace(1e-2, top, 3)])
-        T = self._full_T(check)
-        for zk, Tk in zip(self._z(check), T):
-            ref = self._dense_T(zk)
-            scale = max(1.0, float(np.abs(ref).max()))
-            if np.abs(Tk - ref).max() > _MODAL_RTOL * scale:
-                return False
-            d = np.diag(ref)
-            if np.max(np.abs(np.diag(Tk) - d) / np.maximum(np.abs(1 + d), _TINY_S)) > _MODAL_RTOL:
-                return False
-        return True
-
-    def _full_T(self, w: np.ndarray, chunk: int = 32) -> np.ndarray:
-        z = self._z(w)
-        out = np.empty((len(z), self.m, self.m), complex)
-        for s in range(0, len(z), chunk):
-            zs = z[s:s + chunk]
-            if self.modal:
-                G = 1.0 / (zs[:, None] - self.poles[None, :])
-                out[s:s + chunk] = (self._P[None, :, :] * G[:, None, :]) @ self._Q
-            else:
-                out[s:s + chunk] = [self._dense_T(zk) for zk in zs]
-        return out
-
-    def _diag_T(self, w: np.ndarray, chunk: int = 512) -> np.ndarray:
-        z = self._z(w)
-        if not self.modal:
-            return np.array([np.diag(self._dense_T(zk)) for zk in z]).reshape(len(z), self.m)
-        out = np.empty((len(z), self.m), complex)
-        for s in range(0, len(z), chunk):
-            out[s:s + chunk] = (1.0 / (z[s:s + chunk, None] - self.poles[None, :])) @ self._R.T
-        return out
-
-    def sensitivity(self, w: np.ndarray) -> np.ndarray:
-        """``S(ω)`` at ``w`` (rad/s, shape (F,)), shape (F, m, m)."""
-        return np.eye(self.m) + self._full_T(w)
-
-    def sensitivity_diagonal(self, w: np.ndarray) -> np.ndarray:
-        """``S_ii(ω)`` at ``w`` (rad/s, shape (F,)), shape (F, m)."""
-        return 1.0 + self._diag_T(w)
-
-    def loops(self, w: np.ndarray) -> np.ndarray:
-        """Loop-at-a-time transfers ``L_i(ω)`` at ``w`` (rad/s, shape (F,)), shape (F, m)."""
-        T = self._diag_T(w)
-        return -T / (1.0 + T)
-
-    def loop(self, w: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        """``L_i(ω)`` for ``i = inputs[k]`` at ``ω = w[k]`` (rad/s; both shape (K,)), shape (K,)."""
-        z, idx = self._z(w), np.asarray(inputs, int)
-        if self.modal:
-            T = (self._R[idx] / (z[:, None] - self.poles[None, :])).sum(axis=1)
-        else:
-            T = np.array([self._dense_T(zk, [i])[i, 0] for zk, i in zip(z, idx)], complex)
-        return -T / (1.0 + T)
-
-    def flops_per_frequency(self) -> float:
-        """Complex multiply-adds for the full ``S`` and its SVD at one frequency."""
-        n, m = self.A.shape[0], self.m
-        return float((m * m * n if self.modal else n**3 + n * n * m) + 10 * m**3)
+def _around(centres, stride: int, points: int) -> np.ndarray:
+    """Grid indices within ``stride`` of any of ``centres``."""
+    return np.unique(np.concatenate([np.arange(max(c - stride, 0), min(c + stride + 1, points))
+                                     for c in np.atleast_1d(centres)]))
 
 
 def _grid(lm: LoopModel, points: int = 800) -> np.ndarray:
@@ -356,7 +258,8 @@ def _grid(lm: LoopModel, points: int = 800) -> np.ndarray:
     return np.geomspace(1e-3, hi, points)
 
 
-def _margin_grid(lm: LoopModel, sens: InputSensitivity, points: int = 4000) -> np.ndarray:
+def _margin_grid(lm: LoopModel, poles: np.ndarray, sens: InputSensitivity | PlantModalSensitivity,
+                 points: int = 4000) -> np.ndarray:
     """Crossing-search grid shared by every loop-at-a-time transfer, rad/s.
 
     The characteristic frequencies are the closed-loop poles and the controller poles (the
@@ -365,7 +268,7 @@ def _margin_grid(lm: LoopModel, sens: InputSensitivity, points: int = 4000) -> n
     start the grid where ``L_i`` is at rounding level and its phase is noise); the limits then
     follow :func:`frequency_range`.  At least ``points`` points, and at least 300 per decade.
     """
-    roots = np.concatenate([sens.poles, np.linalg.eigvals(lm.Ak) if lm.Ak.size else []])
+    roots = np.concatenate([poles, np.linalg.eigvals(lm.Ak) if lm.Ak.size else []])
     if lm.dt:
         roots = roots[np.abs(roots) > 0]
         mags = np.abs(np.log(roots)) / lm.dt
@@ -375,54 +278,127 @@ def _margin_grid(lm: LoopModel, sens: InputSensitivity, points: int = 4000) -> n
     return np.geomspace(lo, hi, max(points, int(math.ceil(300 * math.log10(hi / lo)))))
 
 
-def _mimo_disk_margin(sens: InputSensitivity, w: np.ndarray, S_diag: np.ndarray) -> float:
-    """Unstructured balanced disk margin ``1 / max σ_max(S - I/2)`` over (a subset of) ``w``.
+def _sampled_loops(sens: InputSensitivity | PlantModalSensitivity, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Loop-at-a-time responses on the points of the crossing grid ``w`` (rad/s, shape (F,)) that
+    the search needs.
 
-    Every grid point when the full ``S`` on ``w`` costs at most ``_DISK_BUDGET``; else every
-    ``stride``-th point, then every point within ``stride`` of the worst coarse point and of the
-    worst point of the lower bound ``max_i |S_ii - 1/2|`` (``S_diag``, shape (F, m), on all of
-    ``w``).  The subset can miss a peak narrower than the coarse spacing, so the margin is then
-    at most optimistic by that peak (never lower than the full-grid value).
+    Every point when ``S_ii`` on all of ``w`` costs at most ``_MARGIN_BUDGET``.  Else every
+    ``stride``-th point, and then every point of each coarse interval where some loop's
+    ``ln L_i`` (complex: log gain and phase) changes slope by more than ``_BEND`` from one of the
+    neighbouring intervals (a resonance, a notch, a crossing pair that could hide in between);
+    loops where ``|L_i|`` is beyond ``_PHASE_TRUST`` (phase at rounding level) are not looked at.
+    Straight stretches of the Bode plot (power laws, slowly turning phase) stay coarse: a crossing
+    there is a single sign change that :func:`margins.grid_margins` refines from the coarse bracket.
+
+    Returns
+    -------
+    w : ndarray, shape (F',)
+        The evaluated points, increasing, rad/s.
+    H : ndarray, shape (F', m)
+        ``L_i`` there.
     """
     F = len(w)
-    stride = max(1, int(math.ceil(F * sens.flops_per_frequency() / _DISK_BUDGET)))
+    stride = _stride(F, sens.flops_per_frequency(diagonal=True), _MARGIN_BUDGET)
     if stride == 1:
-        worst = float(_worst_sigma(sens.sensitivity(w)).max(initial=0.0))
+        return w, sens.loops(w)
+    coarse = _coarse(F, stride)
+    Hc = sens.loops(w[coarse])
+    trusted = np.abs(Hc) < _PHASE_TRUST
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.log(Hc[1:] / Hc[:-1])  # (K-1, m): complex log change per coarse interval
+    d = np.where(trusted[1:] & trusted[:-1], d, 0.0)
+    bend = ~(np.abs(d[1:] - d[:-1]).max(axis=1, initial=0.0) <= _BEND)  # at the inner coarse points; nan: bend
+    rough = np.zeros(len(coarse) - 1, bool)
+    rough[:-1] |= bend
+    rough[1:] |= bend
+    fine = np.concatenate([np.arange(coarse[k] + 1, coarse[k + 1]) for k in np.nonzero(rough)[0]] + [np.zeros(0, int)])
+    idx = np.concatenate([coarse, fine])
+    order = np.argsort(idx)
+    H = np.concatenate([Hc, sens.loops(w[fine])])[order]
+    return w[idx[order]], H
+
+
+def _disk_margins(sens: InputSensitivity | PlantModalSensitivity, w: np.ndarray) -> tuple[np.ndarray, float]:
+    """SISO disk margins ``1 / max |S_ii - 1/2|`` (shape (m,)) and the unstructured balanced MIMO
+    disk margin ``1 / max σ_max(S - I/2)`` over (a subset of) the grid ``w`` (rad/s).
+
+    Every grid point when ``S`` and its SVD on all of ``w`` cost at most ``_DISK_BUDGET``.  Else
+    every ``stride``-th point, then every point within ``stride`` of the worst coarse point of
+    ``σ_max`` and of the worst point of its lower bound ``max_i |S_ii - 1/2|``; the SISO margins
+    come from all of ``w`` when ``S_ii`` alone is cheap (closed-loop modal evaluation), else from
+    the coarse points and every point within ``stride`` of each input's worst coarse point.  The
+    subset can miss a peak narrower than the coarse spacing, so a margin is then at most
+    optimistic by that peak (never lower than the full-grid value).
+    """
+    F = len(w)
+    stride = _stride(F, sens.flops_per_frequency(), _DISK_BUDGET)
+    if stride == 1:
+        S = sens.sensitivity(w)
+        dev = np.abs(np.diagonal(S, axis1=1, axis2=2) - 0.5)
+        worst = float(_worst_sigma(S).max(initial=0.0))
+        return 1.0 / dev.max(axis=0), (1.0 / worst if worst > 0 else math.inf)
+    coarse = _coarse(F, stride)
+    S = sens.sensitivity(w[coarse])
+    sig = _worst_sigma(S)
+    dev_c = np.abs(np.diagonal(S, axis1=1, axis2=2) - 0.5)  # (K, m)
+    full_diag = _stride(F, sens.flops_per_frequency(diagonal=True), _DISK_BUDGET) == 1
+    if full_diag:
+        dev_all = np.abs(sens.sensitivity_diagonal(w) - 0.5)
+        lower = int(np.argmax(dev_all.max(axis=1)))
+        siso_centres = np.zeros(0, int)
     else:
-        coarse = np.unique(np.r_[np.arange(0, F, stride), F - 1])
-        sig = _worst_sigma(sens.sensitivity(w[coarse]))
-        centres = [int(coarse[np.argmax(sig)]), int(np.argmax(np.abs(S_diag - 0.5).max(axis=1)))]
-        fine = np.unique(np.concatenate([np.arange(max(c - stride, 0), min(c + stride + 1, F)) for c in centres]))
-        fine = np.setdiff1d(fine, coarse)
-        worst = float(max(sig.max(initial=0.0), _worst_sigma(sens.sensitivity(w[fine])).max(initial=0.0)))
-    return 1.0 / worst if worst > 0 else math.inf
+        lower = int(coarse[np.argmax(dev_c.max(axis=1))])
+        siso_centres = coarse[np.argmax(dev_c, axis=0)]
+    near_mimo = np.setdiff1d(_around([int(coarse[np.argmax(sig)]), lower], stride, F), coarse)
+    near_siso = np.setdiff1d(_around(siso_centres, stride, F) if siso_centres.size else siso_centres, coarse)
+    fine = np.union1d(near_mimo, near_siso)
+    S_f = sens.sensitivity(w[fine])
+    in_mimo = np.isin(fine, near_mimo)
+    worst = float(max(sig.max(initial=0.0), _worst_sigma(S_f[in_mimo]).max(initial=0.0)))
+    if full_diag:
+        siso_worst = dev_all.max(axis=0)
+    else:
+        dev_f = np.abs(np.diagonal(S_f, axis1=1, axis2=2) - 0.5)
+        siso_worst = np.maximum(dev_c.max(axis=0), dev_f.max(axis=0, initial=0.0))
+    return 1.0 / siso_worst, (1.0 / worst if worst > 0 else math.inf)
 
 
 def loop_report(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None) -> LoopReport:
     """Closed-loop poles, loop-at-a-time margins at every actuator and the MIMO disk margin.
 
-    One :class:`InputSensitivity` (every loop closed) gives the poles, every loop-at-a-time
-    transfer ``L_i`` (others closed) on one shared grid and at the bisection points
-    (:func:`margins.grid_margins`), each input's SISO disk margin ``1 / max |S_ii - 1/2|`` and the
-    MIMO disk margin (:func:`_mimo_disk_margin`; python-control's ``disk_margins`` when slycot
-    is installed).  The dense :func:`actuator_loop` + :func:`loop_margins` give the same
-    margins one input at a time, at O(n³) per input.
+    The input sensitivity ``S`` (every loop closed) gives every loop-at-a-time transfer
+    ``L_i = 1 / S_ii - 1`` (others closed) on one shared grid (:func:`_sampled_loops`) and at the
+    refinement points (:func:`margins.grid_margins`), each input's SISO disk margin
+    ``1 / max |S_ii - 1/2|`` and the MIMO disk margin (:func:`_disk_margins`; python-control's
+    ``disk_margins`` when slycot is installed).  ``S`` comes from the closed loop diagonalised
+    (:class:`InputSensitivity`) when that passes its checks, else from the open-loop modal plant
+    (:class:`PlantModalSensitivity`, long lines), else from dense solves.  The dense
+    :func:`actuator_loop` + :func:`loop_margins` give the same margins one input at a time, at
+    O(n³) per input.
+
+    The stability verdict is the spectral abscissa of the closed-loop poles as computed
+    (``np.linalg.eig`` of the (n + n_k)-state closed loop).  On long lines these poles are
+    ill-conditioned (eigenvalue condition numbers 1e12–1e14 measured at 100 zones: a pole may
+    be off by ~1e-4 relative), so ``spectral`` is reported as it is; a verdict within that of
+    the stability boundary is not resolved.
     """
-    lm = loop_model(controller, line, material)
+    lm = loop_model(controller, line, material, disturbances=False)
     sens = InputSensitivity(lm)
     poles = sens.poles
     spectral = float(np.abs(poles).max()) if lm.dt else float(poles.real.max())
     stable = bool(spectral < 1.0 if lm.dt else spectral < 0.0)
-    wm = _margin_grid(lm, sens)
-    H = sens.loops(wm)
-    # L_i = -T_ii / (1 + T_ii) has a relative error of about eps |L_i| (1 + T_ii cancels where
-    # |L_i| is large): no phase crossing is looked for where that error exceeds 1e-6 rad
-    margins = grid_margins(sens.loop, wm, H, stable, phase_valid=np.abs(H) < _PHASE_TRUST)
+    ev: InputSensitivity | PlantModalSensitivity = sens
+    if not sens.modal:
+        plant = PlantModalSensitivity(lm)
+        ev = plant if plant.usable else sens
+    wm, H = _sampled_loops(ev, _margin_grid(lm, sens.poles, ev))
+    # L_i = 1 / S_ii - 1 has a relative error of about eps |L_i| (S_ii is small where |L_i| is
+    # large): no phase crossing is looked for where that error exceeds 1e-6 rad
+    margins = grid_margins(ev.loop, wm, H, stable, phase_valid=np.abs(H) < _PHASE_TRUST)
     w = _grid(lm)
-    S_diag = sens.sensitivity_diagonal(w)
-    siso_dm = 1.0 / np.abs(S_diag - 0.5).max(axis=0)
+    siso_dm, mimo_dm = _disk_margins(ev, w)
     acts = tuple(ActuatorMargins(name, mg, float(d)) for name, mg, d in zip(lm.inputs, margins, siso_dm))
     dm = _ssv_disk_margin(input_loop(lm), w)
     if dm is not None:
         return LoopReport(stable, spectral, acts, dm, "ssv")
-    return LoopReport(stable, spectral, acts, _mimo_disk_margin(sens, w, S_diag), "unstructured")
+    return LoopReport(stable, spectral, acts, mimo_dm, "unstructured")

@@ -1,5 +1,5 @@
 """Stability margins of a SISO loop from its state-space model, by a dense frequency grid and
-bisection refinement (python-control's SISO margin routines convert to transfer functions and
+root refinement (safeguarded Illinois) (python-control's SISO margin routines convert to transfer functions and
 are fragile at high order, so every crossing is found here directly).
 
 For a loop ``L`` (continuous, or discrete with sample time ``dt``):
@@ -81,21 +81,88 @@ shape (K,)), shape (K,)."""
 _TINY = np.finfo(float).tiny
 
 
-def _bisect(f: Callable[[np.ndarray], np.ndarray], a: np.ndarray, b: np.ndarray, fa: np.ndarray,
-            iters: int = 60) -> np.ndarray:
-    """Sign changes of ``f`` in the brackets ``[a, b]`` (rad/s, shape (K,)), all at once, by
-    bisection in log frequency to a relative width of 1e-12; ``fa = f(a)``."""
-    a, b, fa = (np.array(v, dtype=float) for v in (a, b, fa))
-    if a.size == 0:
-        return a
+def _shared_sections(fun: ResponseFn, loops: np.ndarray, transform: Callable[[np.ndarray], np.ndarray],
+                     x0: np.ndarray, x1: np.ndarray, f0: np.ndarray, f1: np.ndarray, rtol: float,
+                     sections: int = 4) -> None:
+    """Shrink brackets (log frequency, updated in place) that several crossings share, by
+    splitting each shared bracket into ``sections`` at common points: one response evaluation at
+    a point serves every loop crossing in it (:meth:`loop` of a MIMO evaluator evaluates each
+    distinct frequency once), where separate secant steps would each cost one."""
+    while True:
+        live = np.nonzero(np.abs(x1 - x0) > rtol)[0]
+        if live.size < 2:
+            return
+        _, group, count = np.unique(np.stack([x0[live], x1[live]], axis=1), axis=0, return_inverse=True,
+                                    return_counts=True)
+        sel = live[count[group.ravel()] >= 2]
+        if not sel.size:
+            return
+        t = np.arange(1, sections) / sections
+        pts = x0[sel, None] + (x1[sel] - x0[sel])[:, None] * t[None, :]  # (K, sections - 1)
+        fp = transform(fun(np.exp(pts.ravel()), np.repeat(loops[sel], sections - 1))).reshape(pts.shape)
+        xs = np.concatenate([x0[sel, None], pts, x1[sel, None]], axis=1)
+        fs = np.concatenate([f0[sel, None], fp, f1[sel, None]], axis=1)
+        change = np.sign(fs[:, :-1]) != np.sign(fs[:, 1:])
+        k = np.argmax(change, axis=1)  # first sub-bracket with a sign change (one exists)
+        r = np.arange(sel.size)
+        x0[sel], x1[sel], f0[sel], f1[sel] = xs[r, k], xs[r, k + 1], fs[r, k], fs[r, k + 1]
+
+
+def _roots(fun: ResponseFn, loops: np.ndarray, transform: Callable[[np.ndarray], np.ndarray], a: np.ndarray,
+           b: np.ndarray, fa: np.ndarray, fb: np.ndarray, rtol: float = 1e-12,
+           iters: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Sign changes of ``f_k = transform(L_{loops[k]})`` in the brackets ``[a_k, b_k]`` (rad/s,
+    shape (K,)), all at once; ``fa = f(a)``, ``fb = f(b)``.
+
+    Brackets shared by several crossings are first shrunk together (:func:`_shared_sections`);
+    then the Illinois method (regula falsi with the value at a twice-kept end halved) in log
+    frequency, a candidate outside the bracket (or not finite) replaced by the midpoint; each
+    iteration is one call of ``fun`` for the pending brackets.  A bracket is done when it is
+    narrower than ``rtol`` (relative) or when the next step would move by less than ``rtol / 10``
+    (superlinear convergence: the iterate is then as accurate).
+
+    Returns
+    -------
+    roots : ndarray, shape (K,)
+        rad/s.
+    L : ndarray, shape (K,)
+        Response at the last point evaluated for each bracket (within ``rtol`` of the root).
+    """
+    x0, x1, f0, f1 = (np.array(v, dtype=float) for v in (np.log(a), np.log(b), fa, fb))
+    loops = np.asarray(loops, int)
+    _shared_sections(fun, loops, transform, x0, x1, f0, f1, rtol)
+    root = 0.5 * (x0 + x1)
+    last = np.full(x0.size, np.nan, complex)
+    todo = np.arange(x0.size)
     for _ in range(iters):
-        m = np.sqrt(a * b)
-        fm = f(m)
-        same = (fm > 0) == (fa > 0)
-        a, fa, b = np.where(same, m, a), np.where(same, fm, fa), np.where(same, b, m)
-        if np.all(b / a - 1 < 1e-12):
+        if not todo.size:
             break
-    return np.sqrt(a * b)
+        u0, u1, g0, g1 = x0[todo], x1[todo], f0[todo], f1[todo]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = u1 - g1 * (u1 - u0) / (g1 - g0)
+        lo, hi = np.minimum(u0, u1), np.maximum(u0, u1)
+        c = np.where(np.isfinite(c) & (c > lo) & (c < hi), c, 0.5 * (u0 + u1))
+        done = (hi - lo <= rtol) | (np.abs(c - u1) <= 0.1 * rtol)
+        root[todo[done]] = c[done]
+        todo, c, u1, g0, g1 = todo[~done], c[~done], u1[~done], g0[~done], g1[~done]
+        if not todo.size:
+            break
+        hc = fun(np.exp(c), loops[todo])
+        last[todo] = hc
+        fc = np.asarray(transform(hc), float)
+        flip = np.sign(fc) != np.sign(g1)
+        x0[todo] = np.where(flip, u1, x0[todo])
+        f0[todo] = np.where(flip, g1, 0.5 * g0)
+        x1[todo], f1[todo] = c, fc
+        hit = fc == 0
+        root[todo[hit]] = c[hit]
+        todo = todo[~hit]
+    root[todo] = 0.5 * (x0[todo] + x1[todo])
+    root = np.exp(root)
+    again = np.nonzero(np.isnan(last))[0]  # never evaluated inside (bracket already converged)
+    if again.size:
+        last[again] = fun(root[again], loops[again])
+    return root, last
 
 
 def frequency_range(mags: np.ndarray, dt: float | None, gains: Callable[[float], np.ndarray],
@@ -140,9 +207,20 @@ def frequency_range(mags: np.ndarray, dt: float | None, gains: Callable[[float],
     return min(lows, default=lo), hi
 
 
+def _log_gain(H: np.ndarray) -> np.ndarray:
+    """``ln |L|`` (an exact zero of ``L`` kept finite)."""
+    return np.log(np.maximum(np.abs(H), _TINY))
+
+
+def _sin_phase(H: np.ndarray) -> np.ndarray:
+    """``Im L / |L|``: the sign of ``Im L``, scaled for the secant steps."""
+    return H.imag / np.maximum(np.abs(H), _TINY)
+
+
 def grid_margins(fun: ResponseFn, w: np.ndarray, H: np.ndarray, stable: bool | Sequence[bool],
                  phase_valid: np.ndarray | None = None) -> list[Margins]:
-    """Margins of ``m`` loops from their responses on a grid, every crossing refined by bisection.
+    """Margins of ``m`` loops from their responses on a grid, every crossing refined to 1e-12
+    relative (:func:`_roots`, all crossings of one iteration in one call of ``fun``).
 
     Parameters
     ----------
@@ -164,18 +242,16 @@ def grid_margins(fun: ResponseFn, w: np.ndarray, H: np.ndarray, stable: bool | S
     """
     F, m = H.shape
     stable = [bool(stable)] * m if np.isscalar(stable) or isinstance(stable, bool) else [bool(s) for s in stable]
-    lm = np.log(np.maximum(np.abs(H), _TINY))  # an exact zero of L on the grid
+    lm = _log_gain(H)
     kg, ig = np.nonzero(np.sign(lm[:-1]) != np.sign(lm[1:]))
-    wc = _bisect(lambda x: np.log(np.maximum(np.abs(fun(x, ig)), _TINY)), w[kg], w[kg + 1], lm[kg, ig])
-    hc = fun(wc, ig) if wc.size else np.zeros(0, complex)
+    wc, hc = _roots(fun, ig, _log_gain, w[kg], w[kg + 1], lm[kg, ig], lm[kg + 1, ig])
     pm = 180.0 - np.abs(np.degrees(np.angle(hc)))  # phase distance to -1, in [0, 180]
-    im = H.imag
+    im = _sin_phase(H)
     crossing = (np.sign(im[:-1]) != np.sign(im[1:])) & (H.real[:-1] < 0)
     if phase_valid is not None:
         crossing &= phase_valid[:-1] & phase_valid[1:]
     kp, ip = np.nonzero(crossing)
-    wp = _bisect(lambda x: fun(x, ip).imag, w[kp], w[kp + 1], im[kp, ip])
-    hp = fun(wp, ip) if wp.size else np.zeros(0, complex)
+    wp, hp = _roots(fun, ip, _sin_phase, w[kp], w[kp + 1], im[kp, ip], im[kp + 1, ip])
     keep = hp.real < 0
     with np.errstate(divide="ignore"):
         gm = np.abs(20.0 * np.log10(np.abs(hp)))  # gain change (up or down) that reaches -1
@@ -209,7 +285,7 @@ def loop_margins(L: control.StateSpace, w_min: float | None = None, w_max: float
         Grid limits, rad/s (default: 1e-4 × / 1e3 × the loop's pole and zero magnitudes; the
         Nyquist frequency for discrete loops; see :func:`frequency_range`).
     points : int
-        Grid points (log-spaced); each crossing is then refined by bisection.
+        Grid points (log-spaced); each crossing is then refined (:func:`_roots`).
     """
     discrete = L.isdtime(strict=True)
     roots = np.concatenate([np.asarray(L.poles()), np.asarray(L.zeros())])

@@ -289,14 +289,7 @@ class LQRController(Controller):
         R0, Rn = self.line.rollers[0].radius, self.line.rollers[-1].radius
         nx, nz, nu = len(self._layout), len(self._z), len(self.input_names)
         nr = len(self.reference_names)
-        # δx_ref = G δr
-        G = np.zeros((nx, nr))
-        for i, name in enumerate(self._layout):
-            if name[0] == "t":
-                zone = next(z for z in self.line.zones if self.line.span_index(name[2:]) in z.spans)
-                G[i, [self.reference_names.index(f"r_t_{self.line.spans[zone.setpoint_span].name}")]] = 1.0
-            else:
-                G[i, -1] = self.ff.speed_ratio[self.line.roller_index(name[2:])]
+        G = self._reference_map(nx, nr)
         Kx = np.zeros((nu, nx))
         Kz = np.zeros((nu, nz))
         zi = 0
@@ -323,6 +316,24 @@ class LQRController(Controller):
             T = self.sample_time
             return control.ss(np.eye(nz), T * B, C, D, T, **names)
         return control.ss(A, B, C, D, **names)
+
+
+    def _reference_map(self, nx: int, nr: int) -> np.ndarray:
+        """``G`` (nx, nr): ``δx_ref = G δr``; a tension follows its zone's setpoint reference, a
+        speed the line-speed reference times its roller's speed ratio (lookups by dict: the
+        name searches were O(n²) on long lines)."""
+        line = self.line
+        span_at = {s.name: j for j, s in enumerate(line.spans)}
+        roller_at = {r.name: i for i, r in enumerate(line.rollers)}
+        ref_at = {name: k for k, name in enumerate(self.reference_names)}
+        setpoint_ref = {j: ref_at[f"r_t_{line.spans[z.setpoint_span].name}"] for z in line.zones for j in z.spans}
+        G = np.zeros((nx, nr))
+        for i, name in enumerate(self._layout):
+            if name[0] == "t":
+                G[i, setpoint_ref[span_at[name[2:]]]] = 1.0
+            else:
+                G[i, -1] = self.ff.speed_ratio[roller_at[name[2:]]]
+        return G
 
 
 def linearize_layout(line: Line) -> tuple[str, ...]:

@@ -3,16 +3,24 @@ dense reference (one state-space loop per actuator, :func:`actuator_loop` + :fun
 and :func:`disk_margin` on :func:`input_loop`).
 
 Tolerances: crossover, phase, gain and delay margins to 1e-6 relative (both paths refine every
-crossing by bisection to 1e-12; what is left is the difference between evaluating ``L_i``
+crossing to 1e-12 (safeguarded Illinois); what is left is the difference between evaluating ``L_i``
 through the modal ``S_ii`` and through the dense loop, ~1e-9 here); infinite margins must agree
 exactly.  The reference grid has 8000 points instead of 4000: at 4000 the dense grid of the
 winder's MPC loop at u_traction steps over a pair of real phase crossings 1 % apart (161.3 and
 162.9 rad/s, GM 28.6 dB) that the fast grid (300 points per decade) finds.  The disk margins
 are compared on the same 800-point grid to 1e-6 relative.
+
+Long lines (30 zones and more) fail the closed-loop modal check and are evaluated from the
+open-loop modal plant (:class:`PlantModalSensitivity`): its ``Cm P(z)`` must equal
+``Cm (zI - Ad)⁻¹ Bd`` from the loop model's own matrices to 1e-9 relative (max-norm per
+frequency; measured ~1e-13: the plant's eigenvector condition is ~100), and its margins the
+dense ones to the same 1e-6, on the full grids and on the coarse-then-refined grids that the
+budgets impose at 100 zones (forced here by lowering the budgets).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -20,8 +28,10 @@ import numpy as np
 import pytest
 
 from tensionctl import design_controller, load_design
-from tensionctl.analysis.loops import (InputSensitivity, _grid, actuator_loop, disk_margin, input_loop,
+from tensionctl.analysis import loops
+from tensionctl.analysis.loops import (InputSensitivity, _closed, _grid, actuator_loop, disk_margin, input_loop,
                                        loop_model, loop_report)
+from tensionctl.analysis.sensitivity import PlantModalSensitivity
 from tensionctl.analysis.margins import loop_margins, response
 from tensionctl.bench import generated_line
 from tensionctl.design.settings import LQRSettings, PISettings
@@ -93,3 +103,45 @@ def test_ill_conditioned_closed_loop_falls_back_to_dense_solves():
     ref = response(actuator_loop(lm, i), w)
     np.testing.assert_allclose(sens.loop(w, np.full(3, i)), ref, rtol=1e-8)
     np.testing.assert_allclose(sens.loops(w)[:, i], ref, rtol=1e-8)
+
+
+def _thirty_zones():
+    # 30 zones: closed-loop eigenvectors cond ~4e9, the closed-loop modal sum fails its check
+    return design_controller(LQRSettings(name="lqr", schedule_points=1), generated_line(59))
+
+
+def test_plant_modal_response_matches_loop_model_matrices():
+    lm = loop_model(_thirty_zones())
+    plant = PlantModalSensitivity(lm)
+    assert plant.usable and plant.error < 1e-12
+    rng = np.random.default_rng(7)
+    w = np.exp(rng.uniform(math.log(1e-3), math.log(math.pi / lm.dt), 6))
+    n = lm.A.shape[0]
+    A, Bw, Cz, _ = _closed(lm, np.zeros(len(lm.inputs), bool))
+    S = plant.sensitivity(w)
+    for wk, Pk, Sk in zip(w, plant.plant_response(w), S):
+        z = np.exp(1j * wk * lm.dt)
+        ref = lm.Cm @ np.linalg.solve(z * np.eye(n) - lm.A, lm.B)
+        assert np.abs(Pk - ref).max() <= 1e-9 * np.abs(ref).max(), wk
+        S_ref = np.eye(len(lm.inputs)) + Cz @ np.linalg.solve(z * np.eye(A.shape[0]) - A, Bw)
+        assert np.abs(Sk - S_ref).max() <= 1e-9 * np.abs(S_ref).max(), wk
+
+
+def test_plant_modal_form_rejected_when_it_disagrees_with_the_loop_model():
+    lm = loop_model(_thirty_zones())
+    bad = dataclasses.replace(lm, B=lm.B * (1 + 1e-7))  # not the hold of (Ac, Bc) any more
+    assert not PlantModalSensitivity(bad).usable
+
+
+@pytest.mark.parametrize("coarse", [False, True], ids=["full-grids", "coarse-grids"])
+def test_thirty_zone_line_plant_modal_report_matches_dense(coarse, monkeypatch):
+    ctrl = _thirty_zones()
+    lm = loop_model(ctrl)
+    assert not InputSensitivity(lm).modal
+    plant = PlantModalSensitivity(lm)
+    assert plant.usable
+    if coarse:  # the budgets at 100 zones give strides of ~10; here force ~8 on both grids
+        monkeypatch.setattr(loops, "_MARGIN_BUDGET", 4000 * plant.flops_per_frequency(diagonal=True) / 8)
+        monkeypatch.setattr(loops, "_DISK_BUDGET", 800 * plant.flops_per_frequency() / 8)
+        assert loops._stride(800, plant.flops_per_frequency(), loops._DISK_BUDGET) >= 8
+    _compare_with_dense(ctrl, inputs=[0, 14])
