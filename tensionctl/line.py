@@ -511,7 +511,7 @@ class Line:
     def n_spans(self) -> int:
         return len(self.spans)
 
-    @property
+    @functools.cached_property
     def driven(self) -> tuple[int, ...]:
         """Indices of the rollers with a torque input, in web order (rolls included)."""
         return tuple(i for i, r in enumerate(self.rollers) if r.is_driven)

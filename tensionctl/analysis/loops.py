@@ -148,9 +148,13 @@ def _mimo_response(L: control.StateSpace, w: np.ndarray) -> np.ndarray:
 
 
 def _worst_sigma(S: np.ndarray) -> np.ndarray:
-    """``σ_max(S_k - I/2)`` for a stack of sensitivities ``S``, shape (F, m, m) -> (F,)."""
+    """``σ_max(S - I/2)`` of each matrix of the stack ``S`` (shape (F, m, m)), shape (F,): the
+    square root of the largest eigenvalue of the Gram matrix (Hermitian), about half the cost of
+    singular values; σ_max keeps full relative accuracy that way."""
     m = S.shape[-1]
-    return np.linalg.svd(S - 0.5 * np.eye(m), compute_uv=False)[..., 0]
+    M = S - 0.5 * np.eye(m)
+    G = np.conj(np.swapaxes(M, -1, -2)) @ M
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(G)[..., -1], 0.0))
 
 
 def _ssv_disk_margin(L: control.StateSpace, w: np.ndarray) -> float | None:
@@ -231,6 +235,12 @@ every ``stride``-th point is evaluated first (see :func:`_sampled_loops`)."""
 _BEND = 0.05
 """Largest change of slope of ``ln L_i`` (complex, per coarse interval) that the coarse crossing
 grid may step over; where any loop bends more, the fine points in between are evaluated."""
+
+
+_CLOSED_MODAL_MAX_STATES = 200
+"""Above this many closed-loop states the closed loop is not diagonalised for evaluation (its
+eigenvectors were measured too ill-conditioned from about 40 zones on: cond 2e12 at 40, 7e16
+at 100); the open-loop modal plant is used instead."""
 
 
 def _stride(points: int, flops: float, budget: float) -> int:
@@ -383,7 +393,7 @@ def loop_report(controller: Controller, line: Line | None = None, material: Mate
     the stability boundary is not resolved.
     """
     lm = loop_model(controller, line, material, disturbances=False)
-    sens = InputSensitivity(lm)
+    sens = InputSensitivity(lm, try_modal=lm.A.shape[0] + lm.Ak.shape[0] <= _CLOSED_MODAL_MAX_STATES)
     poles = sens.poles
     spectral = float(np.abs(poles).max()) if lm.dt else float(poles.real.max())
     stable = bool(spectral < 1.0 if lm.dt else spectral < 0.0)

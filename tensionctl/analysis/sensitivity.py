@@ -74,6 +74,8 @@ class InputSensitivity:
     ----------
     lm : LoopModel
         Plant and controller, ``n`` closed-loop states, ``m`` plant inputs.
+    try_modal : bool
+        Diagonalise (False: compute the poles only and evaluate by dense solves).
 
     Attributes
     ----------
@@ -83,12 +85,15 @@ class InputSensitivity:
         Evaluation by the modal sum (else dense solves).
     """
 
-    def __init__(self, lm: LoopModel):
+    def __init__(self, lm: LoopModel, try_modal: bool = True):
         self.dt = lm.dt
         self.m = len(lm.inputs)
         self.A, self.Bw, self.Cz, _ = closed_matrices(lm, np.zeros(self.m, bool))
-        self.poles, W = np.linalg.eig(self.A)
         self.modal = False
+        if not try_modal:  # poles only: the caller knows the eigenvectors would be refused
+            self.poles = np.linalg.eigvals(self.A)
+            return
+        self.poles, W = np.linalg.eig(self.A)
         if self.A.shape[0] and np.linalg.cond(W) < _MODAL_COND:
             self._P = self.Cz @ W  # (m, n)
             self._Q = np.linalg.solve(W, self.Bw)  # (n, m)
