@@ -8,11 +8,14 @@ one process (ratios, not absolute times, are what transfer between machines).
 3. ``mpc-step``: an MPC step with the prebuilt OSQP problem against the same QP through cvxpy.
 4. ``design-at-scale``: linearise, design decentralised LQR and compute margins for 100 zones.
 
-Each result: ``name``, ``value``, ``unit``, ``baseline``, ``ratio``, ``goal``, ``met``.
+Each result: ``name``, ``value``, ``unit``, ``baseline``, ``ratio``, ``goal``, ``met``.  Times
+are the best of a few repeats (3 for tensionctl's simulator, 2 for python-control and for the
+other jobs); one-off costs (numba's compile or cache load) are timed apart and not counted.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass
 from typing import Callable
@@ -64,10 +67,15 @@ def generated_line(n_spans: int, speed: float = 1.0) -> Line:
                                        "rollers": rollers, "spans": spans}})
 
 
-def _timed(fn: Callable[[], object]) -> tuple[float, object]:
-    t0 = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t0, out
+def _timed(fn: Callable[[], object], repeat: int = 1) -> tuple[float, object]:
+    """Best wall time of ``repeat`` runs of ``fn`` (the least disturbed by the machine's other
+    work), s, and the last run's result."""
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
 
 
 def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
@@ -86,7 +94,7 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
     sc = Scenario("step", duration, {span: (Step(0.5, 1.0),)})
     # the first call in a process compiles the loop (or loads it from numba's cache): timed apart
     t_first, _ = _timed(lambda: simulate(line, ctrl, Scenario("warm-up", 0.01), sample_time=1e-3))
-    t_ours, res = _timed(lambda: simulate(line, ctrl, sc, sample_time=1e-3))
+    t_ours, res = _timed(lambda: simulate(line, ctrl, sc, sample_time=1e-3), repeat=3)
     # the same closed loop as one python-control nlsys: plant + continuous PI (linear form)
     plant = NonlinearPlant(line)
     K = ctrl.as_statespace(discrete=False)
@@ -113,7 +121,7 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
     T = res.time
     X0 = np.concatenate([plant.x0, np.zeros(Ak.shape[0])])
     t_pc, resp = _timed(lambda: control.input_output_response(
-        sys, T, 0.0, X0, solve_ivp_kwargs={"rtol": 1e-7, "atol": 1e-10, "method": "RK45"}))
+        sys, T, 0.0, X0, solve_ivp_kwargs={"rtol": 1e-7, "atol": 1e-10, "method": "RK45"}), repeat=2)
     j = line.span_index(span)
     t_nl = plant.law.tension(resp.states[plant.n_rollers + j])
     agree = float(np.max(np.abs(t_nl - res[f"t_{span}"])))
@@ -139,7 +147,7 @@ def bench_scaling(duration: float, sizes=(5, 20, 50, 100, 200)) -> BenchResult:
         line = generated_line(n)
         ctrl = design_controller(LQRSettings(name="lqr", schedule_points=1), line)
         simulate(line, ctrl, Scenario("warm-up", 0.01))  # compile or cache load, not counted
-        t, _ = _timed(lambda: simulate(line, ctrl, Scenario("hold", duration)))
+        t, _ = _timed(lambda: simulate(line, ctrl, Scenario("hold", duration)), repeat=2)
         cost[n] = t / duration
     growth = cost[sizes[-1]] / cost[sizes[0]]
     return BenchResult(
@@ -191,7 +199,7 @@ def bench_design(zones: int) -> BenchResult:
         ctrl = design_controller(LQRSettings(name="lqr", schedule_points=1), line)
         return loop_report(ctrl)
 
-    t, rep = _timed(job)
+    t, rep = _timed(job, repeat=2)
     nz = len(line.zones)
     return BenchResult(
         f"linearise + decentralised LQR + margins, {nz} zones", t, "s", None, None, "<= 2 s", bool(t <= 2.0),
