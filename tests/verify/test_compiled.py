@@ -168,3 +168,59 @@ def test_step_sizing_on_long_lines_matches_the_dense_spectrum():
         plant = NonlinearPlant(generated_line(n))
         dense = np.abs(np.linalg.eigvals(plant.jacobian(0.0, plant.x0, plant.u0))).max()
         assert _stiffest_rate(plant) == pytest.approx(dense, rel=1e-5)
+
+
+from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from test_properties import random_lines  # noqa: E402
+from tensionctl.design import DesignError  # noqa: E402
+from tensionctl.verify.simulate import _stiffest_rate  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(random_lines(), st.sampled_from(["kinematic", "mass-balance"]), st.sampled_from(["pi", "lqr"]))
+def test_both_engines_agree_on_random_lines(line, transport, method):
+    plant = NonlinearPlant(line, transport=transport)
+    assume(_stiffest_rate(plant) * 1e-3 / 0.5 <= 40)  # the numpy engine is slow on very stiff lines
+    settings_ = (PISettings(name="pi", schedule_points=2) if method == "pi"
+                 else LQRSettings(name="lqr", schedule_points=2))
+    try:
+        ctrl = design_controller(settings_, line)
+    except DesignError:
+        assume(False)  # a line no loop can be tuned on: nothing to compare
+    span = line.spans[line.zones[0].setpoint_span or 0].name if line.zones[0].setpoint_span is not None else None
+    changes = {span: (Step(0.01, 0.01 * line.spans[line.span_index(span)].tension),)} if span else {}
+    sc = Scenario("random", 0.06, changes, (Ramp(0.02, 0.04, 0.05 * line.speed),),
+                  noise={"v": 1e-4 * line.speed}, seed=5, load_cell_filter=0.002)
+    a, b, *_ = _run_both(line, ctrl, sc, transport=transport)
+    assert a.status == b.status or "diverged" in (a.status, b.status)
+    # Clipping is a discontinuity: once an input touches its limit, a rounding difference can
+    # decide whether it clips, and the runs may part by more than rounding (seen on a random line
+    # in a torque-limited oscillation). Compare everything up to the first clipped sample.
+    first = [e.time for e in a.events + b.events if e.kind in ("saturation", "diverged")]
+    k = int(round(min(first) / ctrl_dt(a))) if first else len(a.time)
+    assume(k >= 10)
+    for name in a.signals:
+        if name.startswith("e_"):
+            continue  # a second difference of the stretch rate: needs samples on both sides
+        scale = np.abs(a[name][:k]).max()
+        np.testing.assert_allclose(b[name][:k], a[name][:k], rtol=0, atol=1e-9 * scale + 1e-300, err_msg=name)
+    before = [(e.time, e.kind, e.detail) for e in a.events if e.time < k * ctrl_dt(a)]
+    assert before == [(e.time, e.kind, e.detail) for e in b.events if e.time < k * ctrl_dt(a)]
+
+
+def ctrl_dt(res) -> float:
+    return float(res.meta["sample_time"])
+
+
+def test_without_numba_auto_falls_back_to_the_python_engine(monkeypatch):
+    import tensionctl._jit as jit
+
+    line = build(FILM)
+    pi = design_controller(PISettings(name="pi"), line)
+    sc = Scenario("short", 0.05)
+    monkeypatch.setattr(jit, "available", lambda: False)
+    assert simulate(line, pi, sc).meta["engine"] == "python"
+    with pytest.raises(ValueError, match="numba is not importable"):
+        simulate(line, pi, sc, engine="compiled")
