@@ -145,3 +145,53 @@ def test_thirty_zone_line_plant_modal_report_matches_dense(coarse, monkeypatch):
         monkeypatch.setattr(loops, "_DISK_BUDGET", 800 * plant.flops_per_frequency() / 8)
         assert loops._stride(800, plant.flops_per_frequency(), loops._DISK_BUDGET) >= 8
     _compare_with_dense(ctrl, inputs=[0, 14])
+
+
+class _ResonantLoops:
+    """Two synthetic loops with the interface ``_sampled_loops`` needs: an integrator loop
+    ``L = 2/(s (s + 1))`` (crossover ~1.2 rad/s), and the same times a lightly damped resonance
+    at 40 rad/s (ζ = 0.0003, peak gain ~1700) that lifts |L| above 1 over a band about 0.1 % wide:
+    two extra gain crossovers (and a phase crossover) between two coarse grid points."""
+
+    def __init__(self, flops: float):
+        self._flops = flops
+
+    def flops_per_frequency(self, diagonal: bool = False) -> float:
+        return self._flops
+
+    @staticmethod
+    def _L(w: np.ndarray) -> np.ndarray:
+        s = 1j * np.asarray(w, float)
+        base = 2.0 / (s * (s + 1.0))
+        w0, z = 40.0, 0.0003
+        res = w0**2 / (s**2 + 2 * z * w0 * s + w0**2)
+        return np.stack([base, base * (1.0 + res)], axis=-1)
+
+    def loops(self, w: np.ndarray) -> np.ndarray:
+        return self._L(w)
+
+    def loop(self, w: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        return self._L(w)[np.arange(len(w)), np.asarray(inputs, int)]
+
+
+def test_coarse_grid_refines_where_a_narrow_resonance_hides():
+    from tensionctl.analysis.loops import _MARGIN_BUDGET, _sampled_loops
+    from tensionctl.analysis.margins import grid_margins
+
+    w = np.geomspace(1e-2, 1e3, 20000)  # 0.06 % apart: two points inside the band
+    full = _ResonantLoops(flops=1.0)  # within budget: every point
+    coarse = _ResonantLoops(flops=40 * _MARGIN_BUDGET / len(w))  # every 40th point first (2.3 % apart)
+    ref = grid_margins(full.loop, w, full.loops(w), True)
+    wc, Hc = _sampled_loops(coarse, w)
+    got = grid_margins(coarse.loop, wc, Hc, True)
+    assert len(wc) < len(w) / 4  # it did stay coarse away from the resonance
+    assert len(ref[1].gain_crossovers) == 3  # the resonance's pair and the ordinary crossover
+    for r, g in zip(ref, got):
+        np.testing.assert_allclose(g.gain_crossovers, r.gain_crossovers, rtol=1e-9)
+        np.testing.assert_allclose(g.phase_crossovers, r.phase_crossovers, rtol=1e-9)
+        assert g.phase_margin_deg == pytest.approx(r.phase_margin_deg, rel=1e-9)
+        assert g.gain_margin_db == pytest.approx(r.gain_margin_db, rel=1e-9)
+    # and the coarse points alone would have missed the pair
+    every = np.r_[np.arange(0, len(w), 40), len(w) - 1]
+    alone = grid_margins(full.loop, w[every], full.loops(w[every]), True)
+    assert len(alone[1].gain_crossovers) < 3
