@@ -119,7 +119,14 @@ def compiled_step(ctrl: Controller) -> CompiledStep | None:
         kind, (params, state) = KernelKind.LQR, _lqr(ctrl)
     else:
         return None
-    return CompiledStep(kind, params, state, _feedforward(ctrl.ff, bool(ctrl.settings.feedforward), ctrl.u0))
+    return CompiledStep(kind, _contiguous(params), _contiguous(state),
+                        _contiguous(_feedforward(ctrl.ff, bool(ctrl.settings.feedforward), ctrl.u0)))
+
+
+def _contiguous(arrays: tuple) -> tuple:
+    """Every array C-contiguous: numba compiles one loop per array layout, and a stacked or
+    transposed gain table would otherwise cost a second compile (and strided indexing)."""
+    return tuple(np.ascontiguousarray(a) for a in arrays)
 
 
 def finish_compiled_step(ctrl: Controller, cs: CompiledStep, steps: int, saturated_steps: int,

@@ -73,7 +73,9 @@ class SimulationResult:
         ``peak_torque`` of its roller, ``elastodynamic_ratio`` (max |e| / t on its spans).
     counters : dict
         ``controller_steps``, ``rhs_evaluations``, ``saturated_steps``, ``failed_steps``,
-        ``substeps`` (RK4 steps per sample), ``wall_time`` (s).
+        ``substeps`` (RK4 steps per sample), ``wall_time`` (s, the run), ``compile_time`` (s: the
+        first compiled run in a process compiles the loop or loads it from numba's cache, timed
+        apart; 0 otherwise).
     meta : dict
         Line, controller, scenario, plant material and transport, sample time.
     """
@@ -150,6 +152,7 @@ class _Run:
     DLAM: np.ndarray = field(init=False)
     last: int = 0
     rhs_calls: int = 0
+    compile_time: float = 0.0  # first compiled run in the process: numba's compile or cache load, s
     controller_events: list[tuple[int, str]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -256,7 +259,7 @@ def simulate(
     if used is None:
         _run_python(run, controller)
         used = Engine.PYTHON
-    return _result(run, controller, scenario, rollers, used, _time.perf_counter() - t0_wall)
+    return _result(run, controller, scenario, rollers, used, _time.perf_counter() - t0_wall - run.compile_time)
 
 
 def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine | None:
@@ -275,11 +278,18 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
     from .._kernels import run_lqr, run_pi
 
     kernel = run_pi if cs.kind is KernelKind.PI else run_lqr
-    x = run.plant.x0.copy()
+    P = run.plant.kernel_arrays()
     args = (run.Ts / run.substeps, np.int64(run.substeps), run.Ts, run.speed_limit,
             run.stretch_limit, run.lc_pole, np.asarray(run.line.driven, np.int64))
-    last, calls = kernel(x, run.plant.kernel_arrays(), args, (run.meas_kind, run.meas_index, run.is_t),
-                         (run.r, run.d, run.noise), (run.X, run.U, run.HIT, run.DLAM),
+    meas = (run.meas_kind, run.meas_index, run.is_t)
+    if not kernel.signatures:  # first use in this process: compile, or load numba's cache, apart
+        t0 = _time.perf_counter()
+        kernel(run.plant.x0.copy(), P, args, meas, tuple(a[:1] for a in (run.r, run.d, run.noise)),
+               tuple(a[:1].copy() for a in (run.X, run.U, run.HIT, run.DLAM)),
+               cs.params, tuple(a.copy() for a in cs.state), cs.feedforward)
+        run.compile_time = _time.perf_counter() - t0
+    x = run.plant.x0.copy()
+    last, calls = kernel(x, P, args, meas, (run.r, run.d, run.noise), (run.X, run.U, run.HIT, run.DLAM),
                          cs.params, cs.state, cs.feedforward)
     run.last, run.rhs_calls = int(last), int(calls)
     hit = run.HIT[: run.last]
@@ -381,6 +391,7 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
             "failed_steps": controller.info.failed_steps,
             "substeps": run.substeps,
             "wall_time": wall,
+            "compile_time": run.compile_time,
         },
         meta={
             "line": line.name,
