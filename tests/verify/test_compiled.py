@@ -224,3 +224,15 @@ def test_without_numba_auto_falls_back_to_the_python_engine(monkeypatch):
     assert simulate(line, pi, sc).meta["engine"] == "python"
     with pytest.raises(ValueError, match="numba is not importable"):
         simulate(line, pi, sc, engine="compiled")
+
+
+@pytest.mark.parametrize("path,name", _controllers())
+def test_kernel_arrays_share_one_layout(path, name):
+    # numba compiles one loop per array type: a strided or wrongly typed table means a second
+    # ~10 s compile (and slower indexing), so every design must hand over the same kinds
+    design = load_design(path)
+    cs = compiled_step(design_controller(design.controller(name), design.line))
+    plant = NonlinearPlant(design.line)
+    for group in (cs.params, cs.state, cs.feedforward, plant.kernel_arrays()):
+        for a in group:
+            assert a.flags.c_contiguous and a.dtype in (np.float64, np.int64, np.bool_), (a.dtype, a.flags)
