@@ -21,13 +21,10 @@ stops), saturation and, for MPC, solver failures.
 
 from __future__ import annotations
 
-import csv
 import enum
-import json
 import math
 import time as _time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -37,80 +34,11 @@ from ..linear import linearize
 from ..materials import MaterialKind
 from ..operating import operating_point
 from ..plant import NonlinearPlant
+from .result import Event, SimulationResult, elastodynamic_term, zone_metrics
 from .scenarios import Scenario
 
-__all__ = ["Engine", "Event", "SimulationResult", "simulate", "simulate_linear", "zone_metrics"]
-
-
-@dataclass(frozen=True)
-class Event:
-    """Something noteworthy during a run: ``kind`` is ``slack``, ``slack-end``, ``saturation``,
-    ``diverged`` or ``controller``."""
-
-    time: float
-    kind: str
-    detail: str
-
-
-@dataclass
-class SimulationResult:
-    """Outcome of a closed-loop run.
-
-    Attributes
-    ----------
-    time : ndarray (n,)
-        Sample instants, s.
-    signals : dict name -> ndarray (n,)
-        ``t_<span>`` (N), ``v_<roller>`` (m/s), ``u_<driven roller>`` (input), ``R_<roll>`` (m),
-        ``r_t_<span>`` and ``r_v`` (references), ``e_<span>`` (the paper's elastodynamic tension
-        term, Eq. 15, N).
-    status : str
-        ``ok``, ``slack`` (a span went slack at least once) or ``diverged`` (run stopped).
-    events : list of Event
-    metrics : dict zone -> dict
-        Per tension zone: ``iae`` (N s), ``peak_deviation_pct``, ``overshoot_pct`` and
-        ``settling_time`` (s, 2 % band) of the last setpoint step (nan without one),
-        ``peak_torque`` of its roller, ``elastodynamic_ratio`` (max |e| / t on its spans).
-    counters : dict
-        ``controller_steps``, ``rhs_evaluations``, ``saturated_steps``, ``failed_steps``,
-        ``substeps`` (RK4 steps per sample), ``wall_time`` (s, the run), ``compile_time`` (s: the
-        first compiled run in a process compiles the loop or loads it from numba's cache, timed
-        apart; 0 otherwise).
-    meta : dict
-        Line, controller, scenario, plant material and transport, sample time.
-    """
-
-    time: np.ndarray
-    signals: dict[str, np.ndarray]
-    status: str
-    events: list[Event] = field(default_factory=list)
-    metrics: dict[str, dict[str, float]] = field(default_factory=dict)
-    counters: dict[str, float] = field(default_factory=dict)
-    meta: dict[str, object] = field(default_factory=dict)
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.signals[name]
-
-    def save(self, folder: str | Path, stem: str = "run") -> tuple[Path, Path]:
-        """Write ``<stem>.csv`` (``time`` and one column per signal) and ``<stem>.json`` (metadata)."""
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        csv_path, json_path = folder / f"{stem}.csv", folder / f"{stem}.json"
-        names = list(self.signals)
-        with csv_path.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["time", *names])
-            for k in range(len(self.time)):
-                w.writerow([repr(float(self.time[k])), *(repr(float(self.signals[n][k])) for n in names)])
-        meta = {
-            "status": self.status,
-            "events": [vars(e) for e in self.events],
-            "metrics": self.metrics,
-            "counters": self.counters,
-            **self.meta,
-        }
-        json_path.write_text(json.dumps(meta, indent=1, default=float) + "\n")
-        return csv_path, json_path
+__all__ = ["Engine", "Event", "SimulationResult", "elastodynamic_term", "simulate", "simulate_linear",
+           "zone_metrics"]
 
 
 class Engine(str, enum.Enum):
@@ -425,71 +353,6 @@ def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[n
             kind.append(2)
             index.append(0 if element == plant.line.rollers[0].name else 1)
     return np.array(kind, np.int64), np.array(index, np.int64)
-
-
-def elastodynamic_term(line: Line, lam: np.ndarray, lam_dot: np.ndarray, dt: float) -> np.ndarray:
-    """The tension term the paper drops (Eq. 15): ``-(ρ/12) √λ (1/√λ)'' A (h² + b²) / λ³``, N.
-
-    ``(1/√λ)'' = ¾ λ^{-5/2} λ̇² - ½ λ^{-3/2} λ̈``, with λ̇ from the plant and λ̈ by central
-    differences of λ̇ over the samples (the last axis: ``lam`` and ``lam_dot`` are (n,) or
-    (n_spans, n)).  Written as ``-(ρ/12) A (h² + b²) (¾ λ̇²/λ - ½ λ̈) / λ⁴``.
-    """
-    lam, lam_dot = np.asarray(lam, float), np.asarray(lam_dot, float)
-    if lam.shape[-1] < 3:
-        return np.zeros_like(lam)
-    w = line.web
-    lam_ddot = np.gradient(lam_dot, dt, axis=-1)
-    lam2 = lam * lam
-    f = 0.75 * lam_dot * lam_dot / lam - 0.5 * lam_ddot
-    return -(w.density / 12.0) * w.area * (w.thickness**2 + w.width**2) * f / (lam2 * lam2)
-
-
-def zone_metrics(res: SimulationResult, line: Line, controller: Controller) -> dict[str, dict[str, float]]:
-    """Per tension zone: IAE, peak deviation, overshoot and settling of the last setpoint step,
-    peak torque of its roller, and the elastodynamic ratio on its spans."""
-    t = res.time
-    out = {}
-    if len(t) < 2:
-        return out
-    dt = t[1] - t[0]
-    for z in line.zones:
-        if z.setpoint_span is None:
-            continue
-        s = line.spans[z.setpoint_span].name
-        y, r = res.signals[f"t_{s}"], res.signals[f"r_t_{s}"]
-        err = y - r
-        m = {
-            "iae": float(np.sum(np.abs(err)) * dt),
-            "peak_deviation_pct": float(100 * np.max(np.abs(err) / r)),
-            "overshoot_pct": math.nan,
-            "settling_time": math.nan,
-        }
-        jumps = np.nonzero(np.abs(np.diff(r)) > 1e-9 * np.abs(r[:-1]))[0]
-        if jumps.size:
-            k0 = jumps[-1] + 1
-            # a ramp is a run of changes: take its start as the step's start
-            start = k0
-            while start - 1 in set(jumps):
-                start -= 1
-            before, after = r[start - 1], r[-1]
-            size = after - before
-            if abs(size) > 0:
-                seg = (y[start:] - before) / size
-                m["overshoot_pct"] = float(max(0.0, 100 * (seg.max() - 1.0)))
-                outside = np.nonzero(np.abs(seg - 1.0) > 0.02)[0]
-                m["settling_time"] = float((outside[-1] + 1) * dt if outside.size else 0.0)
-                if outside.size and outside[-1] == len(seg) - 1:
-                    m["settling_time"] = math.inf
-        u = res.signals[f"u_{line.rollers[z.roller].name}"]
-        m["peak_torque"] = float(np.max(np.abs(u)))
-        if all(f"e_{line.spans[j].name}" in res.signals for j in z.spans):
-            ratios = [np.max(np.abs(res.signals[f"e_{line.spans[j].name}"])
-                             / np.maximum(res.signals[f"t_{line.spans[j].name}"], 1e-12)) for j in z.spans]
-            m["elastodynamic_ratio"] = float(max(ratios))
-        else:  # linear-model runs carry no elastodynamic term
-            m["elastodynamic_ratio"] = math.nan
-        out[z.name] = m
-    return out
 
 
 def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, material=None) -> SimulationResult:
