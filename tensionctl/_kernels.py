@@ -64,11 +64,11 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     c_h, k_rho, law, stiff, transport, lam_wound = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
     nr = radius.shape[0]
     ns = length.shape[0]
-    for j in range(ns):
+    for j in range(ns):  # Eqs. 17 / 18
         tens[j] = tension(x[nr + j], law, stiff)
     R0 = x[nr + ns]
     Rn = x[nr + ns + 1]
-    for i in range(nr):
+    for i in range(nr):  # roller speeds, Eqs. 1, 3, 4 times R/J (tensionctl._physics)
         R = radius[i]
         J = inertia[i]
         if i == 0:
@@ -84,14 +84,14 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
         wound = roll_sign[i] * c_h * (J / R2 - k_rho * R2) * (v * v)
         load = -friction[i] * v + wound + (t_down - t_up) * R2
         out[i] = (load + tau[i] * R) / J
-    for j in range(ns):
+    for j in range(ns):  # stretches: Eq. 12 (kinematic) or the mass balance
         lam = x[nr + j]
         if transport == 0.0:
             out[nr + j] = lam * (x[j + 1] - x[j]) / length[j]
         else:
             lam_in = lam_wound if j == 0 else x[nr + j - 1]
             out[nr + j] = lam / length[j] * (x[j + 1] - x[j] * lam / lam_in)
-    out[nr + ns] = -c_h * x[0] / R0
+    out[nr + ns] = -c_h * x[0] / R0  # roll radii, Eqs. 2, 5
     out[nr + ns + 1] = c_h * x[nr - 1] / Rn
 
 
