@@ -68,7 +68,11 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
         tens[j] = tension(x[nr + j], law, stiff)
     R0 = x[nr + ns]
     Rn = x[nr + ns + 1]
-    for i in range(nr):  # roller speeds, Eqs. 1, 3, 4 times R/J (tensionctl._physics)
+    # Roller speeds, Eqs. 1, 3, 4 times R/J (tensionctl._physics).  The same roller terms appear
+    # again in feedforward_into: a shared inlined helper was tried and cost 0.4 us per sample
+    # (1.1 against 0.65 on the 5-span loop), so the two stay written out; tests check both
+    # against LineArrays.load.
+    for i in range(nr):
         R = radius[i]
         J = inertia[i]
         if i == 0:
