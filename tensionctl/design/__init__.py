@@ -1,11 +1,12 @@
 """Design layer: PI, LQR and MPC controllers tuned on the linear models, and gain files.
 
 ``design_controller(settings, line)`` dispatches on the settings' method; ``write_gains`` and
-``load_gains`` write and rebuild versioned YAML gain files.
+``load_gains`` write and rebuild versioned YAML gain files (``gain_file_controllers`` lists the
+controllers one holds).
 """
 
 from .base import Controller, DesignError, StepInfo
-from .gains import GainFileError, design_controller, fingerprint, load_gains, write_gains
+from .gains import GainFileError, design_controller, fingerprint, gain_file_controllers, load_gains, write_gains
 from .lqr import LQRController, design_lqr, interconnected_check
 from .mpc import MPCController, cvxpy_problem, design_mpc
 from .pi import PIController, design_pi
@@ -43,6 +44,7 @@ __all__ = [
     "design_mpc",
     "design_pi",
     "fingerprint",
+    "gain_file_controllers",
     "interconnected_check",
     "load_design",
     "load_gains",

@@ -14,12 +14,21 @@ the full settings, torque limits, and
 * MPC: horizon, weights and constraints (the QP is rebuilt from them on load).
 
 Floats are written with ``repr`` precision, so a round trip is exact.
+
+A person may edit the gains: the PI ``continuous`` gains and the LQR ``K`` matrices are what
+:func:`load_gains` builds the controller from.  The PI ``discrete`` blocks are derived from the
+continuous gains (``kp``, ``ki × sample_time``) for a PLC; they may be deleted, and when present
+must agree with the continuous gains to a relative 1e-9 (a block that disagrees is refused,
+naming both values: tensionctl will not guess which of the two a person meant).  Everything
+else that follows from the settings (sample time, torque limits, the MPC section) must agree
+with them, numbers to the same relative 1e-9.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 from typing import Annotated, Any, Literal, Optional
@@ -38,10 +47,17 @@ from .mpc import MPCController, design_mpc
 from .pi import PIController, PIGains, ZoneLoops, design_pi
 from .settings import ControllerSettings, LQRSettings, PISettings, controller_settings, plain_schema_error
 
-__all__ = ["GainFileError", "SCHEMA_VERSION", "design_controller", "line_parameters", "fingerprint",
-           "gains_document", "write_gains", "load_gains"]
+__all__ = ["GainFileError", "SCHEMA_VERSION", "REL_TOL", "design_controller", "line_parameters", "fingerprint",
+           "gains_document", "write_gains", "load_gains", "gain_file_controllers"]
 
 SCHEMA_VERSION = 1
+REL_TOL = 1e-9
+"""Relative tolerance of every comparison of two numbers in a gain file (a discrete gain with the
+continuous one it derives from, a stored sample time or torque limit with the settings')."""
+
+
+def _close(a: float, b: float) -> bool:
+    return math.isclose(a, b, rel_tol=REL_TOL, abs_tol=0.0)
 
 
 class GainFileError(LineFileError):
@@ -202,7 +218,11 @@ def write_gains(controllers: list[Controller], line: Line, path: str | os.PathLi
     """Write a gain file for ``controllers``."""
     path = Path(path)
     text = yaml.safe_dump(gains_document(controllers, line), sort_keys=False, width=120)
-    path.write_text(f"# tensionctl gain file (schema {SCHEMA_VERSION})\n" + text, encoding="utf-8")
+    header = (f"# tensionctl gain file (schema {SCHEMA_VERSION})\n"
+              "# The controllers are rebuilt from the PI 'continuous' gains and the LQR 'K' matrices, which may be\n"
+              "# edited. Each PI 'discrete' block is derived from them (kp, ki * sample_time): update or delete it\n"
+              "# after editing the continuous gains. The line parameters must not be edited (fingerprint).\n")
+    path.write_text(header + text, encoding="utf-8")
     return path
 
 
@@ -228,9 +248,11 @@ class _Gains(_Strict):
 
 
 class _DiscreteGains(_Strict):
+    """Derived from the continuous gains; checked against them, never used to build."""
+
     kp: list[_Number]
     ki_per_sample: list[_Number]
-    form: str
+    form: Optional[str] = None
 
 
 class _LoopGains(_Strict):
@@ -299,24 +321,10 @@ def _mismatch(file: str, stored: dict[str, Any], line: Line) -> GainFileError:
     return GainFileError(file, "line.fingerprint", f"the gains were designed for another line: {shown}{more}")
 
 
-def load_gains(path: str | os.PathLike[str], line: Line, name: str | None = None) -> Controller:
-    """Rebuild the controller stored in a gain file, for ``line``.
-
-    Parameters
-    ----------
-    path : path-like
-    line : Line
-        The line the controller will run on; its parameters must match the file's fingerprint.
-    name : str, optional
-        Which controller, when the file holds several.
-
-    Raises
-    ------
-    GainFileError
-        (a ``ValueError``) for a malformed file, an unknown schema version, a controller not in
-        the file, or a fingerprint that does not match ``line`` (the message names the
-        parameters that differ).
-    """
+def _read(path: str | os.PathLike[str], line: Line | None) -> tuple[str, dict[str, Any], _GainFile]:
+    """(file, raw mapping, typed document) of a gain file, after the file-level checks: YAML,
+    schema version and schema, the fingerprint against the file's own parameters (and against
+    ``line``'s when given), at least one controller, unique names."""
     file = os.fspath(path)
     try:
         data = read_yaml(file)
@@ -338,7 +346,7 @@ def load_gains(path: str | os.PathLike[str], line: Line, name: str | None = None
     if doc.line.fingerprint != _digest(doc.line.parameters):
         raise GainFileError(file, "line.fingerprint", "does not match the file's own line.parameters: "
                             "the file was edited or damaged")
-    if doc.line.fingerprint != fingerprint(line):
+    if line is not None and doc.line.fingerprint != fingerprint(line):
         raise _mismatch(file, doc.line.parameters, line)
     names = [c.name for c in doc.controllers]
     if not names:
@@ -347,6 +355,45 @@ def load_gains(path: str | os.PathLike[str], line: Line, name: str | None = None
         if names.index(n) != i:
             raise GainFileError(file, f"controllers[{i}].name",
                                 f"duplicate controller name {n!r} (controllers[{names.index(n)}])")
+    return file, data, doc
+
+
+def gain_file_controllers(path: str | os.PathLike[str], line: Line | None = None) -> list[str]:
+    """The names of the controllers a gain file holds, in file order.
+
+    The file goes through the same file-level checks as :func:`load_gains` (YAML, schema
+    version, schema, the fingerprint against the file's own line parameters, at least one
+    controller, unique names); with ``line`` also the fingerprint against that line.  Each
+    controller's own content is checked when :func:`load_gains` rebuilds it.
+
+    Raises
+    ------
+    GainFileError
+    """
+    _, _, doc = _read(path, line)
+    return [c.name for c in doc.controllers]
+
+
+def load_gains(path: str | os.PathLike[str], line: Line, name: str | None = None) -> Controller:
+    """Rebuild the controller stored in a gain file, for ``line``.
+
+    Parameters
+    ----------
+    path : path-like
+    line : Line
+        The line the controller will run on; its parameters must match the file's fingerprint.
+    name : str, optional
+        Which controller, when the file holds several.
+
+    Raises
+    ------
+    GainFileError
+        (a ``ValueError``) for a malformed file, an unknown schema version, a controller not in
+        the file, or a fingerprint that does not match ``line`` (the message names the
+        parameters that differ).
+    """
+    file, data, doc = _read(path, line)
+    names = [c.name for c in doc.controllers]
     if name is None:
         if len(names) > 1:
             raise GainFileError(file, "controllers", f"the file holds several controllers ({', '.join(names)}); name one")
@@ -366,8 +413,13 @@ def load_gains(path: str | os.PathLike[str], line: Line, name: str | None = None
         raise GainFileError(file, f"{path_k}.settings", str(exc)) from None
 
 
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
 def _first_difference(stored: Any, want: Any, path: str) -> tuple[str, Any, Any] | None:
-    """(path, stored, wanted) of the first place two YAML-shaped values differ, else None."""
+    """(path, stored, wanted) of the first place two YAML-shaped values differ, else None.
+    Numbers agree within the relative :data:`REL_TOL`; everything else must be equal."""
     if isinstance(stored, dict) and isinstance(want, dict):
         for key in list(want) + [k for k in stored if k not in want]:
             if key not in stored or key not in want:
@@ -382,8 +434,9 @@ def _first_difference(stored: Any, want: Any, path: str) -> tuple[str, Any, Any]
             if found:
                 return found
         return None
-    return None if (type(stored) is type(want) or {type(stored), type(want)} <= {int, float}) and stored == want \
-        else (path, stored, want)
+    if _is_number(stored) and _is_number(want):
+        return None if _close(stored, want) else (path, stored, want)
+    return None if type(stored) is type(want) and stored == want else (path, stored, want)
 
 
 def _rebuild(entry: _Controller, settings: ControllerSettings, line: Line, path: str,
@@ -393,7 +446,8 @@ def _rebuild(entry: _Controller, settings: ControllerSettings, line: Line, path:
     for key, stored, given in (("name", entry.name, settings.name), ("method", entry.method, settings.method.value),
                                ("sample_time", entry.sample_time, settings.sample_time),
                                ("material", entry.material, check_material(line, settings.material).value)):
-        if stored != given:
+        same = _close(stored, given) if _is_number(stored) and _is_number(given) else stored == given
+        if not same:
             raise LineError(f"{path}.{key}", f"is {stored!r} but the settings give {given!r}")
     material = MaterialKind(entry.material)
     if isinstance(settings, PISettings):
@@ -406,10 +460,12 @@ def _rebuild(entry: _Controller, settings: ControllerSettings, line: Line, path:
         c = design_mpc(settings, line)
         found = _first_difference(raw.get("mpc"), _mpc_document(c), f"{path}.mpc")
         if found:
-            raise LineError(found[0], f"is {found[1]!r} but the settings give {found[2]!r} for this line")
+            raise LineError(found[0], f"is {found[1]!r} but the settings give {found[2]!r} for this line "
+                            f"(the MPC is rebuilt from {path}.settings: edit those)")
     found = _first_difference(raw.get("torque_limits"), dict(zip(c.input_names, _f(c.limits))), f"{path}.torque_limits")
     if found:
-        raise LineError(found[0], f"is {found[1]!r} but the settings give {found[2]!r} for this line")
+        raise LineError(found[0], f"is {found[1]!r} but the settings give {found[2]!r} for this line "
+                        f"(the torque limits follow from {path}.settings.torque_limits: edit those)")
     return c
 
 
@@ -452,16 +508,8 @@ def _rebuild_pi(entry: _Controller, settings: PISettings, line: Line, material: 
             if len(seq) != n:
                 raise LineError(f"{p}.{what}", f"expected {n} values (one per schedule radius), got {len(seq)}")
         for loop_name, loop in (("speed_loop", lp.speed_loop), ("tension_loop", lp.tension_loop)):
-            if loop is None:
-                continue
-            if (loop.discrete is None) != (not Ts):
-                raise LineError(f"{p}.{loop_name}.discrete", "required for a sampled controller" if Ts
-                                else "a continuous controller has no discrete gains")
-            if loop.discrete is not None:
-                g = loop.continuous
-                if loop.discrete.kp != g.kp or loop.discrete.ki_per_sample != [ki * Ts for ki in g.ki]:
-                    raise LineError(f"{p}.{loop_name}.discrete", f"does not match {loop_name}.continuous "
-                                    f"(kp, ki * sample time {Ts!r}); edit the continuous gains")
+            if loop is not None and loop.discrete is not None:
+                _check_discrete(loop, Ts, f"{p}.{loop_name}", loop_name, n)
         zones.append(ZoneLoops(
             zone=lp.zone,
             roller=roller.name,
@@ -479,6 +527,27 @@ def _rebuild_pi(entry: _Controller, settings: PISettings, line: Line, material: 
         raise
     except (ValueError, KeyError) as exc:
         raise LineError(f"{path}.pi.loops", f"does not fit this line: {exc}") from None
+
+
+def _check_discrete(loop: _LoopGains, Ts: float | None, path: str, loop_name: str, n: int) -> None:
+    """The discrete block of a PI loop agrees with the continuous gains it derives from (it is
+    optional: the controller is built from the continuous gains alone)."""
+    if not Ts:
+        raise LineError(f"{path}.discrete", "a continuous controller has no discrete gains; delete this block")
+    derived = ("the discrete block is derived from the continuous gains: after editing those, "
+               "update this block or delete it")
+    g, d = loop.continuous, loop.discrete
+    for key, given, source, factor in (("kp", d.kp, "kp", 1.0), ("ki_per_sample", d.ki_per_sample, "ki", Ts)):
+        if len(given) != n:
+            raise LineError(f"{path}.discrete.{key}",
+                            f"expected {n} values (one per schedule radius), got {len(given)}; {derived}")
+        for j, (value, base) in enumerate(zip(given, getattr(g, source))):
+            want = base * factor
+            if not _close(value, want):
+                how = f"{loop_name}.continuous.{source}[{j}]" + (f" {base!r} * sample time {Ts!r}" if factor != 1.0
+                                                                 else "")
+                raise LineError(f"{path}.discrete.{key}[{j}]",
+                                f"is {value!r} but {how} gives {want!r}; {derived}")
 
 
 def _rebuild_lqr(entry: _Controller, settings: LQRSettings, line: Line, material: Any, path: str) -> LQRController:

@@ -31,6 +31,7 @@ from tensionctl.design import (
     PIController,
     PISettings,
     Structure,
+    gain_file_controllers,
     load_gains,
     write_gains,
 )
@@ -360,6 +361,10 @@ def _set(g: dict, keys: tuple, value: Any) -> None:
         g[keys[-1]] = value
 
 
+def _scale(values: list, j: int, factor: float) -> None:
+    values[j] = values[j] * factor
+
+
 def _k_drop_column(g: dict) -> None:
     for K in _blocks(g)[0]["K"]:
         for row in K:
@@ -407,8 +412,18 @@ GAIN_CASES: list[tuple[str, Any, Any, str, str]] = [
      "controllers[0].pi.loops[0].speed_loop.continuous.kp", "expected 5 values (one per schedule radius), got 4"),
     ("pi_gain_list_long", lambda g: _loop(g)["tension_loop"]["continuous"]["ki"].append(1.0), "pi-nh",
      "controllers[0].pi.loops[0].tension_loop.continuous.ki", "expected 5 values (one per schedule radius), got 6"),
-    ("pi_discrete_gains_edited", lambda g: _loop(g)["speed_loop"]["discrete"]["kp"].pop(), "pi-nh",
-     "controllers[0].pi.loops[0].speed_loop.discrete", "does not match speed_loop.continuous"),
+    ("pi_discrete_list_short", lambda g: _loop(g)["speed_loop"]["discrete"]["kp"].pop(), "pi-nh",
+     "controllers[0].pi.loops[0].speed_loop.discrete.kp",
+     "expected 5 values (one per schedule radius), got 4; the discrete block is derived from the continuous gains"),
+    ("pi_discrete_gain_edited", lambda g: _scale(_loop(g)["tension_loop"]["discrete"]["ki_per_sample"], 1, 2.0),
+     "pi-nh", "controllers[0].pi.loops[0].tension_loop.discrete.ki_per_sample[1]",
+     "but tension_loop.continuous.ki[1] "),
+    ("pi_continuous_edited_discrete_stale", lambda g: _scale(_loop(g, 1)["speed_loop"]["continuous"]["kp"], 0, 1.1),
+     "pi-nh", "controllers[0].pi.loops[1].speed_loop.discrete.kp[0]",
+     "the discrete block is derived from the continuous gains: after editing those, update this block or delete it"),
+    ("pi_discrete_on_continuous_controller",
+     lambda g: (_set(g, ("controllers", 0, "sample_time"), None), _set(g, ("controllers", 0, "settings", "sample_time"), None)),
+     "pi-nh", "controllers[0].pi.loops[0].speed_loop.discrete", "a continuous controller has no discrete gains"),
     ("gain_not_numeric", lambda g: _set(_loop(g)["speed_loop"]["continuous"]["kp"], (0,), "fast"), "pi-nh",
      "controllers[0].pi.loops[0].speed_loop.continuous.kp[0]", "must be a number (got 'fast')"),
     ("gain_numeric_text", lambda g: _set(_loop(g)["speed_loop"]["continuous"]["kp"], (0,), "4.6"), "pi-nh",
@@ -507,6 +522,50 @@ def test_load_gains_rejects(good_gains, tmp_path: Path, case: str, change: Any, 
     with pytest.raises(GainFileError) as info:
         load_gains(file, line, name)
     _check_gain_error(info.value, str(file), path, expect)
+
+
+# the cases gain_file_controllers refuses like load_gains: the file as a whole (YAML, schema version,
+# schema of every controller, fingerprint, names); the rest is one controller's content against the line
+FILE_LEVEL = {
+    "schema_version_2", "schema_version_text", "schema_version_bool", "schema_version_missing", "missing_line",
+    "line_not_mapping", "fingerprint_changed", "parameters_edited", "unknown_top_level_key", "misspelled_top_level_key",
+    "K_not_nested", "K_inf", "gain_not_numeric", "gain_numeric_text", "gain_bool", "gain_nan", "empty_controllers",
+    "controllers_not_list", "controller_not_mapping", "duplicate_controller_names", "method_pid", "material_rubber",
+    "not_yaml", "holds_a_list", "empty_file",
+}
+
+
+@pytest.mark.parametrize("case, change, name, path, expect", GAIN_CASES, ids=GAIN_IDS)
+def test_gain_file_controllers_validates_like_load_gains(good_gains, tmp_path: Path, case: str, change: Any,
+                                                         name: Any, path: str, expect: str):
+    good, line = good_gains
+    file = tmp_path / f"{case}.yaml"
+    if isinstance(change, str):
+        file.write_text(change, encoding="utf-8")
+    else:
+        doc = yaml.safe_load(good.read_text(encoding="utf-8"))
+        change(doc)
+        file.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    for with_line in (None, line):
+        if case in FILE_LEVEL:
+            with pytest.raises(GainFileError) as info:
+                gain_file_controllers(file, with_line)
+            _check_gain_error(info.value, str(file), path, expect)
+        else:
+            names = gain_file_controllers(file, with_line)
+            assert names == [c["name"] for c in yaml.safe_load(file.read_text(encoding="utf-8"))["controllers"]]
+
+
+def test_file_level_cases_exist():
+    assert FILE_LEVEL <= set(GAIN_IDS), FILE_LEVEL - set(GAIN_IDS)
+
+
+def test_gain_file_controllers_of_another_line(good_gains):
+    good, _ = good_gains
+    assert gain_file_controllers(good) == ["pi-nh", "lqr", "mpc"]
+    with pytest.raises(GainFileError) as info:
+        gain_file_controllers(good, _other_line())
+    _check_gain_error(info.value, str(good), "line.fingerprint", "line.rollers[2].inertia is 0.002 here")
 
 
 def test_load_gains_names_the_parameter_of_another_line(good_gains):
