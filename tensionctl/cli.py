@@ -22,7 +22,8 @@ from .analysis.plots import bode_figure, step_figure
 from .bench import run_benchmarks
 from .report import make_report
 from .verify import Engine, ScenarioKind, builtin_scenario, simulate, simulate_linear
-from .verify.scenarios import find_scenario
+from .verify.scenarios import find_scenario, scenarios_from
+from .verify.check import requirements_from
 from .verify.check import check_file
 from .errors import LineError, LineFileError, OperatingPointError, ScalingError
 from .linefile import load_line
@@ -96,11 +97,27 @@ def params(file: str, fmt: str, t_ref: float | None, v_ref: float | None) -> Non
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=str))
 @_bad_input
 def validate(files: tuple[str, ...]) -> None:
-    """Check that each line or design file loads and has a steady operating point."""
+    """Check each line or design file as the other commands read it: the line and its steady
+    operating point, every setting of every controller (as design does, short of tuning the
+    loops), the requirements (as check does) and the scenarios (as simulate does).  Stops at the
+    first invalid file."""
     for file in files:
-        line = load_line(file)
+        spec = load_design(file)
+        line = spec.line
         operating_point(line)
-        click.echo(f"{file}: ok ({line.name}: {line.n_rollers} rollers, {len(line.zones)} zones)")
+        try:
+            requirements_from(spec)
+            scenarios = scenarios_from(spec.scenarios, line)
+        except LineError as exc:
+            raise LineFileError(file, exc.path, exc.problem) from None
+        parts = [f"{line.n_rollers} rollers, {len(line.zones)} zones"]
+        if spec.controllers:
+            parts.append(f"{len(spec.controllers)} controller{'s' if len(spec.controllers) != 1 else ''}")
+        if spec.requirements is not None:
+            parts.append("requirements")
+        if scenarios:
+            parts.append(f"{len(scenarios)} scenario{'s' if len(scenarios) != 1 else ''}")
+        click.echo(f"{file}: ok ({line.name}: {', '.join(parts)})")
 
 
 def _radii(values: tuple[str, ...]) -> dict[str, float]:

@@ -587,3 +587,126 @@ def test_load_gains_missing_file(tmp_path: Path, good_gains):
 def test_gain_file_error_is_exported():
     assert tensionctl.design.GainFileError is GainFileError
     assert issubclass(GainFileError, LineFileError) and issubclass(GainFileError, ValueError)
+
+
+# ------------------------------------------------------------------ tensionctl validate: every section
+
+
+def _write_sections(tmp_path: Path, name: str = "design.yaml", **sections: Any) -> Path:
+    """The shipped film design with sections replaced (``section=DROP`` removes one)."""
+    data = read_yaml(DESIGN)
+    for key, value in sections.items():
+        if value is DROP:
+            data.pop(key, None)
+        else:
+            data[key] = value
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def _validate_refuses(file: Path, path: str, expect: str) -> str:
+    result = _runner().invoke(cli, ["validate", str(file)])
+    stderr = _stderr(result)
+    assert result.exit_code == EXIT_BAD_INPUT, (result.exit_code, result.output, stderr)
+    assert isinstance(result.exception, SystemExit), repr(result.exception)
+    assert stderr.startswith(f"error: {file}: {path}: "), stderr
+    assert expect in stderr, stderr
+    assert stderr.count("\n") == 1, f"message is not one line: {stderr!r}"
+    assert "Traceback" not in result.output and "Traceback" not in stderr
+    for leak in LEAKS:
+        assert leak not in stderr, stderr
+    assert _stdout(result) == ""
+    return stderr
+
+
+@pytest.mark.parametrize("name, controllers, path, expect", CASES, ids=IDS)
+def test_cli_validate_rejects_controllers_as_design_does(tmp_path: Path, name: str, controllers: Any, path: str,
+                                                         expect: str):
+    file = _write_design(tmp_path, controllers)
+    stderr = _validate_refuses(file, path, expect)
+    design = _runner().invoke(cli, ["design", str(file), "-o", str(tmp_path / "g.yaml")])
+    assert _stderr(design) == stderr  # the same message, word for word
+
+
+REQUIREMENT_CASES: list[tuple[str, Any, str, str]] = [
+    ("not_mapping", [6, 30], "requirements", "must be a mapping of keys to values (got list)"),
+    ("misspelled_key", {"phase_margin": 30}, "requirements.phase_margin",
+     "unknown key 'phase_margin' (did you mean 'phase_margin_deg'?)"),
+    ("negative_gain_margin", {"gain_margin_db": -1}, "requirements.gain_margin_db", "must not be negative (got -1)"),
+    ("margin_as_text", {"disk_margin": "0.1"}, "requirements.disk_margin", "must be a number (got '0.1')"),
+    ("nan_phase_margin", {"phase_margin_deg": math.nan}, "requirements.phase_margin_deg", "must be finite (got nan)"),
+    ("law_rubber", {"laws": ["rubber"]}, "requirements.laws[0]", "got 'rubber'; expected 'neo-hookean' or 'hookean'"),
+    ("step_settling_zero", {"step": {"settling_time": 0}}, "requirements.step.settling_time", "must be positive (got 0)"),
+    ("step_misspelled", {"step": {"overshot_pct": 30}}, "requirements.step.overshot_pct",
+     "unknown key 'overshot_pct' (did you mean 'overshoot_pct'?)"),
+    ("unknown_controller", {"controllers": {"ghost": {"gain_margin_db": 3}}}, "requirements.controllers.ghost",
+     "no such controller; controllers: lqr, mpc, pi, pi-hookean"),
+    ("override_unknown_key", {"controllers": {"pi": {"laws": ["hookean"]}}}, "requirements.controllers.pi.laws",
+     "unknown key 'laws'"),
+]
+
+SCENARIO_CASES: list[tuple[str, Any, str, str]] = [
+    ("not_list", {"name": "x", "duration": 1}, "scenarios", "must be a list (got dict)"),
+    ("negative_duration", [{"name": "x", "duration": -1}], "scenarios[0].duration", "must be positive (got -1)"),
+    ("inf_duration", [{"name": "x", "duration": math.inf}], "scenarios[0].duration", "must be finite (got inf)"),
+    ("step_on_a_span_without_setpoint", [{"name": "x", "duration": 1,
+                                          "tension_steps": [{"span": "s2", "time": 0, "size": 1}]}],
+     "scenarios[0].tension_steps[0].span", "not a zone's setpoint span; those are: s1, s3"),
+    ("torque_on_unknown_roller", [{"name": "x", "duration": 1,
+                                   "torque_steps": [{"roller": "ghost", "time": 0, "size": 1}]}],
+     "scenarios[0].torque_steps[0].roller", "no such roller; rollers: unwind, idler1, lead, rewind"),
+    ("ramp_ends_before_start", [{"name": "x", "duration": 1, "speed_ramps": [{"start": 2, "end": 1, "size": 0.1}]}],
+     "scenarios[0].speed_ramps[0].end", "must be after start"),
+    ("builtin_name", [{"name": "setpoint-step", "duration": 1}], "scenarios[0].name",
+     "'setpoint-step' is already a scenario name"),
+    ("duplicate_name", [{"name": "x", "duration": 1}, {"name": "x", "duration": 2}], "scenarios[1].name",
+     "'x' is already a scenario name"),
+    ("misspelled_key", [{"name": "x", "duration": 1, "sed": 3}], "scenarios[0].sed",
+     "unknown key 'sed' (did you mean 'seed'?)"),
+]
+
+
+@pytest.mark.parametrize("name, requirements, path, expect", REQUIREMENT_CASES, ids=[c[0] for c in REQUIREMENT_CASES])
+def test_cli_validate_rejects_requirements(tmp_path: Path, name: str, requirements: Any, path: str, expect: str):
+    _validate_refuses(_write_sections(tmp_path, requirements=requirements), path, expect)
+
+
+@pytest.mark.parametrize("name, scenarios, path, expect", SCENARIO_CASES, ids=[c[0] for c in SCENARIO_CASES])
+def test_cli_validate_rejects_scenarios(tmp_path: Path, name: str, scenarios: Any, path: str, expect: str):
+    _validate_refuses(_write_sections(tmp_path, scenarios=scenarios), path, expect)
+
+
+def test_cli_validate_rejects_a_bad_line_in_a_design_file(tmp_path: Path):
+    data = read_yaml(DESIGN)
+    data["line"]["rollers"][1]["radius"] = -0.025
+    file = tmp_path / "design.yaml"
+    file.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    _validate_refuses(file, "line.rollers[1].radius", "must be positive (got -0.025)")
+
+
+def test_cli_validate_checks_requirements_against_the_controllers(tmp_path: Path):
+    """Requirements for a controller of the file are fine; without controllers the same
+    override names none."""
+    ok = _write_sections(tmp_path, "ok.yaml", requirements={"controllers": {"mpc": {"phase_margin_deg": 10}}})
+    assert _runner().invoke(cli, ["validate", str(ok)]).exit_code == 0
+    bad = _write_sections(tmp_path, "bad.yaml", controllers=DROP,
+                          requirements={"controllers": {"mpc": {"phase_margin_deg": 10}}})
+    _validate_refuses(bad, "requirements.controllers.mpc", "no such controller")
+
+
+def test_cli_validate_accepts_line_files_and_full_design_files(tmp_path: Path):
+    """A line file with no design sections (under ``line:`` or at top level) still validates;
+    so does a design file with every section, and every shipped design."""
+    line_only = _write_sections(tmp_path, "line.yaml", controllers=DROP, requirements=DROP, scenarios=DROP)
+    bare = tmp_path / "bare.yaml"
+    bare.write_text(yaml.safe_dump(read_yaml(DESIGN)["line"], sort_keys=False), encoding="utf-8")
+    full = _write_sections(tmp_path, "full.yaml")
+    shipped = sorted(str(p) for p in DESIGN.parent.glob("*.yaml"))
+    result = _runner().invoke(cli, ["validate", str(line_only), str(bare), str(full), *shipped])
+    assert result.exit_code == 0, (result.output, _stderr(result))
+    out = _stdout(result).splitlines()
+    assert out[0] == f"{line_only}: ok (opp-film-4roll: 4 rollers, 3 zones)"
+    assert out[1] == f"{bare}: ok (opp-film-4roll: 4 rollers, 3 zones)"
+    assert out[2] == f"{full}: ok (opp-film-4roll: 4 rollers, 3 zones, 4 controllers, requirements, 1 scenario)"
+    assert len(out) == 3 + len(shipped) and all(": ok (" in o for o in out)
