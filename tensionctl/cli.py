@@ -7,7 +7,6 @@ one-line message on standard error and never a traceback.
 from __future__ import annotations
 
 import functools
-import json
 import sys
 from pathlib import Path
 from typing import Any, Callable
@@ -29,7 +28,7 @@ from .errors import LineError, LineFileError, OperatingPointError, ScalingError
 from .linefile import load_line
 from .operating import operating_point
 from .scaling import scaled_parameters
-from . import linear
+from . import _json, linear
 from .analysis import kappa_figure, kappa_table
 from .linear import Form, export
 from .line import Transport
@@ -88,7 +87,7 @@ def params(file: str, fmt: str, t_ref: float | None, v_ref: float | None) -> Non
     except ScalingError as exc:
         sp, note = None, f"no scaled form: {exc}"
     if fmt == "json":
-        click.echo(json.dumps(params_data(line, op, sp, note), indent=2))
+        click.echo(_json.dumps(params_data(line, op, sp, note), indent=2))
     else:
         click.echo(params_text(line, op, sp, note))
 
@@ -165,7 +164,7 @@ def linearize(file: str, form: str, material: str | None, scaled: bool, radius: 
     if fmt == "table":
         text = export.model_text(model)
     elif fmt == "json":
-        text = json.dumps(export.model_to_dict(model), indent=1)
+        text = _json.dumps(export.model_to_dict(model), indent=1)
     else:
         text = yaml.safe_dump(export.model_to_dict(model), sort_keys=False, width=1000)
     if output is None:
@@ -191,7 +190,7 @@ def compare(file: str, material: str | None, transport: str | None, fmt: str) ->
     """
     result = linear.compare_forms(load_line(file), material=material, transport=transport)
     if fmt == "json":
-        click.echo(json.dumps(result.as_dict(), indent=1))
+        click.echo(_json.dumps(result.as_dict(), indent=1))
         return
     d = result.as_dict()
     lines = [
@@ -234,7 +233,7 @@ def kappa(strain_min: float, strain_max: float, points: int, fmt: str, output: s
         kappa_figure(table, output)
         click.echo(f"wrote {output}")
     elif fmt == "json":
-        click.echo(json.dumps({"headers": list(table.HEADERS), "rows": table.rows()}, indent=1))
+        click.echo(_json.dumps({"headers": list(table.HEADERS), "rows": table.rows()}, indent=1))
     else:
         click.echo(format_table(list(table.HEADERS), table.rows()))
 
@@ -302,7 +301,7 @@ def check(paths: tuple[str, ...], gains: str | None, fmt: str) -> None:
     for f in _design_files(paths):
         rows += check_file(f, gains)
     if fmt == "json":
-        click.echo(json.dumps([{**vars(r), "passed": r.passed} for r in rows], indent=1, default=float))
+        click.echo(_json.dumps([{**vars(r), "passed": r.passed} for r in rows], indent=1))
     else:
         table = [[Path(r.file).name, r.controller, r.method, r.law, "yes" if r.stable else "NO", r.gain_margin_db,
                   r.phase_margin_deg, r.disk_margin, r.overshoot_pct, r.settling_time,
@@ -344,7 +343,7 @@ def margins(file: str, names: tuple[str, ...], material: str | None, fmt: str) -
                         "disk_method": rep.disk_method})
         rows.append([ctrl.name, "(all inputs)", "yes" if rep.stable else "NO", None, None, None, None, rep.disk_margin])
     if fmt == "json":
-        click.echo(json.dumps(out, indent=1, default=float))
+        click.echo(_json.dumps(out, indent=1))
     else:
         click.echo(format_table(["controller", "loop broken at", "stable", "GM dB", "PM deg", "delay s", "wc rad/s",
                                  "disk"], rows))
@@ -473,7 +472,7 @@ def bench(quick: bool, only: str | None, json_path: str | None) -> None:
         if r.detail:
             click.echo(f"  {r.name}: {r.detail}")
     if json_path:
-        Path(json_path).write_text(json.dumps([r.as_dict() for r in results], indent=1) + "\n")
+        Path(json_path).write_text(_json.dumps([r.as_dict() for r in results], indent=1) + "\n")
         click.echo(f"wrote {json_path}")
 
 

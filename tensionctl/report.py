@@ -9,11 +9,11 @@ laws against the file's requirements; Bode and step comparisons; nonlinear verif
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Callable
 
+from . import _json
 from .analysis.kappa import kappa_figure, kappa_table
 from .analysis.plots import bode_figure, step_figure
 from .analysis.sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
@@ -103,7 +103,7 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     md += [_md_table(["controller", "plant law", "stable", "GM dB", "PM deg", "disk", "verdict"],
                      [[r.controller, r.law, "yes" if r.stable else "NO", r.gain_margin_db, r.phase_margin_deg,
                        r.disk_margin, "pass" if r.passed else "FAIL: " + "; ".join(r.failures)] for r in rows]), ""]
-    (out / "margins.json").write_text(json.dumps([{**vars(r), "passed": r.passed} for r in rows], indent=1, default=float))
+    (out / "margins.json").write_text(_json.dumps([{**vars(r), "passed": r.passed} for r in rows], indent=1))
 
     # 5. Bode and step comparisons
     bode_figure(controllers, line, out / "bode.png")

@@ -20,6 +20,7 @@ import numpy as np
 import scipy.io
 import yaml
 
+from .. import _json
 from .._version import __version__
 from ..tables import format_table
 from .model import LinearModel
@@ -119,7 +120,7 @@ def write_model(model: LinearModel, path: str | os.PathLike[str], fmt: ExportFor
     fmt = ExportFormat(fmt)
     data = model_to_dict(model)
     if fmt is ExportFormat.JSON:
-        path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+        path.write_text(_json.dumps(data, indent=1) + "\n", encoding="utf-8")
     elif fmt is ExportFormat.YAML:
         path.write_text(yaml.safe_dump(data, sort_keys=False, width=1000), encoding="utf-8")
     else:

@@ -5,13 +5,13 @@ computed from its signals."""
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .. import _json
 from ..design.base import Controller
 from ..line import Line
 
@@ -85,7 +85,7 @@ class SimulationResult:
             "counters": self.counters,
             **self.meta,
         }
-        json_path.write_text(json.dumps(meta, indent=1, default=float) + "\n")
+        json_path.write_text(_json.dumps(meta, indent=1) + "\n")
         return csv_path, json_path
 
 

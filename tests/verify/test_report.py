@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import pytest
 import yaml
 from click.testing import CliRunner
 
@@ -32,6 +34,11 @@ def test_report_quick(tmp_path):
     assert load_gains(out / "gains.yaml", line, "lqr").name == "lqr"
     assert "FAIL" not in index
     assert yaml.safe_load((out / "gains.yaml").read_text())["schema_version"] == 1
+    # every JSON file is strict JSON (null for a non-finite number, never NaN or Infinity)
+    found = sorted(out.rglob("*.json"))
+    assert {"margins.json", "linear_exact.json", "default-pi.json"} <= {f.name for f in found}
+    for f in found:
+        json.loads(f.read_text(), parse_constant=lambda name: pytest.fail(f"{f.name}: {name} is not strict JSON"))
 
 
 def test_bode_and_step_commands(tmp_path):
