@@ -2,15 +2,23 @@
 root refinement (safeguarded Illinois) (python-control's SISO margin routines convert to transfer functions and
 are fragile at high order, so every crossing is found here directly).
 
-For a loop ``L`` (continuous, or discrete with sample time ``dt``):
+For a loop ``L`` (continuous, or discrete with sample time ``dt``), as MATLAB's ``allmargin``:
 
 * gain crossovers ω_c: ``|L(jω_c)| = 1``; phase margin at each ``180° - |∠L(jω_c)|`` (∠ in
   (-180°, 180°]): the phase change that would put the loop on -1;
-* phase crossovers ω_p: ``∠L(jω_p) = -180°``; gain margin at each ``|20 log10 |L(jω_p)||``, the
-  gain change, up or down, that would put the loop on -1 (a crossing with ``|L| > 1`` is a
-  lower gain margin of a conditionally stable loop);
-* delay margin: ``min PM_i / ω_ci`` (s);
+* phase crossovers ω_p: ``∠L(jω_p) = -180°`` (``L`` real and negative); gain margin at each
+  ``|20 log10 |L(jω_p)||``, the gain change, up or down, that would put the loop on -1 (a
+  crossing with ``|L| > 1`` is a lower gain margin: the loop goes unstable when the gain is
+  *reduced*).  The ends of the frequency axis count: ``ω = 0`` when ``L(0)`` is finite and
+  negative, and for sampled loops the Nyquist point ``z = -1`` (``ω = π/dt``), where the response
+  of a real loop is real (continuous loops: ``ω → ∞`` when ``D < 0``).  A closed-loop pole
+  crosses the stability boundary exactly there when the gain is scaled by ``1 / |L|``;
+* delay margin: ``min PM_i / ω_ci`` (s; in samples ``/ dt`` for sampled loops);
 * closed-loop stability of ``L / (1 + L)`` from its poles (margins of an unstable loop mean nothing).
+
+The margins are checked against closed forms and, independently, against bisection on the
+closed-loop eigenvalues of the loop scaled by a real gain or rotated by ``e^{∓jφ}``
+(``tests/design/test_margins_eigen.py``).
 """
 
 from __future__ import annotations
@@ -22,7 +30,8 @@ from typing import Callable, Sequence
 import control
 import numpy as np
 
-__all__ = ["Margins", "ResponseFn", "frequency_range", "grid_margins", "loop_margins", "response"]
+__all__ = ["Margins", "ResponseFn", "axis_ends", "end_crossings", "frequency_range", "grid_margins", "loop_margins",
+           "response", "response_at"]
 
 
 @dataclass(frozen=True)
@@ -42,9 +51,21 @@ class Margins:
     crossover : float
         Lowest gain-crossover frequency, rad/s (nan if none).
     gain_crossovers, phase_crossovers : ndarray
-        All crossing frequencies found, rad/s.
+        All crossing frequencies found, rad/s (the ends ``0`` and ``π/dt`` included where they
+        are crossings).
     stable : bool
         Closed loop ``L/(1+L)`` stable.
+    gain_margin_up_db, gain_margin_down_db : float
+        Smallest gain increase and smallest gain reduction that reach -1, dB, both >= 0 (inf if
+        none); ``gain_margin_db`` is the smaller.
+    gm_frequency : float
+        Phase crossover of ``gain_margin_db``, rad/s (nan if none).
+    pm_frequency : float
+        Gain crossover of ``phase_margin_deg``, rad/s (nan if none).
+    dm_frequency : float
+        Gain crossover of ``delay_margin``, rad/s (nan if none).
+    dt : float or None
+        Sample time of a sampled loop, s (None: continuous).
     """
 
     gain_margin_db: float
@@ -54,6 +75,17 @@ class Margins:
     gain_crossovers: np.ndarray
     phase_crossovers: np.ndarray
     stable: bool
+    gain_margin_up_db: float = math.inf
+    gain_margin_down_db: float = math.inf
+    gm_frequency: float = math.nan
+    pm_frequency: float = math.nan
+    dm_frequency: float = math.nan
+    dt: float | None = None
+
+    @property
+    def delay_margin_samples(self) -> float:
+        """Delay margin in sample periods (sampled loops; nan for continuous ones)."""
+        return self.delay_margin / self.dt if self.dt else math.nan
 
 
 def response(L: control.StateSpace, w: np.ndarray) -> np.ndarray:
@@ -165,6 +197,70 @@ def _roots(fun: ResponseFn, loops: np.ndarray, transform: Callable[[np.ndarray],
     return root, last
 
 
+_PROBE_BELOW = 0.3
+"""A grid point where ``|f|`` (``ln |L|`` or ``Im L / |L|``) has a local minimum below this, with
+no sign change next to it, is probed for a crossing pair hidden between its neighbours."""
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def _hidden_pairs(fun: ResponseFn, loops: np.ndarray, transform: Callable[[np.ndarray], np.ndarray],
+                  w: np.ndarray, f: np.ndarray, k: np.ndarray, iters: int = 24) -> tuple[np.ndarray, ...]:
+    """Crossing pairs of ``f = transform(L)`` hidden between grid points: at each candidate
+    ``k`` (``f[k]`` a local minimum of ``|f|`` with ``f[k-1], f[k], f[k+1]`` of one sign), a
+    golden-section search of ``sign(f[k]) f`` on ``[w[k-1], w[k+1]]`` (log frequency) for a point
+    of the other sign; where one is found, the two brackets on either side of it.
+
+    Parameters
+    ----------
+    loops, k : ndarray of int, shape (K,)
+        Loop and grid index of each candidate; ``f`` is that loop's column on the grid
+        (``f[k]`` of shape (K,) at ``k``, likewise ``k - 1`` and ``k + 1``: pass ``f[k-1:k+2]``
+        stacked as shape (3, K)).
+
+    Returns
+    -------
+    a, b, fa, fb, loops : ndarray
+        Brackets (rad/s) with the values of ``f`` at their ends, two per pair found.
+    """
+    lo, hi = np.log(w[k - 1]), np.log(w[k + 1])
+    s = np.sign(f[1])
+    x1, x2 = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
+    g1 = s * transform(fun(np.exp(x1), loops))
+    g2 = s * transform(fun(np.exp(x2), loops))
+    best_x, best_g = np.where(g1 < g2, x1, x2), np.minimum(g1, g2)
+    for _ in range(iters):
+        if np.all(best_g < 0):
+            break
+        left = g1 < g2  # the minimum lies in [lo, x2]
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x_new = np.where(left, hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo))
+        g_new = s * transform(fun(np.exp(x_new), loops))
+        x1, x2, g1, g2 = (np.where(left, x_new, x2), np.where(left, x1, x_new),
+                          np.where(left, g_new, g1), np.where(left, g1, g_new))
+        better = g_new < best_g
+        best_x, best_g = np.where(better, x_new, best_x), np.where(better, g_new, best_g)
+    hit = np.nonzero(best_g < 0)[0]
+    wm, fm = np.exp(best_x[hit]), s[hit] * best_g[hit]
+    a = np.concatenate([w[k[hit] - 1], wm])
+    b = np.concatenate([wm, w[k[hit] + 1]])
+    fa = np.concatenate([f[0][hit], fm])
+    fb = np.concatenate([fm, f[2][hit]])
+    return a, b, fa, fb, np.concatenate([loops[hit], loops[hit]])
+
+
+def _candidates(f: np.ndarray, extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Grid index and loop of every interior local minimum of ``|f|`` (shape (F, m)) below
+    ``_PROBE_BELOW`` with one sign on it and both neighbours (and ``extra`` true there)."""
+    a, c, b = f[:-2], f[1:-1], f[2:]
+    ok = ((np.sign(a) == np.sign(c)) & (np.sign(b) == np.sign(c)) & (np.abs(c) < np.abs(a))
+          & (np.abs(c) <= np.abs(b)) & (np.abs(c) < _PROBE_BELOW) & (c != 0))
+    if extra is not None:
+        ok &= extra[1:-1]
+    k, i = np.nonzero(ok)
+    return k + 1, i
+
+
 def frequency_range(mags: np.ndarray, dt: float | None, gains: Callable[[float], np.ndarray],
                     w_min: float | None = None, w_max: float | None = None) -> tuple[float, float]:
     """Grid limits (rad/s) for the crossing search of one or more loops.
@@ -217,8 +313,21 @@ def _sin_phase(H: np.ndarray) -> np.ndarray:
     return H.imag / np.maximum(np.abs(H), _TINY)
 
 
+_REAL_END = 1e-9
+"""``|Im L| <= _REAL_END |L|``: the response at an end of the frequency axis counts as real."""
+
+
+def end_crossings(H: np.ndarray) -> np.ndarray:
+    """Which responses at an end of the frequency axis (``ω = 0``, ``z = -1``, ``ω → ∞``) are
+    phase crossings: finite, real (to ``_REAL_END``) and negative.  ``H`` any shape (complex)."""
+    H = np.asarray(H, complex)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(H) & (H.real < 0) & (np.abs(H.imag) <= _REAL_END * np.abs(H))
+
+
 def grid_margins(fun: ResponseFn, w: np.ndarray, H: np.ndarray, stable: bool | Sequence[bool],
-                 phase_valid: np.ndarray | None = None) -> list[Margins]:
+                 phase_valid: np.ndarray | None = None,
+                 ends: Sequence[tuple[float, np.ndarray]] = (), dt: float | None = None) -> list[Margins]:
     """Margins of ``m`` loops from their responses on a grid, every crossing refined to 1e-12
     relative (:func:`_roots`, all crossings of one iteration in one call of ``fun``).
 
@@ -235,6 +344,13 @@ def grid_margins(fun: ResponseFn, w: np.ndarray, H: np.ndarray, stable: bool | S
     phase_valid : ndarray of bool, shape (F, m), optional
         Grid points where the sign of ``Im L`` can be trusted; a phase crossing is searched for
         only between two such points (default: everywhere).
+    ends : sequence of (float, ndarray of shape (m,))
+        Responses at the ends of the frequency axis beyond the grid, with their frequency (rad/s):
+        ``(0, L(0))``, ``(π/dt, L(-1))`` for sampled loops, ``(inf, D)`` for continuous ones with
+        a feedthrough; each that is real and negative (:func:`end_crossings`) is a phase
+        crossing there (non-finite entries are ignored: an integrator at ``ω = 0``).
+    dt : float, optional
+        Sample time of sampled loops, s (kept in the result for the delay margin in samples).
 
     Returns
     -------
@@ -244,31 +360,75 @@ def grid_margins(fun: ResponseFn, w: np.ndarray, H: np.ndarray, stable: bool | S
     stable = [bool(stable)] * m if np.isscalar(stable) or isinstance(stable, bool) else [bool(s) for s in stable]
     lm = _log_gain(H)
     kg, ig = np.nonzero(np.sign(lm[:-1]) != np.sign(lm[1:]))
-    wc, hc = _roots(fun, ig, _log_gain, w[kg], w[kg + 1], lm[kg, ig], lm[kg + 1, ig])
+    # crossing pairs between grid points (a resonance peak just reaching |L| = 1, a notch)
+    kq, iq = _candidates(lm)
+    pa, pb, pfa, pfb, pi = _hidden_pairs(fun, iq, _log_gain, w, np.stack([lm[kq - 1, iq], lm[kq, iq], lm[kq + 1, iq]]), kq) \
+        if kq.size else (np.zeros(0),) * 4 + (np.zeros(0, int),)
+    ig_all = np.concatenate([ig, pi])
+    wc, hc = _roots(fun, ig_all, _log_gain, np.concatenate([w[kg], pa]), np.concatenate([w[kg + 1], pb]),
+                    np.concatenate([lm[kg, ig], pfa]), np.concatenate([lm[kg + 1, ig], pfb]))
+    ig = ig_all
     pm = 180.0 - np.abs(np.degrees(np.angle(hc)))  # phase distance to -1, in [0, 180]
     im = _sin_phase(H)
-    crossing = (np.sign(im[:-1]) != np.sign(im[1:])) & (H.real[:-1] < 0)
+    # Im L changes sign with Re L < 0 at either end of the interval (the crossing may sit next to
+    # a point where Re L has just turned positive); crossings found at Re L > 0 are dropped below
+    crossing = (np.sign(im[:-1]) != np.sign(im[1:])) & ((H.real[:-1] < 0) | (H.real[1:] < 0))
     if phase_valid is not None:
         crossing &= phase_valid[:-1] & phase_valid[1:]
     kp, ip = np.nonzero(crossing)
-    wp, hp = _roots(fun, ip, _sin_phase, w[kp], w[kp + 1], im[kp, ip], im[kp + 1, ip])
+    # crossing pairs of the negative real axis between grid points (the Nyquist curve dipping
+    # across it and back within one or two grid intervals)
+    valid = H.real < 0 if phase_valid is None else (H.real < 0) & phase_valid
+    kq, iq = _candidates(im, valid)
+    pa, pb, pfa, pfb, pi = _hidden_pairs(fun, iq, _sin_phase, w, np.stack([im[kq - 1, iq], im[kq, iq], im[kq + 1, iq]]), kq) \
+        if kq.size else (np.zeros(0),) * 4 + (np.zeros(0, int),)
+    wp, hp = _roots(fun, np.concatenate([ip, pi]), _sin_phase, np.concatenate([w[kp], pa]),
+                    np.concatenate([w[kp + 1], pb]), np.concatenate([im[kp, ip], pfa]),
+                    np.concatenate([im[kp + 1, ip], pfb]))
+    ip = np.concatenate([ip, pi])
     keep = hp.real < 0
+    wp, hp, ip = wp[keep], hp[keep], ip[keep]
+    for w_end, H_end in ends:
+        H_end = np.broadcast_to(np.asarray(H_end, complex), (m,))
+        at = np.nonzero(end_crossings(H_end))[0]
+        wp = np.concatenate([wp, np.full(at.size, float(w_end))])
+        hp = np.concatenate([hp, H_end[at]])
+        ip = np.concatenate([ip, at])
     with np.errstate(divide="ignore"):
-        gm = np.abs(20.0 * np.log10(np.abs(hp)))  # gain change (up or down) that reaches -1
+        gdb = 20.0 * np.log10(np.abs(hp))  # < 0: the gain may rise by -gdb; > 0: it may fall by gdb
     out = []
     for i in range(m):
-        gains, pms = wc[ig == i].tolist(), pm[ig == i].tolist()  # ascending frequency
-        sel = (ip == i) & keep
-        phases, gms = wp[sel].tolist(), gm[sel].tolist()
-        delays = [math.radians(p) / c for p, c in zip(pms, gains) if p > 0]
+        order = np.argsort(wc[ig == i], kind="stable")
+        gains, pms = wc[ig == i][order], pm[ig == i][order]  # ascending frequency
+        sel = ip == i
+        phases, g = wp[sel], gdb[sel]
+        o = np.argsort(phases, kind="stable")
+        phases, g = phases[o], g[o]
+        up = -g[g <= 0]
+        down = g[g > 0]
+        gm_up = float(up.min()) if up.size else math.inf
+        gm_down = float(down.min()) if down.size else math.inf
+        gm = min(gm_up, gm_down)
+        gm_w = float(phases[np.argmin(np.abs(g))]) if g.size else math.nan
+        k_pm = int(np.argmin(pms)) if pms.size else -1
+        pos = pms > 0
+        delays = np.radians(pms[pos]) / gains[pos]
+        k_dm = int(np.argmin(delays)) if delays.size else -1
         out.append(Margins(
-            gain_margin_db=min(gms) if gms else math.inf,
-            phase_margin_deg=min(pms) if pms else math.inf,
-            delay_margin=min(delays) if delays else (math.inf if not gains else 0.0),
-            crossover=gains[0] if gains else math.nan,
+            gain_margin_db=gm,
+            phase_margin_deg=float(pms[k_pm]) if pms.size else math.inf,
+            delay_margin=float(delays[k_dm]) if delays.size else (math.inf if not gains.size else 0.0),
+            crossover=float(gains[0]) if gains.size else math.nan,
             gain_crossovers=np.array(gains),
             phase_crossovers=np.array(phases),
             stable=stable[i],
+            gain_margin_up_db=gm_up,
+            gain_margin_down_db=gm_down,
+            gm_frequency=gm_w,
+            pm_frequency=float(gains[k_pm]) if pms.size else math.nan,
+            dm_frequency=float(gains[pos][k_dm]) if delays.size else (
+                float(gains[np.argmin(pms)]) if gains.size else math.nan),
+            dt=dt,
         ))
     return out
 
@@ -299,4 +459,35 @@ def loop_margins(L: control.StateSpace, w_min: float | None = None, w_max: float
     w = np.geomspace(lo, hi, points)
     cp = np.asarray(control.feedback(L, 1).poles())
     stable = bool(np.all(np.abs(cp) < 1.0)) if discrete else bool(np.all(cp.real < 0))
-    return grid_margins(lambda x, _: response(L, x), w, response(L, w)[:, None], stable)[0]
+    return grid_margins(lambda x, _: response(L, x), w, response(L, w)[:, None], stable,
+                        ends=axis_ends(L), dt=L.dt if discrete else None)[0]
+
+
+def response_at(L: control.StateSpace, z: complex) -> complex:
+    """``L`` at the point ``z`` of the complex plane (``s`` or ``z``), by a dense solve; inf where
+    ``z`` is a pole (an integrator at ``ω = 0``)."""
+    A, B, C, D = (np.asarray(m, float) for m in (L.A, L.B, L.C, L.D))
+    if A.shape[0] == 0:
+        return complex(D[0, 0])
+    try:
+        with np.errstate(all="ignore"):
+            x = np.linalg.solve(z * np.eye(A.shape[0]) - A, B)
+        val = complex((C @ x)[0, 0] + D[0, 0])
+    except np.linalg.LinAlgError:
+        return complex(math.inf)
+    return val if np.isfinite(val) and abs(val) < _END_TRUST else complex(math.inf)
+
+
+_END_TRUST = 1e12
+"""``|L|`` at an end of the frequency axis above which it is taken as a pole (rounding of a solve
+next to a singular matrix)."""
+
+
+def axis_ends(L: control.StateSpace) -> list[tuple[float, np.ndarray]]:
+    """The responses at the ends of the frequency axis, for :func:`grid_margins`: ``ω = 0`` and
+    ``z = -1`` (``ω = π/dt``) for sampled loops; ``ω = 0`` and ``ω → ∞`` (the feedthrough ``D``)
+    for continuous ones.  The points are evaluated exactly (``z = -1``, not ``e^{jπ}``), so that
+    the response of a real loop is real there."""
+    if L.isdtime(strict=True):
+        return [(0.0, np.array([response_at(L, 1.0)])), (math.pi / L.dt, np.array([response_at(L, -1.0)]))]
+    return [(0.0, np.array([response_at(L, 0.0)])), (math.inf, np.array([complex(np.asarray(L.D)[0, 0])]))]
