@@ -6,7 +6,64 @@ the place it refers to, and has a message that reads as one line: ``FILE: PATH: 
 
 from __future__ import annotations
 
-__all__ = ["LineError", "LineFileError", "OperatingPointError", "ScalingError"]
+import reprlib
+from typing import Any
+
+__all__ = ["LineError", "LineFileError", "OperatingPointError", "ScalingError", "shorten", "clip", "QUOTE_LIMIT",
+           "PROBLEM_LIMIT"]
+
+QUOTE_LIMIT = 80
+"""Characters of a user's value quoted in an error message (:func:`shorten`)."""
+
+PROBLEM_LIMIT = 1000
+"""Characters of an error's problem text kept at most: a backstop for messages that quote a
+value without :func:`shorten` (a huge value must not make a huge message)."""
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxdict, _REPR.maxlist, _REPR.maxtuple, _REPR.maxset = 3, 4, 6, 6, 6
+_REPR.maxstring, _REPR.maxother, _REPR.maxlong = QUOTE_LIMIT, QUOTE_LIMIT, QUOTE_LIMIT
+
+
+def _int_text(value: int) -> str:
+    if value.bit_length() <= 256:
+        return repr(value)
+    # repr() of an int of more than 4300 digits raises (CPython's int_max_str_digits)
+    digits = int(value.bit_length() * 0.30102999566398120) + 1
+    return f"{'-' if value < 0 else ''}<an integer of about {digits} digits>"
+
+
+def shorten(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)`` for an error message, at most ``limit`` characters.
+
+    Built with :mod:`reprlib` (a few items of a list or mapping, a few levels deep), so it
+    costs little however large or deeply nested ``value`` is; anything longer is cut and ends
+    with ``...``.  Integers too long for ``repr`` are described by their number of digits.
+    """
+    if isinstance(value, bool):
+        text = repr(value)
+    elif isinstance(value, int):
+        text = _int_text(value)
+    else:
+        try:
+            text = _REPR.repr(value)
+        except Exception:  # noqa: BLE001 - an odd object's repr must not hide the error being reported
+            text = f"<{type(value).__name__}>"
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return text
+
+
+def clip(text: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``str(text)`` cut to at most ``limit`` characters (ending ``...`` when cut), unquoted:
+    for a key or an anchor name inside a message."""
+    text = str(text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _bounded(problem: str) -> str:
+    if len(problem) <= PROBLEM_LIMIT:
+        return problem
+    return problem[: PROBLEM_LIMIT - 40] + f"... ({len(problem) - PROBLEM_LIMIT + 40} characters cut)"
 
 
 class LineError(ValueError):
@@ -21,6 +78,7 @@ class LineError(ValueError):
     """
 
     def __init__(self, path: str, problem: str) -> None:
+        path, problem = _bounded(path), _bounded(problem)
         self.path = path
         self.problem = problem
         super().__init__(f"{path}: {problem}" if path else problem)
@@ -47,6 +105,7 @@ class LineFileError(LineError):
     """
 
     def __init__(self, file: str, path: str, problem: str) -> None:
+        path, problem = _bounded(path), _bounded(problem)
         self.file = file
         self.path = path
         self.problem = problem
