@@ -18,17 +18,82 @@ import functools
 import math
 import re
 from dataclasses import dataclass, field, replace
-from typing import Callable, Iterable, Mapping
+from typing import Callable, Iterable, Mapping, NamedTuple
 
 import numpy as np
 from scipy.optimize import brentq
 
-from .errors import LineError
+from .errors import LineError, shorten
 from .materials import MaterialKind, MaterialLaw, material_law
 
-__all__ = ["RollerKind", "Transport", "ZoneKind", "Web", "Roller", "Span", "Zone", "Line"]
+__all__ = ["RollerKind", "Transport", "ZoneKind", "Web", "Roller", "Span", "Zone", "Line", "Range", "RANGES",
+           "MAX_NAME_LENGTH", "MAX_ROLLERS", "STRAIN_RANGE"]
 
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
+
+MAX_NAME_LENGTH = 64
+"""Longest name of a line, roller or span (signal names are built from them)."""
+
+MAX_ROLLERS = 1000
+"""Most rollers a line may have (the longest real lines, festoons and dryer sections
+included, have a few hundred)."""
+
+
+class Range(NamedTuple):
+    """Plausible values of one physical input: ``low <= value <= high`` (``zero``: 0 also allowed)."""
+
+    low: float
+    high: float
+    unit: str
+    why: str
+    zero: bool = False
+
+    def text(self) -> str:
+        span = f"between {_num(self.low)} and {_num(self.high)} {self.unit}"
+        return f"must be 0 or {span}" if self.zero else f"must be {span}"
+
+
+def _num(x: float) -> str:
+    """``1e-4``, ``0.1``, ``20``, ``1e12``: a bound as a person writes it."""
+    if x == 0 or not math.isfinite(x) or 1e-2 <= abs(x) < 1e3:
+        return f"{x:g}"
+    mantissa, exponent = f"{x:.6e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+
+
+_RADIUS = Range(1e-4, 10.0, "m", "0.1 mm (fine wire and fibre guides) to 10 m (Yankee dryers are under 3 m, "
+                "jumbo reels about 2 m in radius)")
+
+RANGES: dict[str, Range] = {
+    "youngs_modulus": Range(1e3, 1e12, "Pa", "soft gels and foams (kPa) to diamond and graphene (about 1 TPa), "
+                            "the stiffest solids"),
+    "width": Range(1e-4, 20.0, "m", "0.1 mm ribbons to twice the widest paper and film machines (about 10 m)"),
+    "thickness": Range(1e-7, 0.1, "m", "0.1 um (free-standing films start at about 0.5 um) to 10 cm"),
+    "density": Range(1.0, 3e4, "kg/m3", "silica aerogel (a few kg/m3) to above osmium (22 600 kg/m3)"),
+    "speed": Range(1e-5, 200.0, "m/s", "0.6 mm/min (slow coating lines) to twice the fastest wire drawing "
+                   "(about 100 m/s; paper machines run below 40 m/s)"),
+    "wound_tension": Range(0.0, 1e7, "N", "as a tension setpoint; 0 (no tension wound in, the default) allowed"),
+    "radius": _RADIUS,
+    "core_radius": _RADIUS,
+    "full_radius": _RADIUS,
+    "inertia": Range(1e-9, 1e7, "kg m2", "a 5 mm steel guide pin 20 mm long has 1e-8, a Yankee dryer about 1e6. "
+                     "The fastest mode grows as 1/sqrt(J): at 1e-9 the shipped lines need 1e6-1e7 integration "
+                     "steps per simulated second, at 1e-12 thirty times more"),
+    "friction": Range(1e-15, 1e4, "N m s/rad", "0 is a frictionless roller (valid: the physical model works, the "
+                      "paper's scaled form does not exist); a positive value below 1e-15 is no real bearing (write "
+                      "0) and makes the scaling, which divides by it, overflow", zero=True),
+    "torque_gain": Range(1e-6, 1e7, "N m per unit input", "torque per unit input: micro drives commanded in N m "
+                         "(1e-6) to the largest reel drives at a normalised input (about 1e6 N m)"),
+    "length": Range(1e-3, 1e3, "m", "1 mm between nip rollers to 1 km (festoons and ovens are at most a few 100 m)"),
+    "tension": Range(1e-6, 1e7, "N", "0.1 mg of force (below any load cell; fine fibres run at 1e-2) to 10 MN "
+                     "(steel strip lines: about 1 MN); the strain check bounds it against the web"),
+}
+"""The documented plausibility range of every physical input (README, *Plausible values*):
+each admits every real line with room to spare, and refuses values such as 1e308 or 1e-308
+whose products and quotients overflow or vanish in the model."""
+
+STRAIN_RANGE = Range(1e-9, 10.0, "", "tension / (E A) of every span at the operating point: below 1e-9 the stretch "
+                     "is 1 to double precision (16 digits) and the tension is lost; above 1000 % no web holds")
 
 
 class RollerKind(str, enum.Enum):
@@ -63,21 +128,38 @@ class ZoneKind(str, enum.Enum):
     REWIND = "rewind"
 
 
-def _check_number(path: str, value: float, *, positive: bool = True) -> None:
-    """Raise LineError unless ``value`` is finite and > 0 (or >= 0)."""
+def _check_number(path: str, value: float, *, positive: bool = True, key: str | None = None) -> None:
+    """Raise LineError unless ``value`` is finite and > 0 (or >= 0), and inside ``RANGES[key]``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise LineError(path, f"must be a number (got {value!r})")
-    if not math.isfinite(value):
+        raise LineError(path, f"must be a number (got {shorten(value)})")
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an int beyond a double's range
+        raise LineError(path, f"must be a number of magnitude below about 1.8e308 (got {shorten(value)})") from None
+    if not finite:
         raise LineError(path, f"must be finite (got {value!r})")
     if positive and value <= 0:
-        raise LineError(path, f"must be positive (got {value!r})")
+        raise LineError(path, f"must be positive (got {shorten(value)})")
     if not positive and value < 0:
-        raise LineError(path, f"must not be negative (got {value!r})")
+        raise LineError(path, f"must not be negative (got {shorten(value)})")
+    if key is not None:
+        r = RANGES[key]
+        if not (r.low <= value <= r.high or (r.zero and value == 0)):
+            raise LineError(path, f"{r.text()} (got {shorten(value)})")
 
 
 def _check_name(path: str, name: str) -> None:
     if not isinstance(name, str) or not _NAME.fullmatch(name):  # match() would let a trailing newline through
-        raise LineError(path, f"name must be letters, digits, '_' and '-' only (got {name!r})")
+        raise LineError(path, f"name must be letters, digits, '_' and '-' only (got {shorten(name)})")
+    if len(name) > MAX_NAME_LENGTH:
+        raise LineError(path, f"name must be at most {MAX_NAME_LENGTH} characters (got {len(name)}: {shorten(name, 40)})")
+
+
+def _names(names: Iterable[str], most: int = 8) -> str:
+    """``a, b, c`` for a message; a long list is cut after ``most`` names."""
+    names = list(names)
+    text = ", ".join(names[:most])
+    return text + f", ... ({len(names)} in all)" if len(names) > most else text
 
 
 @dataclass(frozen=True)
@@ -109,9 +191,9 @@ class Web:
             object.__setattr__(self, "material", MaterialKind(self.material))
         except ValueError:
             allowed = ", ".join(k.value for k in MaterialKind)
-            raise LineError("material", f"unknown material {self.material!r}; expected one of: {allowed}") from None
+            raise LineError("material", f"unknown material {shorten(self.material)}; expected one of: {allowed}") from None
         for name in ("youngs_modulus", "width", "thickness", "density"):
-            _check_number(name, getattr(self, name))
+            _check_number(name, getattr(self, name), key=name)
 
     @property
     def area(self) -> float:
@@ -165,25 +247,25 @@ class Roller:
             object.__setattr__(self, "kind", RollerKind(self.kind))
         except ValueError:
             allowed = ", ".join(k.value for k in RollerKind)
-            raise LineError("kind", f"unknown roller kind {self.kind!r}; expected one of: {allowed}") from None
-        _check_number("radius", self.radius)
-        _check_number("inertia", self.inertia)
-        _check_number("friction", self.friction, positive=False)
+            raise LineError("kind", f"unknown roller kind {shorten(self.kind)}; expected one of: {allowed}") from None
+        _check_number("radius", self.radius, key="radius")
+        _check_number("inertia", self.inertia, key="inertia")
+        _check_number("friction", self.friction, positive=False, key="friction")
         if self.kind is RollerKind.IDLE:
             if self.torque_gain is not None:
                 raise LineError("torque_gain", "an idle roller has no motor; remove torque_gain or make it driven")
         elif self.torque_gain is None:
             object.__setattr__(self, "torque_gain", 1.0)
         else:
-            _check_number("torque_gain", self.torque_gain)
+            _check_number("torque_gain", self.torque_gain, key="torque_gain")
         if self.is_roll:
             if self.core_radius is None:
                 raise LineError("core_radius", f"required for the {self.kind.value} roll")
-            _check_number("core_radius", self.core_radius)
+            _check_number("core_radius", self.core_radius, key="core_radius")
             if self.radius < self.core_radius:
                 raise LineError("radius", f"roll radius {self.radius} m is below its core radius {self.core_radius} m")
             if self.full_radius is not None:
-                _check_number("full_radius", self.full_radius)
+                _check_number("full_radius", self.full_radius, key="full_radius")
                 if self.radius > self.full_radius:
                     raise LineError("radius", f"roll radius {self.radius} m is above its full radius {self.full_radius} m")
         else:
@@ -223,9 +305,9 @@ class Span:
 
     def __post_init__(self) -> None:
         _check_name("name", self.name)
-        _check_number("length", self.length)
+        _check_number("length", self.length, key="length")
         if self.tension is not None:
-            _check_number("tension", self.tension)
+            _check_number("tension", self.tension, key="tension")
 
 
 @dataclass(frozen=True)
@@ -365,9 +447,9 @@ class Line:
             object.__setattr__(self, "transport", Transport(self.transport))
         except ValueError:
             allowed = ", ".join(k.value for k in Transport)
-            raise LineError("line.transport", f"unknown transport {self.transport!r}; expected one of: {allowed}") from None
-        _check_number("line.speed", self.speed)
-        _check_number("line.wound_tension", self.wound_tension, positive=False)
+            raise LineError("line.transport", f"unknown transport {shorten(self.transport)}; expected one of: {allowed}") from None
+        _check_number("line.speed", self.speed, key="speed")
+        _check_number("line.wound_tension", self.wound_tension, positive=False, key="wound_tension")
         self._check_kinds()
         self._check_names()
         self._resolve_full_radii()
@@ -380,6 +462,8 @@ class Line:
         rollers, spans = self.rollers, self.spans
         if len(rollers) < 2:
             raise LineError("line.rollers", f"a line needs at least an unwind and a rewind roll (got {len(rollers)} roller(s))")
+        if len(rollers) > MAX_ROLLERS:
+            raise LineError("line.rollers", f"a line has at most {MAX_ROLLERS} rollers (got {len(rollers)})")
         if rollers[0].kind is not RollerKind.UNWIND:
             raise LineError("line.rollers[0].kind", f"the first roller must be the unwind roll (got {rollers[0].kind.value})")
         last = len(rollers) - 1
@@ -400,7 +484,7 @@ class Line:
         items += [(f"line.spans[{j}].name", s.name) for j, s in enumerate(self.spans)]
         for path, name in items:
             if name in seen:
-                raise LineError(path, f"duplicate name {name!r} (already used at {seen[name]})")
+                raise LineError(path, f"duplicate name {shorten(name)} (already used at {seen[name]})")
             seen[name] = path
 
     def _resolve_full_radii(self) -> None:
@@ -427,9 +511,9 @@ class Line:
             object.__setattr__(self, "master", master)
             return
         if self.master not in names:
-            raise LineError("line.master", f"unknown roller {self.master!r}; rollers are: {', '.join(names)}")
+            raise LineError("line.master", f"unknown roller {shorten(self.master)}; rollers are: {_names(names)}")
         if not self.rollers[names.index(self.master)].is_driven:
-            raise LineError("line.master", f"roller {self.master!r} is idle; the master must be driven")
+            raise LineError("line.master", f"roller {shorten(self.master)} is idle; the master must be driven")
 
     def _build_zones(self) -> tuple[Zone, ...]:
         driven = [i for i, r in enumerate(self.rollers) if r.is_driven]
@@ -447,7 +531,7 @@ class Line:
             spans = tuple(spans)
             idlers = tuple(j + 1 for j in spans[:-1])
             setpoints = [j for j in spans if self.spans[j].tension is not None]
-            names = ", ".join(self.spans[j].name for j in spans)
+            names = _names(self.spans[j].name for j in spans)
             if spans and not setpoints:
                 raise LineError(
                     f"line.spans[{spans[0]}].tension" if len(spans) == 1 else "line.spans",
@@ -458,7 +542,7 @@ class Line:
                 raise LineError(
                     f"line.spans[{setpoints[1]}].tension",
                     f"tension zone {self.rollers[d].name!r} (spans {names}) has {len(setpoints)} tension setpoints "
-                    f"({', '.join(self.spans[j].name for j in setpoints)}); give exactly one",
+                    f"({_names(self.spans[j].name for j in setpoints)}); give exactly one",
                 )
             zones.append(Zone(self.rollers[d].name, kind, d, spans, idlers, setpoints[0] if setpoints else None))
         return tuple(zones)
@@ -468,13 +552,25 @@ class Line:
         for zone in self.zones:
             for j in zone.spans:
                 if not t[j] > 0:
-                    drag = ", ".join(self.rollers[k].name for k in zone.idlers)
+                    drag = _names(self.rollers[k].name for k in zone.idlers)
                     raise LineError(
                         f"line.spans[{j}]",
                         f"steady tension in span {self.spans[j].name!r} would be {t[j]:.4g} N <= 0: the friction "
                         f"of the idlers ({drag}) is larger than the setpoint "
                         f"{self.spans[zone.setpoint_span].tension} N of zone {zone.name!r} can carry",
                     )
+        EA = self.web.youngs_modulus * self.web.area
+        lo, hi = STRAIN_RANGE.low, STRAIN_RANGE.high
+        for j, tj in enumerate(t):
+            strain = tj / EA
+            if not lo <= strain <= hi:
+                path = f"line.spans[{j}].tension" if self.spans[j].tension is not None else f"line.spans[{j}]"
+                raise LineError(
+                    path,
+                    f"steady tension {tj:.4g} N in span {self.spans[j].name!r} is a strain t/(E A) of {strain:.3g} "
+                    f"(E A = {EA:.4g} N); it must be between {_num(lo)} and {_num(hi)} (1000 %): check the tension, "
+                    "the modulus and the web's width and thickness",
+                )
 
     # ----------------------------------------------------------- look-ups
     @functools.cached_property
@@ -501,7 +597,7 @@ class Line:
         for z in self.zones:
             if z.name == name:
                 return z
-        raise KeyError(f"line {self.name!r} has no zone {name!r}; zones: {', '.join(z.name for z in self.zones)}")
+        raise KeyError(f"line {self.name!r} has no zone {shorten(name)}; zones: {_names(z.name for z in self.zones)}")
 
     @property
     def n_rollers(self) -> int:
@@ -550,7 +646,7 @@ class Line:
             try:
                 i = self.roller_index(name)
             except KeyError:
-                raise LineError("radius", f"line {self.name!r} has no roller {name!r}") from None
+                raise LineError("radius", f"line {self.name!r} has no roller {shorten(name)}") from None
             r = rollers[i]
             if not r.is_roll:
                 raise LineError(f"radius.{name}", f"only the unwind and rewind rolls have a variable radius ({name!r} is {r.kind.value})")
