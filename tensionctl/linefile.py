@@ -9,7 +9,12 @@ the field path and what is wrong, e.g.::
 
 YAML is read with two corrections to PyYAML's YAML 1.1 habits: numbers such as ``1e-3``
 (no dot) are floats, as in YAML 1.2, and a key given twice in one mapping is an error
-rather than silently taking the last value.
+rather than silently taking the last value.  Reading is bounded, so that no file, however
+hostile, makes the loader hang or overflow the stack: lists and mappings may be nested at
+most :data:`MAX_DEPTH` deep, aliases (``*name``) may expand to at most
+:data:`MAX_ALIAS_NODES` nodes in all (a "billion laughs" file is refused while it is read,
+before anything expands it) and may not refer to a node that contains them.  Values quoted
+in error messages are cut to :data:`~tensionctl.errors.QUOTE_LIMIT` characters.
 """
 
 from __future__ import annotations
@@ -23,14 +28,15 @@ from typing import Annotated, Any, Optional
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
-from .errors import LineError, LineFileError
-from .line import Line, Roller, RollerKind, Span, Transport, Web
+from .errors import LineError, LineFileError, clip, shorten
+from .line import MAX_NAME_LENGTH, Line, Roller, RollerKind, Span, Transport, Web
 from .materials import MaterialKind
 
-__all__ = ["load_line", "line_from_mapping", "read_yaml", "schema_error", "LINE_KEYS", "DESIGN_KEYS"]
+__all__ = ["load_line", "line_from_mapping", "read_yaml", "parse_yaml", "schema_error", "LINE_KEYS", "DESIGN_KEYS",
+           "MAX_DEPTH", "MAX_ALIAS_NODES"]
 
 Number = Annotated[float, Strict()]  # int or float; no strings, no booleans
-Name = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+$")]
+Name = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+$", max_length=MAX_NAME_LENGTH)]
 
 
 class _Schema(BaseModel):
@@ -97,8 +103,86 @@ _FLOAT_12 = re.compile(
 )
 
 
+MAX_DEPTH = 50
+"""Lists and mappings nested deeper than this are refused (a line file needs 4 levels, a gain
+file 9)."""
+
+MAX_ALIAS_NODES = 10_000
+"""Budget of nodes that aliases may expand to, summed over every alias of a file (an alias
+``*a`` of a mapping of three keys and values costs 7).  Files that share roller defaults with
+``<<: *defaults`` use a few hundred at most."""
+
+_PROBLEM_CHARS = 200  # a YAML problem text (it can quote an anchor or a tag) is cut to this
+
+
 class _Loader(yaml.SafeLoader):
-    """SafeLoader with YAML 1.2 floats (``1e-3``) and duplicate keys refused."""
+    """SafeLoader with YAML 1.2 floats (``1e-3``), duplicate keys refused, and bounded:
+    nesting depth, alias expansion and cycles checked while composing; a value its
+    constructor cannot read (an over-long integer, a 30 February) is a YAML error at its
+    line and column."""
+
+    def __init__(self, stream: Any) -> None:
+        super().__init__(stream)
+        self._depth = 0  # collections open around the node being composed
+        self._aliased = 0  # nodes reached through aliases so far
+        self._size: dict[int, int] = {}  # id(node) -> node count with aliases expanded (when complete)
+
+    def compose_node(self, parent: Any, index: Any) -> yaml.Node:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            node = super().compose_node(parent, index)  # an undefined alias raises here
+            size = self._size.get(id(node))
+            if size is None:
+                raise yaml.composer.ComposerError(
+                    None, None, f"alias *{clip(event.anchor, 40)} refers to a list or mapping that contains it "
+                    "(a cycle)", event.start_mark)
+            self._aliased += size
+            if self._aliased > MAX_ALIAS_NODES:
+                raise yaml.composer.ComposerError(
+                    None, None, f"aliases expand to more than {MAX_ALIAS_NODES} nodes (an alias bomb?); a line, "
+                    "design or gain file needs few aliases or none", event.start_mark)
+            return node
+        event = self.peek_event()
+        collection = isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent))
+        if collection:
+            if self._depth >= MAX_DEPTH:
+                raise yaml.composer.ComposerError(
+                    None, None, f"lists and mappings nested more than {MAX_DEPTH} deep; a line, design or gain "
+                    "file needs at most 10 levels", event.start_mark)
+            self._depth += 1
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            if collection:
+                self._depth -= 1
+        size = self._size
+        if isinstance(node, yaml.SequenceNode):
+            size[id(node)] = 1 + sum(size[id(item)] for item in node.value)
+        elif isinstance(node, yaml.MappingNode):
+            size[id(node)] = 1 + sum(size[id(k)] + size[id(v)] for k, v in node.value)
+        else:
+            size[id(node)] = 1
+        return node
+
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+        try:
+            return super().construct_object(node, deep=deep)
+        except yaml.YAMLError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a constructor choking on the file's text: a YAML error
+            tag = str(node.tag).replace("tag:yaml.org,2002:", "!!")
+            if isinstance(node, yaml.ScalarNode):
+                value = node.value
+                if tag == "!!int" and "digits" in str(exc):  # CPython's limit on int() of long text
+                    problem = f"the integer {shorten(value, 40)} is too long to read ({len(value)} characters)"
+                elif tag == "!!timestamp" and isinstance(exc, ValueError):
+                    problem = f"{shorten(value, 40)} is not a valid date or time ({clip(exc, 80)})"
+                else:
+                    problem = f"cannot read {shorten(value, 40)} as {clip(tag, 40)}"
+            else:
+                kind = "list" if isinstance(node, yaml.SequenceNode) else "mapping"
+                problem = f"cannot read this {kind} as {clip(tag, 40)}"
+            raise yaml.constructor.ConstructorError(None, None, problem, node.start_mark) from None
 
 
 _Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
@@ -128,7 +212,7 @@ def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = Fal
             ) from None
         if key in seen:
             raise _DuplicateKey(
-                "while reading a mapping", node.start_mark, f"key {key!r} is given twice", key_node.start_mark
+                "while reading a mapping", node.start_mark, f"key {shorten(key)} is given twice", key_node.start_mark
             )
         seen[key] = True
     return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
@@ -138,7 +222,7 @@ _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _constru
 
 
 def read_yaml(path: str | os.PathLike[str]) -> Any:
-    """Read a YAML file with tensionctl's loader; errors become :class:`LineFileError`."""
+    """Read a YAML file with tensionctl's bounded loader; errors become :class:`LineFileError`."""
     file = os.fspath(path)
     try:
         text = Path(file).read_text(encoding="utf-8")
@@ -150,19 +234,32 @@ def read_yaml(path: str | os.PathLike[str]) -> Any:
         raise LineFileError(file, "", f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except OSError as exc:
         raise LineFileError(file, "", f"cannot be read ({exc.strerror})") from None
+    return parse_yaml(text, file)
+
+
+def parse_yaml(text: str, file: str) -> Any:
+    """Parse YAML ``text`` (read from ``file``, named in errors) with tensionctl's bounded loader.
+
+    Raises
+    ------
+    LineFileError
+        For invalid YAML, a key given twice, nesting deeper than :data:`MAX_DEPTH`, aliases
+        beyond :data:`MAX_ALIAS_NODES` or in a cycle, and values that cannot be read; the
+        message gives the line and column.
+    """
     try:
         return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader derives from SafeLoader
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "somewhere"
-        raise LineFileError(file, "", f"invalid YAML at {where}: {exc.problem}") from None
+        raise LineFileError(file, "", f"invalid YAML at {where}: {clip(exc.problem, _PROBLEM_CHARS)}") from None
     except yaml.reader.ReaderError as exc:  # a control character; its str() spans two lines
         before = text[: exc.position]
         where = f"line {before.count(chr(10)) + 1}, column {exc.position - before.rfind(chr(10))}"
         char = f"#x{exc.character:04x}" if isinstance(exc.character, int) else repr(exc.character)
         raise LineFileError(file, "", f"invalid YAML at {where}: {exc.reason} (character {char})") from None
     except yaml.YAMLError as exc:
-        raise LineFileError(file, "", f"invalid YAML: {exc}") from None
+        raise LineFileError(file, "", f"invalid YAML: {clip(exc, _PROBLEM_CHARS)}") from None
 
 
 # ------------------------------------------------------------- error formatting
@@ -174,7 +271,8 @@ def _path(loc: tuple[Any, ...]) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            out += f".{part}" if out else str(part)
+            part = clip(part, 80)  # an unknown key may be long
+            out += f".{part}" if out else part
     return out
 
 
@@ -211,31 +309,35 @@ def _describe(error: dict[str, Any], root: type[BaseModel]) -> tuple[str, str]:
     if kind == "missing":
         return path, "required key is missing"
     if kind == "invalid_key":  # the last element of loc is the offending key, not a list index
-        return _path(loc[:-1]), f"key {loc[-1]!r} must be a text string"
+        return _path(loc[:-1]), f"key {shorten(loc[-1])} must be a text string"
     if kind == "extra_forbidden":
         model = _model_at(root, loc)
         allowed = list(model.model_fields) if model is not None else []
-        hint = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
-        text = f"unknown key {loc[-1]!r}"
+        hint = difflib.get_close_matches(clip(loc[-1], 80), allowed, n=1)
+        text = f"unknown key {shorten(loc[-1])}"
         if hint:
             text += f" (did you mean {hint[0]!r}?)"
         if allowed:
             text += f"; allowed keys: {', '.join(allowed)}"
         return path, text
     if kind in ("float_type", "float_parsing"):
-        return path, f"must be a number (got {got!r})"
+        if isinstance(got, int) and not isinstance(got, bool):  # an integer beyond a double's range
+            return path, f"must be a number of magnitude below about 1.8e308 (got {shorten(got)})"
+        return path, f"must be a number (got {shorten(got)})"
     if kind == "string_type":
-        return path, f"must be a text string (got {got!r})"
+        return path, f"must be a text string (got {shorten(got)})"
     if kind == "string_pattern_mismatch":
-        return path, f"name must be letters, digits, '_' and '-' only (got {got!r})"
+        return path, f"name must be letters, digits, '_' and '-' only (got {shorten(got)})"
+    if kind == "string_too_long":
+        return path, f"name must be at most {error['ctx']['max_length']} characters (got {len(got)}: {shorten(got, 40)})"
     if kind == "enum":
-        return path, f"got {got!r}; expected {error['ctx']['expected']}"
+        return path, f"got {shorten(got)}; expected {error['ctx']['expected']}"
     what = "nothing" if got is None else type(got).__name__
     if kind == "list_type":
         return path, f"must be a list (got {what})"
     if kind in ("model_type", "model_attributes_type", "dict_type"):
         return path, f"must be a mapping of keys to values (got {what})"
-    return path, f"{error['msg']} (got {got!r})"
+    return path, f"{error['msg']} (got {shorten(got)})"
 
 
 def schema_error(exc: ValidationError, root: type[BaseModel], prefix: str = "") -> LineError:

@@ -38,7 +38,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
 from .._version import __version__
-from ..errors import LineError, LineFileError
+from ..errors import LineError, LineFileError, clip, shorten
 from ..line import Line
 from ..linefile import read_yaml
 from .base import Controller, DesignError, check_material
@@ -102,11 +102,20 @@ def line_parameters(line: Line) -> dict[str, Any]:
 
 def fingerprint(line: Line) -> str:
     """``sha256:<hex>`` of the canonical JSON of :func:`line_parameters`."""
-    return _digest(line_parameters(line))
+    digest = _digest(line_parameters(line))
+    assert digest is not None  # a line's parameters are flat text keys and scalars
+    return digest
 
 
-def _digest(parameters: dict[str, Any]) -> str:
-    text = json.dumps(parameters, sort_keys=True, separators=(",", ":"), default=str)
+def _digest(parameters: dict[str, Any]) -> str | None:
+    """The fingerprint of ``parameters``, or None when they have no canonical JSON form (a gain
+    file's parameters edited into nested keys of mixed types, an integer too long to print):
+    no fingerprint matches them.  The size of ``parameters`` is bounded by the loader (aliases
+    and nesting, :func:`~tensionctl.linefile.read_yaml`), so this cannot run away."""
+    try:
+        text = json.dumps(parameters, sort_keys=True, separators=(",", ":"), default=str)
+    except (TypeError, ValueError, RecursionError):
+        return None
     return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -315,8 +324,8 @@ class _GainFile(_Strict):
 def _mismatch(file: str, stored: dict[str, Any], line: Line) -> GainFileError:
     here = line_parameters(line)
     diffs = [k for k in sorted(set(stored) | set(here)) if stored.get(k, "<absent>") != here.get(k, "<absent>")]
-    shown = "; ".join(f"line.{k} is {here.get(k, '<absent>')!r} here, {stored.get(k, '<absent>')!r} in the file"
-                      for k in diffs[:3])
+    shown = "; ".join(f"line.{clip(k)} is {shorten(here.get(k, '<absent>'))} here, "
+                      f"{shorten(stored.get(k, '<absent>'))} in the file" for k in diffs[:3])
     more = f" (and {len(diffs) - 3} more)" if len(diffs) > 3 else ""
     return GainFileError(file, "line.fingerprint", f"the gains were designed for another line: {shown}{more}")
 
@@ -337,13 +346,14 @@ def _read(path: str | os.PathLike[str], line: Line | None) -> tuple[str, dict[st
         raise GainFileError(file, "schema_version", f"required key is missing; this tensionctl reads {SCHEMA_VERSION}")
     version = data["schema_version"]
     if type(version) is not int or version != SCHEMA_VERSION:
-        raise GainFileError(file, "schema_version", f"unsupported {version!r}; this tensionctl reads {SCHEMA_VERSION}")
+        raise GainFileError(file, "schema_version", f"unsupported {shorten(version)}; this tensionctl reads {SCHEMA_VERSION}")
     try:
         doc = _GainFile.model_validate(data)
     except ValidationError as exc:
         err = plain_schema_error(exc, _GainFile)
         raise GainFileError(file, err.path, err.problem) from None
-    if doc.line.fingerprint != _digest(doc.line.parameters):
+    own = _digest(doc.line.parameters)
+    if own is None or doc.line.fingerprint != own:
         raise GainFileError(file, "line.fingerprint", "does not match the file's own line.parameters: "
                             "the file was edited or damaged")
     if line is not None and doc.line.fingerprint != fingerprint(line):
