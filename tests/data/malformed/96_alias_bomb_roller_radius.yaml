@@ -1,0 +1,18 @@
+# expect: invalid YAML at line 12, column 216: aliases expand to more than 10000 nodes (an alias bomb?); a line, design or gain file needs few aliases or none
+# an alias bomb as the radius of idler1 (flow style, one line)
+line:
+  name: pet-film-4roll
+  web: {material: neo-hookean, youngs_modulus: 4.0e9, width: 0.3, thickness: 5.0e-5, density: 1390}
+  speed: 1.0
+  transport: kinematic
+  wound_tension: 0.0
+  master: lead
+  rollers:
+    - {name: unwind, kind: unwind, core_radius: 0.04, radius: 0.065, inertia: 8.5e-3, friction: 1e-3, torque_gain: 1.0}
+    - {name: idler1, kind: idle, radius: [&c0 [1, 1, 1, 1, 1, 1, 1, 1], &c1 [*c0, *c0, *c0, *c0, *c0, *c0, *c0, *c0], &c2 [*c1, *c1, *c1, *c1, *c1, *c1, *c1, *c1], &c3 [*c2, *c2, *c2, *c2, *c2, *c2, *c2, *c2], &c4 [*c3, *c3, *c3, *c3, *c3, *c3, *c3, *c3]], inertia: 1.1e-3, friction: 2.0e-4}
+    - {name: lead, kind: driven, radius: 0.025, inertia: 1.1e-3, friction: 5.0e-4, torque_gain: 1.0}
+    - {name: rewind, kind: rewind, core_radius: 0.02, radius: 0.026, inertia: 1.1e-3, friction: 1.0e-3}
+  spans:
+    - {name: s1, length: 0.75, tension: 14.0}
+    - {name: s2, length: 1.2}
+    - {name: s3, length: 1.25, tension: 14.0}
