@@ -14,7 +14,7 @@ import os
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError
 from pydantic_core import PydanticCustomError
 
 from ..errors import LineError, LineFileError
@@ -33,6 +33,8 @@ __all__ = [
     "load_design",
     "design_from_mapping",
     "controller_settings",
+    "SAMPLE_TIME_RANGE",
+    "MAX_ITER_LIMIT",
 ]
 
 Name = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+$")]
@@ -41,6 +43,31 @@ NonNegative = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)]
 Fraction = Annotated[float, Strict(), Field(gt=0, lt=1)]
 Gain = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 Flag = Annotated[bool, Strict()]
+
+
+SAMPLE_TIME_RANGE = (1e-6, 10.0)
+"""Allowed controller sample times, s.  Below 1 µs no drive samples (current loops run at
+8-32 kHz), the zero-order-hold model is the identity to within rounding (``A_d - I`` of order
+1e-9 and less: the discrete designs lose their digits) and a 1 s run is already a million
+controller samples; above 10 s the Nyquist frequency, 0.31 rad/s, is below any tension loop's
+useful crossover (span time constants L/v are 0.01-10 s), and the free tension modes grow
+by factors beyond double precision over one sample."""
+
+
+def _sample_time_in_range(Ts: float) -> float:
+    lo, hi = SAMPLE_TIME_RANGE
+    if lo <= Ts <= hi:
+        return Ts
+    why = ("faster than any drive samples, and the discrete model would lose its digits" if Ts < lo
+           else "its Nyquist frequency would be below any tension loop's crossover")
+    raise PydanticCustomError("tensionctl", f"must be from {lo:g} to {hi:g} s: {why}")
+
+
+SampleTime = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False), AfterValidator(_sample_time_in_range)]
+
+MAX_ITER_LIMIT = 1_000_000
+"""Largest OSQP iteration limit per MPC step: a million iterations already last seconds per
+controller step on a short line (OSQP itself refuses, with a TypeError, counts beyond 32 bits)."""
 
 
 class Method(str, enum.Enum):
@@ -65,8 +92,9 @@ class _Settings(BaseModel):
     """Controller name (used by ``--controller`` and in gain files)."""
     material: Optional[MaterialKind] = None
     """Which κ the design uses: ``neo-hookean`` (κ̄) or ``hookean`` (κ̄*); default the line's."""
-    sample_time: Optional[Positive] = 0.001
-    """Controller sample time, s; ``null`` for a continuous-time design (PI and LQR only)."""
+    sample_time: Optional[SampleTime] = 0.001
+    """Controller sample time, s, from 1e-6 to 10 (:data:`SAMPLE_TIME_RANGE`); ``null`` for a
+    continuous-time design (PI and LQR only)."""
     torque_limits: dict[Name, Positive] = {}
     """Per driven roller, the largest |motor input| around zero, in input units (N m for a
     unit torque gain).  Default for each: 3 × the larger of its steady input and the input that
@@ -155,8 +183,8 @@ class MPCSettings(_Settings):
     solved with OSQP: the QP is built once, each step updates vectors and warm-starts."""
 
     method: Literal[Method.MPC] = Method.MPC
-    sample_time: Positive = 0.01
-    """Sample time, s (required: MPC is discrete)."""
+    sample_time: SampleTime = 0.01
+    """Sample time, s, from 1e-6 to 10 (required: MPC is discrete)."""
     horizon: Annotated[int, Strict(), Field(ge=1, le=500)] = 20
     """Prediction horizon, steps."""
     tension_weight: Positive = 1.0
@@ -176,8 +204,8 @@ class MPCSettings(_Settings):
     """Gain β of the constant-disturbance estimator (1: dead-beat, smaller: filters noise)."""
     eps: Positive = 1e-4
     """OSQP absolute and relative tolerance."""
-    max_iter: Annotated[int, Strict(), Field(ge=10)] = 4000
-    """OSQP iteration limit per step."""
+    max_iter: Annotated[int, Strict(), Field(ge=10, le=MAX_ITER_LIMIT)] = 4000
+    """OSQP iteration limit per step, at most :data:`MAX_ITER_LIMIT` (1e6)."""
 
 
 ControllerSettings = Union[PISettings, LQRSettings, MPCSettings]
@@ -224,6 +252,8 @@ def _plain(error: Any) -> dict[str, Any]:
             text = f"must be at most {ctx['le']:g}"
         else:
             text = "must be finite"
+    elif kind == "tensionctl":  # our own validators' words
+        text = error["msg"]
     elif kind in ("int_type", "int_from_float", "int_parsing"):
         text = "must be a whole number"
     elif kind in ("bool_type", "bool_parsing"):
