@@ -12,25 +12,116 @@ Signal conventions (physical units):
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Callable, Iterator, Mapping, Sequence
 
 import control
 import numpy as np
 
 from .._physics import LineArrays
+from ..errors import LineFileError, OperatingPointError
 from ..line import Line
 from ..materials import MaterialKind
 from ..operating import OperatingPoint, operating_point
 from .settings import ControllerSettings
 
-__all__ = ["Controller", "DesignError", "Feedforward", "StepInfo", "torque_limits", "schedule_radii", "interpolate"]
+__all__ = ["Controller", "DesignError", "Feedforward", "StepInfo", "torque_limits", "schedule_radii", "interpolate",
+           "numerics", "blame", "designs", "design_error_in_file", "design_from_file"]
 
 
 class DesignError(ValueError):
-    """A design specification cannot be met (the message says which loop and why)."""
+    """A design specification cannot be met (the message says which loop and why).
+
+    Attributes
+    ----------
+    problem : str
+        What cannot be met, naming the zone and loop (the message without the controller).
+    field : str
+        The setting to change, as a path inside the controller's entry of a design file
+        (``speed_bandwidth``, ``loops.unwind.tension_bandwidth``, ``torque_limits.lead``), or
+        ``""`` when no single setting is to blame.
+    controller : str or None
+        Name of the controller being designed; set on the way out of the design functions
+        (:func:`~tensionctl.design_controller`), so the message starts ``controller 'name': ``.
+    """
+
+    def __init__(self, problem: str, field: str = "", controller: str | None = None) -> None:
+        self.problem = problem
+        self.field = field
+        self.controller = controller
+        super().__init__(f"controller {controller!r}: {problem}" if controller else problem)
+
+    def of(self, controller: str) -> "DesignError":
+        """The same error, naming ``controller`` (unchanged if it names one already)."""
+        return self if self.controller else DesignError(self.problem, self.field, controller)
+
+
+_NUMERICAL = (np.linalg.LinAlgError, ZeroDivisionError, OverflowError, FloatingPointError)
+
+
+@contextmanager
+def numerics(what: str, field: str = "") -> Iterator[None]:
+    """Turn a numerical failure inside the block (a singular matrix, an eigenvalue or Riccati
+    solver that does not converge, an overflow) into a :class:`DesignError` naming ``what``
+    (the zone, loop and radius being designed)."""
+    try:
+        yield
+    except _NUMERICAL as exc:
+        detail = str(exc) or type(exc).__name__
+        raise DesignError(f"{what}: numerical failure ({detail}); the line's model is too ill-conditioned "
+                          "for this design: check the line's inertias, frictions and stiffness, or the "
+                          "controller's settings", field) from None
+
+
+@contextmanager
+def blame(field: str) -> Iterator[None]:
+    """A :class:`DesignError` raised inside the block without a field gets ``field`` (the setting
+    the user can change to meet it)."""
+    try:
+        yield
+    except DesignError as exc:
+        if exc.field:
+            raise
+        raise DesignError(exc.problem, field, exc.controller) from None
+
+
+def designs(func: Callable[..., "Controller"]) -> Callable[..., "Controller"]:
+    """Decorate a design function ``f(settings, line)``: every :class:`DesignError` leaving it
+    names the controller, and a numerical failure not caught closer to its cause becomes one."""
+
+    @functools.wraps(func)
+    def wrapper(settings, line, *args, **kwargs):
+        try:
+            with numerics("design"):
+                return func(settings, line, *args, **kwargs)
+        except DesignError as exc:
+            raise exc.of(settings.name) from None
+
+    return wrapper
+
+
+def design_error_in_file(exc: DesignError, file: str, index: int) -> LineFileError:
+    """A :class:`DesignError` of the controller ``controllers[index]`` of the design file
+    ``file`` as the file error a user sees: ``FILE: controllers[index].FIELD: controller
+    'name': problem``."""
+    path = f"controllers[{index}]" + (f".{exc.field}" if exc.field else "")
+    return LineFileError(file, path, str(exc))
+
+
+def design_from_file(settings: ControllerSettings, line: Line, file: str, index: int) -> "Controller":
+    """:func:`~tensionctl.design_controller` for the controller ``controllers[index]`` of the
+    design file ``file``: a design that cannot be met raises :class:`~tensionctl.LineFileError`
+    naming the file and the field (``FILE: controllers[index].speed_bandwidth: ...``)."""
+    from .gains import design_controller  # gains imports the design methods, which import this module
+
+    try:
+        return design_controller(settings, line)
+    except DesignError as exc:
+        raise design_error_in_file(exc.of(settings.name), file, index) from None
 
 
 @dataclass
@@ -165,9 +256,13 @@ class Controller(ABC):
         self.line = line
         self.material = material
         self.sample_time = settings.sample_time
-        self.op = operating_point(line, material)
+        try:
+            self.op = operating_point(line, material)
+            self.limits = torque_limits(line, self.op, settings.torque_limits)
+        except OperatingPointError as exc:  # the line's own law has one (checked on loading): this one has not
+            raise DesignError(f"the line has no operating point on the {MaterialKind(material).value} law the "
+                              f"design uses: {exc}", "material") from None
         self.ff = Feedforward(line, self.op)
-        self.limits = torque_limits(line, self.op, settings.torque_limits)
         self.input_names = tuple(f"u_{line.rollers[i].name}" for i in line.driven)
         self.reference_names = tuple(
             f"r_t_{line.spans[z.setpoint_span].name}" for z in line.zones if z.setpoint_span is not None
@@ -175,9 +270,13 @@ class Controller(ABC):
         self.u0 = np.array([self.op.torque[line.rollers[i].name] for i in line.driven])
         for name, lim, u in zip(self.input_names, self.limits, self.u0):
             if not lim > abs(u):
+                roller = name[2:]
+                given = roller in settings.torque_limits
                 raise DesignError(
-                    f"controller {self.name!r}: torque limit {lim:g} of {name} is not above its steady input "
-                    f"{u:.4g}: the line cannot be held at its operating point"
+                    f"torque limit {lim:g} of {name} is not above its steady input {u:.4g}: the line cannot "
+                    "be held at its operating point" + ("" if given else " (the default limit: give one)"),
+                    f"torque_limits.{roller}" if given else "torque_limits",
+                    self.name,
                 )
         self.info = StepInfo()
         self._last_v_ref: float | None = None

@@ -21,7 +21,7 @@ from ..linear import linearize
 from ..linear.build import ModelCache
 from ..linear.model import zoh
 from ..operating import operating_point
-from .base import Controller, DesignError, check_material, interpolate, schedule_radii, torque_limits
+from .base import Controller, DesignError, check_material, designs, interpolate, numerics, schedule_radii, torque_limits
 from .settings import LQRSettings, Structure
 
 __all__ = ["LQRBlock", "LQRDesign", "LQRController", "design_lqr", "interconnected_check", "InterconnectedCheck"]
@@ -119,6 +119,9 @@ def _solve(A, B, Q, R, discrete: bool, what: str):
             K = np.linalg.solve(R, B.T @ P)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise DesignError(f"{what}: the Riccati equation has no stabilising solution ({exc})") from None
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(K))):
+        raise DesignError(f"{what}: the Riccati solution is not finite (the model or the weights are too "
+                          "ill-conditioned)")
     return P, K
 
 
@@ -158,6 +161,7 @@ class InterconnectedCheck:
         return self.stable and self.abscissa_line <= 0.5 * self.abscissa_blocks
 
 
+@designs
 def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
     """Design the LQR (decentralised or centralised) for ``line``."""
     material = check_material(line, settings.material)
@@ -171,16 +175,19 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
     models = ModelCache(line, material)
     master = f"v_{line.master}"
     if settings.structure is Structure.CENTRALISED:
-        model = linearize(line, "exact", material=material)
-        A = np.asarray(np.linalg.solve(np.diag(model.M), model.C_full.toarray()))
-        B = model.B_u.toarray() / model.M[:, None]
-        integrals = tuple(setpoint) + (master,)
-        Ci = np.zeros((len(integrals), model.n_states))
-        for k, name in enumerate(integrals):
-            Ci[k, model.states.index(name)] = 1.0
-        Aa, Ba = _augment(A, B, Ci, Ts)
-        Q, R = _weights(line, model.states, integrals, op, settings, np.array([limits[u] for u in model.inputs]), setpoint)
-        P, K = _solve(Aa, Ba, Q, R, bool(Ts), "centralised LQR")
+        with numerics("centralised LQR: linear model of the line"):
+            model = linearize(line, "exact", material=material)
+            A = np.asarray(np.linalg.solve(np.diag(model.M), model.C_full.toarray()))
+            B = model.B_u.toarray() / model.M[:, None]
+            integrals = tuple(setpoint) + (master,)
+            Ci = np.zeros((len(integrals), model.n_states))
+            for k, name in enumerate(integrals):
+                Ci[k, model.states.index(name)] = 1.0
+            Aa, Ba = _augment(A, B, Ci, Ts)
+            Q, R = _weights(line, model.states, integrals, op, settings, np.array([limits[u] for u in model.inputs]),
+                            setpoint)
+        with numerics("centralised LQR"):
+            P, K = _solve(Aa, Ba, Q, R, bool(Ts), "centralised LQR")
         designs.append(LQRDesign("line", None, Aa, Ba, Q, R, P, K, bool(Ts)))
         blocks.append(LQRBlock("line", model.states, integrals, model.inputs, None,
                                np.array([0.0]), K[None, :, :]))
@@ -191,16 +198,18 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
             radii = schedule_radii(line, z.roller, settings.schedule_points) if roll else np.array([roller.radius])
             Ks = []
             for R_ in radii:
-                model = models.get({roll: float(R_)} if roll else None)
-                blk = model.zones[z.name]
-                A = np.linalg.solve(blk.M, blk.C)
-                B = np.linalg.solve(blk.M, blk.B)
-                integ = (f"t_{line.spans[z.setpoint_span].name}",) if z.setpoint_span is not None else (master,)
-                Ci = np.zeros((1, len(blk.states)))
-                Ci[0, blk.states.index(integ[0])] = 1.0
-                Aa, Ba = _augment(A, B, Ci, Ts)
-                Q, R = _weights(line, blk.states, integ, op, settings, np.array([limits[blk.inputs[0]]]), setpoint)
-                P, K = _solve(Aa, Ba, Q, R, bool(Ts), f"zone {z.name!r} at R = {R_:.4g} m")
+                where = f"zone {z.name!r} at R = {R_:.4g} m"
+                with numerics(where):
+                    model = models.get({roll: float(R_)} if roll else None)
+                    blk = model.zones[z.name]
+                    A = np.linalg.solve(blk.M, blk.C)
+                    B = np.linalg.solve(blk.M, blk.B)
+                    integ = (f"t_{line.spans[z.setpoint_span].name}",) if z.setpoint_span is not None else (master,)
+                    Ci = np.zeros((1, len(blk.states)))
+                    Ci[0, blk.states.index(integ[0])] = 1.0
+                    Aa, Ba = _augment(A, B, Ci, Ts)
+                    Q, R = _weights(line, blk.states, integ, op, settings, np.array([limits[blk.inputs[0]]]), setpoint)
+                    P, K = _solve(Aa, Ba, Q, R, bool(Ts), where)
                 designs.append(LQRDesign(z.name, float(R_) if roll else None, Aa, Ba, Q, R, P, K, bool(Ts)))
                 Ks.append(K)
             blocks.append(LQRBlock(z.name, blk.states, integ, blk.inputs, roll, np.asarray(radii, float), np.array(Ks)))

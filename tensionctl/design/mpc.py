@@ -25,6 +25,7 @@ predicted, else from the previous solution as it is (see :meth:`MPCController._w
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -35,7 +36,7 @@ import scipy.sparse as sp
 
 from ..line import Line
 from ..linear import linearize
-from .base import Controller, check_material
+from .base import Controller, DesignError, check_material, designs, numerics
 from .settings import MPCSettings
 
 __all__ = ["MPCController", "design_mpc", "MPCPrediction", "cvxpy_problem"]
@@ -45,6 +46,11 @@ _CHECK_TERMINATION = 5
 iterations. Its default, 25, makes every warm-started solve last at least 25 iterations where 5 to
 10 reach the tolerance; a check costs about half an iteration, so checking every iteration is no
 faster than every 5th."""
+
+_DENSE_LIMIT = 5e7
+"""Most entries of the dense prediction matrix (horizon² × states × inputs, 400 MB) that
+:meth:`MPCController.as_statespace` forms for margins and Bode plots; a longer horizon is refused at
+design time, with the field to change, instead of exhausting memory later."""
 
 _SHIFT_FACTOR = 0.5
 """The shifted warm start is taken only when it misses the new QP by less than this fraction of
@@ -97,10 +103,21 @@ class MPCController(Controller):
         super().__init__(settings, line, material)
         self.horizon = settings.horizon
         Ts = settings.sample_time
-        model = linearize(line, "exact", material=material)
-        self.model = model
-        dm = model.discretize(Ts)
+        with numerics("MPC: zero-order-hold model of the line"):
+            model = linearize(line, "exact", material=material)
+            self.model = model
+            dm = model.discretize(Ts)
         n, m = model.n_states, len(model.inputs)
+        if not (np.all(np.isfinite(dm.Ad)) and np.all(np.isfinite(dm.Bd))):
+            raise DesignError(f"MPC: the zero-order-hold model at sample time {Ts:g} s is not finite (a mode of "
+                              "the line grows too fast over one sample)", "sample_time")
+        dense = float(self.horizon) ** 2 * n * m
+        if dense > _DENSE_LIMIT:
+            raise DesignError(
+                f"MPC: horizon {self.horizon} on a line of {n} states and {m} inputs makes the unconstrained "
+                f"law's dense prediction matrix (horizon² × states × inputs = {dense:.3g} entries, which margins "
+                f"and Bode plots need) larger than {_DENSE_LIMIT:.0e}; shorten the horizon to at most "
+                f"{int(math.sqrt(_DENSE_LIMIT / (n * m)))}", "horizon")
         self.Ad, self.Bd = dm.Ad, dm.Bd[:, :m]
         self.n, self.m = n, m
         self.x_op = np.array([model.x_op[s] for s in model.states])
@@ -127,7 +144,12 @@ class MPCController(Controller):
              else settings.speed_weight / line.speed**2 for t in tracked]
         )
         self.Rd = np.diag(settings.input_rate_weight / self.limits**2)
-        self._build()
+        try:
+            with numerics("MPC: QP set-up"):
+                self._build()
+        except (osqp.OSQPException, osqp.SolverError) as exc:
+            raise DesignError(f"MPC: OSQP refused the QP ({exc or type(exc).__name__}); the line's model or the "
+                              "weights are too ill-conditioned") from None
         self._reset_state()
 
     # ---------------------------------------------------------------- QP
@@ -190,6 +212,9 @@ class MPCController(Controller):
         # bound's multiplier balancing the penalty ρ); the all-zero default leaves OSQP to find them
         self._cold_y = np.zeros(nC)
         self._cold_y[3 * nX + nU :] = -self._q_eps
+        if not all(np.all(np.isfinite(a.data)) for a in (self.P_qp, self.A_qp)):
+            raise DesignError("MPC: the QP's matrices are not finite (the line's model or the weights are too "
+                              "ill-conditioned)")
         self.solver = osqp.OSQP()
         self.solver.setup(
             self.P_qp, self._q.copy(), self.A_qp, self._l_fixed.copy(), self._u_fixed.copy(),
@@ -389,6 +414,7 @@ class MPCController(Controller):
         )
 
 
+@designs
 def design_mpc(settings: MPCSettings, line: Line) -> MPCController:
     """Build the MPC (its QP is set up once here)."""
     return MPCController(settings, line, check_material(line, settings.material))

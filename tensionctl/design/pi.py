@@ -25,7 +25,7 @@ import numpy as np
 from ..line import Line
 from ..linear.build import ModelCache
 from ..linear.model import zoh
-from .base import Controller, DesignError, check_material, interpolate, schedule_radii
+from .base import Controller, DesignError, blame, check_material, designs, interpolate, numerics, schedule_radii
 from .settings import PISettings
 
 __all__ = ["PIGains", "LoopDesign", "PIController", "design_pi", "pi_at_crossover"]
@@ -258,6 +258,7 @@ class ZoneLoops:
     reference_filter: tuple[float, ...] | None = None
 
 
+@designs
 def design_pi(settings: PISettings, line: Line) -> "PIController":
     """Tune every loop of a cascaded PI design from its specification (or take hand gains)."""
     material = check_material(line, settings.material)
@@ -270,37 +271,45 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
         wv = (spec.speed_bandwidth if spec and spec.speed_bandwidth else settings.speed_bandwidth)
         wt_given = spec.tension_bandwidth if spec and spec.tension_bandwidth else settings.tension_bandwidth
         pm = (spec.phase_margin if spec and spec.phase_margin else settings.phase_margin)
+        # the settings a failing loop points at: the zone's own override when it has one
+        wv_field = f"loops.{z.name}.speed_bandwidth" if spec and spec.speed_bandwidth else "speed_bandwidth"
+        wt_field = f"loops.{z.name}.tension_bandwidth" if spec and spec.tension_bandwidth else "tension_bandwidth"
         if Ts and max(wv, wt_given or 0.0) >= math.pi / Ts:
             raise DesignError(
                 f"zone {z.name!r}: crossover {max(wv, wt_given or 0.0):g} rad/s is above the Nyquist "
-                f"frequency {math.pi / Ts:.4g} rad/s"
+                f"frequency {math.pi / Ts:.4g} rad/s of the sample time {Ts:g} s",
+                wv_field if wv >= (wt_given or 0.0) else wt_field,
             )
         roll = roller.name if roller.is_roll else None
         radii = schedule_radii(line, z.roller, settings.schedule_points) if roll else np.array([roller.radius])
         speed_g, tension_g, filters, prefilters = [], [], [], []
         for R in radii:
-            zm = _ZoneModel(models, z, {roll: float(R)} if roll else None)
-            A, B, C = _speed_plant(zm, Ts)
-            hand = spec is not None and spec.kp_speed is not None
-            g = PIGains(spec.kp_speed, spec.ki_speed) if hand else pi_at_crossover(
-                _response(A, B, C, wv, Ts), wv, pm, Ts, f"zone {z.name!r} speed loop at R = {R:.4g} m"
-            )
-            if not hand:  # hand-entered gains are the user's; `tensionctl check` judges them
-                _check_closed_loop(A, B, C, g, Ts, f"zone {z.name!r} speed loop at R = {R:.4g} m")
+            where = f"zone {z.name!r}" + (f" at R = {R:.4g} m" if roll else "")
+            with numerics(f"{where}: linear model"):
+                zm = _ZoneModel(models, z, {roll: float(R)} if roll else None)
+            with numerics(f"{where}: speed loop"), blame(wv_field):
+                A, B, C = _speed_plant(zm, Ts)
+                hand = spec is not None and spec.kp_speed is not None
+                g = PIGains(spec.kp_speed, spec.ki_speed) if hand else pi_at_crossover(
+                    _response(A, B, C, wv, Ts), wv, pm, Ts, f"zone {z.name!r} speed loop at R = {R:.4g} m"
+                )
+                if not hand:  # hand-entered gains are the user's; `tensionctl check` judges them
+                    _check_closed_loop(A, B, C, g, Ts, f"zone {z.name!r} speed loop at R = {R:.4g} m")
             speed_g.append(g)
             designs.append(LoopDesign(z.name, "speed", float(R) if roll else None, _ss(A, B, C, Ts), g,
                                       None if hand else wv, None if hand else pm))
             if z.setpoint_span is None:
                 continue
             what = f"zone {z.name!r} tension loop at R = {R:.4g} m"
-            if wt_given:
-                wt = wt_given
-                wf = settings.load_cell_filter * wt if settings.load_cell_filter else None
-                A, B, C = _tension_plant(zm, g, Ts, wf)
-                gt = pi_at_crossover(_response(A, B, C, wt, Ts), wt, pm, Ts, what)
-                _check_closed_loop(A, B, C, gt, Ts, f"{what}, crossover {wt:.4g} rad/s")
-            else:
-                wt, gt, (A, B, C) = _auto_tension_loop(zm, g, wv, pm, Ts, settings.load_cell_filter, what)
+            with numerics(f"{where}: tension loop"), blame(wt_field):
+                if wt_given:
+                    wt = wt_given
+                    wf = settings.load_cell_filter * wt if settings.load_cell_filter else None
+                    A, B, C = _tension_plant(zm, g, Ts, wf)
+                    gt = pi_at_crossover(_response(A, B, C, wt, Ts), wt, pm, Ts, what)
+                    _check_closed_loop(A, B, C, gt, Ts, f"{what}, crossover {wt:.4g} rad/s")
+                else:
+                    wt, gt, (A, B, C) = _auto_tension_loop(zm, g, wv, pm, Ts, settings.load_cell_filter, what)
             hand = spec is not None and spec.kp_tension is not None
             if hand:
                 gt = PIGains(spec.kp_tension, spec.ki_tension)
