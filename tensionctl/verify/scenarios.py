@@ -8,6 +8,7 @@ made from the line's operating point by :func:`builtin_scenario`.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import Annotated, Any, Mapping, Optional
 
@@ -17,7 +18,13 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 from ..errors import LineError
 from ..line import Line
 
-__all__ = ["Step", "Ramp", "Scenario", "ScenarioKind", "builtin_scenario", "scenarios_from", "find_scenario"]
+__all__ = ["Step", "Ramp", "Scenario", "ScenarioKind", "builtin_scenario", "scenarios_from", "find_scenario",
+           "MAX_DURATION"]
+
+MAX_DURATION = 1e5
+"""Longest run a design file or an option may ask for, s (about 28 h of line time; tension
+transients last seconds, a run-down of a large roll hours).  Within it, the simulator's caps
+on RK4 steps and samples still apply (:data:`tensionctl.verify.simulate.MAX_STEPS`)."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +99,12 @@ class Scenario:
     seed: int = 0
     load_cell_filter: float | None = None
 
+    def __post_init__(self) -> None:
+        d = self.duration
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not (math.isfinite(d) and 0 < d <= MAX_DURATION):
+            raise ValueError(f"scenario {self.name!r}: duration must be a time in s above 0 and at most "
+                             f"{MAX_DURATION:g} (got {d!r})")
+
     def references(self, t: float, base_tension: Mapping[str, float], base_speed: float) -> tuple[dict[str, float], float]:
         """Setpoints by load-cell span (N) and the line speed (m/s) at time ``t``."""
         tens = {s: v + sum(f(t) for f in self.tension_changes.get(s, ())) for s, v in base_tension.items()}
@@ -151,28 +164,35 @@ def builtin_scenario(kind: ScenarioKind | str, line: Line, duration: float | Non
       radius changes slowly, so this is a gentle test).
     * ``large-strain``: every setpoint +50 % at 1 s (a large-strain excursion on soft webs).
     * ``default``: the setpoint step, then the speed ramp.
+
+    ``duration`` (s) replaces the scenario's own; it must be positive, finite and at most
+    :data:`MAX_DURATION`.
     """
     kind = ScenarioKind(kind)
     zones = [line.spans[z.setpoint_span] for z in line.zones if z.setpoint_span is not None]
+
+    def _length(default: float) -> float:
+        return default if duration is None else duration
+
     if kind is ScenarioKind.SETPOINT_STEP:
-        return Scenario("setpoint-step", duration or 6.0, {s.name: (Step(1.0, 0.05 * s.tension),) for s in zones})
+        return Scenario("setpoint-step", _length(6.0), {s.name: (Step(1.0, 0.05 * s.tension),) for s in zones})
     if kind is ScenarioKind.SPEED_RAMP:
         dv = 0.2 * line.speed
-        return Scenario("speed-ramp", duration or 10.0, speed_changes=(Ramp(1.0, 3.0, dv), Ramp(5.0, 7.0, -dv)))
+        return Scenario("speed-ramp", _length(10.0), speed_changes=(Ramp(1.0, 3.0, dv), Ramp(5.0, 7.0, -dv)))
     if kind is ScenarioKind.TORQUE_DISTURBANCE:
         m = line.master_index
         target = next((r.name for r in line.rollers[m + 1 :] if r.is_driven), line.rollers[0].name)
-        return Scenario("torque-disturbance", duration or 6.0, torque_disturbances={target: (Step(1.0, 0.1),)})
+        return Scenario("torque-disturbance", _length(6.0), torque_disturbances={target: (Step(1.0, 0.1),)})
     if kind is ScenarioKind.RUN_DOWN:
         u = line.rollers[0]
         start = u.core_radius + 0.1 * (u.full_radius - u.core_radius)
-        return Scenario("run-down", duration or 20.0, radii={u.name: start})
+        return Scenario("run-down", _length(20.0), radii={u.name: start})
     if kind is ScenarioKind.LARGE_STRAIN:
-        return Scenario("large-strain", duration or 8.0, {s.name: (Ramp(1.0, 3.0, 0.5 * s.tension),) for s in zones})
+        return Scenario("large-strain", _length(8.0), {s.name: (Ramp(1.0, 3.0, 0.5 * s.tension),) for s in zones})
     dv = 0.2 * line.speed
     return Scenario(
         "default",
-        duration or 12.0,
+        _length(12.0),
         {s.name: (Step(1.0, 0.05 * s.tension),) for s in zones},
         speed_changes=(Ramp(5.0, 7.0, dv), Ramp(9.0, 11.0, -dv)),
     )
@@ -227,7 +247,7 @@ class ScenarioSchema(_S):
     """One entry of a design file's ``scenarios`` list (SI units)."""
 
     name: Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+$")]
-    duration: _Pos
+    duration: Annotated[float, Strict(), Field(gt=0, le=MAX_DURATION, allow_inf_nan=False)]
     tension_steps: list[_SpanStep] = []
     tension_ramps: list[_SpanRamp] = []
     speed_steps: list[_TimeStep] = []
@@ -307,11 +327,11 @@ def scenarios_from(raw: Any, line: Line) -> tuple[Scenario, ...]:
 
 def find_scenario(name: str, line: Line, raw: Any = None, duration: float | None = None) -> Scenario:
     """A built-in scenario by name, or one of the design file's ``scenarios``."""
-    for sc in scenarios_from(raw, line):
+    found = scenarios_from(raw, line)
+    for sc in found:
         if sc.name == name:
             return sc if duration is None else Scenario(**{**sc.__dict__, "duration": duration})
-    try:
+    if name in {k.value for k in ScenarioKind}:
         return builtin_scenario(name, line, duration)
-    except ValueError:
-        known = [k.value for k in ScenarioKind] + [s.name for s in scenarios_from(raw, line)]
-        raise LineError("scenario", f"unknown scenario {name!r}; known: {', '.join(known)}") from None
+    known = [k.value for k in ScenarioKind] + [s.name for s in found]
+    raise LineError("scenario", f"unknown scenario {name!r}; known: {', '.join(known)}")

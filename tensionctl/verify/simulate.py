@@ -17,6 +17,12 @@ events, status and metrics.
 Non-physical states are reported, never silent: a span going slack (stretch below 1), a
 diverging run (non-finite state, or speeds or tensions far outside any sensible range: the run
 stops), saturation and, for MPC, solver failures.
+
+Every run is bounded before it starts (:func:`plan_run`): at most ``max_steps`` RK4 steps
+(default :data:`MAX_STEPS` compiled, :data:`MAX_STEPS_PYTHON` in numpy), a tenth of that in
+controller samples, and :data:`MAX_RECORD` recorded values; a run beyond them is refused with
+:class:`SimulationLimitError`, whose message says what to change (the duration, the sample
+time, or the cap).
 """
 
 from __future__ import annotations
@@ -37,8 +43,96 @@ from ..plant import NonlinearPlant
 from .result import Event, SimulationResult, elastodynamic_term, zone_metrics
 from .scenarios import Scenario
 
-__all__ = ["Engine", "Event", "SimulationResult", "elastodynamic_term", "simulate", "simulate_linear",
-           "zone_metrics"]
+__all__ = ["Engine", "Event", "SimulationResult", "SimulationLimitError", "MAX_STEPS", "MAX_RECORD", "RunPlan",
+           "plan_run", "sample_cap", "MAX_STEPS_PYTHON", "default_max_steps", "runs_compiled",
+           "elastodynamic_term", "simulate", "simulate_linear", "zone_metrics"]
+
+MAX_STEPS = 20_000_000
+"""Default cap on the RK4 steps of one run of the compiled engine (:func:`simulate`'s
+``max_steps``): at about 2 µs per step on a short line, some 40 s of work.  The controller
+samples of a run are capped at a tenth of the RK4 steps (:func:`sample_cap`): each also costs a
+controller step and a row of the record."""
+
+MAX_STEPS_PYTHON = 1_000_000
+"""Default cap on the RK4 steps of one run of the python engine (MPC, or ``engine="python"``):
+at about 90 µs per step and 0.2-1 ms per controller sample, a minute or two of work."""
+
+MAX_RECORD = 100_000_000
+"""Most values a run records (samples × recorded signals; 0.8 GB of float64), whatever
+``max_steps`` allows: the bound on a long run's memory on a long line."""
+
+
+class SimulationLimitError(ValueError):
+    """A run would exceed its work or memory cap; raised before it starts, with what to change.
+
+    Attributes
+    ----------
+    samples : int
+        Controller samples the run needs.
+    steps : int
+        RK4 steps it needs (0 for the linear-model run, which has none).
+    cap : int
+        The cap it exceeds.
+    """
+
+    def __init__(self, message: str, samples: int, steps: int, cap: int) -> None:
+        super().__init__(message)
+        self.samples, self.steps, self.cap = samples, steps, cap
+
+
+def sample_cap(max_steps: int) -> int:
+    """The cap on controller samples that goes with a cap of ``max_steps`` RK4 steps."""
+    return max(1, max_steps // 10)
+
+
+def default_max_steps(python: bool) -> int:
+    """The default RK4 step cap of a run on the python engine (``True``) or the compiled one."""
+    return MAX_STEPS_PYTHON if python else MAX_STEPS
+
+
+def runs_compiled(controller: Controller, engine: "Engine | str" = "auto") -> bool:
+    """Whether :func:`simulate` runs ``controller`` on the compiled engine."""
+    from .._jit import available
+    from ..design.lqr import LQRController
+    from ..design.pi import PIController
+
+    return Engine(engine) is not Engine.PYTHON and isinstance(controller, (PIController, LQRController)) \
+        and available()
+
+
+def _check_cap(max_steps: int | None, python: bool = False) -> int:
+    cap = default_max_steps(python) if max_steps is None else max_steps
+    if isinstance(cap, bool) or not isinstance(cap, (int, np.integer)) or cap < 1:
+        raise ValueError(f"max_steps must be a whole number of RK4 steps >= 1 (got {max_steps!r})")
+    return int(cap)
+
+
+def _check_timing(duration: float, Ts: float) -> None:
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise ValueError(f"the scenario's duration must be a positive finite time in s (got {duration!r})")
+    if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
+        raise ValueError(f"the sample time must be a positive finite time in s (got {Ts!r})")
+
+
+def _samples(scenario: Scenario, Ts: float, cap: int, what: str) -> int:
+    """Controller samples of a run (the sample at t = 0 included), refused above the sample cap."""
+    _check_timing(scenario.duration, Ts)
+    ratio = scenario.duration / Ts
+    limit = sample_cap(cap)
+    if ratio + 1 > limit:
+        raise SimulationLimitError(
+            f"{what} {scenario.name!r} needs {ratio + 1:.4g} controller samples ({scenario.duration:g} s at "
+            f"{Ts:g} s), above the cap of {limit:.4g} (a tenth of max_steps {cap:.4g}): shorten the duration, "
+            "lengthen the sample time or raise max_steps (--max-steps)", int(min(ratio + 1, 2**62)), 0, limit)
+    return int(round(ratio)) + 1
+
+
+def _check_record(n: int, width: int, scenario: Scenario) -> None:
+    if n * width > MAX_RECORD:
+        raise SimulationLimitError(
+            f"run {scenario.name!r} would record {n} samples × {width} signals = {n * width:.4g} values "
+            f"({8 * n * width / 1e9:.3g} GB), above {MAX_RECORD:.0e}: shorten the duration or lengthen the "
+            "sample time", n, 0, MAX_RECORD)
 
 
 class Engine(str, enum.Enum):
@@ -132,6 +226,79 @@ def _setup(line: Line, controller: Controller, scenario: Scenario):
     return line, tracked, base_t
 
 
+@dataclass(frozen=True)
+class RunPlan:
+    """The size of a run, known before it starts (:func:`plan_run`)."""
+
+    line: Line
+    """The line at the scenario's initial radii."""
+    plant: NonlinearPlant
+    samples: int
+    """Controller samples, the one at t = 0 included."""
+    substeps: int
+    """RK4 steps per sample."""
+
+    @property
+    def steps(self) -> int:
+        """RK4 steps of the whole run."""
+        return (self.samples - 1) * self.substeps
+
+
+def plan_run(line: Line, scenario: Scenario, sample_time: float, *, material: MaterialKind | str | None = None,
+             transport: Transport | str | None = None, substeps: int | None = None,
+             max_steps: int | None = None, python: bool = False) -> RunPlan:
+    """Samples and RK4 steps of a run of ``scenario`` on ``line`` at ``sample_time``, checked
+    against the caps before anything is computed: no controller is needed, so a command can
+    refuse a run before it designs one.
+
+    ``python`` picks the default cap: the python engine's (:data:`MAX_STEPS_PYTHON`) or the
+    compiled one's (:data:`MAX_STEPS`).
+
+    Raises
+    ------
+    SimulationLimitError
+        More than ``max_steps`` RK4 steps, more than a tenth of it in samples, or more than
+        :data:`MAX_RECORD` recorded values.
+    ValueError
+        A duration, sample time, substep count or cap that is not a positive finite number.
+    """
+    cap = _check_cap(max_steps, python)
+    Ts = sample_time
+    n = _samples(scenario, Ts, cap, "scenario")
+    if scenario.radii:
+        line = line.with_radii(dict(scenario.radii))
+    plant = NonlinearPlant(line, material=material, transport=transport)
+    # recorded per sample: states, inputs (and their saturation), span rates, references,
+    # disturbances and noise; the result holds about as much again as named signals
+    n_refs = sum(z.setpoint_span is not None for z in line.zones) + 1
+    width = 2 * (plant.n_states + 2 * plant.n_inputs + plant.n_spans + n_refs + plant.n_rollers) \
+        + (plant.n_states + 2 if any(scenario.noise.values()) else 0)
+    _check_record(n, width, scenario)
+    if substeps is None:
+        rate = _stiffest_rate(plant)
+        if not math.isfinite(rate):
+            raise ValueError(f"line {line.name!r}: the plant's Jacobian at the operating point is not finite")
+        per_sample = Ts * rate / 0.5
+        per_sample = float(math.ceil(per_sample)) if per_sample < 1e15 else per_sample  # no ceil() of a huge one
+        if (n - 1) * per_sample > cap:
+            raise SimulationLimitError(
+                f"scenario {scenario.name!r} needs {(n - 1) * per_sample:.4g} RK4 steps ({n - 1} samples of "
+                f"{Ts:g} s, {per_sample:.4g} steps each for the plant's fastest mode, {rate:.4g} 1/s), "
+                f"above the cap of max_steps {cap:.4g}: shorten the duration or raise max_steps (--max-steps)"
+                + ("; a mode this fast comes from a near-zero roller inertia or a very short, stiff span: check "
+                   "the line" if per_sample > 1e3 else ""),
+                n, int(min((n - 1) * per_sample, 2**62)), cap)
+        substeps = max(1, int(per_sample))
+    elif isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ValueError(f"substeps must be a whole number >= 1 (got {substeps!r})")
+    elif (n - 1) * substeps > cap:
+        raise SimulationLimitError(
+            f"scenario {scenario.name!r} needs {(n - 1) * substeps:.4g} RK4 steps ({n - 1} samples × {substeps} "
+            f"substeps), above the cap of max_steps {cap:.4g}: shorten the duration, use fewer substeps or raise "
+            "max_steps (--max-steps)", n, (n - 1) * substeps, cap)
+    return RunPlan(line, plant, n, int(substeps))
+
+
 def simulate(
     line: Line,
     controller: Controller,
@@ -142,6 +309,7 @@ def simulate(
     sample_time: float | None = None,
     substeps: int | None = None,
     engine: Engine | str = Engine.AUTO,
+    max_steps: int | None = None,
 ) -> SimulationResult:
     """Run ``controller`` on the nonlinear plant of ``line`` through ``scenario``.
 
@@ -160,14 +328,23 @@ def simulate(
     engine : Engine or str
         ``auto`` (default), ``compiled`` or ``python`` (see :class:`Engine`); both engines give
         the same run to rounding.
+    max_steps : int, optional
+        Cap on the run's RK4 steps (samples × substeps; default :data:`MAX_STEPS` on the
+        compiled engine, :data:`MAX_STEPS_PYTHON` on the python one); the controller samples are
+        capped at a tenth of it.
+
+    Raises
+    ------
+    SimulationLimitError
+        Before the run starts, if it would exceed ``max_steps`` RK4 steps, a tenth of that in
+        samples, or :data:`MAX_RECORD` recorded values.
     """
     engine = Engine(engine)
-    line, tracked, base_t = _setup(line, controller, scenario)
-    plant = NonlinearPlant(line, material=material, transport=transport)
     Ts = sample_time or controller.sample_time or 1e-3
-    if substeps is None:
-        substeps = max(1, math.ceil(Ts * _stiffest_rate(plant) / 0.5))
-    n = int(round(scenario.duration / Ts)) + 1
+    plan = plan_run(line, scenario, Ts, material=material, transport=transport, substeps=substeps,
+                    max_steps=max_steps, python=not runs_compiled(controller, engine))
+    line, plant, n, substeps = plan.line, plan.plant, plan.samples, plan.substeps
+    _, tracked, base_t = _setup(line, controller, scenario)  # line: at the initial radii already
     rollers = tuple(r.name for r in line.rollers)
     meas_names = controller.measurement_names
     kind, index = _measurement_index(plant, meas_names)
@@ -355,21 +532,27 @@ def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[n
     return np.array(kind, np.int64), np.array(index, np.int64)
 
 
-def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, material=None) -> SimulationResult:
+def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, material=None,
+                    max_steps: int | None = None) -> SimulationResult:
     """The same closed loop on the exact linear model (ZOH at the controller period, radius
     frozen at the scenario's start), with the scenario's noise and load-cell filter: for
     checking the nonlinear run at small amplitude.  Signals, metrics and events as
     :func:`simulate` (a span whose tension falls to zero or below is reported as slack), without
-    the elastodynamic term."""
-    line, tracked, base_t = _setup(line, controller, scenario)
+    the elastodynamic term.  Its samples are capped as :func:`simulate`'s on the python engine (a
+    tenth of ``max_steps``, default :data:`MAX_STEPS_PYTHON`), before the run starts
+    (:class:`SimulationLimitError`)."""
+    cap = _check_cap(max_steps, python=True)
     Ts = controller.sample_time or 1e-3
+    n = _samples(scenario, Ts, cap, "scenario")
+    line, tracked, base_t = _setup(line, controller, scenario)
+    _check_record(n, 2 * (line.n_spans + 2 * line.n_rollers + len(controller.input_names) + len(tracked) + 3),
+                  scenario)
     model = linearize(line, "exact", material=material)
     dm = model.discretize(Ts)
     m = len(model.inputs)
     x_op = np.array([model.x_op[s] for s in model.states])
     op = operating_point(line, material)
     u_op = np.array([op.torque[line.rollers[i].name] for i in line.driven])
-    n = int(round(scenario.duration / Ts)) + 1
     rollers = tuple(r.name for r in line.rollers)
     names = controller.measurement_names
     col = {s: k for k, s in enumerate(model.states)}
