@@ -22,6 +22,7 @@ import yaml
 
 from .. import _json
 from .._version import __version__
+from ..linefile import parse_yaml
 from ..tables import format_table
 from .model import LinearModel
 
@@ -182,7 +183,7 @@ def read_model(path: str | os.PathLike[str]) -> dict[str, Any]:
                 z["A"][other] = blk.reshape(len(z["states"]), len(zones[other]["states"]))
         return out
     text = path.read_text(encoding="utf-8")
-    data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
+    data = json.loads(text) if path.suffix.lower() == ".json" else parse_yaml(text, str(path))  # bounded loader
     for key in ("A", "B", "C", "D"):
         data[key] = np.array(data[key], float)
     for z in data["zones"].values():
