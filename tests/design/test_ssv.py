@@ -8,9 +8,11 @@ singular values cluster (``S ≈ 0`` at low frequency: all of them near 1/2), up
 tensionctl's value, which is then certified (lower bound within ``ssv.RTOL = 1e-8``): there the
 check is one-sided (tensionctl never above ab13md by more than its own ``2 · ssv.RTOL``, below it
 only with a certificate, and within the 1e-4 asked of it either way; measured: disk margins
-within 3e-8).  A weaker optimiser fails the two-sided check: the Perron scaling alone, or one
-Newton step, is 1e-4 to 1e-1 off on these matrices, and σ_max (the old unstructured bound) 10 %
-to 3x (:func:`test_the_comparison_catches_a_weakened_optimiser`).  Where ab13md is not run, matrices
+within 3e-8).  A weaker optimiser fails the two-sided check: on the random matrices of 4 to 12
+blocks the Perron scaling alone is 0.4 % to 8 % above ab13md, one Newton step up to 4.5 %, and
+σ_max (the old unstructured bound) 2 % to 29 %
+(:func:`test_the_comparison_catches_a_weakened_optimiser`; also run with the Newton iterations
+capped at 0 and at 2: 19 of these 28 tests fail).  Where ab13md is not run, matrices
 are built so that ``μ_D`` is known exactly (scalings of a matrix, block-triangular matrices,
 normal matrices) or checked against ``max ρ(Q M)`` over diagonal unitary ``Q`` (``μ`` itself:
 equal to ``μ_D`` for up to three blocks).
@@ -115,7 +117,8 @@ def test_shipped_designs_match_python_control_disk_margins(path):
 
 def test_the_comparison_catches_a_weakened_optimiser():
     """The tolerance above has teeth: stopping at the Perron scaling (no Newton step) or after one
-    Newton step, or keeping σ_max (the old bound), misses ab13md by far more than SLYCOT_RTOL."""
+    Newton step, or keeping σ_max (the old bound), misses ab13md by far more than SLYCOT_RTOL
+    (measured: up to 7.7 %, 4.5 % and 29 %)."""
     mats = [M for M in _random_set(seed=5) if M.shape[0] >= 4]
     refs = np.array([_ab13md(M) for M in mats])
     perron = np.array([ssv.mu_bound(M, maxiter=0).value for M in mats])
@@ -306,3 +309,4 @@ def test_non_finite_data_is_refused():
     with pytest.raises(ValueError):
         ssv.mu_max(M[[0, 2]], refine=lambda k: M[[1]])
     assert ssv.mu_max(M[[0, 2]]).value == 0.0
+
