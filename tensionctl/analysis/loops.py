@@ -8,9 +8,10 @@ time).  The controller is its linear form (:meth:`Controller.as_statespace`), re
 * :func:`actuator_loop`: the SISO loop broken at one plant input with every other loop closed
   (loop-at-a-time margins).
 * :func:`input_loop`: the MIMO loop broken at all plant inputs, ``L = -K P``.
-* :func:`disk_margin`: balanced disk margin of the MIMO input loop, by python-control's
-  ``disk_margins`` when slycot is installed, else the unstructured bound
-  ``1 / max_ω σ_max(S - I/2)`` (a lower bound: conservative).
+* :func:`disk_margin`: balanced disk margin of the MIMO input loop, ``1 / max_ω μ(S - I/2)``
+  with μ the structured singular value for one scalar complex block per input
+  (:mod:`.ssv`, its D-scaling upper bound); the unstructured bound ``1 / max_ω σ_max(S - I/2)``
+  (conservative) only where μ cannot be computed.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from ..linear.model import zoh
 from ..materials import MaterialKind
 from .margins import Margins, frequency_range, grid_margins, loop_margins, response
 from .sensitivity import InputSensitivity, PlantModalSensitivity, closed_matrices as _closed
+from .ssv import mu_max
 
 __all__ = ["LoopModel", "loop_model", "closed_loop_poles", "actuator_loop", "input_loop", "disk_margin",
            "disturbance_to_tension", "InputSensitivity",
@@ -158,6 +160,10 @@ def _worst_sigma(S: np.ndarray) -> np.ndarray:
 
 
 def _ssv_disk_margin(L: control.StateSpace, w: np.ndarray) -> float | None:
+    """Reference: python-control's ``disk_margins(L, w, skew=0)`` (slycot's ``ab13md``, the μ upper
+    bound of Fan, Tits and Doyle, at every frequency of ``w``), None without slycot.  Not used by
+    :func:`disk_margin` or :func:`loop_report`: it evaluates ``L`` densely at every frequency and
+    one ``ab13md`` call takes minutes at 100 inputs; the tests compare :mod:`.ssv` with it."""
     try:
         dm, _, _ = control.disk_margins(L, w, skew=0.0)
         return float(dm)
@@ -165,19 +171,37 @@ def _ssv_disk_margin(L: control.StateSpace, w: np.ndarray) -> float | None:
         return None
 
 
-def disk_margin(L: control.StateSpace, w: np.ndarray) -> tuple[float, str]:
-    """Balanced (skew 0) disk margin α of a MIMO loop and the method used.
+def _mu_worst(S: np.ndarray, refine=None) -> float | None:
+    """``max μ(S - I/2)`` over the stack ``S`` (shape (F, m, m)) by :func:`ssv.mu_max` (``refine``:
+    see there; it returns ``S - I/2`` at further points), or None where it cannot be computed
+    (non-finite ``S``: a closed-loop pole on the grid; a failed SVD)."""
+    m = S.shape[-1]
+    try:
+        return mu_max(S - 0.5 * np.eye(m), refine=refine).value
+    except (ValueError, np.linalg.LinAlgError):
+        return None
 
-    ``ssv``: python-control's structured-singular-value computation (needs slycot);
-    ``unstructured``: ``1 / max σ_max(S - I/2)`` over ``w``, a lower bound on the former.
+
+def _alpha(worst: float) -> float:
+    return 1.0 / worst if worst > 0 else math.inf
+
+
+def disk_margin(L: control.StateSpace, w: np.ndarray) -> tuple[float, str]:
+    """Balanced (skew 0) disk margin α of a MIMO loop over the frequencies ``w`` (rad/s) and the
+    method used.
+
+    ``ssv``: ``1 / max μ(S - I/2)``, ``S = (I + L)⁻¹``, μ for one scalar complex block per loop
+    (its D-scaling upper bound, :func:`ssv.mu_max`: exact for up to 3 loops, conservative beyond,
+    within ``ssv.RTOL`` of slycot's ``ab13md`` as python-control computes it);
+    ``bound``: ``1 / max σ_max(S - I/2)``, a lower bound on the former, only where μ cannot be
+    computed (non-finite ``S``).
     """
-    dm = _ssv_disk_margin(L, w)
-    if dm is not None:
-        return dm, "ssv"
     H = _mimo_response(L, w)
     S = np.linalg.inv(np.eye(H.shape[1]) + H)
-    worst = float(_worst_sigma(S).max(initial=0.0))
-    return (1.0 / worst if worst > 0 else math.inf), "unstructured"
+    mu = _mu_worst(S)
+    if mu is not None:
+        return _alpha(mu), "ssv"
+    return _alpha(float(_worst_sigma(S).max(initial=0.0))), "bound"
 
 
 @dataclass(frozen=True)
@@ -187,6 +211,25 @@ class ActuatorMargins:
     input: str
     margins: Margins
     disk_margin: float
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain Python numbers, lists and strings (write with ``tensionctl._json.dumps``, which
+        writes a non-finite number as null: an infinite margin means no crossing, nan none
+        measured)."""
+        m = self.margins
+        return {"input": self.input,
+                "gain_margin_db": m.gain_margin_db,
+                "gain_margin_up_db": m.gain_margin_up_db,
+                "gain_margin_down_db": m.gain_margin_down_db,
+                "gm_frequency_rad_s": m.gm_frequency,
+                "phase_margin_deg": m.phase_margin_deg,
+                "pm_frequency_rad_s": m.pm_frequency,
+                "delay_margin_s": m.delay_margin,
+                "delay_margin_samples": m.delay_margin_samples,
+                "crossover_rad_s": m.crossover,
+                "gain_crossovers_rad_s": [float(x) for x in m.gain_crossovers],
+                "phase_crossovers_rad_s": [float(x) for x in m.phase_crossovers],
+                "disk_margin": float(self.disk_margin)}
 
 
 @dataclass(frozen=True)
@@ -203,6 +246,7 @@ class LoopReport:
     disk_margin : float
         MIMO balanced disk margin at the plant inputs.
     disk_method : str
+        ``ssv`` (structured singular value) or ``bound`` (the unstructured lower bound).
     """
 
     stable: bool
@@ -212,16 +256,28 @@ class LoopReport:
     disk_method: str
 
     @property
+    def dt(self) -> float | None:
+        """Sample time of a sampled loop, s (None: continuous)."""
+        return self.actuators[0].margins.dt if self.actuators else None
+
+    def worst(self, which: str) -> ActuatorMargins:
+        """The actuator loop with the smallest ``gain_margin_db``, ``phase_margin_deg``,
+        ``delay_margin`` or ``disk_margin`` (first on ties)."""
+        if which == "disk_margin":
+            return min(self.actuators, key=lambda a: a.disk_margin)
+        return min(self.actuators, key=lambda a: getattr(a.margins, which))
+
+    @property
     def gain_margin_db(self) -> float:
-        return min(a.margins.gain_margin_db for a in self.actuators)
+        return self.worst("gain_margin_db").margins.gain_margin_db
 
     @property
     def phase_margin_deg(self) -> float:
-        return min(a.margins.phase_margin_deg for a in self.actuators)
+        return self.worst("phase_margin_deg").margins.phase_margin_deg
 
     @property
     def delay_margin(self) -> float:
-        return min(a.margins.delay_margin for a in self.actuators)
+        return self.worst("delay_margin").margins.delay_margin
 
 
 _PHASE_TRUST = 1e-6 / np.finfo(float).eps
@@ -328,28 +384,35 @@ def _sampled_loops(sens: InputSensitivity | PlantModalSensitivity, w: np.ndarray
     return w[idx[order]], H
 
 
-def _disk_margins(sens: InputSensitivity | PlantModalSensitivity, w: np.ndarray) -> tuple[np.ndarray, float]:
-    """SISO disk margins ``1 / max |S_ii - 1/2|`` (shape (m,)) and the unstructured balanced MIMO
-    disk margin ``1 / max σ_max(S - I/2)`` over (a subset of) the grid ``w`` (rad/s).
+def _disk_margins(sens: InputSensitivity | PlantModalSensitivity,
+                  w: np.ndarray) -> tuple[np.ndarray, float, str]:
+    """SISO disk margins ``1 / max |S_ii - 1/2|`` (shape (m,)), the balanced MIMO disk margin
+    ``1 / max μ(S - I/2)`` over (a subset of) the grid ``w`` (rad/s) and its method (``ssv``, or
+    ``bound`` where μ cannot be computed: ``1 / max σ_max(S - I/2)``; see :func:`disk_margin`).
 
-    Every grid point when ``S`` and its SVD on all of ``w`` cost at most ``_DISK_BUDGET``.  Else
-    every ``stride``-th point, then every point within ``stride`` of the worst coarse point of
-    ``σ_max`` and of the worst point of its lower bound ``max_i |S_ii - 1/2|``; the SISO margins
-    come from all of ``w`` when ``S_ii`` alone is cheap (closed-loop modal evaluation), else from
-    the coarse points and every point within ``stride`` of each input's worst coarse point.  The
-    subset can miss a peak narrower than the coarse spacing, so a margin is then at most
-    optimistic by that peak (never lower than the full-grid value).
+    Every grid point when ``S`` on all of ``w`` costs at most ``_DISK_BUDGET``.  Else every
+    ``stride``-th point, then every point within ``stride`` of the worst point of
+    ``max_i |S_ii - 1/2|`` (a lower bound on μ); the SISO margins come from all of ``w`` when
+    ``S_ii`` alone is cheap (closed-loop modal evaluation), else from the coarse points and every
+    point within ``stride`` of each input's worst coarse point.  μ is maximised over every point
+    evaluated, then over the points within ``stride`` of its worst (again while the worst moves to
+    one of those: :func:`ssv.mu_max`'s ``refine``); the bound, when it is the fallback, over the
+    coarse points and those within ``stride`` of its worst coarse point and of the worst point of
+    ``max_i |S_ii - 1/2|``.  The subset can miss a peak narrower than the coarse spacing, so a
+    margin is then at most optimistic by that peak (never lower than the full-grid value).
     """
     F = len(w)
     stride = _stride(F, sens.flops_per_frequency(), _DISK_BUDGET)
     if stride == 1:
         S = sens.sensitivity(w)
         dev = np.abs(np.diagonal(S, axis1=1, axis2=2) - 0.5)
-        worst = float(_worst_sigma(S).max(initial=0.0))
-        return 1.0 / dev.max(axis=0), (1.0 / worst if worst > 0 else math.inf)
+        mu = _mu_worst(S)
+        if mu is not None:
+            return 1.0 / dev.max(axis=0), _alpha(mu), "ssv"
+        return 1.0 / dev.max(axis=0), _alpha(float(_worst_sigma(S).max(initial=0.0))), "bound"
     coarse = _coarse(F, stride)
     S = sens.sensitivity(w[coarse])
-    sig = _worst_sigma(S)
+    m = S.shape[-1]
     dev_c = np.abs(np.diagonal(S, axis1=1, axis2=2) - 0.5)  # (K, m)
     full_diag = _stride(F, sens.flops_per_frequency(diagonal=True), _DISK_BUDGET) == 1
     if full_diag:
@@ -359,18 +422,57 @@ def _disk_margins(sens: InputSensitivity | PlantModalSensitivity, w: np.ndarray)
     else:
         lower = int(coarse[np.argmax(dev_c.max(axis=1))])
         siso_centres = coarse[np.argmax(dev_c, axis=0)]
-    near_mimo = np.setdiff1d(_around([int(coarse[np.argmax(sig)]), lower], stride, F), coarse)
+    near_lower = np.setdiff1d(_around([lower], stride, F), coarse)
     near_siso = np.setdiff1d(_around(siso_centres, stride, F) if siso_centres.size else siso_centres, coarse)
-    fine = np.union1d(near_mimo, near_siso)
+    fine = np.union1d(near_lower, near_siso)
     S_f = sens.sensitivity(w[fine])
-    in_mimo = np.isin(fine, near_mimo)
-    worst = float(max(sig.max(initial=0.0), _worst_sigma(S_f[in_mimo]).max(initial=0.0)))
     if full_diag:
         siso_worst = dev_all.max(axis=0)
     else:
         dev_f = np.abs(np.diagonal(S_f, axis1=1, axis2=2) - 0.5)
         siso_worst = np.maximum(dev_c.max(axis=0), dev_f.max(axis=0, initial=0.0))
-    return 1.0 / siso_worst, (1.0 / worst if worst > 0 else math.inf)
+    known = {int(j): Sj for j, Sj in zip(np.concatenate([coarse, fine]), np.concatenate([S, S_f]))}
+    order = list(known)  # grid index of each matrix handed to mu_max, in its order
+
+    def refine(k: int) -> np.ndarray | None:
+        new = [int(j) for j in _around([order[k]], stride, F) if int(j) not in order]
+        if not new:
+            return None
+        todo = [j for j in new if j not in known]
+        if todo:
+            known.update(zip(todo, sens.sensitivity(w[todo])))
+        order.extend(new)
+        return np.stack([known[j] for j in new]) - 0.5 * np.eye(m)
+
+    mu = _mu_worst(np.stack([known[j] for j in order]), refine)
+    if mu is not None:
+        return 1.0 / siso_worst, _alpha(mu), "ssv"
+    sig = _worst_sigma(S)
+    near = [int(j) for j in np.setdiff1d(_around([int(coarse[np.argmax(sig)]), lower], stride, F), coarse)]
+    todo = [j for j in near if j not in known]
+    if todo:
+        known.update(zip(todo, sens.sensitivity(w[todo])))
+    sig_f = _worst_sigma(np.stack([known[j] for j in near])) if near else np.zeros(0)
+    worst = float(max(sig.max(initial=0.0), sig_f.max(initial=0.0)))
+    return 1.0 / siso_worst, _alpha(worst), "bound"
+
+
+def _axis_ends(ev: InputSensitivity | PlantModalSensitivity, lm: LoopModel) -> list[tuple[float, np.ndarray]]:
+    """Every ``L_i`` at ``ω = 0`` and, for sampled loops, at the Nyquist point ``z = -1`` (for
+    :func:`margins.grid_margins`).  The loops are real, so their responses there are real: the
+    imaginary part left by evaluating at ``e^{jπ}`` is rounding and is dropped.  Where ``|L_i|``
+    is beyond ``_PHASE_TRUST`` (an integrator at ``ω = 0``: ``S_ii ≈ 0``) the value is not a
+    crossing (nan).  Continuous loops end at ``ω → ∞`` with ``L_i → 0`` (strictly proper plant)."""
+    m = len(lm.inputs)
+    ends = [0.0] + ([math.pi / lm.dt] if lm.dt else [])
+    out = []
+    for w_end in ends:
+        with np.errstate(all="ignore"):
+            raw = np.asarray(ev.loop(np.full(m, w_end), np.arange(m)), complex)
+        H = raw.real.astype(complex)
+        H[~(np.abs(raw) < _PHASE_TRUST)] = np.nan  # |L| of the raw value: a pole shows in Im L too
+        out.append((w_end, H))
+    return out
 
 
 def loop_report(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None) -> LoopReport:
@@ -379,8 +481,8 @@ def loop_report(controller: Controller, line: Line | None = None, material: Mate
     The input sensitivity ``S`` (every loop closed) gives every loop-at-a-time transfer
     ``L_i = 1 / S_ii - 1`` (others closed) on one shared grid (:func:`_sampled_loops`) and at the
     refinement points (:func:`margins.grid_margins`), each input's SISO disk margin
-    ``1 / max |S_ii - 1/2|`` and the MIMO disk margin (:func:`_disk_margins`; python-control's
-    ``disk_margins`` when slycot is installed).  ``S`` comes from the closed loop diagonalised
+    ``1 / max |S_ii - 1/2|`` and the MIMO disk margin (:func:`_disk_margins`, μ by :mod:`.ssv`).
+    ``S`` comes from the closed loop diagonalised
     (:class:`InputSensitivity`) when that passes its checks, else from the open-loop modal plant
     (:class:`PlantModalSensitivity`, long lines), else from dense solves.  The dense
     :func:`actuator_loop` + :func:`loop_margins` give the same margins one input at a time, at
@@ -404,11 +506,9 @@ def loop_report(controller: Controller, line: Line | None = None, material: Mate
     wm, H = _sampled_loops(ev, _margin_grid(lm, sens.poles, ev))
     # L_i = 1 / S_ii - 1 has a relative error of about eps |L_i| (S_ii is small where |L_i| is
     # large): no phase crossing is looked for where that error exceeds 1e-6 rad
-    margins = grid_margins(ev.loop, wm, H, stable, phase_valid=np.abs(H) < _PHASE_TRUST)
+    margins = grid_margins(ev.loop, wm, H, stable, phase_valid=np.abs(H) < _PHASE_TRUST,
+                           ends=_axis_ends(ev, lm), dt=lm.dt)
     w = _grid(lm)
-    siso_dm, mimo_dm = _disk_margins(ev, w)
+    siso_dm, dm, method = _disk_margins(ev, w)
     acts = tuple(ActuatorMargins(name, mg, float(d)) for name, mg, d in zip(lm.inputs, margins, siso_dm))
-    dm = _ssv_disk_margin(input_loop(lm), w)
-    if dm is not None:
-        return LoopReport(stable, spectral, acts, dm, "ssv")
-    return LoopReport(stable, spectral, acts, mimo_dm, "unstructured")
+    return LoopReport(stable, spectral, acts, dm, method)

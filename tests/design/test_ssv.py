@@ -1,6 +1,7 @@
 """tensionctl's structured singular value (:mod:`tensionctl.analysis.ssv`) against slycot's ab13md
 (directly, and through python-control's ``disk_margins``), the bounds that hold for every
-matrix, and the pruned sweep over frequencies against the brute-force one.
+matrix, the pruned sweep over frequencies against the brute-force one, and the MIMO disk margin
+of :mod:`tensionctl.analysis.loops` (``ssv``; the unstructured ``bound`` only as the fallback).
 
 Tolerances.  On random matrices ``μ_D`` and ab13md agree to ``SLYCOT_RTOL = 1e-6`` relative
 (measured at most 3e-9).  On the shipped designs' ``S - I/2`` ab13md stops early where the
@@ -12,7 +13,7 @@ within 3e-8).  A weaker optimiser fails the two-sided check: on the random matri
 blocks the Perron scaling alone is 0.4 % to 8 % above ab13md, one Newton step up to 4.5 %, and
 σ_max (the old unstructured bound) 2 % to 29 %
 (:func:`test_the_comparison_catches_a_weakened_optimiser`; also run with the Newton iterations
-capped at 0 and at 2: 19 of these 28 tests fail).  Where ab13md is not run, matrices
+capped at 0 and at 2: 19 of these 33 tests fail).  Where ab13md is not run, matrices
 are built so that ``μ_D`` is known exactly (scalings of a matrix, block-triangular matrices,
 normal matrices) or checked against ``max ρ(Q M)`` over diagonal unitary ``Q`` (``μ`` itself:
 equal to ``μ_D`` for up to three blocks).
@@ -310,3 +311,49 @@ def test_non_finite_data_is_refused():
         ssv.mu_max(M[[0, 2]], refine=lambda k: M[[1]])
     assert ssv.mu_max(M[[0, 2]]).value == 0.0
 
+
+# --- the disk margins of tensionctl.analysis.loops -----------------------------------------------
+
+@pytest.mark.parametrize("path", DESIGNS, ids=lambda p: p.stem)
+def test_loop_report_and_disk_margin_use_ssv(path):
+    spec = load_design(path)
+    for settings in spec.controllers:
+        ctrl = design_controller(settings, spec.line)
+        lm = loop_model(ctrl, disturbances=False)
+        L, w = input_loop(lm), _grid(lm)
+        dm, method = loops.disk_margin(L, w)
+        assert method == "ssv"
+        assert dm == pytest.approx(_disk_margin(L, w), rel=1e-12)
+        rep = loops.loop_report(ctrl)
+        assert rep.disk_method == "ssv"
+        assert rep.disk_margin == pytest.approx(dm, rel=1e-7), ctrl.name
+
+
+def test_the_unstructured_bound_is_the_fallback_where_mu_cannot_run(monkeypatch):
+    M = np.zeros((3, 2, 2), complex)
+    M[1, 0, 1] = np.nan
+    assert loops._mu_worst(M + 0.5 * np.eye(2)) is None  # non-finite S: a pole on the grid
+    assert loops._mu_worst(1.5 * np.eye(2)[None]) == pytest.approx(1.0)
+
+    spec = load_design(ROOT / "designs" / "winder-3motor.yaml")
+    ctrl = design_controller(next(s for s in spec.controllers if s.name == "lqr"), spec.line)
+    lm = loop_model(ctrl, disturbances=False)
+    L, w = input_loop(lm), _grid(lm)
+    S = np.linalg.inv(np.eye(L.ninputs) + _mimo_response(L, w))
+    bound = 1.0 / max(_sigma(Sk - 0.5 * np.eye(L.ninputs)) for Sk in S)
+    ssv_dm = loops.loop_report(ctrl).disk_margin
+
+    def refuse(*args, **kwargs):
+        raise ValueError("non-finite")
+
+    monkeypatch.setattr(loops, "mu_max", refuse)
+    dm, method = loops.disk_margin(L, w)
+    assert method == "bound" and dm == pytest.approx(bound, rel=1e-9)
+    rep = loops.loop_report(ctrl)
+    assert rep.disk_method == "bound" and rep.disk_margin == pytest.approx(bound, rel=1e-6)
+    assert bound < 0.5 * ssv_dm  # the bound is what μ improves on: 0.22 against 1.06 here
+    # the coarse-then-refined grid (long lines): the bound on its own subset, never below the full grid's
+    sens = loops.InputSensitivity(lm)
+    monkeypatch.setattr(loops, "_DISK_BUDGET", len(w) * sens.flops_per_frequency() / 8)
+    rep = loops.loop_report(ctrl)
+    assert rep.disk_method == "bound" and rep.disk_margin >= bound * (1 - 1e-6)
