@@ -1,12 +1,18 @@
 """The ``tensionctl`` command line: parse, load, call the library, print, exit.
 
 Exit codes: 0 success, 2 bad input (invalid file, unphysical line, bad option), with a
-one-line message on standard error and never a traceback.
+one-line message on standard error and never a traceback.  Every option is checked before any
+work starts: numbers are finite and in range (:class:`FiniteFloat`), output files go to an
+existing, writable folder, figures have a format matplotlib writes (:class:`OutputFile`),
+output folders can be created (:class:`OutputDir`), controller names exist in the file.
 """
 
 from __future__ import annotations
 
 import functools
+import math
+import os
+import shutil
 import sys
 from pathlib import Path
 from typing import Any, Callable
@@ -16,14 +22,17 @@ import yaml
 
 from ._version import __version__
 from .analysis.loops import loop_report
-from .design import DesignError, design_controller, load_design, load_gains, write_gains
+from .design import DesignError, load_design, load_gains, write_gains
+from .design.base import design_error_in_file, design_from_file
+from .design.settings import Design
 from .analysis.plots import bode_figure, step_figure
 from .bench import run_benchmarks
 from .report import make_report
 from .verify import Engine, ScenarioKind, builtin_scenario, simulate, simulate_linear
-from .verify.scenarios import find_scenario, scenarios_from
+from .verify.scenarios import MAX_DURATION, find_scenario, scenarios_from
+from .verify.simulate import MAX_STEPS, MAX_STEPS_PYTHON, SimulationLimitError, plan_run
 from .verify.check import requirements_from
-from .verify.check import check_file
+from .verify.check import CHECK_HEADERS, check_file, check_table
 from .errors import LineError, LineFileError, OperatingPointError, ScalingError
 from .linefile import load_line
 from .operating import operating_point
@@ -38,18 +47,186 @@ from .tables import format_table, params_data, params_text
 EXIT_BAD_INPUT = 2
 
 
+def _design_error(exc: DesignError, file: str | None) -> str:
+    """A design error raised inside a command on ``file`` (the report's designs, for one) as
+    ``FILE: controllers[k].FIELD: problem``: the controller is found in the file by its name."""
+    if file is None:
+        return str(exc)
+    if exc.controller:
+        try:
+            names = [c.name for c in load_design(file).controllers]
+        except (LineError, OSError):
+            names = []
+        if exc.controller in names:
+            return str(design_error_in_file(exc, file, names.index(exc.controller)))
+    return f"{file}: {exc}"
+
+
 def _bad_input(func: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn tensionctl's input errors into a message and exit status 2."""
+    """Turn tensionctl's input errors into one line on standard error and exit status 2:
+    file errors (the file and field path), design errors (the file and the controller's field),
+    runs refused by the simulator's caps, and files that cannot be written."""
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        file = kwargs.get("file")
         try:
             return func(*args, **kwargs)
-        except (LineError, OperatingPointError, ScalingError, DesignError) as exc:
-            click.echo(f"error: {exc}", err=True)
-            sys.exit(EXIT_BAD_INPUT)
+        except DesignError as exc:
+            message = _design_error(exc, file)
+        except SimulationLimitError as exc:
+            message = f"{file}: {exc}" if file else str(exc)
+        except LineError as exc:
+            message = str(exc)
+        except (OperatingPointError, ScalingError) as exc:  # about the file's line: name the file
+            message = str(exc) if file is None or str(exc).startswith(f"{file}:") else f"{file}: {exc}"
+        except OSError as exc:  # a file that could not be written (or read) after all: disk full, permissions
+            where = exc.filename if exc.filename is not None else (file or "output")
+            message = f"{where}: {exc.strerror or exc}"
+        click.echo(f"error: {message}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
 
     return wrapper
+
+
+# ------------------------------------------------------------------ option types
+
+
+class FiniteFloat(click.FloatRange):
+    """A float option that must be finite (click's FloatRange lets ``nan`` and ``inf`` through)
+    and, optionally, in a range; a bad value is a usage error (exit 2)."""
+
+    name = "number"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        x = click.FLOAT.convert(value, param, ctx)
+        if not math.isfinite(x):
+            self.fail(f"{value!r} is not a finite number.", param, ctx)
+        return super().convert(x, param, ctx)
+
+
+def _figure_formats() -> dict[str, str]:
+    """File extensions matplotlib writes here (pgf only where its TeX program is installed)."""
+    from matplotlib import rcParams
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = dict(FigureCanvasBase.get_supported_filetypes())
+    if "pgf" in formats and shutil.which(rcParams["pgf.texsystem"]) is None:
+        del formats["pgf"]
+    return formats
+
+
+def _writable_folder(folder: Path, what: str) -> str | None:
+    """Why ``folder`` cannot take a new file, or None."""
+    if not folder.exists():
+        return f"{what} folder {str(folder)!r} does not exist"
+    if not folder.is_dir():
+        return f"{what} folder {str(folder)!r} is a file, not a folder"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f"{what} folder {str(folder)!r} is not writable"
+    return None
+
+
+class OutputFile(click.Path):
+    """A file to write: its folder exists and is writable, it is not a folder itself, and, for
+    a figure (``figure=True``), its extension is a format matplotlib writes."""
+
+    def __init__(self, figure: bool = False) -> None:
+        super().__init__(dir_okay=False, path_type=str)
+        self.figure = figure
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        text = super().convert(value, param, ctx)
+        path = Path(text)
+        if text == "" or text.endswith(("/", os.sep)) or path.is_dir():
+            self.fail(f"{text!r} is a folder; give a file name", param, ctx)
+        why = _writable_folder(path.parent, "its")
+        if why is None and path.exists() and not os.access(path, os.W_OK):
+            why = "the file exists and is not writable"
+        if why:
+            self.fail(f"cannot write {text!r}: {why}", param, ctx)
+        if self.figure:
+            formats = _figure_formats()
+            ext = path.suffix[1:].lower()
+            if ext not in formats:
+                got = f"'.{ext}'" if ext else "no extension"
+                self.fail(f"{text!r}: the figure format comes from the file's extension, and {got} is not one "
+                          f"matplotlib writes here; use one of {', '.join('.' + f for f in sorted(formats))}",
+                          param, ctx)
+        return text
+
+
+class OutputDir(click.Path):
+    """A folder to write into, created if missing (with its parents): it is a folder if it exists,
+    and else its nearest existing parent is a writable folder."""
+
+    def __init__(self) -> None:
+        super().__init__(file_okay=False, path_type=str)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        text = super().convert(value, param, ctx)
+        path = Path(text)
+        if path.exists():
+            why = _writable_folder(path, "the")
+        else:
+            parent = path.parent
+            while not parent.exists() and parent != parent.parent:
+                parent = parent.parent
+            why = _writable_folder(parent, "its parent")
+        if why:
+            self.fail(f"cannot write into {text!r}: {why}", param, ctx)
+        return text
+
+
+MAX_POINTS = 10_000
+"""Most points of a kappa table."""
+
+STRAIN_RANGE = (1e-8, 10.0)
+"""Strains the kappa table covers: from 1e-8 (below it λ - 1/λ² loses its digits) to 1000 %."""
+
+T_REF_RANGE = (1e-6, 1e9)
+"""Reference tensions ``params --t-ref`` takes, N (the scaled values stay far from overflow)."""
+
+V_REF_RANGE = (1e-6, 1e4)
+"""Reference speeds ``params --v-ref`` takes, m/s."""
+
+
+def _duration_option(default: float | None, help: str) -> Callable[..., Any]:
+    return click.option("--duration", type=FiniteFloat(min=0, min_open=True, max=MAX_DURATION), default=default,
+                        show_default=default is not None, help=help + f" (at most {MAX_DURATION:g} s)")
+
+
+MAX_STEPS_OPTION = click.option(
+    "--max-steps", type=click.IntRange(min=1, max=10**12), default=None,
+    help=f"Cap on a run's RK4 steps (a tenth of it on controller samples; default {MAX_STEPS:.0e} compiled, "
+         f"{MAX_STEPS_PYTHON:.0e} on the python engine and for MPC); a longer run is refused before it starts.")
+
+
+def _python_engine(settings: Any, engine: str) -> bool:
+    """Whether a controller with these settings runs on the python engine (its default cap)."""
+    from ._jit import available
+
+    return Engine(engine) is Engine.PYTHON or settings.method.value == "mpc" or not available()
+
+
+def _chosen(spec: Design, names: tuple[str, ...], file: str) -> list[tuple[int, Any]]:
+    """``(index in the file, settings)`` of the controllers ``names`` (every one for none), in the
+    order given; any unknown name is a usage error naming it and listing the known ones."""
+    known = [c.name for c in spec.controllers]
+    if not known:
+        raise LineFileError(file, "controllers", "the design file has no controllers")
+    missing = list(dict.fromkeys(n for n in names if n not in known))
+    if missing:
+        which = f"controller {missing[0]!r}" if len(missing) == 1 else \
+            "controllers " + ", ".join(repr(n) for n in missing)
+        raise click.BadParameter(f"no {which} in {file}; controllers: {', '.join(known)}", param_hint="--controller")
+    order = list(dict.fromkeys(names)) if names else known
+    return [(known.index(n), spec.controllers[known.index(n)]) for n in order]
+
+
+def _design_all(spec: Design, chosen: list[tuple[int, Any]], file: str) -> list[Any]:
+    """Design the chosen controllers; a design that cannot be met names the file and the field."""
+    return [design_from_file(settings, spec.line, file, k) for k, settings in chosen]
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -69,8 +246,10 @@ FILE = click.argument("file", type=click.Path(dir_okay=False, path_type=str))
 @FILE
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
               help="Text tables for people, JSON for machines.")
-@click.option("--t-ref", type=click.FloatRange(min=0, min_open=True), default=None, help="Reference tension in N (default: largest setpoint).")
-@click.option("--v-ref", type=click.FloatRange(min=0, min_open=True), default=None, help="Reference speed in m/s (default: line speed).")
+@click.option("--t-ref", type=FiniteFloat(*T_REF_RANGE), default=None,
+              help=f"Reference tension in N, {T_REF_RANGE[0]:g} to {T_REF_RANGE[1]:g} (default: largest setpoint).")
+@click.option("--v-ref", type=FiniteFloat(*V_REF_RANGE), default=None,
+              help=f"Reference speed in m/s, {V_REF_RANGE[0]:g} to {V_REF_RANGE[1]:g} (default: line speed).")
 @_bad_input
 def params(file: str, fmt: str, t_ref: float | None, v_ref: float | None) -> None:
     """Print the zones, operating point and scaled parameters of FILE.
@@ -86,6 +265,11 @@ def params(file: str, fmt: str, t_ref: float | None, v_ref: float | None) -> Non
         sp = scaled_parameters(line, t_ref=t_ref, v_ref=v_ref)
     except ScalingError as exc:
         sp, note = None, f"no scaled form: {exc}"
+    except ValueError as exc:  # a reference tension too small for this web to stretch in double precision
+        if t_ref is None or isinstance(exc, LineError):
+            raise
+        raise click.BadParameter(f"{t_ref:g} N is too small a reference tension for this web: its stretch is "
+                                 f"1 to double precision ({exc})", param_hint="--t-ref") from None
     if fmt == "json":
         click.echo(_json.dumps(params_data(line, op, sp, note), indent=2))
     else:
@@ -119,16 +303,23 @@ def validate(files: tuple[str, ...]) -> None:
         click.echo(f"{file}: ok ({line.name}: {', '.join(parts)})")
 
 
-def _radii(values: tuple[str, ...]) -> dict[str, float]:
-    out = {}
+def _radii(ctx: click.Context, param: click.Parameter, values: tuple[str, ...]) -> dict[str, float]:
+    """``--radius ROLL=R`` options as a mapping: R a positive finite number of metres, each roll once
+    (whether R lies between the roll's core and full radius is checked against the line)."""
+    out: dict[str, float] = {}
     for item in values:
         name, sep, value = item.partition("=")
         try:
-            if not sep:
+            if not sep or not name:
                 raise ValueError
-            out[name] = float(value)
+            R = float(value)
         except ValueError:
-            raise click.BadParameter(f"expected ROLL=RADIUS in m, e.g. unwind=0.05 (got {item!r})", param_hint="--radius")
+            raise click.BadParameter(f"expected ROLL=RADIUS in m, e.g. unwind=0.05 (got {item!r})") from None
+        if not (math.isfinite(R) and R > 0):
+            raise click.BadParameter(f"the radius of {name!r} must be a positive finite number of m (got {value!r})")
+        if name in out:
+            raise click.BadParameter(f"roll {name!r} is given twice")
+        out[name] = R
     return out
 
 
@@ -139,24 +330,29 @@ def _radii(values: tuple[str, ...]) -> dict[str, float]:
 @click.option("--material", type=click.Choice([m.value for m in MaterialKind]), default=None,
               help="Law whose stiffness the model uses (default: the line's).")
 @click.option("--scaled", is_flag=True, help="States in the paper's scaled variables (t/t_ref, v/v_ref).")
-@click.option("--radius", "radius", multiple=True, metavar="ROLL=R",
+@click.option("--radius", "radius", multiple=True, metavar="ROLL=R", callback=_radii,
               help="Freeze a roll at radius R in m (repeatable; default: the line's radii).")
 @click.option("--format", "fmt", type=click.Choice(["table", "json", "yaml", "mat"]), default="table",
               show_default=True, help="Output format; mat needs -o.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=str), default=None,
+@click.option("-o", "--output", type=OutputFile(), default=None,
               help="Write to this file instead of standard output.")
 @_bad_input
-def linearize(file: str, form: str, material: str | None, scaled: bool, radius: tuple[str, ...], fmt: str,
+def linearize(file: str, form: str, material: str | None, scaled: bool, radius: dict[str, float], fmt: str,
               output: str | None) -> None:
     """Linear model of FILE around its operating point, per zone and assembled.
 
     JSON, YAML and .mat carry states, inputs, outputs, A, B, C, D of the explicit state
     space and each zone's M, C, B, couplings and signal names.
     """
-    line = load_line(file)
-    model = linear.linearize(line, form=form, material=material, scaled=scaled, radius=_radii(radius))
     if fmt == "mat" and output is None:
         raise click.UsageError("--format mat writes a binary file: give -o OUT.mat")
+    line = load_line(file)
+    try:
+        model = linear.linearize(line, form=form, material=material, scaled=scaled, radius=radius)
+    except LineError as exc:
+        if exc.path == "radius" or exc.path.startswith("radius."):
+            raise click.BadParameter(exc.problem, param_hint="--radius") from None
+        raise LineFileError(file, exc.path, exc.problem) from None
     if output is not None and fmt != "table":
         export.write_model(model, output, fmt)
         click.echo(f"wrote {output}")
@@ -211,12 +407,14 @@ def compare(file: str, material: str | None, transport: str | None, fmt: str) ->
 
 
 @cli.command(short_help="Neo-Hookean kappa_bar against Hookean kappa_bar* over a strain range.")
-@click.option("--strain-min", type=click.FloatRange(min=0, min_open=True), default=1e-4, show_default=True)
-@click.option("--strain-max", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True)
-@click.option("-n", "--points", type=click.IntRange(min=2), default=13, show_default=True)
+@click.option("--strain-min", type=FiniteFloat(*STRAIN_RANGE), default=1e-4, show_default=True,
+              help=f"Smallest strain ({STRAIN_RANGE[0]:g} to {STRAIN_RANGE[1]:g}).")
+@click.option("--strain-max", type=FiniteFloat(*STRAIN_RANGE), default=1.0, show_default=True,
+              help=f"Largest strain ({STRAIN_RANGE[0]:g} to {STRAIN_RANGE[1]:g}).")
+@click.option("-n", "--points", type=click.IntRange(min=2, max=MAX_POINTS), default=13, show_default=True)
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Write a PNG figure (a .png name) instead of the table.")
+@click.option("-o", "--output", type=OutputFile(figure=True), default=None,
+              help="Write the figure instead of the table (format from the extension: .png, .pdf, .svg, ...).")
 @_bad_input
 def kappa(strain_min: float, strain_max: float, points: int, fmt: str, output: str | None) -> None:
     """Neo-Hookean kappa_bar (Eq. 32) against Hookean kappa_bar* (Eq. 33) over strain.
@@ -228,8 +426,6 @@ def kappa(strain_min: float, strain_max: float, points: int, fmt: str, output: s
         raise click.BadParameter("must be below --strain-max", param_hint="--strain-min")
     table = kappa_table(strain_min, strain_max, points)
     if output is not None:
-        if not output.lower().endswith(".png"):
-            raise click.BadParameter("the figure is written as PNG: give a .png name", param_hint="-o")
         kappa_figure(table, output)
         click.echo(f"wrote {output}")
     elif fmt == "json":
@@ -242,8 +438,7 @@ def kappa(strain_min: float, strain_max: float, points: int, fmt: str, output: s
 @FILE
 @click.option("--controller", "names", multiple=True, metavar="NAME",
               help="Design only this controller (repeatable; default: every controller in FILE).")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=str), required=True,
-              help="Gain file to write (YAML).")
+@click.option("-o", "--output", type=OutputFile(), required=True, help="Gain file to write (YAML).")
 @_bad_input
 def design(file: str, names: tuple[str, ...], output: str) -> None:
     """Design the controllers of FILE and write their gains as a versioned YAML gain file.
@@ -254,15 +449,7 @@ def design(file: str, names: tuple[str, ...], output: str) -> None:
     spec = load_design(file)
     if not spec.controllers:
         raise LineFileError(file, "controllers", "the design file has no controllers to design")
-    chosen = list(spec.controllers)
-    if names:
-        known = {c.name: c for c in spec.controllers}
-        missing = [n for n in names if n not in known]
-        if missing:
-            raise click.BadParameter(f"no controller {missing[0]!r} in {file}; controllers: {', '.join(known)}",
-                                     param_hint="--controller")
-        chosen = [known[n] for n in names]
-    built = [design_controller(c, spec.line) for c in chosen]
+    built = _design_all(spec, _chosen(spec, names, file), file)
     write_gains(built, spec.line, output)
     for c in built:
         click.echo(f"{c.name}: {c.settings.method.value}, {c.material.value}, "
@@ -297,17 +484,17 @@ def check(paths: tuple[str, ...], gains: str | None, fmt: str) -> None:
     """Design each controller of each design file (a folder: its *.yaml), compute closed-loop
     stability and margins on the plant of each material law, and compare with the file's
     requirements.  Exit status 1 if anything falls short, 2 for bad input."""
-    rows = []
-    for f in _design_files(paths):
-        rows += check_file(f, gains)
+    reports = [check_file(f, gains) for f in _design_files(paths)]
+    rows = [r for rep in reports for r in rep.rows]
+    skipped = [(rep.file, name, why) for rep in reports for name, why in rep.skipped]
     if fmt == "json":
-        click.echo(_json.dumps([{**vars(r), "passed": r.passed} for r in rows], indent=1))
+        click.echo(_json.dumps({"passed": all(r.passed for r in rows), "checks": [r.as_dict() for r in rows],
+                               "skipped": [{"file": f, "controller": n, "reason": why} for f, n, why in skipped]},
+                               indent=1))
     else:
-        table = [[Path(r.file).name, r.controller, r.method, r.law, "yes" if r.stable else "NO", r.gain_margin_db,
-                  r.phase_margin_deg, r.disk_margin, r.overshoot_pct, r.settling_time,
-                  "pass" if r.passed else "FAIL: " + "; ".join(r.failures)] for r in rows]
-        click.echo(format_table(["file", "controller", "method", "plant law", "stable", "GM dB", "PM deg", "disk",
-                                 "overshoot %", "settle s", "verdict"], table))
+        click.echo(format_table(list(CHECK_HEADERS), check_table(rows)))
+        for f, n, why in skipped:
+            click.echo(f"skipped {Path(f).name} {n}: {why}")
     failed = [r for r in rows if not r.passed]
     if failed:
         click.echo(f"{len(failed)} of {len(rows)} checks fall short", err=True)
@@ -325,28 +512,25 @@ def margins(file: str, names: tuple[str, ...], material: str | None, fmt: str) -
     """Closed-loop poles and loop-at-a-time margins at every actuator (others closed), plus
     the MIMO disk margin, for each controller of FILE."""
     spec = load_design(file)
-    chosen = [c for c in spec.controllers if not names or c.name in names]
-    if names and len(chosen) != len(set(names)):
-        raise click.BadParameter(f"unknown controller among {', '.join(names)}", param_hint="--controller")
     out, rows = [], []
-    for settings in chosen:
-        ctrl = design_controller(settings, spec.line)
+    for k, settings in _chosen(spec, names, file):
+        ctrl = design_from_file(settings, spec.line, file, k)
         rep = loop_report(ctrl, spec.line, material)
         for a in rep.actuators:
             m = a.margins
-            rows.append([ctrl.name, a.input, "yes" if rep.stable else "NO", m.gain_margin_db, m.phase_margin_deg,
-                         m.delay_margin, m.crossover, a.disk_margin])
-            out.append({"controller": ctrl.name, "input": a.input, "stable": rep.stable,
-                        "gain_margin_db": m.gain_margin_db, "phase_margin_deg": m.phase_margin_deg,
-                        "delay_margin_s": m.delay_margin, "crossover_rad_s": m.crossover,
-                        "disk_margin": a.disk_margin, "mimo_disk_margin": rep.disk_margin,
-                        "disk_method": rep.disk_method})
-        rows.append([ctrl.name, "(all inputs)", "yes" if rep.stable else "NO", None, None, None, None, rep.disk_margin])
+            rows.append([ctrl.name, a.input, "yes" if rep.stable else "NO", m.gain_margin_db, m.gm_frequency,
+                         m.phase_margin_deg, m.pm_frequency, m.delay_margin,
+                         m.delay_margin_samples if rep.dt else None, a.disk_margin])
+            out.append({"controller": ctrl.name, "stable": rep.stable, **a.as_dict(),
+                        "mimo_disk_margin": rep.disk_margin, "disk_method": rep.disk_method,
+                        "sample_time_s": rep.dt})
+        rows.append([ctrl.name, f"(all inputs, {rep.disk_method})", "yes" if rep.stable else "NO", None, None, None,
+                     None, None, None, rep.disk_margin])
     if fmt == "json":
         click.echo(_json.dumps(out, indent=1))
     else:
-        click.echo(format_table(["controller", "loop broken at", "stable", "GM dB", "PM deg", "delay s", "wc rad/s",
-                                 "disk"], rows))
+        click.echo(format_table(["controller", "loop broken at", "stable", "GM dB", "at rad/s", "PM deg", "at rad/s",
+                                 "delay s", "delay samples", "disk"], rows))
 
 
 @cli.command("simulate")
@@ -358,30 +542,38 @@ def margins(file: str, names: tuple[str, ...], material: str | None, fmt: str) -
               help=f"Built-in ({', '.join(k.value for k in ScenarioKind)}) or a name from FILE's scenarios.")
 @click.option("--material", type=click.Choice([m.value for m in MaterialKind]), default=None,
               help="Plant law (default: the line's).")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None, help="Simulated time, s.")
+@_duration_option(None, "Simulated time, s (default: the scenario's).")
 @click.option("--engine", type=click.Choice([e.value for e in Engine]), default=Engine.AUTO.value, show_default=True,
               help="compiled (PI, LQR), python (any controller; the reference), or auto.")
-@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=str), default=None,
-              help="Folder for run.csv and run.json.")
+@MAX_STEPS_OPTION
+@click.option("-o", "--output", type=OutputDir(), default=None,
+              help="Folder for run.csv and run.json (created if missing).")
 @_bad_input
 def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, material: str | None,
-                 duration: float | None, engine: str, output: str | None) -> None:
+                 duration: float | None, engine: str, max_steps: int | None, output: str | None) -> None:
     """Run a controller on the nonlinear plant of FILE through a scenario (default: a setpoint
     step in every tension zone, then a line-speed ramp) and print its metrics."""
     spec = load_design(file)
-    try:
-        settings = spec.controller(name)
-    except KeyError as exc:
-        raise click.BadParameter(str(exc.args[0]), param_hint="--controller")
-    ctrl = load_gains(gains, spec.line, name) if gains else design_controller(settings, spec.line)
+    [(k, settings)] = _chosen(spec, (name,), file)
     try:
         run = find_scenario(scenario, spec.line, spec.scenarios, duration)
     except LineError as exc:
+        if exc.path == "scenario":  # not a scenario of the file nor a built-in one
+            raise click.BadParameter(exc.problem, param_hint="--scenario") from None
         raise LineFileError(file, exc.path, exc.problem) from None
+    if Engine(engine) is Engine.COMPILED and settings.method.value == "mpc":
+        raise click.BadParameter(f"controller {name!r} is an MPC, which has no compiled step; use --engine python "
+                                 "or auto", param_hint="--engine")
+    try:  # the run's size is known from the settings: refuse a run beyond the caps before designing
+        plan_run(spec.line, run, settings.sample_time or 1e-3, material=material, max_steps=max_steps,
+                 python=_python_engine(settings, engine))
+    except SimulationLimitError as exc:
+        raise LineFileError(file, _scenario_path(spec, run.name), str(exc)) from None
+    ctrl = load_gains(gains, spec.line, name) if gains else design_from_file(settings, spec.line, file, k)
     try:
-        res = simulate(spec.line, ctrl, run, material=material, engine=engine)
+        res = simulate(spec.line, ctrl, run, material=material, engine=engine, max_steps=max_steps)
     except ValueError as exc:
-        if Engine(engine) is not Engine.COMPILED:
+        if Engine(engine) is not Engine.COMPILED or isinstance(exc, LineError):
             raise
         raise click.BadParameter(str(exc), param_hint="--engine")
     rows = [[z, m["iae"], m["peak_deviation_pct"], m["overshoot_pct"], m["settling_time"], m["peak_torque"],
@@ -398,10 +590,19 @@ def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, materia
         click.echo(f"wrote {csv_path} and {json_path}")
 
 
+def _scenario_path(spec: Design, name: str) -> str:
+    """Field path of the design file's scenario ``name`` (``scenarios[i]``), "" for a built-in one."""
+    raw = spec.scenarios if isinstance(spec.scenarios, list) else []
+    for i, entry in enumerate(raw):
+        if isinstance(entry, dict) and entry.get("name") == name:
+            return f"scenarios[{i}]"
+    return ""
+
+
 @cli.command()
 @FILE
-@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=str), required=True,
-              help="Folder to write the report into (index.md and its files).")
+@click.option("-o", "--output", type=OutputDir(), required=True,
+              help="Folder to write the report into (index.md and its files; created if missing).")
 @click.option("--quick", is_flag=True, help="Shorter runs and a 3-point sweep.")
 @_bad_input
 def report(file: str, output: str, quick: bool) -> None:
@@ -424,15 +625,14 @@ def report(file: str, output: str, quick: bool) -> None:
 @cli.command()
 @FILE
 @click.option("--controller", "names", multiple=True, metavar="NAME", help="Controllers to overlay (default: all).")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=str), required=True, help="PNG file.")
+@click.option("-o", "--output", type=OutputFile(figure=True), required=True,
+              help="Figure file (format from the extension: .png, .pdf, .svg, ...).")
 @_bad_input
 def bode(file: str, names: tuple[str, ...], output: str) -> None:
     """Bode comparison: per tension zone L, S, T and disturbance -> tension, controllers
     overlaid, Neo-Hookean (solid) and Hookean (dashed) plants."""
     spec = load_design(file)
-    chosen = [design_controller(c, spec.line) for c in spec.controllers if not names or c.name in names]
-    if not chosen:
-        raise click.BadParameter("no such controller in the design file", param_hint="--controller")
+    chosen = _design_all(spec, _chosen(spec, names, file), file)
     bode_figure(chosen, spec.line, output)
     click.echo(f"wrote {output}")
 
@@ -440,17 +640,23 @@ def bode(file: str, names: tuple[str, ...], output: str) -> None:
 @cli.command()
 @FILE
 @click.option("--controller", "names", multiple=True, metavar="NAME", help="Controllers to overlay (default: all).")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True)
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=str), required=True, help="PNG file.")
+@_duration_option(5.0, "Simulated time, s")
+@MAX_STEPS_OPTION
+@click.option("-o", "--output", type=OutputFile(figure=True), required=True,
+              help="Figure file (format from the extension: .png, .pdf, .svg, ...).")
 @_bad_input
-def step(file: str, names: tuple[str, ...], duration: float, output: str) -> None:
+def step(file: str, names: tuple[str, ...], duration: float, max_steps: int | None, output: str) -> None:
     """Setpoint step in every tension zone on the linear model and on the nonlinear plant."""
     spec = load_design(file)
-    chosen = [design_controller(c, spec.line) for c in spec.controllers if not names or c.name in names]
-    if not chosen:
-        raise click.BadParameter("no such controller in the design file", param_hint="--controller")
+    selected = _chosen(spec, names, file)
     sc = builtin_scenario("setpoint-step", spec.line, duration=duration)
-    runs = {c.name: (simulate(spec.line, c, sc), simulate_linear(spec.line, c, sc)) for c in chosen}
+    for _, settings in selected:  # each run's size, before designing anything
+        Ts = settings.sample_time or 1e-3
+        plan_run(spec.line, sc, Ts, max_steps=max_steps, python=_python_engine(settings, Engine.AUTO.value))
+        plan_run(spec.line, sc, Ts, max_steps=max_steps, python=True, substeps=1)  # the linear-model run
+    chosen = _design_all(spec, selected, file)
+    runs = {c.name: (simulate(spec.line, c, sc, max_steps=max_steps),
+                     simulate_linear(spec.line, c, sc, max_steps=max_steps)) for c in chosen}
     step_figure(runs, spec.line, output)
     click.echo(f"wrote {output}")
 
@@ -459,7 +665,7 @@ def step(file: str, names: tuple[str, ...], duration: float, output: str) -> Non
 @click.option("--quick", is_flag=True, help="Short runs and small sizes (a smoke test, not a measurement).")
 @click.option("--only", type=click.Choice(["nonlinear-closed-loop", "scaling", "mpc-step", "design-at-scale"]),
               default=None, help="Run one benchmark.")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=str), default=None,
+@click.option("--json", "json_path", type=OutputFile(), default=None,
               help="Also write the results as a JSON list (name, value, unit, baseline, ratio, goal, met).")
 def bench(quick: bool, only: str | None, json_path: str | None) -> None:
     """Benchmarks against the tools a user would pick instead, side by side in one process:

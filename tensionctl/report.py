@@ -25,7 +25,7 @@ from .linear.export import write_model
 from .operating import operating_point
 from .scaling import scaled_parameters
 from .tables import params_text
-from .verify.check import check_design
+from .verify.check import CHECK_HEADERS, check_design, check_table
 from .verify.scenarios import builtin_scenario, scenarios_from
 from .verify.simulate import simulate, simulate_linear
 
@@ -98,12 +98,10 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
                      [[c.name, c.settings.method.value, c.material.value, c.sample_time or "continuous"] for c in controllers]), ""]
 
     # 4. margins against requirements
-    rows = check_design(design)
+    rows = check_design(design).rows
     md += ["## Stability and margins (loop at a time at each actuator, others closed; MIMO disk margin)", ""]
-    md += [_md_table(["controller", "plant law", "stable", "GM dB", "PM deg", "disk", "verdict"],
-                     [[r.controller, r.law, "yes" if r.stable else "NO", r.gain_margin_db, r.phase_margin_deg,
-                       r.disk_margin, "pass" if r.passed else "FAIL: " + "; ".join(r.failures)] for r in rows]), ""]
-    (out / "margins.json").write_text(_json.dumps([{**vars(r), "passed": r.passed} for r in rows], indent=1))
+    md += [_md_table(list(CHECK_HEADERS[1:]), [r[1:] for r in check_table(rows)]), ""]
+    (out / "margins.json").write_text(_json.dumps([r.as_dict() for r in rows], indent=1))
 
     # 5. Bode and step comparisons
     bode_figure(controllers, line, out / "bode.png")

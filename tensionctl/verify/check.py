@@ -1,14 +1,15 @@
-"""The CI check: design every controller of a design file (or load a gain file), compute its
-closed-loop stability and margins on the plant of each material law, compare with the file's
-``requirements``, and say what falls short.
+"""The CI check: design every controller of a design file (or load those of a gain file),
+compute its closed-loop stability and margins on the plant of each material law, compare with
+the file's ``requirements``, and say what falls short and where.
 
 ``requirements`` keys (all optional; defaults a practitioner would accept)::
 
     requirements:
-      gain_margin_db: 6        # loop-at-a-time, smallest over the actuators, dB
+      gain_margin_db: 6        # loop-at-a-time, smallest over the actuators, dB (up or down)
       phase_margin_deg: 30     # loop-at-a-time, degrees
-      disk_margin: 0.1         # balanced MIMO disk margin at the plant inputs (lower bound
-                               # without slycot)
+      delay_margin: 0.002      # loop-at-a-time, s (default: not required)
+      disk_margin: 0.1         # balanced MIMO disk margin at the plant inputs (structured
+                               # singular value; the row says which method gave it)
       laws: [neo-hookean, hookean]   # plant laws to check on
       step:                    # optional: setpoint step on the nonlinear plant (line's law)
         overshoot_pct: 60
@@ -16,6 +17,10 @@ closed-loop stability and margins on the plant of each material law, compare wit
         duration: 6.0          # s simulated
       controllers:             # optional per-controller overrides of the keys above
         mpc: {phase_margin_deg: 10}
+
+Each row names the actuator loop with the smallest gain, phase and delay margin and the
+frequency where it occurs, so a user can tell where to act; :meth:`CheckRow.as_dict` carries
+every actuator's margins.
 """
 
 from __future__ import annotations
@@ -23,19 +28,21 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
-from ..analysis.loops import loop_report
-from ..design.gains import design_controller, load_gains
+from ..analysis.loops import ActuatorMargins, LoopReport, loop_report
+from ..design.base import Controller
+from ..design.gains import GainFileError, design_controller, gain_file_controllers, load_gains
 from ..design.settings import Design, load_design, plain_schema_error
 from ..errors import LineError, LineFileError
 from ..materials import MaterialKind
 from .scenarios import builtin_scenario, scenarios_from
 from .simulate import simulate
 
-__all__ = ["Requirements", "CheckRow", "requirements_from", "check_design", "check_file"]
+__all__ = ["Requirements", "CheckRow", "CheckReport", "CHECK_HEADERS", "requirements_from", "check_design", "check_file",
+           "check_table"]
 
 NonNegative = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)]
 Positive = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
@@ -52,6 +59,7 @@ class _Limits(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     gain_margin_db: Optional[NonNegative] = None
     phase_margin_deg: Optional[NonNegative] = None
+    delay_margin: Optional[Positive] = None
     disk_margin: Optional[NonNegative] = None
     step: Optional[StepRequirements] = None
 
@@ -62,8 +70,11 @@ class Requirements(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     gain_margin_db: NonNegative = 6.0
     phase_margin_deg: NonNegative = 30.0
+    delay_margin: Optional[Positive] = None
+    """s; None: not required."""
     disk_margin: NonNegative = 0.1
-    laws: list[MaterialKind] = [MaterialKind.NEO_HOOKEAN, MaterialKind.HOOKEAN]
+    laws: Annotated[tuple[MaterialKind, ...], Field(min_length=1)] = (MaterialKind.NEO_HOOKEAN, MaterialKind.HOOKEAN)
+    """Plant laws to check on: at least one (an empty list would check nothing and pass)."""
     step: Optional[StepRequirements] = None
     controllers: dict[str, _Limits] = {}
 
@@ -87,6 +98,8 @@ def requirements_from(design: Design) -> Requirements:
         req = Requirements.model_validate(raw)
     except ValidationError as exc:
         raise plain_schema_error(exc, Requirements, "requirements") from None
+    if len(set(req.laws)) != len(req.laws):
+        raise LineError("requirements.laws", "a law is listed twice")
     names = {c.name for c in design.controllers}
     for name in req.controllers:
         if name not in names:
@@ -94,9 +107,20 @@ def requirements_from(design: Design) -> Requirements:
     return req
 
 
+def _where(inp: str, w: float, dt: float | None) -> str:
+    """``u_rewind at 3142 rad/s (z = -1)``: an actuator loop and a frequency, for messages."""
+    if not math.isfinite(w):
+        return inp
+    if w == 0:
+        return f"{inp} at DC"
+    tag = " (z = -1)" if dt and abs(w * dt - math.pi) < 1e-9 else ""
+    return f"{inp} at {w:.4g} rad/s{tag}"
+
+
 @dataclass
 class CheckRow:
-    """One controller on one plant law."""
+    """One controller on one plant law: the worst actuator loop for each margin, and every
+    actuator's margins (:attr:`actuators`)."""
 
     file: str
     controller: str
@@ -107,13 +131,78 @@ class CheckRow:
     phase_margin_deg: float
     disk_margin: float
     disk_method: str
+    delay_margin: float = math.inf
+    """s."""
+    sample_time: float | None = None
+    gm_input: str = ""
+    gm_frequency: float = math.nan
+    pm_input: str = ""
+    pm_frequency: float = math.nan
+    dm_input: str = ""
     overshoot_pct: float = math.nan
     settling_time: float = math.nan
+    actuators: list[ActuatorMargins] = field(default_factory=list)
+    requirements: dict[str, Any] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
 
     @property
     def passed(self) -> bool:
         return not self.failures
+
+    @property
+    def delay_margin_samples(self) -> float:
+        """Delay margin in sample periods (sampled controllers), else nan."""
+        return self.delay_margin / self.sample_time if self.sample_time else math.nan
+
+    @classmethod
+    def from_report(cls, file: str, ctrl: Controller, law: str, rep: LoopReport) -> "CheckRow":
+        gm, pm, dm = rep.worst("gain_margin_db"), rep.worst("phase_margin_deg"), rep.worst("delay_margin")
+        return cls(file, ctrl.name, ctrl.settings.method.value, law, rep.stable, gm.margins.gain_margin_db,
+                   pm.margins.phase_margin_deg, rep.disk_margin, rep.disk_method,
+                   delay_margin=dm.margins.delay_margin, sample_time=rep.dt,
+                   gm_input=gm.input, gm_frequency=gm.margins.gm_frequency,
+                   pm_input=pm.input, pm_frequency=pm.margins.pm_frequency, dm_input=dm.input,
+                   actuators=list(rep.actuators))
+
+    def gm_at(self) -> str:
+        return _where(self.gm_input, self.gm_frequency, self.sample_time)
+
+    def pm_at(self) -> str:
+        return _where(self.pm_input, self.pm_frequency, self.sample_time)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain Python numbers, lists and strings (write with ``tensionctl._json.dumps``: a
+        non-finite number becomes null; a margin of null: no crossing, the margin is unbounded;
+        a step metric of null: not measured, or never settled)."""
+        f = float
+        return {"file": self.file, "controller": self.controller, "method": self.method, "law": self.law,
+                "stable": self.stable, "passed": self.passed, "failures": list(self.failures),
+                "gain_margin_db": f(self.gain_margin_db), "gm_input": self.gm_input or None,
+                "gm_frequency_rad_s": f(self.gm_frequency),
+                "phase_margin_deg": f(self.phase_margin_deg), "pm_input": self.pm_input or None,
+                "pm_frequency_rad_s": f(self.pm_frequency),
+                "delay_margin_s": f(self.delay_margin), "delay_margin_samples": f(self.delay_margin_samples),
+                "dm_input": self.dm_input or None,
+                "disk_margin": f(self.disk_margin), "disk_method": self.disk_method,
+                "sample_time_s": self.sample_time,
+                "overshoot_pct": f(self.overshoot_pct), "settling_time_s": f(self.settling_time),
+                "requirements": self.requirements,
+                "actuators": [a.as_dict() for a in self.actuators]}
+
+
+@dataclass
+class CheckReport:
+    """The check of one design file: a row per controller and plant law, and the controllers
+    of the design file that were not checked (``check --gains`` with a gain file that holds only
+    some of them), with the reason."""
+
+    file: str
+    rows: list[CheckRow]
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(r.passed for r in self.rows)
 
 
 def _judge(row: CheckRow, req: Requirements) -> None:
@@ -121,24 +210,49 @@ def _judge(row: CheckRow, req: Requirements) -> None:
         row.failures.append("closed loop unstable")
         return
     if row.gain_margin_db < req.gain_margin_db:
-        row.failures.append(f"gain margin {row.gain_margin_db:.2f} dB < {req.gain_margin_db:g}")
+        row.failures.append(f"gain margin {row.gain_margin_db:.2f} dB < {req.gain_margin_db:g} ({row.gm_at()})")
     if row.phase_margin_deg < req.phase_margin_deg:
-        row.failures.append(f"phase margin {row.phase_margin_deg:.1f} deg < {req.phase_margin_deg:g}")
+        row.failures.append(f"phase margin {row.phase_margin_deg:.1f} deg < {req.phase_margin_deg:g} ({row.pm_at()})")
+    if req.delay_margin is not None and row.delay_margin < req.delay_margin:
+        samples = f", {row.delay_margin_samples:.2f} samples" if row.sample_time else ""
+        row.failures.append(f"delay margin {row.delay_margin * 1e3:.3g} ms < {req.delay_margin * 1e3:g} ms "
+                            f"({row.dm_input}{samples})")
     if row.disk_margin < req.disk_margin:
-        row.failures.append(f"disk margin {row.disk_margin:.3f} < {req.disk_margin:g}")
+        row.failures.append(f"disk margin {row.disk_margin:.3f} < {req.disk_margin:g} ({row.disk_method})")
 
 
-def check_design(design: Design, gains: str | None = None) -> list[CheckRow]:
-    """Check every controller of ``design`` (or every controller of the gain file ``gains``)."""
+def _limits(req: Requirements) -> dict[str, Any]:
+    out: dict[str, Any] = {"gain_margin_db": req.gain_margin_db, "phase_margin_deg": req.phase_margin_deg,
+                           "delay_margin_s": req.delay_margin, "disk_margin": req.disk_margin}
+    if req.step is not None:
+        out["step"] = req.step.model_dump()
+    return out
+
+
+def check_design(design: Design, gains: str | None = None) -> CheckReport:
+    """Check every controller of ``design``, or, with ``gains``, the controllers that gain file
+    holds (each must be a controller of the design file; the others are skipped and listed)."""
     req_all = requirements_from(design)
     scenarios_from(design.scenarios, design.line)  # validate the file's scenarios too
     file = design.source or design.line.name
     line = design.line
+    chosen = list(design.controllers)
+    skipped: list[tuple[str, str]] = []
+    if gains:
+        held = gain_file_controllers(gains)
+        names = [c.name for c in design.controllers]
+        for n in held:
+            if n not in names:
+                raise GainFileError(gains, "controllers", f"controller {n!r} is not in the design file {file} "
+                                    f"(its controllers: {', '.join(names)})")
+        chosen = [c for c in design.controllers if c.name in held]
+        skipped = [(c.name, f"not in the gain file {os.path.basename(gains)}") for c in design.controllers
+                   if c.name not in held]
     rows: list[CheckRow] = []
-    for settings in design.controllers:
+    for settings in chosen:
         ctrl = load_gains(gains, line, settings.name) if gains else design_controller(settings, line)
         req = req_all.for_controller(settings.name)
-        step_metrics: dict[str, float] = {}
+        step_metrics: dict[str, Any] = {}
         if req.step is not None and (req.step.overshoot_pct is not None or req.step.settling_time is not None):
             res = simulate(line, ctrl, builtin_scenario("setpoint-step", line, duration=req.step.duration))
             overs = [m["overshoot_pct"] for m in res.metrics.values()]
@@ -147,9 +261,8 @@ def check_design(design: Design, gains: str | None = None) -> list[CheckRow]:
                             "settling_time": max(settle) if settle else math.nan,
                             "status": res.status}
         for law in req.laws:
-            rep = loop_report(ctrl, line, law)
-            row = CheckRow(file, ctrl.name, ctrl.settings.method.value, law.value, rep.stable, rep.gain_margin_db,
-                           rep.phase_margin_deg, rep.disk_margin, rep.disk_method)
+            row = CheckRow.from_report(file, ctrl, law.value, loop_report(ctrl, line, law))
+            row.requirements = _limits(req)
             _judge(row, req)
             if step_metrics and law is line.web.material:
                 row.overshoot_pct = step_metrics["overshoot_pct"]
@@ -161,10 +274,10 @@ def check_design(design: Design, gains: str | None = None) -> list[CheckRow]:
                 if req.step.settling_time is not None and not row.settling_time <= req.step.settling_time:
                     row.failures.append(f"settling {row.settling_time:.2f} s > {req.step.settling_time:g}")
             rows.append(row)
-    return rows
+    return CheckReport(file, rows, skipped)
 
 
-def check_file(path: str | os.PathLike[str], gains: str | None = None) -> list[CheckRow]:
+def check_file(path: str | os.PathLike[str], gains: str | None = None) -> CheckReport:
     """:func:`check_design` on a design file; input errors name the file."""
     file = os.fspath(path)
     design = load_design(file)
@@ -178,4 +291,21 @@ def check_file(path: str | os.PathLike[str], gains: str | None = None) -> list[C
         raise LineFileError(file, exc.path, exc.problem) from None
 
 
+CHECK_HEADERS = ("file", "controller", "method", "plant law", "stable", "GM dB", "worst GM at", "PM deg",
+                 "worst PM at", "delay ms", "disk", "overshoot %", "settle s", "verdict")
 
+
+def check_table(rows: list[CheckRow]) -> list[list[Any]]:
+    """Table rows under :data:`CHECK_HEADERS` (delay in ms, and in samples for sampled loops;
+    disk margin with its method)."""
+    out = []
+    for r in rows:
+        delay = f"{r.delay_margin * 1e3:.3g}" if math.isfinite(r.delay_margin) else "inf"
+        if r.sample_time and math.isfinite(r.delay_margin):
+            delay += f" ({r.delay_margin_samples:.3g} smp)"
+        out.append([os.path.basename(r.file), r.controller, r.method, r.law, "yes" if r.stable else "NO",
+                    r.gain_margin_db, r.gm_at() if math.isfinite(r.gain_margin_db) else "-", r.phase_margin_deg,
+                    r.pm_at() if math.isfinite(r.phase_margin_deg) else "-", delay,
+                    f"{r.disk_margin:.3g} ({r.disk_method})", r.overshoot_pct, r.settling_time,
+                    "pass" if r.passed else "FAIL: " + "; ".join(r.failures)])
+    return out

@@ -17,14 +17,11 @@ compared only where the nominal loop is stable; the stability verdicts are compa
 
 Coverage: every controller of every shipped design on both plant laws, and a dozen random
 variations of the code-built lines of ``tests/lines.py`` under continuous and sampled PI,
-sampled and continuous LQR and MPC.  The MIMO disk margin of :func:`loop_report` (slycot's
-structured singular value, ~1.5 s per report and unrelated to the loop-at-a-time margins) is
-switched off here: the module then takes about 30 s of CPU on one core.
+sampled and continuous LQR and MPC (about 30 s of CPU on one core).
 """
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import functools
 import math
@@ -47,20 +44,6 @@ DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))
 LAWS = (MaterialKind.NEO_HOOKEAN, MaterialKind.HOOKEAN)
 GM_TOL_DB = 0.3
 PM_TOL_DEG = 1.0
-
-
-@contextlib.contextmanager
-def _no_structured_disk_margin():
-    """loop_report without slycot's MIMO disk margin (the per-actuator margins do not use it)."""
-    saved = getattr(loops, "_ssv_disk_margin", None)
-    if saved is None:
-        yield
-        return
-    loops._ssv_disk_margin = lambda L, w: None
-    try:
-        yield
-    finally:
-        loops._ssv_disk_margin = saved
 
 
 def _gm_agrees(got: float, want: float) -> bool:
@@ -95,8 +78,7 @@ def _check(tag: str, lm, reported, signs=(-1,)) -> None:
 
 
 def _check_report(tag: str, ctrl, line, law) -> None:
-    with _no_structured_disk_margin():
-        rep = loop_report(ctrl, line, law)
+    rep = loop_report(ctrl, line, law)
     lm = loop_model(ctrl, line, law, disturbances=False)
     nominal = ref.EigenLoop(lm, 0).stable
     assert rep.stable == nominal, f"{tag}: loop_report stable={rep.stable}, eigenvalues say {nominal}"

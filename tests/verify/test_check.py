@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,8 @@ import yaml
 from click.testing import CliRunner
 
 from tensionctl.cli import cli
+
+from lines import stdout_of
 
 ROOT = Path(__file__).resolve().parents[2]
 OPP = ROOT / "designs" / "opp-film-4roll.yaml"
@@ -80,7 +83,7 @@ def test_bad_requirements_exit_2(tmp_path, requirements, needle):
 def test_simulate_and_margins_commands(tmp_path):
     runner = CliRunner()
     res = runner.invoke(cli, ["margins", str(OPP), "--controller", "lqr"])
-    assert res.exit_code == 0 and "u_unwind" in res.output and "(all inputs)" in res.output
+    assert res.exit_code == 0 and "u_unwind" in res.output and "(all inputs, ssv)" in res.output
     out = tmp_path / "run"
     res = runner.invoke(cli, ["simulate", str(OPP), "--controller", "lqr", "--scenario", "setpoint-step",
                               "--duration", "2", "-o", str(out)])
@@ -88,3 +91,101 @@ def test_simulate_and_margins_commands(tmp_path):
     assert (out / "run.csv").exists() and (out / "run.json").exists()
     res = runner.invoke(cli, ["simulate", str(OPP), "--controller", "nope"])
     assert res.exit_code == 2
+
+
+def _strict(text: str):
+    def refuse(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_json_rows_name_the_worst_actuator_and_carry_every_actuator(tmp_path):
+    path = _design(tmp_path, [{"name": "lqr", "method": "lqr", "sample_time": 0.001}])
+    res = CliRunner().invoke(cli, ["check", str(path), "--format", "json"])
+    assert res.exit_code == 0, res.output
+    doc = _strict(stdout_of(res))
+    assert doc["passed"] is True and doc["skipped"] == []
+    row = doc["checks"][0]
+    inputs = [a["input"] for a in row["actuators"]]
+    assert inputs == ["u_unwind", "u_lead", "u_rewind"]
+    worst = min(row["actuators"], key=lambda a: a["gain_margin_db"])
+    assert row["gm_input"] == worst["input"] and row["gain_margin_db"] == worst["gain_margin_db"]
+    assert row["gm_frequency_rad_s"] == worst["gm_frequency_rad_s"]
+    worst = min(row["actuators"], key=lambda a: a["phase_margin_deg"])
+    assert row["pm_input"] == worst["input"] and row["pm_frequency_rad_s"] == worst["pm_frequency_rad_s"]
+    assert row["disk_method"] == "ssv"
+    assert row["delay_margin_samples"] == pytest.approx(row["delay_margin_s"] / 0.001)
+    assert row["requirements"]["gain_margin_db"] == 6.0
+
+
+def test_table_names_the_loop_and_frequency_of_a_shortfall(tmp_path):
+    # a sampled LQR whose worst gain margin sits at z = -1 (the Nyquist point): 8.5 dB at u_rewind
+    path = _design(tmp_path, [{"name": "lqr", "method": "lqr", "sample_time": 0.001}], {"gain_margin_db": 12})
+    res = CliRunner().invoke(cli, ["check", str(path)])
+    assert res.exit_code == 1
+    assert "gain margin" in res.output and "u_rewind at 3142 rad/s (z = -1)" in res.output
+
+
+def test_delay_margin_requirement(tmp_path):
+    ok = _design(tmp_path, [{"name": "pi", "method": "pi"}], {"delay_margin": 1e-4}, name="ok.yaml")
+    assert CliRunner().invoke(cli, ["check", str(ok)]).exit_code == 0
+    short = _design(tmp_path, [{"name": "pi", "method": "pi"}], {"delay_margin": 1.0}, name="short.yaml")
+    res = CliRunner().invoke(cli, ["check", str(short)])
+    assert res.exit_code == 1
+    assert "delay margin" in res.output and "< 1000 ms (u_" in res.output
+    bad = _design(tmp_path, [{"name": "pi", "method": "pi"}], {"delay_margin": -1}, name="bad.yaml")
+    res = CliRunner().invoke(cli, ["check", str(bad)])
+    assert res.exit_code == 2 and "requirements.delay_margin" in res.stderr
+
+
+def test_gain_file_with_one_controller_checks_it_and_skips_the_others(tmp_path):
+    path = _design(tmp_path, [{"name": "pi", "method": "pi"}, {"name": "lqr", "method": "lqr"}])
+    gains = tmp_path / "g.yaml"
+    runner = CliRunner()
+    assert runner.invoke(cli, ["design", str(path), "--controller", "lqr", "-o", str(gains)]).exit_code == 0
+    res = runner.invoke(cli, ["check", str(path), "--gains", str(gains)])
+    assert res.exit_code == 0, res.output
+    assert "skipped d.yaml pi: not in the gain file g.yaml" in res.output
+    rows = [line for line in res.output.splitlines() if line.startswith("d.yaml")]
+    assert rows and all(" lqr " in line for line in rows)
+    res = runner.invoke(cli, ["check", str(path), "--gains", str(gains), "--format", "json"])
+    doc = _strict(stdout_of(res))
+    assert {r["controller"] for r in doc["checks"]} == {"lqr"}
+    assert doc["skipped"] == [{"file": str(path), "controller": "pi", "reason": "not in the gain file g.yaml"}]
+
+
+def test_gain_file_controller_not_in_the_design_file_exits_2(tmp_path):
+    path = _design(tmp_path, [{"name": "lqr", "method": "lqr"}])
+    other = _design(tmp_path, [{"name": "lqr2", "method": "lqr"}], name="other.yaml")
+    gains = tmp_path / "g.yaml"
+    runner = CliRunner()
+    assert runner.invoke(cli, ["design", str(other), "-o", str(gains)]).exit_code == 0
+    res = runner.invoke(cli, ["check", str(path), "--gains", str(gains)])
+    assert res.exit_code == 2
+    assert "controller 'lqr2' is not in the design file" in res.stderr
+
+
+def test_hand_edited_pi_gains_are_checked_and_a_destabilising_edit_fails(tmp_path):
+    path = _design(tmp_path, [{"name": "pi", "method": "pi", "sample_time": 0.001}])
+    gains = tmp_path / "g.yaml"
+    runner = CliRunner()
+    assert runner.invoke(cli, ["design", str(path), "-o", str(gains)]).exit_code == 0
+    doc = yaml.safe_load(gains.read_text())
+    for zone in doc["controllers"][0]["pi"]["loops"]:
+        for loop in ("speed_loop", "tension_loop"):
+            if zone.get(loop):
+                c = zone[loop]["continuous"]
+                c["kp"] = [25 * k for k in c["kp"]]
+                c["ki"] = [25 * k for k in c["ki"]]
+                zone[loop].pop("discrete", None)  # derived from the continuous gains on load
+    gains.write_text(yaml.safe_dump(doc, sort_keys=False))
+    res = runner.invoke(cli, ["check", str(path), "--gains", str(gains)])
+    assert res.exit_code == 1, res.output + res.stderr
+    assert "FAIL" in res.output
+
+
+@pytest.mark.parametrize("laws,needle", [([], "requirements.laws"), (["hookean", "hookean"], "listed twice")])
+def test_requirements_that_check_nothing_or_twice_exit_2(tmp_path, laws, needle):
+    path = _design(tmp_path, [{"name": "pi", "method": "pi"}], {"laws": laws})
+    res = CliRunner().invoke(cli, ["check", str(path)])
+    assert res.exit_code == 2 and needle in res.stderr
