@@ -33,12 +33,12 @@ from typing import Annotated, Any, Optional
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
 from ..analysis.loops import ActuatorMargins, LoopReport, loop_report
-from ..design.base import Controller
-from ..design.gains import GainFileError, design_controller, gain_file_controllers, load_gains
+from ..design.base import Controller, design_from_file
+from ..design.gains import GainFileError, gain_file_controllers, load_gains
 from ..design.settings import Design, load_design, plain_schema_error
 from ..errors import LineError, LineFileError
 from ..materials import MaterialKind
-from .scenarios import builtin_scenario, scenarios_from
+from .scenarios import MAX_DURATION, builtin_scenario, scenarios_from
 from .simulate import simulate
 
 __all__ = ["Requirements", "CheckRow", "CheckReport", "CHECK_HEADERS", "requirements_from", "check_design", "check_file",
@@ -52,7 +52,8 @@ class StepRequirements(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     overshoot_pct: Optional[NonNegative] = None
     settling_time: Optional[Positive] = None
-    duration: Positive = 6.0
+    duration: Annotated[float, Strict(), Field(gt=0, le=MAX_DURATION, allow_inf_nan=False)] = 6.0
+    """s simulated (at most :data:`scenarios.MAX_DURATION`; the simulator's step caps apply too)."""
 
 
 class _Limits(BaseModel):
@@ -250,7 +251,8 @@ def check_design(design: Design, gains: str | None = None) -> CheckReport:
                    if c.name not in held]
     rows: list[CheckRow] = []
     for settings in chosen:
-        ctrl = load_gains(gains, line, settings.name) if gains else design_controller(settings, line)
+        index = design.controllers.index(settings)
+        ctrl = load_gains(gains, line, settings.name) if gains else design_from_file(settings, line, file, index)
         req = req_all.for_controller(settings.name)
         step_metrics: dict[str, Any] = {}
         if req.step is not None and (req.step.overshoot_pct is not None or req.step.settling_time is not None):

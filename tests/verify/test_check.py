@@ -189,3 +189,16 @@ def test_requirements_that_check_nothing_or_twice_exit_2(tmp_path, laws, needle)
     path = _design(tmp_path, [{"name": "pi", "method": "pi"}], {"laws": laws})
     res = CliRunner().invoke(cli, ["check", str(path)])
     assert res.exit_code == 2 and needle in res.stderr
+
+
+def test_step_duration_beyond_the_longest_run_exits_2(tmp_path):
+    path = _design(tmp_path, [{"name": "pi", "method": "pi"}], {"step": {"overshoot_pct": 30, "duration": 1e9}})
+    res = CliRunner().invoke(cli, ["check", str(path)])
+    assert res.exit_code == 2 and "requirements.step.duration" in res.stderr and "Traceback" not in res.output
+
+
+def test_design_that_cannot_be_met_names_the_file_and_the_controller(tmp_path):
+    path = _design(tmp_path, [{"name": "pi", "method": "pi"}, {"name": "fast", "method": "pi", "speed_bandwidth": 1e6}])
+    res = CliRunner().invoke(cli, ["check", str(path)])
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert f"{path}: controllers[1]" in res.stderr
