@@ -17,6 +17,7 @@ import numpy as np
 from ..design.base import DesignError
 from ..design.gains import design_controller
 from ..design.settings import ControllerSettings
+from ..errors import LineError
 from ..line import Line
 from ..materials import MaterialKind
 from .loops import loop_report
@@ -58,7 +59,7 @@ def strain_sweep(line: Line, settings: Sequence[ControllerSettings], strains: Se
     each on the Neo-Hookean plant: margins, and (unless ``step_duration`` is None) a setpoint
     step on the nonlinear plant.  ``progress(done, total)`` is called after each point."""
     from ..verify.scenarios import builtin_scenario
-    from ..verify.simulate import simulate
+    from ..verify.simulate import SimulationLimitError, simulate
 
     # the sweep designs on both laws itself: settings that differ only in material are one
     unique, seen = [], set()
@@ -72,20 +73,34 @@ def strain_sweep(line: Line, settings: Sequence[ControllerSettings], strains: Se
     done = 0
     out = []
     for strain in strains:
-        ln = line_at_strain(line, strain)
+        try:
+            ln = line_at_strain(line, strain)
+        except LineError as exc:  # the modulus this strain needs is outside the plausible range
+            for s in settings:
+                for law in (MaterialKind.HOOKEAN, MaterialKind.NEO_HOOKEAN):
+                    out.append(SweepPoint(strain, s.name, law.value, False, math.nan, math.nan, math.nan,
+                                          error=f"no line at this strain: {exc}"))
+                    done += 1
+                    if progress:
+                        progress(done, total)
+            continue
         for s in settings:
             for law in (MaterialKind.HOOKEAN, MaterialKind.NEO_HOOKEAN):
                 try:
                     c = design_controller(s.model_copy(update={"material": law}), ln)
                     rep = loop_report(c, ln, MaterialKind.NEO_HOOKEAN)
-                    step: dict[str, float] = {}
+                    step: dict[str, object] = {}
                     if step_duration and rep.stable:
-                        res = simulate(ln, c, builtin_scenario("setpoint-step", ln, duration=step_duration),
-                                       material=MaterialKind.NEO_HOOKEAN)
-                        ms = list(res.metrics.values())
-                        step = {"overshoot_pct": max(m["overshoot_pct"] for m in ms),
-                                "settling_time": max(m["settling_time"] for m in ms),
-                                "iae": sum(m["iae"] for m in ms)}
+                        try:
+                            res = simulate(ln, c, builtin_scenario("setpoint-step", ln, duration=step_duration),
+                                           material=MaterialKind.NEO_HOOKEAN)
+                        except SimulationLimitError as exc:  # margins stand; the step is not run
+                            step = {"error": f"step not run: {exc}"}
+                        else:
+                            ms = list(res.metrics.values())
+                            step = {"overshoot_pct": max(m["overshoot_pct"] for m in ms),
+                                    "settling_time": max(m["settling_time"] for m in ms),
+                                    "iae": sum(m["iae"] for m in ms)}
                     out.append(SweepPoint(strain, s.name, law.value, rep.stable, rep.gain_margin_db,
                                           rep.phase_margin_deg, rep.disk_margin, **step))
                 except DesignError as exc:

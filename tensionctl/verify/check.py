@@ -35,11 +35,12 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 from ..analysis.loops import ActuatorMargins, LoopReport, loop_report
 from ..design.base import Controller, design_from_file
 from ..design.gains import GainFileError, gain_file_controllers, load_gains
-from ..design.settings import Design, load_design, plain_schema_error
+from ..design.settings import ControllerSettings, Design, load_design, plain_schema_error
 from ..errors import LineError, LineFileError
+from ..line import Line
 from ..materials import MaterialKind
 from .scenarios import MAX_DURATION, builtin_scenario, scenarios_from
-from .simulate import simulate
+from .simulate import SimulationLimitError, plan_run, simulate
 
 __all__ = ["Requirements", "CheckRow", "CheckReport", "CHECK_HEADERS", "requirements_from", "check_design", "check_file",
            "check_table"]
@@ -230,6 +231,20 @@ def _limits(req: Requirements) -> dict[str, Any]:
     return out
 
 
+def _plan_step(line: Line, settings: ControllerSettings, req: Requirements, req_all: Requirements) -> None:
+    """The step requirement's run sized against the simulator's caps (:func:`plan_run`); a run
+    beyond them is an input error at the duration that asked for it."""
+    sample_time = settings.sample_time or 1e-3  # continuous controllers run sampled at 1 ms
+    try:
+        plan_run(line, builtin_scenario("setpoint-step", line, duration=req.step.duration), sample_time,
+                 python=settings.method.value == "mpc")
+    except SimulationLimitError as exc:
+        over = req_all.controllers.get(settings.name)
+        path = (f"requirements.controllers.{settings.name}.step.duration"
+                if over is not None and over.step is not None else "requirements.step.duration")
+        raise LineError(path, f"controller {settings.name!r}: {exc}") from None
+
+
 def check_design(design: Design, gains: str | None = None) -> CheckReport:
     """Check every controller of ``design``, or, with ``gains``, the controllers that gain file
     holds (each must be a controller of the design file; the others are skipped and listed)."""
@@ -252,10 +267,13 @@ def check_design(design: Design, gains: str | None = None) -> CheckReport:
     rows: list[CheckRow] = []
     for settings in chosen:
         index = design.controllers.index(settings)
-        ctrl = load_gains(gains, line, settings.name) if gains else design_from_file(settings, line, file, index)
         req = req_all.for_controller(settings.name)
+        wants_step = req.step is not None and (req.step.overshoot_pct is not None or req.step.settling_time is not None)
+        if wants_step:  # refuse a step run beyond the simulator's caps before designing anything
+            _plan_step(line, settings, req, req_all)
+        ctrl = load_gains(gains, line, settings.name) if gains else design_from_file(settings, line, file, index)
         step_metrics: dict[str, Any] = {}
-        if req.step is not None and (req.step.overshoot_pct is not None or req.step.settling_time is not None):
+        if wants_step:
             res = simulate(line, ctrl, builtin_scenario("setpoint-step", line, duration=req.step.duration))
             overs = [m["overshoot_pct"] for m in res.metrics.values()]
             settle = [m["settling_time"] for m in res.metrics.values()]

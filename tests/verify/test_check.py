@@ -202,3 +202,12 @@ def test_design_that_cannot_be_met_names_the_file_and_the_controller(tmp_path):
     res = CliRunner().invoke(cli, ["check", str(path)])
     assert res.exit_code == 2 and "Traceback" not in res.output
     assert f"{path}: controllers[1]" in res.stderr
+
+
+def test_step_run_beyond_the_simulator_caps_is_refused_before_designing(tmp_path):
+    # 1e4 s at 1 ms is 1e7 samples, beyond the compiled engine's sample cap
+    path = _design(tmp_path, [{"name": "pi", "method": "pi"}],
+                   {"step": {"overshoot_pct": 30, "duration": 1e4}})
+    res = CliRunner().invoke(cli, ["check", str(path)])
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert f"{path}: requirements.step.duration: controller 'pi'" in res.stderr
