@@ -37,12 +37,17 @@ __all__ = [
     "MAX_ITER_LIMIT",
 ]
 
-Name = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+$")]
+Name = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+$", max_length=64)]
 Positive = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)]
 Fraction = Annotated[float, Strict(), Field(gt=0, lt=1)]
 Gain = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 Flag = Annotated[bool, Strict()]
+Bandwidth = Annotated[float, Strict(), Field(ge=1e-6, le=1e6, allow_inf_nan=False)]
+"""A loop crossover, rad/s: from 1e-6 (a day per radian) to 1e6 (beyond any drive's current loop)."""
+TorqueLimit = Annotated[float, Strict(), Field(gt=0, le=1e9, allow_inf_nan=False)]
+"""A motor input limit, input units (N m for a unit torque gain): at most 1e9 (the largest reel
+drives deliver about 1e6 N m)."""
 
 
 SAMPLE_TIME_RANGE = (1e-6, 10.0)
@@ -95,7 +100,7 @@ class _Settings(BaseModel):
     sample_time: Optional[SampleTime] = 0.001
     """Controller sample time, s, from 1e-6 to 10 (:data:`SAMPLE_TIME_RANGE`); ``null`` for a
     continuous-time design (PI and LQR only)."""
-    torque_limits: dict[Name, Positive] = {}
+    torque_limits: dict[Name, TorqueLimit] = {}
     """Per driven roller, the largest |motor input| around zero, in input units (N m for a
     unit torque gain).  Default for each: 3 × the larger of its steady input and the input that
     accelerates it at 1 m/s²."""
@@ -106,9 +111,9 @@ class PILoop(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    speed_bandwidth: Optional[Positive] = None
+    speed_bandwidth: Optional[Bandwidth] = None
     """Crossover of the zone's inner speed loop, rad/s."""
-    tension_bandwidth: Optional[Positive] = None
+    tension_bandwidth: Optional[Bandwidth] = None
     """Crossover of the zone's outer tension loop, rad/s."""
     phase_margin: Optional[Annotated[float, Strict(), Field(gt=0, lt=90)]] = None
     """Phase margin of both loops, degrees."""
@@ -129,9 +134,9 @@ class PISettings(_Settings):
     anti-windup (conditional integration) against the torque limits."""
 
     method: Literal[Method.PI] = Method.PI
-    speed_bandwidth: Positive = 40.0
+    speed_bandwidth: Bandwidth = 40.0
     """Crossover of the inner speed loops (and the master's), rad/s."""
-    tension_bandwidth: Optional[Positive] = None
+    tension_bandwidth: Optional[Bandwidth] = None
     """Crossover of the outer tension loops, rad/s.  Default per zone: a fifth of the zone's
     lowest web-roller resonance (with its speed loop closed), at most a fifth of the speed
     crossover."""
