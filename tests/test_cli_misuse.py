@@ -63,7 +63,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     files = {
         # a PI crossover above the Nyquist frequency: refused before any model is built
         "NYQUIST": _design(base, "nyquist", _set("controllers", [
-            {"name": "fast", "method": "pi", "speed_bandwidth": 1.0e9, "sample_time": 0.001}])),
+            {"name": "fast", "method": "pi", "speed_bandwidth": 1.0e5, "sample_time": 0.001}])),
         # a zone override of the same
         "NYQUIST_LOOP": _design(base, "nyquist-loop", _set("controllers", [
             {"name": "pi", "method": "pi"}, {"name": "lqr", "method": "lqr"},
@@ -87,7 +87,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
             "MISSING": str(base / "missing.yaml"), **{k: str(v) for k, v in files.items()}}
 
 
-NYQ = "controllers[0].speed_bandwidth: controller 'fast': zone 'unwind': crossover 1e+09 rad/s is above the Nyquist"
+NYQ = "controllers[0].speed_bandwidth: controller 'fast': zone 'unwind': crossover 100000 rad/s is above the Nyquist"
 
 # (id, command line, expected stderr fragment, kind); {O} is an empty output folder per case
 CASES: list[tuple[str, str, str, str]] = [

@@ -25,10 +25,10 @@ def film():
 
 def test_a_crossover_above_nyquist_names_the_controller_and_the_field(film):
     with pytest.raises(DesignError) as info:
-        design_controller(PISettings(name="fast", speed_bandwidth=1e9), film)
+        design_controller(PISettings(name="fast", speed_bandwidth=1e5), film)
     exc = info.value
     assert (exc.controller, exc.field) == ("fast", "speed_bandwidth")
-    assert str(exc).startswith("controller 'fast': zone 'unwind': crossover 1e+09 rad/s is above the Nyquist")
+    assert str(exc).startswith("controller 'fast': zone 'unwind': crossover 100000 rad/s is above the Nyquist")
     assert "sample time 0.001 s" in str(exc)
 
 

@@ -116,9 +116,9 @@ CASES: list[tuple[str, Any, str, str]] = [
     # out of range
     ("sample_time_zero", _at(0, sample_time=0), "controllers[0].sample_time", "must be positive (got 0)"),
     ("sample_time_negative", _at(1, sample_time=-0.001), "controllers[1].sample_time", "must be positive (got -0.001)"),
-    ("speed_bandwidth_zero", _at(0, speed_bandwidth=0), "controllers[0].speed_bandwidth", "must be positive (got 0)"),
+    ("speed_bandwidth_zero", _at(0, speed_bandwidth=0), "controllers[0].speed_bandwidth", "must be at least 1e-06 (got 0)"),
     ("loop_speed_bandwidth_negative", _at(0, loops={"lead": {"speed_bandwidth": -5.0}}),
-     "controllers[0].loops.lead.speed_bandwidth", "must be positive (got -5.0)"),
+     "controllers[0].loops.lead.speed_bandwidth", "must be at least 1e-06 (got -5.0)"),
     ("tension_weight_zero", _at(2, tension_weight=0), "controllers[2].tension_weight", "must be positive (got 0)"),
     ("tension_weight_negative", _at(2, tension_weight=-1.0), "controllers[2].tension_weight",
      "must be positive (got -1.0)"),
