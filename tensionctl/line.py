@@ -493,14 +493,15 @@ class Line:
         full_u = unwind.full_radius if unwind.full_radius is not None else unwind.radius
         rollers[0] = replace(unwind, full_radius=full_u)
         if rewind.full_radius is None:
-            # holds all the web of the full unwind roll: equal wound area
-            full_r = math.sqrt(rewind.core_radius**2 + full_u**2 - unwind.core_radius**2)
-            if rewind.radius > full_r:
-                raise LineError(
-                    f"line.rollers[{len(rollers) - 1}].radius",
-                    f"rewind radius {rewind.radius} m is above its default full radius {full_r:.6g} m "
-                    "(the radius that holds all the web of the full unwind roll); set full_radius",
-                )
+            # holds all the web now on both rolls once the unwind is empty (equal wound area,
+            # equal web thickness): pi (R_full² - R_rewind²) = pi (R_unwind² - r_core,unwind²).
+            # It stays the same as the rolls wind, and is never below the rewind's radius, so a
+            # line part-way through a roll is accepted as it stands
+            full_r = math.sqrt(rewind.radius**2 + unwind.radius**2 - unwind.core_radius**2)
+            if full_r > RANGES["full_radius"].high:
+                raise LineError(f"line.rollers[{len(rollers) - 1}].full_radius",
+                                f"the default full radius {full_r:.6g} m (all the web of both rolls on the rewind) is "
+                                f"above {RANGES['full_radius'].high:g} m; set full_radius")
             rollers[-1] = replace(rewind, full_radius=full_r)
         object.__setattr__(self, "rollers", tuple(rollers))
 

@@ -415,7 +415,8 @@ def test_web_in_code(kwargs: dict, path: str, words: str):
          "line.spans[1].tension", "2 tension setpoints"),
         (dict(spans=[Span("s1", 0.75), Span("s2", 1.2, 14.0), Span("s3", 1.25, 14.0)],
               rollers=_rollers(idler1=dict(friction=1.0))), "line.spans[0]", "steady tension in span 's1'"),
-        (dict(rollers=_rollers(rewind=dict(radius=0.06))), "line.rollers[3].radius", "above its default full radius"),
+        (dict(rollers=_rollers(unwind=dict(radius=9.0), rewind=dict(radius=9.0))), "line.rollers[3].full_radius",
+         "(all the web of both rolls on the rewind) is above 10 m"),
     ],
 )
 def test_line_in_code(changes: dict, path: str, words: str):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 import pytest
@@ -96,3 +97,20 @@ def test_mass_balance_and_kinematic_agree_at_small_strain(film):
         assert b.tension[s.name] == pytest.approx(a.tension[s.name], rel=1e-6)
     for r in film.rollers:
         assert b.speed[r.name] == pytest.approx(a.speed[r.name], rel=5e-4)  # strain ~2e-4
+
+
+def test_default_rewind_full_radius_holds_the_web_of_both_rolls_and_is_kept_as_they_wind():
+    # part-way through a roll: the rewind (0.06 m) holds more web than an empty core plus the
+    # unwind's (0.065 m) would allow under the old default; all the web now on both rolls ends
+    # on the rewind: pi (R_full^2 - 0.06^2) = pi (0.065^2 - 0.04^2)
+    rollers = [dict(r) for r in FILM["rollers"]]
+    rollers[-1]["radius"] = 0.06
+    line = build(FILM, rollers=rollers)
+    full = line.rollers[-1].full_radius
+    assert full == pytest.approx(math.sqrt(0.06**2 + 0.065**2 - 0.04**2), rel=1e-15)
+    # wind 1 cm of radius off the unwind: the same wound area moves to the rewind, and the
+    # default computed from the new radii is the same full radius
+    R_u = 0.055
+    R_r = math.sqrt(0.06**2 + 0.065**2 - R_u**2)
+    rollers[0]["radius"], rollers[-1]["radius"] = R_u, R_r
+    assert build(FILM, rollers=rollers).rollers[-1].full_radius == pytest.approx(full, rel=1e-14)

@@ -4,7 +4,7 @@ schema_version: 1
 tensionctl_version: 0.1.0
 line:
   name: opp-film-4roll
-  fingerprint: sha256:dde2892ea169d0673ea5792f7afc8adcd8ea9c563b07934dbd6f7ebc7dc017b0
+  fingerprint: sha256:91db0a3e24e698c2c9e7bf92e880a0ef7b91f8803cfd4d387466f2a5cb539baa
   parameters:
     web.material: neo-hookean
     web.youngs_modulus: 2000000000.0
@@ -344,7 +344,7 @@ line:
     rollers[3].friction: 0.001
     rollers[3].torque_gain: 1.0
     rollers[3].core_radius: 0.0381
-    rollers[3].full_radius: 0.07
+    rollers[3].full_radius: 0.07398236276302617
     spans[0].name: s1
     spans[0].length: 0.75
     spans[0].tension: 14.0

@@ -4,7 +4,7 @@ schema_version: 1
 tensionctl_version: 0.1.0
 line:
   name: opp-film-4roll
-  fingerprint: sha256:019e3ea8196d3223c82732a554421e44b079bfd71813f6828c6c584ec20faf55
+  fingerprint: sha256:e7da255e97af577bea861c3004cf1adad4320fddc8a876a13b4d38faab1b4118
   parameters:
     web.material: neo-hookean
     web.youngs_modulus: 2000000000.0
@@ -44,7 +44,7 @@ line:
     rollers[3].friction: 0.001
     rollers[3].torque_gain: 1.0
     rollers[3].core_radius: 0.0381
-    rollers[3].full_radius: 0.07
+    rollers[3].full_radius: 0.07398236276302617
     spans[0].name: s1
     spans[0].length: 0.75
     spans[0].tension: 14.0

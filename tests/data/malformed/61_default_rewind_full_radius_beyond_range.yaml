@@ -1,17 +1,17 @@
-# expect: line.rollers[3].radius: rewind radius 0.06 m is above its default full radius 0.055 m
-# the rewind roll holds more web than the full unwind roll had (no full_radius given)
+# expect: line.rollers[3].full_radius: the default full radius 12.7279 m (all the web of both rolls on the rewind) is above 10 m
+# two 9 m rolls: all their web on the rewind would make a roll beyond the plausible range (no full_radius given)
 line:
-  name: pet-film-4roll
+  name: giant-rolls
   web: {material: neo-hookean, youngs_modulus: 4.0e9, width: 0.3, thickness: 5.0e-5, density: 1390}
   speed: 1.0
   transport: kinematic
   wound_tension: 0.0
   master: lead
   rollers:
-    - {name: unwind, kind: unwind, core_radius: 0.04, radius: 0.065, inertia: 8.5e-3, friction: 1e-3, torque_gain: 1.0}
+    - {name: unwind, kind: unwind, core_radius: 0.04, radius: 9.0, inertia: 8.5e-3, friction: 1e-3, torque_gain: 1.0}
     - {name: idler1, kind: idle, radius: 0.025, inertia: 1.1e-3, friction: 2.0e-4}
     - {name: lead, kind: driven, radius: 0.025, inertia: 1.1e-3, friction: 5.0e-4, torque_gain: 1.0}
-    - {name: rewind, kind: rewind, core_radius: 0.02, radius: 0.06, inertia: 1.1e-3, friction: 1.0e-3}
+    - {name: rewind, kind: rewind, core_radius: 0.02, radius: 9.0, inertia: 1.1e-3, friction: 1.0e-3}
   spans:
     - {name: s1, length: 0.75, tension: 14.0}
     - {name: s2, length: 1.2}
