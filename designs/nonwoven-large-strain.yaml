@@ -43,8 +43,8 @@ line:
     - {name: idler2, kind: idle, radius: 0.04, inertia: 8.7e-4, friction: 2.0e-4}
     - {name: draw, kind: driven, radius: 0.05, inertia: 8.0e-3, friction: 1.0e-3, torque_gain: 1.0}
     - {name: idler3, kind: idle, radius: 0.04, inertia: 8.7e-4, friction: 2.0e-4}
-    # Rewind: same core, starting at 60 mm (chosen); full_radius defaults to 0.25 m (the radius
-    # that holds the whole unwind roll, equal cores).
+    # Rewind: same core, starting at 60 mm (chosen); full_radius defaults to 0.2543 m (the radius
+    # that holds all the web now on both rolls once the unwind is empty).
     - {name: rewind, kind: rewind, core_radius: 0.0381, radius: 0.06, inertia: 1.0e-2, friction: 2.0e-3,
        torque_gain: 1.0}
   spans:

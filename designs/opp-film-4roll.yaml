@@ -1,10 +1,11 @@
 # OPP film, 4-roll line: unwind -> idler -> lead (master, driven) -> rewind.
 #
-# What it is: a small-strain film line with the layout and operating point of the 4-roll
-# oriented-polypropylene (OPP) line of Giannoccaro et al. (2016): 14 N web tension at 1 m/s.
-# Only the layout, the 14 N and the 1 m/s are taken from that work (as quoted in this
-# project's brief; the paper itself was not consulted here).  Every other number is a
-# typical value or chosen, as marked, and is NOT a value measured on that line.
+# What it is: a small-strain film line at the operating point of the oriented-polypropylene
+# (OPP) line of Giannoccaro et al. (2016), 14 N web tension at 1 m/s, as quoted in this
+# project's brief (the paper itself was not consulted here).  It is NOT a model of that line:
+# its Table 1 differs (a 1.2e-6 m2 cross-section against 6e-6 here, a 1.1e-3 kg m2 winder
+# inertia against 5e-3, two driven rollers against one).  Only the 14 N and the 1 m/s come
+# from it; every other number is a typical value or chosen, as marked.
 #
 # What it exercises: the small-strain end of the model (strain ~0.12 %, where the
 # Neo-Hookean and Hookean laws agree to about 0.1 %, kappa_bar ~ kappa_bar*), an unwind zone
@@ -42,7 +43,7 @@ line:
     # J = 6.8e-4 kg m2, plus a motor rotor of ~5e-4 kg m2 (chosen) -> 1.2e-3.
     - {name: lead, kind: driven, radius: 0.025, inertia: 1.2e-3, friction: 5.0e-4, torque_gain: 1.0}
     # Rewind: same core, starting near the core (45 mm, chosen); full_radius defaults to the
-    # radius that holds the whole unwind roll (70 mm with equal cores).
+    # radius that holds all the web now on both rolls once the unwind is empty (74 mm).
     - {name: rewind, kind: rewind, core_radius: 0.0381, radius: 0.045, inertia: 5.0e-3, friction: 1.0e-3,
        torque_gain: 1.0}
   spans:                     # lengths chosen, 0.75-1.25 m (a compact bench)

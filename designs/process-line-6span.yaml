@@ -49,8 +49,8 @@ line:
     - {name: dryer2, kind: idle, radius: 0.05, inertia: 3.5e-3, friction: 5.0e-4}
     - {name: outfeed, kind: driven, radius: 0.075, inertia: 7.2e-2, friction: 2.0e-3, torque_gain: 1.0}
     - {name: guide2, kind: idle, radius: 0.05, inertia: 3.5e-3, friction: 5.0e-4}
-    # Rewind: same core, starting at 90 mm (chosen); full_radius defaults to 0.25 m (the radius
-    # that holds the whole unwind roll, equal cores).
+    # Rewind: same core, starting at 90 mm (chosen); full_radius defaults to 0.2545 m (the radius
+    # that holds all the web now on both rolls once the unwind is empty).
     - {name: rewind, kind: rewind, core_radius: 0.0762, radius: 0.09, inertia: 5.0e-2, friction: 5.0e-3,
        torque_gain: 1.0}
   spans:                     # lengths chosen, 1.0-3.0 m (dryer spans longest)
