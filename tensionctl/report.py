@@ -17,7 +17,8 @@ from . import _json
 from .analysis.kappa import kappa_figure, kappa_table
 from .analysis.plots import bode_figure, step_figure
 from .analysis.sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
-from .design.gains import design_controller, write_gains
+from .design.base import design_from_file
+from .design.gains import write_gains
 from .design.settings import load_design
 from .errors import LineError, LineFileError, ScalingError
 from .linear import compare_forms, linearize
@@ -25,7 +26,7 @@ from .linear.export import write_model
 from .operating import operating_point
 from .scaling import scaled_parameters
 from .tables import params_text
-from .verify.check import CHECK_HEADERS, check_design, check_table
+from .verify.check import CHECK_HEADERS, check_design, check_table, requirements_from
 from .verify.scenarios import builtin_scenario, scenarios_from
 from .verify.simulate import simulate, simulate_linear
 
@@ -57,8 +58,12 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     line = design.line
     try:
         scenarios_from(design.scenarios, line)  # bad scenarios are input errors: before any work
+        requirements_from(design)
     except LineError as exc:
         raise LineFileError(str(path), exc.path, exc.problem) from None
+    # every controller designed before anything is written: a design that cannot be met leaves
+    # no half-written report behind
+    controllers = [design_from_file(s, line, str(path), k) for k, s in enumerate(design.controllers)]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     md = [f"# tensionctl report: {line.name}", "", f"Design file: `{path}`", ""]
@@ -91,7 +96,6 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     md += ["Neo-Hookean κ̄ against Hookean κ̄* over strain:", "", "![kappa](kappa.png)", ""]
 
     # 3. controllers and gains
-    controllers = [design_controller(s, line) for s in design.controllers]
     write_gains(controllers, line, out / "gains.yaml")
     md += ["## Controllers", "", "Gains with units, per loop and schedule radius: [gains.yaml](gains.yaml)", ""]
     md += [_md_table(["controller", "method", "design material", "sample time s"],

@@ -265,8 +265,8 @@ CASES: list[tuple[str, str, str, str]] = [
     ("bench_json_under_a_file", "bench --quick --json {FILE}/b.json", "is a file, not a folder", USAGE),
 ]
 IDS = [c[0] for c in CASES]
-# the report writes its first sections (parameters, linear model, kappa figure) before it designs
-WRITES_FIRST = {"report_nyquist"}
+# every command that is refused writes nothing (the report designs its controllers first)
+WRITES_FIRST: set[str] = set()
 
 
 def test_corpus_is_large_distinct_and_covers_every_command():
