@@ -509,16 +509,21 @@ def test_good_gain_file_survives_a_yaml_round_trip(good_gains, tmp_path: Path):
     assert isinstance(load_gains(good, line, "lqr"), LQRController)
 
 
-@pytest.mark.parametrize("case, change, name, path, expect", GAIN_CASES, ids=GAIN_IDS)
-def test_load_gains_rejects(good_gains, tmp_path: Path, case: str, change: Any, name: Any, path: str, expect: str):
-    good, line = good_gains
-    file = tmp_path / f"{case}.yaml"
+def _changed_gain_file(good: Path, file: Path, change: Any) -> Path:
+    """``file``: the text ``change``, or the good gain file with ``change(doc)`` applied."""
     if isinstance(change, str):
         file.write_text(change, encoding="utf-8")
     else:
         doc = yaml.safe_load(good.read_text(encoding="utf-8"))
         change(doc)
         file.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    return file
+
+
+@pytest.mark.parametrize("case, change, name, path, expect", GAIN_CASES, ids=GAIN_IDS)
+def test_load_gains_rejects(good_gains, tmp_path: Path, case: str, change: Any, name: Any, path: str, expect: str):
+    good, line = good_gains
+    file = _changed_gain_file(good, tmp_path / f"{case}.yaml", change)
     with pytest.raises(GainFileError) as info:
         load_gains(file, line, name)
     _check_gain_error(info.value, str(file), path, expect)
@@ -539,13 +544,7 @@ FILE_LEVEL = {
 def test_gain_file_controllers_validates_like_load_gains(good_gains, tmp_path: Path, case: str, change: Any,
                                                          name: Any, path: str, expect: str):
     good, line = good_gains
-    file = tmp_path / f"{case}.yaml"
-    if isinstance(change, str):
-        file.write_text(change, encoding="utf-8")
-    else:
-        doc = yaml.safe_load(good.read_text(encoding="utf-8"))
-        change(doc)
-        file.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    file = _changed_gain_file(good, tmp_path / f"{case}.yaml", change)
     for with_line in (None, line):
         if case in FILE_LEVEL:
             with pytest.raises(GainFileError) as info:
