@@ -64,7 +64,7 @@ controllers:
   - {name: pi-hookean, method: pi, material: hookean, sample_time: 0.001}
   # LQR input weight: 1/(0.1 x torque limit)^2.  With the default 0.5 the rewind's speed loop
   # crosses at ~1200 rad/s, within 3x of the 1 kHz Nyquist frequency, and keeps only 4.8 dB of
-  # gain margin at z = -1; at 0.1 it keeps 9.8 dB and 70 deg, with the same step response
+  # gain margin at z = -1; at 0.1 it keeps 9.7 dB and 70 deg, with the same step response
   # (overshoot 20-40 %, IAE within 6 %).
   - {name: lqr, method: lqr, sample_time: 0.001, input_fraction: 0.1}
   - {name: lqr-hookean, method: lqr, material: hookean, sample_time: 0.001, input_fraction: 0.1}
