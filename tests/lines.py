@@ -51,6 +51,33 @@ NONWOVEN: dict[str, Any] = {
 }
 
 
+# A stiff aluminium foil (EA = 8.3e5 N) at 3 m/s, five spans with the master second and two
+# process rollers: numbers chosen for a line unlike the shipped ones, where the couplings through
+# the web are strong (the recipe designs keep 9-24 deg at their worst actuator).
+FOIL: dict[str, Any] = {
+    "name": "alu-foil-5span",
+    "web": {"material": "neo-hookean", "youngs_modulus": 69e9, "width": 0.6, "thickness": 20e-6, "density": 2700},
+    "speed": 3.0,
+    "master": "pull",
+    "transport": "mass-balance",
+    "rollers": [
+        {"name": "unwind", "kind": "unwind", "core_radius": 0.0762, "radius": 0.3, "inertia": 0.05, "friction": 5e-3},
+        {"name": "pull", "kind": "driven", "radius": 0.08, "inertia": 0.02, "friction": 2e-3},
+        {"name": "idler", "kind": "idle", "radius": 0.05, "inertia": 2e-3, "friction": 2e-4},
+        {"name": "proc1", "kind": "driven", "radius": 0.08, "inertia": 0.02, "friction": 2e-3},
+        {"name": "proc2", "kind": "driven", "radius": 0.08, "inertia": 0.02, "friction": 2e-3},
+        {"name": "rewind", "kind": "rewind", "core_radius": 0.0762, "radius": 0.1, "inertia": 0.05, "friction": 5e-3},
+    ],
+    "spans": [
+        {"name": "s1", "length": 1.5, "tension": 120.0},
+        {"name": "s2", "length": 1.0},
+        {"name": "s3", "length": 1.2, "tension": 150.0},
+        {"name": "s4", "length": 1.0, "tension": 150.0},
+        {"name": "s5", "length": 2.0, "tension": 100.0},
+    ],
+}
+
+
 def build(base: dict[str, Any], **changes: Any) -> Line:
     """A line from ``base`` with top-level keys changed."""
     data = copy.deepcopy(base)

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 import margin_reference as ref
-from lines import FILM, NONWOVEN, build
+from lines import FILM, FOIL, NONWOVEN, build
 from tensionctl import design_controller, load_design
 from tensionctl.analysis import loops
 from tensionctl.analysis.loops import actuator_loop, loop_model, loop_report
@@ -226,3 +226,16 @@ def test_random_line_margins_match_eigenvalues(base, seed, kind, law):
     line = _varied(BASES[base], seed)
     ctrl = design_controller(CONTROLLERS[kind], line)
     _check_report(f"{base} seed {seed} {kind} on {law.value}", ctrl, line, law)
+
+
+FOIL_CASES = [(transport, kind) for transport in ("mass-balance", "kinematic") for kind in ("pi", "pi-continuous", "lqr", "mpc")]
+
+
+@pytest.mark.parametrize("transport,kind", FOIL_CASES, ids=[f"foil-{t}-{k}" for t, k in FOIL_CASES])
+def test_stiff_foil_line_margins_match_eigenvalues(transport, kind):
+    """A line unlike the shipped ones (tests/lines.py FOIL: EA = 8.3e5 N, strong coupling through
+    the web, small margins), with the default recipe of each method."""
+    line = build(FOIL, transport=transport)
+    settings = {"pi": PISettings(name="pi"), "pi-continuous": PISettings(name="pi", sample_time=None),
+                "lqr": LQRSettings(name="lqr"), "mpc": MPCSettings(name="mpc")}[kind]
+    _check_report(f"foil {transport} {kind}", design_controller(settings, line), line, MaterialKind.NEO_HOOKEAN)
