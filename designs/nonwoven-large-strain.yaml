@@ -27,6 +27,7 @@ line:
     density: 150             # kg/m3; apparent density, typical 100-200 for a lofty nonwoven (chosen)
   speed: 2.0                 # m/s; v_ref, chosen
   transport: kinematic       # the paper's Eq. 12
+  roll_equation: momentum    # J dw/dt = sum of torques (the literature's roll balance; 'paper': Eqs. 1, 4)
   master: infeed
   rollers:
     # Unwind: 3-inch core (typical); full roll of radius 0.25 m (chosen): 7.2 kg of web,

@@ -23,6 +23,7 @@ line:
     density: 905             # kg/m3; typical for polypropylene
   speed: 1.0                 # m/s; v_ref, the 1 m/s of Giannoccaro et al. (2016)
   transport: kinematic       # the paper's Eq. 12 (default)
+  roll_equation: momentum    # J dw/dt = sum of torques (the literature's roll balance; 'paper': Eqs. 1, 4)
   master: lead               # the driven roller under speed control
   rollers:
     # Rolls: 3-inch (76.2 mm) cores, the common industry size.  Unwind wound from 38.1 mm to

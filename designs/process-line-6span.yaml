@@ -27,6 +27,7 @@ line:
     density: 1390            # kg/m3; typical for PET
   speed: 2.5                 # m/s; v_ref (150 m/min), chosen
   transport: mass-balance    # the classical span model: web entering a span carries the upstream stretch
+  roll_equation: momentum    # J dw/dt = sum of torques (the literature's roll balance; 'paper': Eqs. 1, 4)
   wound_tension: 20.0        # N; tension wound into the unwind roll (chosen, small: 40 N/m)
   master: coater
   rollers:

@@ -26,6 +26,7 @@ line:
     density: 920             # kg/m3; typical for LDPE
   speed: 2.0                 # m/s; v_ref, chosen
   transport: kinematic
+  roll_equation: momentum    # J dw/dt = sum of torques (the literature's roll balance; 'paper': Eqs. 1, 4)
   master: traction
   rollers:
     # Unwind: 3-inch core (38 mm radius, typical), full roll 150 mm (chosen): ~1.4 km of film,

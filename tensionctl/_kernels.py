@@ -19,7 +19,7 @@ Array layouts (float64 unless marked int):
   transport, lam_wound]``: ``law`` 0 Neo-Hookean (``stiffness`` = G A), 1 Hookean (E A);
   ``transport`` 0 kinematic, 1 mass balance;
 * feed-forward ``FF = (radius, inertia, friction, gain, roll_sign, core, t0, ratio,
-  zone_of_span (int), setpoint (int), driven (int), [c_h, k_rho, enabled], u0)``;
+  zone_of_span (int), setpoint (int), driven (int), [c_h, k_rho, enabled, jdot], u0)``;
 * gain schedules: ``radii`` (rows, P) padded, ``npts`` (int, rows) valid points per row, ``col``
   (int, rows) the roll whose radius schedules the row (0 unwind, 1 rewind, -1 none: the row's
   first radius);
@@ -61,7 +61,7 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     ``tens`` (n_spans,) is scratch space; on return it holds the span tensions at ``x``.
     """
     radius, inertia, friction, _, roll_sign, core, length, sc = P
-    c_h, k_rho, law, stiff, transport, lam_wound = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
+    c_h, k_rho, law, stiff, transport, lam_wound, jdot = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6]
     nr = radius.shape[0]
     ns = length.shape[0]
     for j in range(ns):  # Eqs. 17 / 18
@@ -85,7 +85,7 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
         t_down = tens[i] if i < ns else 0.0
         t_up = tens[i - 1] if i >= 1 else 0.0
         R2 = R * R
-        wound = roll_sign[i] * c_h * (J / R2 - k_rho * R2) * (v * v)
+        wound = roll_sign[i] * c_h * (J / R2 - jdot * k_rho * R2) * (v * v)
         load = -friction[i] * v + wound + (t_down - t_up) * R2
         out[i] = (load + tau[i] * R) / J
     for j in range(ns):  # stretches: Eq. 12 (kinematic) or the mass balance
@@ -189,7 +189,7 @@ def feedforward_into(FF: tuple, r_t: np.ndarray, v_line: float, accel: float, R0
         return
     radius, inertia, friction, gain, roll_sign, core = FF[0], FF[1], FF[2], FF[3], FF[4], FF[5]
     ratio, driven, sc = FF[7], FF[10], FF[11]
-    c_h, k_rho = sc[0], sc[1]
+    c_h, k_rho, jdot = sc[0], sc[1], sc[3]
     nr = radius.shape[0]
     ns = t_work.shape[0]
     _ff_tensions(FF, r_t, t_work)
@@ -207,7 +207,7 @@ def feedforward_into(FF: tuple, r_t: np.ndarray, v_line: float, accel: float, R0
         t_down = t_work[i] if i < ns else 0.0
         t_up = t_work[i - 1] if i >= 1 else 0.0
         R2 = R * R
-        wound = roll_sign[i] * c_h * (J / R2 - k_rho * R2) * (v * v)
+        wound = roll_sign[i] * c_h * (J / R2 - jdot * k_rho * R2) * (v * v)
         load = -friction[i] * v + wound + (t_down - t_up) * R2
         out[a] = (-load + J * ratio[i] * accel) / (R * gain[i])
 

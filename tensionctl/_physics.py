@@ -4,9 +4,12 @@ point and the nonlinear plant, so that both evaluate exactly the same physics).
 Rollers ``i = 0..n``, spans ``j = 0..n-1`` (span ``j`` between rollers ``j`` and ``j+1``).
 Roller surface speed (paper Eqs. 1, 3, 4), written for every roller at once::
 
-    J_i v̇_i = -b_fi v_i + s_i (h/2π)(J_i/R_i² - 2πρ b R_i²) v_i² + (t_down - t_up) R_i² + τ_i R_i
+    J_i v̇_i = -b_fi v_i + s_i (h/2π)(J_i/R_i² - j 2πρ b R_i²) v_i² + (t_down - t_up) R_i² + τ_i R_i
 
-with ``s = -1`` for the unwind, ``+1`` for the rewind, 0 otherwise, ``t_down`` the tension of
+with ``s = -1`` for the unwind, ``+1`` for the rewind, 0 otherwise, ``j = 0`` for the
+momentum balance ``J ω̇ = Σ τ`` (:class:`RollEquation` ``momentum``, the default: the
+``J v Ṙ / R`` term is the kinematics of ``v = ω R``, ``Ṙ = s (h/2π) v / R``) and ``j = 1`` for
+the paper's ``d(J ω)/dt = Σ τ`` (``paper``: adds ``-J̇ v``, ``J̇ = 2πρ b R³ Ṙ``), ``t_down`` the tension of
 the span leaving the roller (0 for the rewind), ``t_up`` that of the span arriving (0 for the
 unwind), and ``τ_i = η_i u_i + d_i`` the motor plus disturbance torque.  This is Eq. 1 (and
 Eq. 4) multiplied by ``R/J``.  Roll radii (Eqs. 2, 5): ``Ṙ_0 = -h v_0/(2π R_0)``,
@@ -20,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .line import Line, RollerKind
+from .line import Line, RollEquation, RollerKind
 
 __all__ = ["LineArrays"]
 
@@ -47,6 +50,8 @@ class LineArrays:
         ``h / (2π)``, m.
     k_rho : float
         ``2π ρ b``, kg/m² (so that ``dJ/dR = k_rho R³``).
+    jdot : float
+        1 where the roll equation keeps the ``J̇ ω`` term (``paper``), 0 for ``momentum``.
     """
 
     radius: np.ndarray
@@ -58,6 +63,7 @@ class LineArrays:
     length: np.ndarray
     c_h: float
     k_rho: float
+    jdot: float = 0.0
 
     @classmethod
     def from_line(cls, line: Line) -> "LineArrays":
@@ -73,6 +79,7 @@ class LineArrays:
             length=np.array([s.length for s in line.spans], float),
             c_h=line.web.thickness / (2.0 * math.pi),
             k_rho=2.0 * math.pi * line.web.density * line.web.width,
+            jdot=1.0 if line.roll_equation is RollEquation.PAPER else 0.0,
         )
 
     # --------------------------------------------------------------- rollers
@@ -93,7 +100,7 @@ class LineArrays:
         """``J v̇ - τ R`` of every roller: friction, wound-mass and tension terms, N m² (module doc)."""
         t_pad = np.concatenate(([0.0], t, [0.0]))
         net = t_pad[1:] - t_pad[:-1]  # t_down - t_up
-        wound = self.roll_sign * self.c_h * (J / R**2 - self.k_rho * R**2) * v**2
+        wound = self.roll_sign * self.c_h * (J / R**2 - self.jdot * self.k_rho * R**2) * v**2
         return -self.friction * v + wound + net * R**2
 
     def speed_rate(self, v: np.ndarray, t: np.ndarray, R: np.ndarray, J: np.ndarray, torque: np.ndarray) -> np.ndarray:

@@ -26,7 +26,7 @@ from scipy.optimize import brentq
 from .errors import LineError, shorten
 from .materials import MaterialKind, MaterialLaw, material_law
 
-__all__ = ["RollerKind", "Transport", "ZoneKind", "Web", "Roller", "Span", "Zone", "Line", "Range", "RANGES",
+__all__ = ["RollerKind", "RollEquation", "Transport", "ZoneKind", "Web", "Roller", "Span", "Zone", "Line", "Range", "RANGES",
            "MAX_NAME_LENGTH", "MAX_ROLLERS", "STRAIN_RANGE"]
 
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -117,6 +117,24 @@ class Transport(str, enum.Enum):
 
     KINEMATIC = "kinematic"
     MASS_BALANCE = "mass-balance"
+
+
+class RollEquation(str, enum.Enum):
+    """Momentum balance of a roll whose radius changes as it winds.
+
+    ``MOMENTUM``
+        The control-volume balance ``J dω/dt = Σ τ`` (Shelton; Whitworth; Pagilla et al.;
+        MapleSim's Web Handling Library): the web leaving (joining) the roll at its surface
+        speed carries away (brings) the angular momentum ``ρ b h R v²`` that cancels the
+        ``J̇ ω`` term.  With ``v = ω R``: ``J v̇ = R Σ τ + J v Ṙ / R``.  The default.
+    ``PAPER``
+        The paper's Eqs. 1 and 4 as printed (and Koç et al. 2002), ``d(J ω)/dt = Σ τ``:
+        ``J v̇ = R Σ τ + J v Ṙ / R - J̇ v``, ``J̇ = 2π ρ b R³ Ṙ``; a free roll (no torque,
+        tension or friction) spins up at ``ρ b h R v² / J``.
+    """
+
+    MOMENTUM = "momentum"
+    PAPER = "paper"
 
 
 class ZoneKind(str, enum.Enum):
@@ -425,6 +443,8 @@ class Line:
         first span in the mass-balance model.  Unused by the kinematic model.
     master : str or None
         Name of the speed-controlled roller; default the first driven roller after the unwind.
+    roll_equation : RollEquation
+        The rolls' momentum balance: ``momentum`` (default) or ``paper`` (Eqs. 1 and 4).
     zones : tuple of Zone
         Derived: the tension zones in web order (one per driven roller).
     """
@@ -437,6 +457,7 @@ class Line:
     transport: Transport = Transport.KINEMATIC
     wound_tension: float = 0.0
     master: str | None = None
+    roll_equation: RollEquation = RollEquation.MOMENTUM
     zones: tuple[Zone, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -448,6 +469,12 @@ class Line:
         except ValueError:
             allowed = ", ".join(k.value for k in Transport)
             raise LineError("line.transport", f"unknown transport {shorten(self.transport)}; expected one of: {allowed}") from None
+        try:
+            object.__setattr__(self, "roll_equation", RollEquation(self.roll_equation))
+        except ValueError:
+            allowed = ", ".join(k.value for k in RollEquation)
+            raise LineError("line.roll_equation", f"unknown roll equation {shorten(self.roll_equation)}; "
+                            f"expected one of: {allowed}") from None
         _check_number("line.speed", self.speed, key="speed")
         _check_number("line.wound_tension", self.wound_tension, positive=False, key="wound_tension")
         self._check_kinds()

@@ -29,7 +29,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
 from .errors import LineError, LineFileError, clip, shorten
-from .line import MAX_NAME_LENGTH, Line, Roller, RollerKind, Span, Transport, Web
+from .line import MAX_NAME_LENGTH, Line, RollEquation, Roller, RollerKind, Span, Transport, Web
 from .materials import MaterialKind
 
 __all__ = ["load_line", "line_from_mapping", "read_yaml", "parse_yaml", "schema_error", "LINE_KEYS", "DESIGN_KEYS",
@@ -73,6 +73,7 @@ class LineSchema(_Schema):
     web: WebSchema
     speed: Number
     transport: Transport = Transport.KINEMATIC
+    roll_equation: RollEquation = RollEquation.MOMENTUM
     wound_tension: Number = 0.0
     master: Optional[Name] = None
     rollers: list[RollerSchema]
@@ -397,6 +398,7 @@ def _build_line(schema: LineSchema) -> Line:
         transport=schema.transport,
         wound_tension=schema.wound_tension,
         master=schema.master,
+        roll_equation=schema.roll_equation,
     )
 
 

@@ -172,7 +172,7 @@ class NonlinearPlant:
         il = n_r + np.arange(n_s)
 
         # roller speeds
-        geom = J / R**2 - a.k_rho * R**2
+        geom = J / R**2 - a.jdot * a.k_rho * R**2
         jac[iv, iv] = (-a.friction + 2.0 * a.roll_sign * a.c_h * geom * v) / J
         # t_down of roller i is span i (i < n); t_up is span i-1 (i >= 1)
         jac[iv[:-1], il] = k * R[:-1] ** 2 / J[:-1]
@@ -182,7 +182,7 @@ class NonlinearPlant:
         N = a.load(v, tension, R, J) + tau * R
         for i, col in ((0, self._iR[0]), (n_r - 1, self._iR[1])):
             dJ = a.k_rho * R[i] ** 3
-            dgeom = dJ / R[i] ** 2 - 2.0 * J[i] / R[i] ** 3 - 2.0 * a.k_rho * R[i]
+            dgeom = dJ / R[i] ** 2 - 2.0 * J[i] / R[i] ** 3 - 2.0 * a.jdot * a.k_rho * R[i]
             dN = a.roll_sign[i] * a.c_h * dgeom * v[i] ** 2 + 2.0 * net[i] * R[i] + tau[i]
             jac[i, col] = dN / J[i] - N[i] * dJ / J[i] ** 2
 
@@ -226,12 +226,12 @@ class NonlinearPlant:
     def kernel_arrays(self) -> tuple:
         """The plant's parameters in the layout of the compiled kernels
         (:mod:`tensionctl._kernels`): ``(radius, inertia, friction, gain, roll_sign, core,
-        length, [c_h, k_rho, law, stiffness, transport, lam_wound])``."""
+        length, [c_h, k_rho, law, stiffness, transport, lam_wound, jdot])``."""
         a = self._arr
         law = 0.0 if self.law.kind is MaterialKind.NEO_HOOKEAN else 1.0
         stiffness = self.law.GA if law == 0.0 else self.law.EA
         scalars = np.array([a.c_h, a.k_rho, law, stiffness,
-                            0.0 if self.transport is Transport.KINEMATIC else 1.0, self._lam_wound], float)
+                            0.0 if self.transport is Transport.KINEMATIC else 1.0, self._lam_wound, a.jdot], float)
         return (a.radius, a.inertia, a.friction, a.gain, a.roll_sign, a.core, a.length, scalars)
 
     def signals(self, x: ArrayLike) -> dict[str, float]:

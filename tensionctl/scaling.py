@@ -35,7 +35,7 @@ from types import MappingProxyType
 from typing import Mapping
 
 from .errors import ScalingError
-from .line import Line
+from .line import Line, RollEquation
 from .materials import Hookean, NeoHookean
 from .operating import operating_point
 
@@ -59,7 +59,8 @@ class RollerParameters:
     v_tilde : float
         Steady scaled speed ṽ (1 for kinematic transport).
     R_tilde, k, psi, xi, phi, beta : float or None
-        Rolls only: R̃ = R / r_c, k, ψ, ξ (dimensionless), φ (s), β (dimensionless).
+        Rolls only: R̃ = R / r_c, k, ψ, ξ (dimensionless; ξ follows the line's roll equation), φ (s),
+        β (dimensionless).
     """
 
     name: str
@@ -164,6 +165,7 @@ def scaled_parameters(line: Line, t_ref: float | None = None, v_ref: float | Non
 
     op = operating_point(line)
     E, A = line.web.youngs_modulus, line.web.area
+    jdot = 1.0 if line.roll_equation is RollEquation.PAPER else 0.0
     nh, hk = NeoHookean(E, A), Hookean(E, A)
     lam_ref, lam_ref_star = float(nh.stretch(t_ref)), float(hk.stretch(t_ref))
 
@@ -209,7 +211,9 @@ def scaled_parameters(line: Line, t_ref: float | None = None, v_ref: float | Non
                 R_tilde=Rt,
                 k=k,
                 psi=(k * (Rt**4 - 1.0) + 1.0) / Rt,
-                xi=(k * (3.0 * Rt**4 + 1.0) - 1.0) / Rt**3,
+                # the wound-roll term J/R² - j 2πρb R² of the roll equation as -(J_c/r_c²) ξ R̃:
+                # paper (j = 1) ξ = (k(3R̃⁴ + 1) - 1)/R̃³; momentum (j = 0) ξ = -(k(R̃⁴ - 1) + 1)/R̃³
+                xi=(jdot * 4.0 * k * Rt**4 - (k * (Rt**4 - 1.0) + 1.0)) / Rt**3,
                 phi=2.0 * math.pi * r.core_radius / v_ref,
                 beta=web.thickness / r.core_radius,
             )

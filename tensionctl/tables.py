@@ -52,7 +52,8 @@ def params_text(line: Line, op: OperatingPoint, sp: ScaledParameters | None, not
     """The ``tensionctl params`` report as text."""
     parts = [
         f"line {line.name}: {line.n_rollers} rollers, {line.n_spans} spans, master {line.master}, "
-        f"{line.web.material.value} web, {line.transport.value} transport, {line.speed:g} m/s",
+        f"{line.web.material.value} web, {line.transport.value} transport, {line.roll_equation.value} roll "
+        f"equation, {line.speed:g} m/s",
         "",
         "zones",
         format_table(["zone", "kind", "spans", "idlers", "setpoint"], _zones_rows(line)),

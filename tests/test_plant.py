@@ -27,10 +27,14 @@ def perturbed_state(plant: NonlinearPlant, rng: np.random.Generator) -> np.ndarr
     return x
 
 
+@pytest.mark.parametrize("roll", ["paper", "momentum"])
 @pytest.mark.parametrize("base", [FILM, NONWOVEN], ids=["film", "nonwoven"])
 @pytest.mark.parametrize("law", LAWS)
-def test_speed_equations_are_the_papers_eqs_1_3_4(base, law):
-    line = build(base)
+def test_speed_equations_are_the_papers_eqs_1_3_4(base, law, roll):
+    # paper: Eqs. 1 and 4 as printed, d(J w)/dt = sum of torques; momentum: J dw/dt = sum of
+    # torques, i.e. the same without the -J' w term (-2 pi rho b R^2 in the bracket below)
+    line = build(base, roll_equation=roll)
+    jdot = 1.0 if roll == "paper" else 0.0
     p = NonlinearPlant(line, material=law)
     rng = np.random.default_rng(1)
     x = perturbed_state(p, rng)
@@ -47,7 +51,7 @@ def test_speed_equations_are_the_papers_eqs_1_3_4(base, law):
         eta_u += d[i]
         if r.is_roll:
             J = r.inertia + math.pi / 2 * rho * b * (R[i] ** 4 - r.core_radius**4)
-            wound = h / (2 * math.pi * R[i]) * (J / R[i] ** 2 - 2 * math.pi * rho * b * R[i] ** 2) * v[i] ** 2
+            wound = h / (2 * math.pi * R[i]) * (J / R[i] ** 2 - jdot * 2 * math.pi * rho * b * R[i] ** 2) * v[i] ** 2
         if i == 0:  # Eq. 1
             rhs = -r.friction / R[i] * v[i] - wound + t[0] * R[i] + eta_u
         elif i == line.n_rollers - 1:  # Eq. 4
@@ -226,3 +230,27 @@ def test_slack_span_has_no_tension_and_the_plant_keeps_going(film):
     assert np.all(np.isfinite(f))
     jac = p.jacobian(0.0, x, p.u0)
     assert jac[p.state_index("v_idler1"), p.state_index("lambda_s2")] == 0.0
+
+
+@pytest.mark.parametrize("base", [FILM, NONWOVEN], ids=["film", "nonwoven"])
+def test_a_free_roll_keeps_its_spin_under_the_momentum_balance(base):
+    # no torque, no tension, no friction: J dw/dt = 0 (momentum), while the paper's
+    # d(J w)/dt = 0 spins an unwinding roll up at rho b h R v^2 / J (in w: v/R of it per R)
+    rollers = [dict(r, friction=0.0) for r in base["rollers"]]
+    for roll in ("momentum", "paper"):
+        line = build(base, rollers=rollers, roll_equation=roll)
+        p = NonlinearPlant(line)
+        x = p.x0.copy()
+        x[p._lam] = 1.0  # every span slack: no tension on the rolls
+        f = p.rhs(0.0, x, np.zeros(p.n_inputs))
+        v, _, R = p.split(x)
+        for i, side in ((0, -2), (line.n_rollers - 1, -1)):
+            w_dot = f[i] / R[i] - v[i] * f[side] / R[i] ** 2  # d(v/R)/dt
+            if roll == "momentum":
+                assert abs(w_dot) <= 1e-12 * v[i] / R[i]
+            else:
+                web = line.web
+                r = line.rollers[i]
+                J = r.inertia + math.pi / 2 * web.density * web.width * (R[i] ** 4 - r.core_radius**4)
+                Jdot = 2 * math.pi * web.density * web.width * R[i] ** 3 * f[side]
+                assert w_dot == pytest.approx(-Jdot * (v[i] / R[i]) / J, rel=1e-10)

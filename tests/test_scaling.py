@@ -13,9 +13,10 @@ from lines import FILM, NONWOVEN, build
 from tensionctl import NeoHookean, NonlinearPlant, ScalingError, scaled_parameters
 
 
+@pytest.mark.parametrize("roll", ["paper", "momentum"])
 @pytest.mark.parametrize("base", [FILM, NONWOVEN], ids=["film", "nonwoven"])
-def test_scaled_equations_reproduce_the_physical_plant(base):
-    line = build(base)
+def test_scaled_equations_reproduce_the_physical_plant(base, roll):
+    line = build(base, roll_equation=roll)
     sp = scaled_parameters(line)
     p = NonlinearPlant(line)  # kinematic transport, Neo-Hookean: the paper's model
     rng = np.random.default_rng(5)
@@ -36,13 +37,13 @@ def test_scaled_equations_reproduce_the_physical_plant(base):
         if i == 0:  # Eq. 23 with ψ, ξ at the state's radius
             Rt = R[0] / r.core_radius
             psi = (q.k * (Rt**4 - 1) + 1) / Rt
-            xi = (q.k * (3 * Rt**4 + 1) - 1) / Rt**3
+            xi = (q.k * (3 * Rt**4 + 1) - 1) / Rt**3 if roll == "paper" else -psi / Rt**2
             rhs = -vt[0] / Rt + q.tau * q.beta / q.phi * xi * vt[0] ** 2 + q.alpha * Rt * tt[0] + q.omega * u_of[r.name]
             lhs = q.tau * psi * dvt
         elif i == n:  # rewind (MODEL.md)
             Rt = R[n] / r.core_radius
             psi = (q.k * (Rt**4 - 1) + 1) / Rt
-            xi = (q.k * (3 * Rt**4 + 1) - 1) / Rt**3
+            xi = (q.k * (3 * Rt**4 + 1) - 1) / Rt**3 if roll == "paper" else -psi / Rt**2
             rhs = -vt[n] / Rt - q.tau * q.beta / q.phi * xi * vt[n] ** 2 - q.alpha * Rt * tt[-1] + q.omega * u_of[r.name]
             lhs = q.tau * psi * dvt
         else:  # Eq. 25

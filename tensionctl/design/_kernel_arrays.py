@@ -41,7 +41,7 @@ def _feedforward(ff: Feedforward, enabled: bool, u0: np.ndarray) -> tuple:
     a = ff._arr
     return (a.radius, a.inertia, a.friction, a.gain, a.roll_sign, a.core, ff._t0, ff._ratio,
             _i(ff._zone_of_span), _i(ff._setpoint), _i(ff.line.driven),
-            np.array([a.c_h, a.k_rho, 1.0 if enabled else 0.0]), np.asarray(u0, float))
+            np.array([a.c_h, a.k_rho, 1.0 if enabled else 0.0, a.jdot]), np.asarray(u0, float))
 
 
 def _padded(rows: list[np.ndarray], width: int) -> np.ndarray:

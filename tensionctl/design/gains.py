@@ -82,6 +82,7 @@ def line_parameters(line: Line) -> dict[str, Any]:
         out[f"web.{key}"] = v.value if key == "material" else float(v)
     out["speed"] = float(line.speed)
     out["transport"] = line.transport.value
+    out["roll_equation"] = line.roll_equation.value
     out["wound_tension"] = float(line.wound_tension)
     out["master"] = line.master
     for i, r in enumerate(line.rollers):

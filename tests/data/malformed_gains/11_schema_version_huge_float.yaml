@@ -4,7 +4,7 @@ schema_version: 1.0e+308
 tensionctl_version: 0.1.0
 line:
   name: opp-film-4roll
-  fingerprint: sha256:812bfada0bd3cffdb8b2cfedc30a49ae9eab870b0fc0154e9362f82b02d1c900
+  fingerprint: sha256:9a24cb86c603943cd1c00f8c62b608b74c4b684513c87d2d33452217d4859580
   parameters:
     web.material: neo-hookean
     web.youngs_modulus: 2000000000.0
@@ -13,6 +13,7 @@ line:
     web.density: 905.0
     speed: 1.0
     transport: kinematic
+    roll_equation: momentum
     wound_tension: 0.0
     master: lead
     rollers[0].name: unwind

@@ -4,7 +4,7 @@ schema_version: 1
 tensionctl_version: 0.1.0
 line:
   name: opp-film-4roll
-  fingerprint: sha256:91db0a3e24e698c2c9e7bf92e880a0ef7b91f8803cfd4d387466f2a5cb539baa
+  fingerprint: sha256:d31839f60906f2da647e62ae31ba638c0191f03d3a528fbbd25858e238cf3ab9
   parameters:
     web.material: neo-hookean
     web.youngs_modulus: 2000000000.0
@@ -313,6 +313,7 @@ line:
     - 298
     - 299
     transport: kinematic
+    roll_equation: momentum
     wound_tension: 0.0
     master: lead
     rollers[0].name: unwind

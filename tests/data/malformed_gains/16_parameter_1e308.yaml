@@ -4,7 +4,7 @@ schema_version: 1
 tensionctl_version: 0.1.0
 line:
   name: opp-film-4roll
-  fingerprint: sha256:e7da255e97af577bea861c3004cf1adad4320fddc8a876a13b4d38faab1b4118
+  fingerprint: sha256:ccaa7504723fed720c3ff49d85440e102ee7c1662a6426d3cee7c93718f237b6
   parameters:
     web.material: neo-hookean
     web.youngs_modulus: 2000000000.0
@@ -13,6 +13,7 @@ line:
     web.density: 905.0
     speed: 1.0e+308
     transport: kinematic
+    roll_equation: momentum
     wound_tension: 0.0
     master: lead
     rollers[0].name: unwind

@@ -4,7 +4,7 @@ schema_version: 1
 tensionctl_version: 0.1.0
 line:
   name: opp-film-4roll
-  fingerprint: sha256:fd643357c8ca1f8378e9cadb3e8412dbb29d7eb3cdd3319ca1bd92452ccc7d6b
+  fingerprint: sha256:a1ede520cf8f51aea66ad45b6d0258fce72736296ba0f8abe1eb36d7b744d298
   parameters:
     web.material: neo-hookean
     web.youngs_modulus: 2000000000.0
@@ -13,6 +13,7 @@ line:
     web.density: 905.0
     speed: 1.0
     transport: kinematic
+    roll_equation: momentum
     wound_tension: 0.0
     master: lead
     rollers[0].name: unwind
