@@ -108,11 +108,15 @@ class RollerKind(str, enum.Enum):
 class Transport(str, enum.Enum):
     """Span model for the stretch dynamics.
 
-    ``KINEMATIC``
-        The paper's Eq. 12, ``λ̇/λ = (v_i - v_{i-1}) / L``: the default.
     ``MASS_BALANCE``
-        The classical span model, ``λ̇ = (λ/L) (v_i - v_{i-1} λ_i / λ_{i-1})``: web that
-        enters a span carries the stretch of the span upstream.
+        The classical span model (Whitworth and Shelton; Brandenburg; Koç et al. 2002),
+        ``λ̇ = (λ/L) (v_i - v_{i-1} λ_i / λ_{i-1})``: web that enters a span carries the stretch
+        of the span upstream, so a held speed difference gives a steady tension.  The default.
+    ``KINEMATIC``
+        The paper's Eq. 12, ``λ̇/λ = (v_i - v_{i-1}) / L``: follows a fixed piece of material
+        and misses the web that enters and leaves the span, so a held speed difference makes the
+        stretch grow as ``λ0 exp(Δv t / L)`` with no steady state; the high-frequency limit of the
+        mass balance.
     """
 
     KINEMATIC = "kinematic"
@@ -437,7 +441,7 @@ class Line:
     spans : tuple of Span
         One fewer than rollers; span ``j`` lies between rollers ``j`` and ``j + 1``.
     transport : Transport
-        Span model: ``kinematic`` (paper Eq. 12, default) or ``mass-balance``.
+        Span model: ``mass-balance`` (classical, default) or ``kinematic`` (paper Eq. 12).
     wound_tension : float
         Tension wound into the unwind roll, N (>= 0): the stretch of the web entering the
         first span in the mass-balance model.  Unused by the kinematic model.
@@ -454,7 +458,7 @@ class Line:
     speed: float
     rollers: tuple[Roller, ...]
     spans: tuple[Span, ...]
-    transport: Transport = Transport.KINEMATIC
+    transport: Transport = Transport.MASS_BALANCE
     wound_tension: float = 0.0
     master: str | None = None
     roll_equation: RollEquation = RollEquation.MOMENTUM

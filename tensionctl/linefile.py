@@ -72,7 +72,7 @@ class LineSchema(_Schema):
     name: Name
     web: WebSchema
     speed: Number
-    transport: Transport = Transport.KINEMATIC
+    transport: Transport = Transport.MASS_BALANCE
     roll_equation: RollEquation = RollEquation.MOMENTUM
     wound_tension: Number = 0.0
     master: Optional[Name] = None

@@ -14,6 +14,7 @@ FILM: dict[str, Any] = {
     "name": "film-4roll",
     "web": {"material": "neo-hookean", "youngs_modulus": 4.0e9, "width": 0.3, "thickness": 5.0e-5, "density": 1390},
     "speed": 1.0,
+    "transport": "kinematic",  # the paper's model (the default is mass-balance)
     "master": "lead",
     "rollers": [
         {"name": "unwind", "kind": "unwind", "core_radius": 0.04, "radius": 0.065, "inertia": 8.5e-3, "friction": 1.0e-3},
@@ -34,6 +35,7 @@ NONWOVEN: dict[str, Any] = {
     "name": "nonwoven-5roll",
     "web": {"material": "neo-hookean", "youngs_modulus": 1.5e6, "width": 0.5, "thickness": 4.0e-4, "density": 150},
     "speed": 0.8,
+    "transport": "kinematic",  # the paper's model (the default is mass-balance)
     "rollers": [
         {"name": "unwind", "kind": "unwind", "core_radius": 0.05, "radius": 0.2, "inertia": 2.0e-2, "friction": 2.0e-3,
          "torque_gain": 1.5},

@@ -305,7 +305,8 @@ def _spans() -> list[Span]:
 
 
 def _line(**changes) -> Line:
-    kwargs = dict(name="pet-film-4roll", web=Web(**WEB), speed=1.0, rollers=_rollers(), spans=_spans(), master="lead")
+    kwargs = dict(name="pet-film-4roll", web=Web(**WEB), speed=1.0, rollers=_rollers(), spans=_spans(), master="lead",
+                  transport="kinematic")  # as VALID_LINE states it (the default is mass-balance)
     kwargs.update(changes)
     return Line(**kwargs)
 

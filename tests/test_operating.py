@@ -114,3 +114,11 @@ def test_default_rewind_full_radius_holds_the_web_of_both_rolls_and_is_kept_as_t
     R_r = math.sqrt(0.06**2 + 0.065**2 - R_u**2)
     rollers[0]["radius"], rollers[-1]["radius"] = R_u, R_r
     assert build(FILM, rollers=rollers).rollers[-1].full_radius == pytest.approx(full, rel=1e-14)
+
+
+def test_the_default_span_model_is_the_mass_balance():
+    # the literature's span model by default; the paper's Eq. 12 by name
+    data = {k: v for k, v in FILM.items() if k != "transport"}
+    from tensionctl import Transport, line_from_mapping
+    assert line_from_mapping({"line": data}).transport is Transport.MASS_BALANCE
+    assert build(FILM).transport is Transport.KINEMATIC  # FILM names it
