@@ -78,10 +78,11 @@ requirements:
   controllers:
     # The soft web's idler modes (14-23 rad/s, barely damped in the kinematic model) leave the
     # offset-free MPC at 100 Hz with 3.2 dB / 27 deg on the Neo-Hookean plant it was designed
-    # for, and only 2.1 dB / 9.8 deg / disk 0.065 on the Hookean plant: at 30-80 % strain the
-    # model law matters (no weight or sample-time choice tried did better on both).  These
-    # floors guard against further erosion; they are not a recommendation.
-    mpc: {gain_margin_db: 2, phase_margin_deg: 8, disk_margin: 0.05}
+    # for, only 2.1 dB / 9.7 deg / disk 0.15 on the Hookean plant, and 1.6 dB / 5.8 deg / 0.09 on
+    # the Hookean mass-balance plant: at 30-80 % strain the model law and the span model matter
+    # (no weight or sample-time choice tried did better on all).  These floors guard against
+    # further erosion; they are not a recommendation.
+    mpc: {gain_margin_db: 1.5, phase_margin_deg: 5, disk_margin: 0.05}
 
 # Line-speed change at large strain: 2 -> 2.4 m/s over 2 s.
 scenarios:

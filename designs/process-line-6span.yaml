@@ -73,10 +73,11 @@ controllers:
   # input_fraction 0.1 (default 0.5): the rewind's speed loop otherwise crosses at 1300 rad/s
   # and keeps 4.5 dB of gain margin at z = -1 (1 kHz); at 0.1, 8.6 dB and 52 deg.
   - {name: lqr, method: lqr, sample_time: 0.001, speed_deviation: 0.003, input_fraction: 0.1}
-  # tension_weight 0.5 (default 1): the rewind loop keeps 7.1 dB / 29.7 deg / disk 0.48 instead of
-  # 5.96 dB / 26.8 deg / 0.41, with about the same step (overshoot 5-26 %, settling 0.1-0.17 s).
+  # tension_weight 0.25 (default 1): the rewind loop keeps 8.5 dB / 32.6 deg / disk 0.50 on this
+  # mass-balance plant and 8.4 dB / 32.5 deg on the kinematic one; at the default weight 5.96 dB /
+  # 26.8 deg, and at 0.5 only 3.4 dB on the kinematic plant (a crossing pair at 197 rad/s).
   - {name: mpc, method: mpc, sample_time: 0.005, horizon: 20, disturbance_gain: 0.02, input_rate_weight: 1.0,
-     tension_weight: 0.5}
+     tension_weight: 0.25}
 
 requirements:
   gain_margin_db: 6

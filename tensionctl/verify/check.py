@@ -1,5 +1,5 @@
 """The CI check: design every controller of a design file (or load those of a gain file),
-compute its closed-loop stability and margins on the plant of each material law, compare with
+compute its closed-loop stability and margins on the plant of each material law and span model, compare with
 the file's ``requirements``, and say what falls short and where.
 
 ``requirements`` keys (all optional; defaults a practitioner would accept)::
@@ -11,7 +11,9 @@ the file's ``requirements``, and say what falls short and where.
       disk_margin: 0.1         # balanced MIMO disk margin at the plant inputs (structured
                                # singular value; the row says which method gave it)
       laws: [neo-hookean, hookean]   # plant laws to check on
-      step:                    # optional: setpoint step on the nonlinear plant (line's law)
+      transports: [mass-balance, kinematic]   # plant span models to check on (each law on each)
+      step:                    # optional: setpoint step on the nonlinear plant (line's own law
+                               # and span model)
         overshoot_pct: 60
         settling_time: 5.0     # s, 2 % band
         duration: 6.0          # s simulated
@@ -37,7 +39,7 @@ from ..design.base import Controller, design_from_file
 from ..design.gains import GainFileError, gain_file_controllers, load_gains
 from ..design.settings import ControllerSettings, Design, load_design, plain_schema_error
 from ..errors import LineError, LineFileError
-from ..line import Line
+from ..line import Line, Transport
 from ..materials import MaterialKind
 from .scenarios import MAX_DURATION, builtin_scenario, scenarios_from
 from .simulate import SimulationLimitError, plan_run, simulate
@@ -77,6 +79,9 @@ class Requirements(BaseModel):
     disk_margin: NonNegative = 0.1
     laws: Annotated[tuple[MaterialKind, ...], Field(min_length=1)] = (MaterialKind.NEO_HOOKEAN, MaterialKind.HOOKEAN)
     """Plant laws to check on: at least one (an empty list would check nothing and pass)."""
+    transports: Annotated[tuple[Transport, ...], Field(min_length=1)] = (Transport.MASS_BALANCE, Transport.KINEMATIC)
+    """Plant span models to check on, each with every law: a design made on one span model is
+    held to the requirements on the other too (model-form robustness)."""
     step: Optional[StepRequirements] = None
     controllers: dict[str, _Limits] = {}
 
@@ -102,6 +107,8 @@ def requirements_from(design: Design) -> Requirements:
         raise plain_schema_error(exc, Requirements, "requirements") from None
     if len(set(req.laws)) != len(req.laws):
         raise LineError("requirements.laws", "a law is listed twice")
+    if len(set(req.transports)) != len(req.transports):
+        raise LineError("requirements.transports", "a span model is listed twice")
     names = {c.name for c in design.controllers}
     for name in req.controllers:
         if name not in names:
@@ -121,7 +128,7 @@ def _where(inp: str, w: float, dt: float | None) -> str:
 
 @dataclass
 class CheckRow:
-    """One controller on one plant law: the worst actuator loop for each margin, and every
+    """One controller on one plant (law and span model): the worst actuator loop for each margin, and every
     actuator's margins (:attr:`actuators`)."""
 
     file: str
@@ -135,6 +142,8 @@ class CheckRow:
     disk_method: str
     delay_margin: float = math.inf
     """s."""
+    transport: str = ""
+    """Span model of the plant the row was checked on."""
     sample_time: float | None = None
     gm_input: str = ""
     gm_frequency: float = math.nan
@@ -178,6 +187,7 @@ class CheckRow:
         a step metric of null: not measured, or never settled)."""
         f = float
         return {"file": self.file, "controller": self.controller, "method": self.method, "law": self.law,
+                "transport": self.transport,
                 "stable": self.stable, "passed": self.passed, "failures": list(self.failures),
                 "gain_margin_db": f(self.gain_margin_db), "gm_input": self.gm_input or None,
                 "gm_frequency_rad_s": f(self.gm_frequency),
@@ -280,11 +290,13 @@ def check_design(design: Design, gains: str | None = None) -> CheckReport:
             step_metrics = {"overshoot_pct": max(overs) if overs else math.nan,
                             "settling_time": max(settle) if settle else math.nan,
                             "status": res.status}
-        for law in req.laws:
-            row = CheckRow.from_report(file, ctrl, law.value, loop_report(ctrl, line, law))
+        for law, transport in [(law, tr) for tr in req.transports for law in req.laws]:
+            plant_line = line if transport is line.transport else line.replace(transport=transport)
+            row = CheckRow.from_report(file, ctrl, law.value, loop_report(ctrl, plant_line, law))
+            row.transport = transport.value
             row.requirements = _limits(req)
             _judge(row, req)
-            if step_metrics and law is line.web.material:
+            if step_metrics and law is line.web.material and transport is line.transport:
                 row.overshoot_pct = step_metrics["overshoot_pct"]
                 row.settling_time = step_metrics["settling_time"]
                 if step_metrics["status"] != "ok":
@@ -311,7 +323,7 @@ def check_file(path: str | os.PathLike[str], gains: str | None = None) -> CheckR
         raise LineFileError(file, exc.path, exc.problem) from None
 
 
-CHECK_HEADERS = ("file", "controller", "method", "plant law", "stable", "GM dB", "worst GM at", "PM deg",
+CHECK_HEADERS = ("file", "controller", "method", "plant law", "span model", "stable", "GM dB", "worst GM at", "PM deg",
                  "worst PM at", "delay ms", "disk", "overshoot %", "settle s", "verdict")
 
 
@@ -323,7 +335,7 @@ def check_table(rows: list[CheckRow]) -> list[list[Any]]:
         delay = f"{r.delay_margin * 1e3:.3g}" if math.isfinite(r.delay_margin) else "inf"
         if r.sample_time and math.isfinite(r.delay_margin):
             delay += f" ({r.delay_margin_samples:.3g} smp)"
-        out.append([os.path.basename(r.file), r.controller, r.method, r.law, "yes" if r.stable else "NO",
+        out.append([os.path.basename(r.file), r.controller, r.method, r.law, r.transport, "yes" if r.stable else "NO",
                     r.gain_margin_db, r.gm_at() if math.isfinite(r.gain_margin_db) else "-", r.phase_margin_deg,
                     r.pm_at() if math.isfinite(r.phase_margin_deg) else "-", delay,
                     f"{r.disk_margin:.3g} ({r.disk_method})", r.overshoot_pct, r.settling_time,

@@ -211,3 +211,17 @@ def test_step_run_beyond_the_simulator_caps_is_refused_before_designing(tmp_path
     res = CliRunner().invoke(cli, ["check", str(path)])
     assert res.exit_code == 2 and "Traceback" not in res.output
     assert f"{path}: requirements.step.duration: controller 'pi'" in res.stderr
+
+
+def test_every_design_is_checked_on_both_span_models_by_default(tmp_path):
+    path = _design(tmp_path, [{"name": "lqr", "method": "lqr"}])
+    doc = _strict(stdout_of(CliRunner().invoke(cli, ["check", str(path), "--format", "json"])))
+    assert sorted((r["law"], r["transport"]) for r in doc["checks"]) == sorted(
+        (law, tr) for law in ("neo-hookean", "hookean") for tr in ("mass-balance", "kinematic"))
+    only = _design(tmp_path, [{"name": "lqr", "method": "lqr"}], {"transports": ["kinematic"]}, name="only.yaml")
+    doc = _strict(stdout_of(CliRunner().invoke(cli, ["check", str(only), "--format", "json"])))
+    assert {r["transport"] for r in doc["checks"]} == {"kinematic"}
+    twice = _design(tmp_path, [{"name": "lqr", "method": "lqr"}], {"transports": ["kinematic", "kinematic"]},
+                    name="twice.yaml")
+    res = CliRunner().invoke(cli, ["check", str(twice)])
+    assert res.exit_code == 2 and "requirements.transports: a span model is listed twice" in res.stderr
