@@ -84,8 +84,9 @@ def test_stretch_equations(transport, film):
 @pytest.mark.parametrize("base", [FILM, NONWOVEN], ids=["film", "nonwoven"])
 @pytest.mark.parametrize("law", LAWS)
 @pytest.mark.parametrize("transport", TRANSPORTS)
-def test_jacobians_match_central_differences(base, law, transport):
-    line = build(base, wound_tension=3.0)
+@pytest.mark.parametrize("roll", ["momentum", "paper"])
+def test_jacobians_match_central_differences(base, law, transport, roll):
+    line = build(base, wound_tension=3.0, roll_equation=roll)
     p = NonlinearPlant(line, material=law, transport=transport)
     rng = np.random.default_rng(3)
     for _ in range(3):

@@ -34,11 +34,20 @@ def _controllers():
     return out
 
 
+def _controllers_and_roll_equation():
+    """Every compiled controller on the line's roll equation, and the winder's under the paper's
+    one too (the feed-forward's wound-roll term with J' w kept)."""
+    out = [pytest.param(*p.values, "momentum", id=p.id) for p in _controllers()]
+    winder = next(p for p in DESIGNS if p.stem == "winder-3motor")
+    return out + [pytest.param(winder, name, "paper", id=f"winder-3motor-{name}-paper") for name in ("pi", "lqr")]
+
+
 @pytest.mark.parametrize("path", DESIGNS, ids=lambda p: p.stem)
 @pytest.mark.parametrize("material", ["neo-hookean", "hookean"])
 @pytest.mark.parametrize("transport", ["kinematic", "mass-balance"])
-def test_plant_kernel_equals_the_numpy_plant(path, material, transport):
-    plant = NonlinearPlant(load_design(path).line, material=material, transport=transport)
+@pytest.mark.parametrize("roll", ["momentum", "paper"])
+def test_plant_kernel_equals_the_numpy_plant(path, material, transport, roll):
+    plant = NonlinearPlant(load_design(path).line.replace(roll_equation=roll), material=material, transport=transport)
     rng = np.random.default_rng(7)
     P = plant.kernel_arrays()
     out, tens = np.empty(plant.n_states), np.empty(plant.n_spans)
@@ -55,10 +64,11 @@ def test_plant_kernel_equals_the_numpy_plant(path, material, transport):
         np.testing.assert_array_equal(tens, plant.tensions(x))
 
 
-@pytest.mark.parametrize("path,name", _controllers())
-def test_compiled_steps_equal_the_controllers_own(path, name):
+@pytest.mark.parametrize("path,name,roll", _controllers_and_roll_equation())
+def test_compiled_steps_equal_the_controllers_own(path, name, roll):
     design = load_design(path)
-    ctrl = design_controller(design.controller(name), design.line)
+    line = design.line.replace(roll_equation=roll)
+    ctrl = design_controller(design.controller(name), line)
     ctrl.reset()
     cs = compiled_step(ctrl)
     step = pi_step if cs.kind is KernelKind.PI else lqr_step
@@ -66,7 +76,6 @@ def test_compiled_steps_equal_the_controllers_own(path, name):
     dt = ctrl.sample_time or 1e-3
     rng = np.random.default_rng(3)
     u, hit = np.empty(len(ctrl.input_names)), np.zeros(len(ctrl.input_names), bool)
-    line = design.line
     lo = np.array([line.rollers[0].core_radius, line.rollers[-1].core_radius])
     hi = np.array([line.rollers[0].full_radius, line.rollers[-1].full_radius])
     saturated = 0
