@@ -211,6 +211,13 @@ def test_cli_design_rejects(tmp_path: Path, name: str, controllers: Any, path: s
     file = _write_design(tmp_path, controllers)
     out = tmp_path / "g.yaml"
     result = _runner().invoke(cli, ["design", str(file), "-o", str(out)])
+    _refused_in_one_line(result, file, path, expect)
+    assert not out.exists()
+
+
+def _refused_in_one_line(result, file: Path, path: str, expect: str) -> str:
+    """A CLI result refused with exit 2, one line ``error: FILE: PATH: ...`` holding ``expect``,
+    no traceback and nothing on standard output; returns the standard error."""
     stderr = _stderr(result)
     assert result.exit_code == EXIT_BAD_INPUT, (result.exit_code, result.output, stderr)
     assert isinstance(result.exception, SystemExit), repr(result.exception)
@@ -219,7 +226,7 @@ def test_cli_design_rejects(tmp_path: Path, name: str, controllers: Any, path: s
     assert stderr.count("\n") == 1, f"message is not one line: {stderr!r}"
     assert "Traceback" not in result.output and "Traceback" not in stderr
     assert _stdout(result) == ""
-    assert not out.exists()
+    return stderr
 
 
 # ------------------------------------------------------------------ positive controls
@@ -605,17 +612,9 @@ def _write_sections(tmp_path: Path, name: str = "design.yaml", **sections: Any) 
 
 
 def _validate_refuses(file: Path, path: str, expect: str) -> str:
-    result = _runner().invoke(cli, ["validate", str(file)])
-    stderr = _stderr(result)
-    assert result.exit_code == EXIT_BAD_INPUT, (result.exit_code, result.output, stderr)
-    assert isinstance(result.exception, SystemExit), repr(result.exception)
-    assert stderr.startswith(f"error: {file}: {path}: "), stderr
-    assert expect in stderr, stderr
-    assert stderr.count("\n") == 1, f"message is not one line: {stderr!r}"
-    assert "Traceback" not in result.output and "Traceback" not in stderr
+    stderr = _refused_in_one_line(_runner().invoke(cli, ["validate", str(file)]), file, path, expect)
     for leak in LEAKS:
         assert leak not in stderr, stderr
-    assert _stdout(result) == ""
     return stderr
 
 
