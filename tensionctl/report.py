@@ -28,6 +28,7 @@ from .scaling import scaled_parameters
 from .tables import params_text
 from .verify.check import CHECK_HEADERS, check_design, check_table, requirements_from
 from .verify.scenarios import builtin_scenario, scenarios_from
+from .verify.robustness import default_forms, form_matrix
 from .verify.simulate import simulate, simulate_linear
 
 __all__ = ["make_report"]
@@ -43,6 +44,42 @@ def _md_table(headers, rows) -> str:
     out = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     out += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows]
     return "\n".join(out)
+
+
+def _cell(c) -> str:
+    if c.status.startswith("design failed"):
+        return "design failed"
+    if not c.stable:
+        return "**UNSTABLE**"
+    text = f"{_fmt(c.gain_margin_db)} dB / {_fmt(c.phase_margin_deg)}° / {_fmt(c.iae)}"
+    return text if c.status == "ok" else f"{text} ({c.status})"
+
+
+def _form_section(design, out: Path, *, duration: float) -> list[str]:
+    """Design form × plant form for the first controller of each method (``forms.json``: every cell)."""
+    line = design.line
+    forms = default_forms(line)
+    short = {f: f"{f.material.value} / {f.transport.value}" for f in forms}
+    md = ["## Model-form robustness: designed on each form, run on each", "",
+          f"Each method's first controller, its settings designed on each model form (law / span model; roll "
+          f"equation `{line.roll_equation.value}`, the line's) and closed around each plant form. A cell: smallest "
+          f"gain margin / phase margin over the actuators / IAE of the nonlinear {duration:g} s setpoint step "
+          "(N s, summed over the zones). The line's own form is the first row and column.", ""]
+    firsts = {}
+    for s in design.controllers:
+        firsts.setdefault(s.method, s)
+    cells = []
+    for s in firsts.values():
+        got = form_matrix(s, line, forms, forms, duration=duration)
+        cells += got
+        md += [f"**{s.name}** ({s.method.value}):", ""]
+        rows = [[f"designed on {short[df]}"] + [_cell(c) for c in got if c.design == df] for df in forms]
+        md += [_md_table(["", *[f"plant {short[pf]}" for pf in forms]], rows), ""]
+        failed = {c.design: c.status for c in got if c.status.startswith("design failed")}
+        md += [f"- designed on {short[f]}: {why}" for f, why in failed.items()]
+    (out / "forms.json").write_text(_json.dumps([c.as_dict() for c in cells], indent=1))
+    md += ["Every cell as JSON: [forms.json](forms.json)", ""]
+    return md
 
 
 def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
@@ -106,6 +143,9 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     md += ["## Stability and margins (loop at a time at each actuator, others closed; MIMO disk margin)", ""]
     md += [_md_table(list(CHECK_HEADERS[1:]), [r[1:] for r in check_table(rows)]), ""]
     (out / "margins.json").write_text(_json.dumps([r.as_dict() for r in rows], indent=1))
+
+    # 4b. model-form robustness
+    md += _form_section(design, out, duration=3.0 if quick else 6.0)
 
     # 5. Bode and step comparisons
     bode_figure(controllers, line, out / "bode.png")

@@ -23,14 +23,15 @@ import control
 import numpy as np
 
 from .._physics import LineArrays
-from ..errors import LineFileError, OperatingPointError
+from ..errors import LineError, LineFileError, OperatingPointError
+from ..forms import ModelForm
 from ..line import Line
 from ..materials import MaterialKind
 from ..operating import OperatingPoint, operating_point
 from .settings import ControllerSettings
 
 __all__ = ["Controller", "DesignError", "Feedforward", "StepInfo", "torque_limits", "schedule_radii", "interpolate",
-           "numerics", "blame", "designs", "design_error_in_file", "design_from_file"]
+           "numerics", "blame", "designs", "design_error_in_file", "design_from_file", "design_form", "design_line"]
 
 
 class DesignError(ValueError):
@@ -240,6 +241,8 @@ class Controller(ABC):
     name : str
     settings : ControllerSettings
     line : Line
+        The line in the model form the design used (:attr:`form`): its span model and roll
+        equation may differ from the plant's.
     material : MaterialKind
         Law whose κ the design used.
     sample_time : float or None
@@ -282,6 +285,11 @@ class Controller(ABC):
         self._last_v_ref: float | None = None
 
     # ---------------------------------------------------------- helpers
+    @property
+    def form(self) -> ModelForm:
+        """The model form the design used (law, span model, roll equation)."""
+        return ModelForm.of(self.line, self.material)
+
     @property
     @abstractmethod
     def measurement_names(self) -> tuple[str, ...]:
@@ -379,4 +387,30 @@ class Controller(ABC):
 def check_material(line: Line, material: MaterialKind | None) -> MaterialKind:
     """The design's material (the line's by default)."""
     return line.web.material if material is None else MaterialKind(material)
+
+
+def design_form(settings: ControllerSettings, line: Line) -> ModelForm:
+    """The model form a controller is designed on: its ``material`` and ``model`` settings,
+    the line's law, span model and roll equation where they say nothing."""
+    own = ModelForm.of(line, settings.material)
+    m = settings.model
+    if m is None:
+        return own
+    return ModelForm(own.material, own.transport if m.transport is None else m.transport,
+                     own.roll_equation if m.roll_equation is None else m.roll_equation)
+
+
+def design_line(settings: ControllerSettings, line: Line) -> Line:
+    """``line`` in the span model and roll equation the controller is designed on
+    (:func:`design_form`); a form in which the line has no steady state is a
+    :class:`DesignError` at ``model``."""
+    form = design_form(settings, line)
+    try:
+        designed = form.on(line)
+        if designed is not line:
+            operating_point(designed, form.material)
+    except (LineError, OperatingPointError) as exc:
+        raise DesignError(f"the line has no operating point in the design's model form ({form.label}): {exc}",
+                          "model", settings.name) from None
+    return designed
 

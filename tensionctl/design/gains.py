@@ -41,7 +41,7 @@ from .._version import __version__
 from ..errors import LineError, LineFileError, clip, shorten
 from ..line import Line
 from ..linefile import read_yaml
-from .base import Controller, DesignError, check_material
+from .base import Controller, DesignError, check_material, design_line
 from .lqr import LQRBlock, LQRController, design_lqr, linearize_layout
 from .mpc import MPCController, design_mpc
 from .pi import PIController, PIGains, ZoneLoops, design_pi
@@ -65,7 +65,9 @@ class GainFileError(LineFileError):
 
 
 def design_controller(settings: ControllerSettings, line: Line) -> Controller:
-    """Design the controller that ``settings`` describes for ``line``."""
+    """Design the controller that ``settings`` describes for ``line`` (on the model form its
+    ``material`` and ``model`` settings name: :func:`~tensionctl.design.base.design_form`)."""
+    line = design_line(settings, line)
     if isinstance(settings, PISettings):
         return design_pi(settings, line)
     if isinstance(settings, LQRSettings):
@@ -461,6 +463,10 @@ def _rebuild(entry: _Controller, settings: ControllerSettings, line: Line, path:
         if not same:
             raise LineError(f"{path}.{key}", f"is {stored!r} but the settings give {given!r}")
     material = MaterialKind(entry.material)
+    try:
+        line = design_line(settings, line)
+    except DesignError as exc:
+        raise LineError(f"{path}.settings.model", exc.problem) from None
     if isinstance(settings, PISettings):
         c: Controller = _rebuild_pi(entry, settings, line, material, path)
     elif isinstance(settings, LQRSettings):

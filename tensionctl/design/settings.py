@@ -18,7 +18,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, Valid
 from pydantic_core import PydanticCustomError
 
 from ..errors import LineError, LineFileError
-from ..line import Line
+from ..line import Line, RollEquation, Transport
 from ..linefile import line_from_mapping, read_yaml, schema_error
 from ..materials import MaterialKind
 
@@ -29,6 +29,7 @@ __all__ = [
     "LQRSettings",
     "MPCSettings",
     "ControllerSettings",
+    "DesignModel",
     "Design",
     "load_design",
     "design_from_mapping",
@@ -90,6 +91,18 @@ class Structure(str, enum.Enum):
     CENTRALISED = "centralised"
 
 
+class DesignModel(BaseModel):
+    """The span model and roll equation a design is made on (``controllers[].model``), when
+    they are not the line's.  The law is the controller's ``material``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    transport: Optional[Transport] = None
+    """``mass-balance`` or ``kinematic`` (the paper's Eq. 12); default the line's."""
+    roll_equation: Optional[RollEquation] = None
+    """``momentum`` or ``paper`` (Eqs. 1 and 4 as printed); default the line's."""
+
+
 class _Settings(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -97,6 +110,9 @@ class _Settings(BaseModel):
     """Controller name (used by ``--controller`` and in gain files)."""
     material: Optional[MaterialKind] = None
     """Which κ the design uses: ``neo-hookean`` (κ̄) or ``hookean`` (κ̄*); default the line's."""
+    model: Optional[DesignModel] = None
+    """Span model and roll equation of the model the design is made on (default: the line's);
+    the design still runs on, and is checked on, the plant forms of ``requirements``."""
     sample_time: Optional[SampleTime] = 0.001
     """Controller sample time, s, from 1e-6 to 10 (:data:`SAMPLE_TIME_RANGE`); ``null`` for a
     continuous-time design (PI and LQR only)."""

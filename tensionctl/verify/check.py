@@ -12,8 +12,11 @@ the file's ``requirements``, and say what falls short and where.
                                # singular value; the row says which method gave it)
       laws: [neo-hookean, hookean]   # plant laws to check on
       transports: [mass-balance, kinematic]   # plant span models to check on (each law on each)
-      step:                    # optional: setpoint step on the nonlinear plant (line's own law
-                               # and span model)
+      roll_equations: [momentum]     # plant roll equations (default: the line's), each with the above
+      # or, instead of the three lists, the plant forms one by one (omitted keys: the line's):
+      # models: [{material: neo-hookean, transport: mass-balance, roll_equation: paper}, ...]
+      step:                    # optional: setpoint step on the nonlinear plant of every plant
+                               # form above
         overshoot_pct: 60
         settling_time: 5.0     # s, 2 % band
         duration: 6.0          # s simulated
@@ -39,7 +42,8 @@ from ..design.base import Controller, design_from_file
 from ..design.gains import GainFileError, gain_file_controllers, load_gains
 from ..design.settings import ControllerSettings, Design, load_design, plain_schema_error
 from ..errors import LineError, LineFileError
-from ..line import Line, Transport
+from ..forms import ModelForm
+from ..line import Line, RollEquation, Transport
 from ..materials import MaterialKind
 from .scenarios import MAX_DURATION, builtin_scenario, scenarios_from
 from .simulate import SimulationLimitError, plan_run, simulate
@@ -68,6 +72,21 @@ class _Limits(BaseModel):
     step: Optional[StepRequirements] = None
 
 
+class _Form(BaseModel):
+    """One plant form of ``requirements.models`` (omitted keys: the line's)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    material: Optional[MaterialKind] = None
+    transport: Optional[Transport] = None
+    roll_equation: Optional[RollEquation] = None
+
+    def on(self, own: ModelForm) -> ModelForm:
+        """This form, the keys it omits taken from ``own``."""
+        return ModelForm(own.material if self.material is None else self.material,
+                         own.transport if self.transport is None else self.transport,
+                         own.roll_equation if self.roll_equation is None else self.roll_equation)
+
+
 class Requirements(BaseModel):
     """The ``requirements`` section of a design file."""
 
@@ -82,8 +101,23 @@ class Requirements(BaseModel):
     transports: Annotated[tuple[Transport, ...], Field(min_length=1)] = (Transport.MASS_BALANCE, Transport.KINEMATIC)
     """Plant span models to check on, each with every law: a design made on one span model is
     held to the requirements on the other too (model-form robustness)."""
+    roll_equations: Optional[Annotated[tuple[RollEquation, ...], Field(min_length=1)]] = None
+    """Plant roll equations to check on, each with every law and span model; None: the line's."""
+    models: Optional[Annotated[tuple[_Form, ...], Field(min_length=1)]] = None
+    """The plant forms one by one, instead of the product of ``laws``, ``transports`` and
+    ``roll_equations``."""
     step: Optional[StepRequirements] = None
     controllers: dict[str, _Limits] = {}
+
+    def forms(self, line: Line) -> list[ModelForm]:
+        """The plant forms to check on, in order (the line's own form first where it is one)."""
+        own = ModelForm.of(line)
+        if self.models is not None:
+            out = [m.on(own) for m in self.models]
+        else:
+            rolls = self.roll_equations or (line.roll_equation,)
+            out = [ModelForm(law, tr, re) for re in rolls for tr in self.transports for law in self.laws]
+        return sorted(out, key=lambda f: f != own)
 
     def for_controller(self, name: str) -> "Requirements":
         """These requirements with the controller's overrides applied."""
@@ -109,6 +143,18 @@ def requirements_from(design: Design) -> Requirements:
         raise LineError("requirements.laws", "a law is listed twice")
     if len(set(req.transports)) != len(req.transports):
         raise LineError("requirements.transports", "a span model is listed twice")
+    if req.roll_equations is not None and len(set(req.roll_equations)) != len(req.roll_equations):
+        raise LineError("requirements.roll_equations", "a roll equation is listed twice")
+    if req.models is not None:
+        given = [k for k in ("laws", "transports", "roll_equations") if k in raw]
+        if given:
+            raise LineError("requirements.models", f"give the plant forms either as models or as "
+                            f"{', '.join(given)}, not both")
+        forms = [m.on(ModelForm.of(design.line)) for m in req.models]
+        for i, f in enumerate(forms):
+            if f in forms[:i]:
+                raise LineError(f"requirements.models[{i}]", f"the plant form {f.label} is listed twice "
+                                f"(requirements.models[{forms.index(f)}])")
     names = {c.name for c in design.controllers}
     for name in req.controllers:
         if name not in names:
@@ -144,6 +190,10 @@ class CheckRow:
     """s."""
     transport: str = ""
     """Span model of the plant the row was checked on."""
+    roll_equation: str = ""
+    """Roll equation of the plant the row was checked on."""
+    design_form: str = ""
+    """Model form the controller was designed on (:attr:`ModelForm.label`)."""
     sample_time: float | None = None
     gm_input: str = ""
     gm_frequency: float = math.nan
@@ -187,7 +237,7 @@ class CheckRow:
         a step metric of null: not measured, or never settled)."""
         f = float
         return {"file": self.file, "controller": self.controller, "method": self.method, "law": self.law,
-                "transport": self.transport,
+                "transport": self.transport, "roll_equation": self.roll_equation, "design_form": self.design_form,
                 "stable": self.stable, "passed": self.passed, "failures": list(self.failures),
                 "gain_margin_db": f(self.gain_margin_db), "gm_input": self.gm_input or None,
                 "gm_frequency_rad_s": f(self.gm_frequency),
@@ -282,25 +332,24 @@ def check_design(design: Design, gains: str | None = None) -> CheckReport:
         if wants_step:  # refuse a step run beyond the simulator's caps before designing anything
             _plan_step(line, settings, req, req_all)
         ctrl = load_gains(gains, line, settings.name) if gains else design_from_file(settings, line, file, index)
-        step_metrics: dict[str, Any] = {}
-        if wants_step:
-            res = simulate(line, ctrl, builtin_scenario("setpoint-step", line, duration=req.step.duration))
-            overs = [m["overshoot_pct"] for m in res.metrics.values()]
-            settle = [m["settling_time"] for m in res.metrics.values()]
-            step_metrics = {"overshoot_pct": max(overs) if overs else math.nan,
-                            "settling_time": max(settle) if settle else math.nan,
-                            "status": res.status}
-        for law, transport in [(law, tr) for tr in req.transports for law in req.laws]:
-            plant_line = line if transport is line.transport else line.replace(transport=transport)
-            row = CheckRow.from_report(file, ctrl, law.value, loop_report(ctrl, plant_line, law))
-            row.transport = transport.value
+        own = ModelForm.of(line)
+        for form in req.forms(line):
+            plant = form.on(line)
+            row = CheckRow.from_report(file, ctrl, form.material.value, loop_report(ctrl, plant, form.material))
+            row.transport = form.transport.value
+            row.roll_equation = form.roll_equation.value
+            row.design_form = ctrl.form.label
             row.requirements = _limits(req)
             _judge(row, req)
-            if step_metrics and law is line.web.material and transport is line.transport:
-                row.overshoot_pct = step_metrics["overshoot_pct"]
-                row.settling_time = step_metrics["settling_time"]
-                if step_metrics["status"] != "ok":
-                    row.failures.append(f"step run {step_metrics['status']}")
+            if wants_step and row.stable:  # the step on this plant form's nonlinear plant
+                res = simulate(plant, ctrl, builtin_scenario("setpoint-step", plant, duration=req.step.duration),
+                               material=form.material)
+                overs = [m["overshoot_pct"] for m in res.metrics.values()]
+                settle = [m["settling_time"] for m in res.metrics.values()]
+                row.overshoot_pct = max(overs) if overs else math.nan
+                row.settling_time = max(settle) if settle else math.nan
+                if res.status != "ok":
+                    row.failures.append(f"step run {res.status}")
                 if req.step.overshoot_pct is not None and not row.overshoot_pct <= req.step.overshoot_pct:
                     row.failures.append(f"overshoot {row.overshoot_pct:.1f} % > {req.step.overshoot_pct:g}")
                 if req.step.settling_time is not None and not row.settling_time <= req.step.settling_time:
@@ -323,7 +372,7 @@ def check_file(path: str | os.PathLike[str], gains: str | None = None) -> CheckR
         raise LineFileError(file, exc.path, exc.problem) from None
 
 
-CHECK_HEADERS = ("file", "controller", "method", "plant law", "span model", "stable", "GM dB", "worst GM at", "PM deg",
+CHECK_HEADERS = ("file", "controller", "method", "plant law", "span model", "roll eq", "stable", "GM dB", "worst GM at", "PM deg",
                  "worst PM at", "delay ms", "disk", "overshoot %", "settle s", "verdict")
 
 
@@ -335,7 +384,8 @@ def check_table(rows: list[CheckRow]) -> list[list[Any]]:
         delay = f"{r.delay_margin * 1e3:.3g}" if math.isfinite(r.delay_margin) else "inf"
         if r.sample_time and math.isfinite(r.delay_margin):
             delay += f" ({r.delay_margin_samples:.3g} smp)"
-        out.append([os.path.basename(r.file), r.controller, r.method, r.law, r.transport, "yes" if r.stable else "NO",
+        out.append([os.path.basename(r.file), r.controller, r.method, r.law, r.transport, r.roll_equation,
+                    "yes" if r.stable else "NO",
                     r.gain_margin_db, r.gm_at() if math.isfinite(r.gain_margin_db) else "-", r.phase_margin_deg,
                     r.pm_at() if math.isfinite(r.phase_margin_deg) else "-", delay,
                     f"{r.disk_margin:.3g} ({r.disk_method})", r.overshoot_pct, r.settling_time,

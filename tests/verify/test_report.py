@@ -39,6 +39,22 @@ def test_report_quick(tmp_path):
     assert {"margins.json", "linear_exact.json", "default-pi.json"} <= {f.name for f in found}
     for f in found:
         json.loads(f.read_text(), parse_constant=lambda name: pytest.fail(f"{f.name}: {name} is not strict JSON"))
+    # design form x plant form: each method's first controller, 4 x 4 cells; the cell designed and
+    # run on the line's own form is the check of that controller (two paths to the same margins)
+    assert "## Model-form robustness" in index
+    cells = json.loads((out / "forms.json").read_text())
+    assert sorted({c["controller"] for c in cells}) == ["lqr", "mpc", "pi"] and len(cells) == 3 * 16
+    checked = {(r["controller"], r["law"], r["transport"]): r for r in json.loads((out / "margins.json").read_text())}
+    own = {"material": line.web.material.value, "transport": line.transport.value,
+           "roll_equation": line.roll_equation.value}
+    compared = 0
+    for c in cells:
+        if c["design"] == own:  # designed as the check designs them; on every plant form the check holds
+            row = checked[c["controller"], c["plant"]["material"], c["plant"]["transport"]]
+            assert c["phase_margin_deg"] == pytest.approx(row["phase_margin_deg"], rel=1e-9)
+            assert c["gain_margin_db"] == pytest.approx(row["gain_margin_db"], rel=1e-9)
+            compared += 1
+    assert compared == 3 * 4
 
 
 def test_bode_and_step_commands(tmp_path):
