@@ -14,6 +14,15 @@ the span leaving the roller (0 for the rewind), ``t_up`` that of the span arrivi
 unwind), and ``τ_i = η_i u_i + d_i`` the motor plus disturbance torque.  This is Eq. 1 (and
 Eq. 4) multiplied by ``R/J``.  Roll radii (Eqs. 2, 5): ``Ṙ_0 = -h v_0/(2π R_0)``,
 ``Ṙ_n = +h v_n/(2π R_n)``.  Roll inertia ``J(R) = J_c + (π/2) ρ b (R⁴ - r_c⁴)``.
+
+Span tension (Kelvin-Voigt web, :attr:`~tensionctl.line.Web.damping` ``c``, N s)::
+
+    t_j = max(0, law(λ_j) + c g_j)  for λ_j > 1,   0 for λ_j <= 1 (slack: a web cannot push)
+
+with ``g_j = λ̇_j/λ_j`` the span's stretch rate per unit stretch from its transport equation:
+``(v_{j+1} - v_j)/L_j`` (kinematic, paper Eq. 12) or ``(v_{j+1} - v_j λ_j/λ_{j-1})/L_j`` (mass
+balance, ``λ_{-1}`` the wound-in stretch).  ``c = 0`` (elastic) gives ``law(λ)`` itself.  This
+total tension is what acts on the rollers and what a load cell measures.
 """
 
 from __future__ import annotations
@@ -25,7 +34,66 @@ import numpy as np
 
 from .line import Line, RollEquation, RollerKind
 
-__all__ = ["LineArrays"]
+__all__ = ["LineArrays", "stretch_rate_ratio", "damped_tension", "damped_tension_partials"]
+
+
+def stretch_rate_ratio(v: np.ndarray, lam: np.ndarray, length: np.ndarray, lam_in: np.ndarray | None) -> np.ndarray:
+    """``g = λ̇/λ`` of every span, 1/s: ``(v_{j+1} - v_j)/L_j`` (``lam_in`` None: kinematic,
+    paper Eq. 12) or ``(v_{j+1} - v_j λ_j/λ_in,j)/L_j`` (mass balance; ``lam_in`` the stretch of
+    the web entering each span).  Written as the compiled kernel writes it (same roundings)."""
+    if lam_in is None:
+        return (v[..., 1:] - v[..., :-1]) / length
+    return (v[..., 1:] - v[..., :-1] * lam / lam_in) / length
+
+
+def damped_tension(elastic: np.ndarray, lam: np.ndarray, g: np.ndarray, damping: float) -> np.ndarray:
+    """Kelvin-Voigt span tension ``max(0, law(λ) + c g)`` where ``λ > 1``, 0 where slack, N.
+
+    Parameters
+    ----------
+    elastic : ndarray
+        ``law(λ)``, N.
+    lam : ndarray
+        Stretches.
+    g : ndarray
+        ``λ̇/λ``, 1/s (:func:`stretch_rate_ratio`).
+    damping : float
+        c, N s; 0 returns ``elastic`` itself.
+    """
+    if damping == 0.0:
+        return elastic
+    total = np.maximum(elastic + damping * g, 0.0)
+    return np.where(lam > 1.0, total, 0.0)
+
+
+def damped_tension_partials(elastic: np.ndarray, stiffness: np.ndarray, v: np.ndarray, lam: np.ndarray,
+                            length: np.ndarray, lam_in: np.ndarray | None, damping: float) -> dict[str, np.ndarray]:
+    """Partial derivatives of the damped span tension ``t_j`` (:func:`damped_tension`).
+
+    Returns a mapping of arrays, shape (n_spans,), zero where the span is slack or the tension
+    clipped at 0:
+
+    ``lam``
+        ``∂t_j/∂λ_j = dt/dλ + c ∂g_j/∂λ_j``, N.
+    ``lam_in``
+        ``∂t_j/∂λ_{j-1} = c v_j λ_j / (λ_{j-1}² L_j)`` (mass balance; 0 for span 0, whose entering
+        stretch is the constant wound-in one, and for kinematic transport), N.
+    ``v_up``, ``v_down``
+        ``∂t_j/∂v_j = -c λ_j/(λ_in L_j)`` (kinematic: ``-c/L_j``) and ``∂t_j/∂v_{j+1} = c/L_j``, N s/m.
+    """
+    g = stretch_rate_ratio(v, lam, length, lam_in)
+    active = (lam > 1.0) & (elastic + damping * g > 0.0)
+    zero = np.zeros_like(lam)
+    if lam_in is None:
+        d_lam, d_in, d_up = zero, zero, -damping / length
+    else:
+        d_lam = -damping * v[:-1] / (lam_in * length)
+        d_in = damping * v[:-1] * lam / (lam_in**2 * length)
+        d_in[0] = 0.0
+        d_up = -damping * lam / (lam_in * length)
+    d_down = damping / length
+    out = {"lam": stiffness + d_lam, "lam_in": d_in, "v_up": d_up + zero, "v_down": d_down + zero}
+    return {k: np.where(active, a, 0.0) for k, a in out.items()}
 
 
 @dataclass(frozen=True)
@@ -52,6 +120,8 @@ class LineArrays:
         ``2π ρ b``, kg/m² (so that ``dJ/dR = k_rho R³``).
     jdot : float
         1 where the roll equation keeps the ``J̇ ω`` term (``paper``), 0 for ``momentum``.
+    damping : float
+        Kelvin-Voigt damping c of the web, N s (0: elastic).
     """
 
     radius: np.ndarray
@@ -64,6 +134,7 @@ class LineArrays:
     c_h: float
     k_rho: float
     jdot: float = 0.0
+    damping: float = 0.0
 
     @classmethod
     def from_line(cls, line: Line) -> "LineArrays":
@@ -80,6 +151,7 @@ class LineArrays:
             c_h=line.web.thickness / (2.0 * math.pi),
             k_rho=2.0 * math.pi * line.web.density * line.web.width,
             jdot=1.0 if line.roll_equation is RollEquation.PAPER else 0.0,
+            damping=float(line.web.damping),
         )
 
     # --------------------------------------------------------------- rollers

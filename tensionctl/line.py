@@ -27,7 +27,8 @@ from .errors import LineError, shorten
 from .materials import MaterialKind, MaterialLaw, material_law
 
 __all__ = ["RollerKind", "RollEquation", "Transport", "ZoneKind", "Web", "Roller", "Span", "Zone", "Line", "Range", "RANGES",
-           "MAX_NAME_LENGTH", "MAX_ROLLERS", "STRAIN_RANGE"]
+           "MAX_NAME_LENGTH", "MAX_ROLLERS", "STRAIN_RANGE",
+           "RELAXATION_RANGE"]
 
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -87,10 +88,19 @@ RANGES: dict[str, Range] = {
     "length": Range(1e-3, 1e3, "m", "1 mm between nip rollers to 1 km (festoons and ovens are at most a few 100 m)"),
     "tension": Range(1e-6, 1e7, "N", "0.1 mg of force (below any load cell; fine fibres run at 1e-2) to 10 MN "
                      "(steel strip lines: about 1 MN); the strain check bounds it against the web"),
+    "damping": Range(1e-12, 1e14, "N s", "Kelvin-Voigt damping c of the web (0, the default, is elastic): the "
+                     "relaxation time c/(E A) check bounds it against the web (at most 100 s; films and nonwovens "
+                     "measure from milliseconds to some tens of seconds); 1e14 is the stiffest web (E A about 2e12 N) "
+                     "at 50 s; a positive value below 1e-12 is no measurable damping (write 0)", zero=True),
 }
 """The documented plausibility range of every physical input (README, *Plausible values*):
 each admits every real line with room to spare, and refuses values such as 1e308 or 1e-308
 whose products and quotients overflow or vanish in the model."""
+
+RELAXATION_RANGE = Range(0.0, 100.0, "s", "relaxation time c / (E A) of a damped web: viscoelastic films and "
+                         "nonwovens measure from milliseconds to some tens of seconds; beyond 100 s the damping would "
+                         "dominate the elastic tension on every line time scale", zero=True)
+"""Plausible relaxation time of the web's Kelvin-Voigt damping (a cross-field check of :class:`Web`)."""
 
 STRAIN_RANGE = Range(1e-9, 10.0, "", "tension / (E A) of every span at the operating point: below 1e-9 the stretch "
                      "is 1 to double precision (16 digits) and the tension is lost; above 1000 % no web holds")
@@ -200,6 +210,10 @@ class Web:
         Web thickness h_w, m.
     density : float
         Web density ρ_w, kg/m³ (enters the wound-roll inertia).
+    damping : float
+        Kelvin-Voigt damping c, N s (tension per unit stretch rate, >= 0; default 0, an elastic
+        web).  A stretched span carries ``t = law(λ) + c λ̇/λ`` (clipped at 0: a web cannot
+        push); its relaxation time ``c / (E A)`` must be at most :data:`RELAXATION_RANGE` high.
     """
 
     material: MaterialKind
@@ -207,6 +221,7 @@ class Web:
     width: float
     thickness: float
     density: float
+    damping: float = 0.0
 
     def __post_init__(self) -> None:
         try:
@@ -216,11 +231,23 @@ class Web:
             raise LineError("material", f"unknown material {shorten(self.material)}; expected one of: {allowed}") from None
         for name in ("youngs_modulus", "width", "thickness", "density"):
             _check_number(name, getattr(self, name), key=name)
+        _check_number("damping", self.damping, positive=False, key="damping")
+        object.__setattr__(self, "damping", float(self.damping))
+        tau = self.relaxation_time
+        if tau > RELAXATION_RANGE.high:
+            raise LineError("damping", f"relaxation time c/(E A) = {tau:.4g} s (E A = {self.youngs_modulus * self.area:.4g} "
+                            f"N) is above {_num(RELAXATION_RANGE.high)} s: check the damping, the modulus and the "
+                            f"web's width and thickness (got {shorten(self.damping)})")
 
     @property
     def area(self) -> float:
         """Undeformed cross-section A = b_w h_w, m²."""
         return self.width * self.thickness
+
+    @property
+    def relaxation_time(self) -> float:
+        """Kelvin-Voigt relaxation (retardation) time ``c / (E A)``, s; 0 for an elastic web."""
+        return self.damping / (self.youngs_modulus * self.area)
 
     def law(self, material: MaterialKind | str | None = None) -> MaterialLaw:
         """The material law of this web (or of ``material`` with this web's E and A)."""

@@ -49,6 +49,7 @@ class WebSchema(_Schema):
     width: Number
     thickness: Number
     density: Number
+    damping: Number = 0.0
 
 
 class RollerSchema(_Schema):

@@ -17,7 +17,11 @@ Equations: roller speeds (paper Eqs. 1, 3, 4; see :mod:`tensionctl._physics`), r
   wound-in tension entering the first span.
 
 Tension follows from stretch by the material law, so a slack span (λ < 1, zero tension)
-needs no special treatment.
+needs no special treatment.  A viscoelastic web (line key ``web.damping``, c in N s; a
+Kelvin-Voigt element) adds ``c λ̇_j/λ_j`` from the span's transport equation:
+``t_j = max(0, law(λ_j) + c λ̇_j/λ_j)`` on a stretched span, 0 on a slack one (a web cannot
+push).  That total tension drives the rollers and is what :meth:`NonlinearPlant.tensions`
+returns (the load cells' reading); it depends on the speeds as well as the stretches.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._physics import LineArrays
+from ._physics import LineArrays, damped_tension, damped_tension_partials, stretch_rate_ratio
 from .line import Line, Transport
 from .materials import MaterialKind, MaterialLaw
 from .operating import OperatingPoint, operating_point
@@ -112,10 +116,78 @@ class NonlinearPlant:
         """Position of the input called ``name`` in ``u``."""
         return self.input_names.index(name)
 
+    @property
+    def damping(self) -> float:
+        """Kelvin-Voigt damping c of the web, N s (0: elastic)."""
+        return self._arr.damping
+
     def tensions(self, x: ArrayLike) -> Array:
-        """Span tensions at state ``x``, N, shape (n_spans,) in span order."""
+        """Span tensions at state ``x``, N, in span order: what acts on the rollers and what a
+        load cell measures.
+
+        ``law(λ)``, plus on a damped web ``c λ̇/λ`` from the span's transport equation (it needs
+        the speeds, which ``x`` holds), clipped at 0 (a web cannot push); 0 on a slack span.
+
+        Parameters
+        ----------
+        x : array_like (..., n_states)
+            One state, or states along the last axis (a trajectory of shape (n_samples, n_states)).
+
+        Returns
+        -------
+        ndarray (..., n_spans)
+        """
         x = np.asarray(x, float)
-        return np.asarray(self.law.tension(x[self._lam]), float)
+        lam = x[..., self._lam]
+        return self._span_tensions(x[..., self._v], lam)
+
+    def elastic_tensions(self, x: ArrayLike) -> Array:
+        """``law(λ)`` of every span at state(s) ``x`` (last axis), N: the tensions without the
+        damping term (the linear model's tension states)."""
+        x = np.asarray(x, float)
+        return np.asarray(self.law.tension(x[..., self._lam]), float)
+
+    def stretch_rates(self, x: ArrayLike) -> Array:
+        """``λ̇/λ`` of every span at state(s) ``x`` (last axis), 1/s, from the span model."""
+        x = np.asarray(x, float)
+        lam = x[..., self._lam]
+        return stretch_rate_ratio(x[..., self._v], lam, self._arr.length, self._lam_in_of(lam))
+
+    def _lam_in_of(self, lam: Array) -> Array | None:
+        """Stretch of the web entering each span (mass balance), None for kinematic transport."""
+        if self.transport is Transport.KINEMATIC:
+            return None
+        if lam.ndim == 1:
+            return self._lam_in(lam)
+        return np.concatenate((np.full(lam.shape[:-1] + (1,), self._lam_wound), lam[..., :-1]), axis=-1)
+
+    def _span_tensions(self, v: Array, lam: Array) -> Array:
+        elastic = np.asarray(self.law.tension(lam), float)
+        c = self._arr.damping
+        if c == 0.0:
+            return elastic
+        return damped_tension(elastic, lam, stretch_rate_ratio(v, lam, self._arr.length, self._lam_in_of(lam)), c)
+
+    def tension_jacobian(self, x: ArrayLike) -> Array:
+        """``∂t/∂x`` of the span tensions :meth:`tensions`, shape (n_spans, n_states), N per
+        unit of each state: ``dt/dλ`` on the own stretch, and on a damped web the ``c λ̇/λ``
+        terms on both rollers' speeds (and, mass balance, the upstream span's stretch); zero
+        rows where a span is slack or its tension clipped at 0."""
+        v, lam, _ = self.split(x)
+        n_s, n_r = self.n_spans, self.n_rollers
+        D = np.zeros((n_s, self.n_states))
+        js = np.arange(n_s)
+        k = np.asarray(self.law.stiffness(lam), float)
+        if self._arr.damping == 0.0:
+            D[js, n_r + js] = k
+            return D
+        p = damped_tension_partials(np.asarray(self.law.tension(lam), float), k, v, lam, self._arr.length,
+                                    self._lam_in_of(lam), self._arr.damping)
+        D[js, n_r + js] = p["lam"]
+        D[js[1:], n_r + js[1:] - 1] = p["lam_in"][1:]
+        D[js, js] = p["v_up"]
+        D[js, js + 1] = p["v_down"]
+        return D
 
     def split(self, x: ArrayLike) -> tuple[Array, Array, Array]:
         """``(v, λ, R_all)``: speeds, stretches and all roller radii at state ``x``."""
@@ -149,7 +221,7 @@ class NonlinearPlant:
         v, lam, R = self.split(x)
         a = self._arr
         J = a.inertias(R)
-        tension = np.asarray(self.law.tension(lam), float)
+        tension = self._span_tensions(v, lam)
         dv = a.speed_rate(v, tension, R, J, self._torque(u, d))
         if self.transport is Transport.KINEMATIC:
             dlam = lam * (v[1:] - v[:-1]) / a.length
@@ -159,12 +231,17 @@ class NonlinearPlant:
         return np.concatenate((dv, dlam, [dR0, dRn]))
 
     def jacobian(self, t: float, x: ArrayLike, u: ArrayLike, d: ArrayLike | None = None) -> Array:
-        """Analytic ``∂f/∂x``, shape (n_states, n_states)."""
+        """Analytic ``∂f/∂x``, shape (n_states, n_states).
+
+        On a damped web the roller rows take the tension's own derivatives
+        (:meth:`tension_jacobian`): besides ``dt/dλ`` the speed-to-speed terms ``± c R²/(J L)``
+        of the spans on either side (and, mass balance, the upstream stretch's term).
+        """
         v, lam, R = self.split(x)
         a = self._arr
         n_r, n_s = self.n_rollers, self.n_spans
         J = a.inertias(R)
-        tension = np.asarray(self.law.tension(lam), float)
+        tension = self._span_tensions(v, lam)
         k = np.asarray(self.law.stiffness(lam), float)
         tau = self._torque(u, d)
         jac = np.zeros((self.n_states, self.n_states))
@@ -175,8 +252,13 @@ class NonlinearPlant:
         geom = J / R**2 - a.jdot * a.k_rho * R**2
         jac[iv, iv] = (-a.friction + 2.0 * a.roll_sign * a.c_h * geom * v) / J
         # t_down of roller i is span i (i < n); t_up is span i-1 (i >= 1)
-        jac[iv[:-1], il] = k * R[:-1] ** 2 / J[:-1]
-        jac[iv[1:], il] += -k * R[1:] ** 2 / J[1:]
+        if a.damping == 0.0:
+            jac[iv[:-1], il] = k * R[:-1] ** 2 / J[:-1]
+            jac[iv[1:], il] += -k * R[1:] ** 2 / J[1:]
+        else:  # the damped tension depends on the speeds and (mass balance) the upstream stretch too
+            DT = self.tension_jacobian(x)
+            jac[iv[:-1]] += (R[:-1] ** 2 / J[:-1])[:, None] * DT
+            jac[iv[1:]] -= (R[1:] ** 2 / J[1:])[:, None] * DT
         t_pad = np.concatenate(([0.0], tension, [0.0]))
         net = t_pad[1:] - t_pad[:-1]
         N = a.load(v, tension, R, J) + tau * R
@@ -226,16 +308,18 @@ class NonlinearPlant:
     def kernel_arrays(self) -> tuple:
         """The plant's parameters in the layout of the compiled kernels
         (:mod:`tensionctl._kernels`): ``(radius, inertia, friction, gain, roll_sign, core,
-        length, [c_h, k_rho, law, stiffness, transport, lam_wound, jdot])``."""
+        length, [c_h, k_rho, law, stiffness, transport, lam_wound, jdot, damping])``."""
         a = self._arr
         law = 0.0 if self.law.kind is MaterialKind.NEO_HOOKEAN else 1.0
         stiffness = self.law.GA if law == 0.0 else self.law.EA
         scalars = np.array([a.c_h, a.k_rho, law, stiffness,
-                            0.0 if self.transport is Transport.KINEMATIC else 1.0, self._lam_wound, a.jdot], float)
+                            0.0 if self.transport is Transport.KINEMATIC else 1.0, self._lam_wound, a.jdot,
+                            a.damping], float)
         return (a.radius, a.inertia, a.friction, a.gain, a.roll_sign, a.core, a.length, scalars)
 
     def signals(self, x: ArrayLike) -> dict[str, float]:
-        """Named values at state ``x``: the states plus the tensions ``t_<span>``."""
+        """Named values at state ``x``: the states plus the tensions ``t_<span>`` (N, damping
+        included: :meth:`tensions`)."""
         x = np.asarray(x, float)
         out = dict(zip(self.state_names, map(float, x)))
         out.update({f"t_{s.name}": float(t) for s, t in zip(self.line.spans, self.tensions(x))})
