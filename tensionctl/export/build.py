@@ -1,0 +1,524 @@
+"""Controllers to the intermediate form: the PI and LQR steps written out for one controller.
+
+Every number comes from the controller's own arrays at export time: its compiled-step tables
+(:func:`tensionctl.design._kernel_arrays.compiled_step`, the arrays :mod:`tensionctl._kernels`
+runs), which :meth:`PIController.step` and :meth:`LQRController.step` also agree with.  The
+statements follow those steps operation by operation, in their order of evaluation:
+
+* schedules: per scheduled zone or block the segment ``k`` of the measured roll radius among
+  the schedule radii and the weight ``w`` (clamped at the ends), then every scheduled value as
+  ``T[k] + w (T[k+1] - T[k])`` (:func:`tensionctl.design.base.interpolate`);
+* PI: load-cell filter and setpoint prefilter (first order, ``exp(-ω_c Ts)``), the tension PI
+  giving the speed-reference correction, the speed PI on top of the feed-forward, saturation
+  and anti-windup by conditional integration (an integrator that would push a clipped input
+  further is held);
+* LQR: ``u = u_ff - K_x (y - x_ref) - K_z z``, saturation, and each integral held when its
+  growth would push a clipped input further;
+* feed-forward: the steady torque at the reference tensions and speed at the measured radii
+  plus ``J(R)/(η R) · a`` of the speed reference's change (:class:`~tensionctl.design.base.Feedforward`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from ..design.base import Controller, DesignError
+from ..design.lqr import LQRController
+from ..design.pi import PIController
+from ..design._kernel_arrays import compiled_step
+from . import ir
+from .ir import Assign, Comment, Expr, If, Int, Num, Ref, Signal, Storage, StepProgram, Type, Var
+
+__all__ = ["ExportError", "build_program"]
+
+
+class ExportError(DesignError):
+    """A controller that cannot be exported (the message says why and what can be)."""
+
+
+def _f(x: float) -> Num:
+    return Num(float(x))
+
+
+class _Builder:
+    """Collects variables and statements."""
+
+    def __init__(self) -> None:
+        self.variables: list[Var] = []
+        self.body: list = []
+        self._names: set[str] = set()
+
+    def var(self, name: str, storage: Storage, type: Type = Type.REAL, size: int | None = None,
+            value=None, comment: str = "") -> Var:
+        if name.lower() in self._names:  # IEC 61131-3 identifiers are case-insensitive
+            raise ValueError(f"variable {name!r} declared twice")
+        self._names.add(name.lower())
+        v = Var(name, storage, type, size, value, comment)
+        self.variables.append(v)
+        return v
+
+    def temp(self, name: str, comment: str = "", type: Type = Type.REAL) -> Var:
+        return self.var(name, Storage.TEMP, type, comment=comment)
+
+    def const(self, name: str, values: Sequence[float], comment: str = "") -> Var:
+        vals = tuple(float(x) for x in values)
+        for x in vals:
+            if not math.isfinite(x):
+                raise ExportError(f"constant {name} ({comment}) is not finite ({x!r})")
+        return self.var(name, Storage.CONST, Type.REAL, len(vals), vals, comment)
+
+    def set(self, target: Var | Ref, value: Expr | float, out: list | None = None) -> None:
+        (self.body if out is None else out).append(Assign(target.ref if isinstance(target, Var) else target,
+                                                          ir.num(value)))
+
+    def let(self, name: str, value: Expr | float, comment: str = "", type: Type = Type.REAL) -> Ref:
+        """A new temporary set to ``value``; returns it as an expression."""
+        v = self.temp(name, comment, type)
+        self.set(v, value)
+        return v.ref
+
+    def comment(self, text: str) -> None:
+        self.body.append(Comment(text))
+
+
+class _Segment:
+    """Where a measured radius lies in a schedule: ``k``, ``k1`` (``k + 1``, or ``k`` at the
+    clamped ends) and ``w``; ``None`` for an unscheduled table (one point)."""
+
+    def __init__(self, k: Ref, k1: Ref, w: Ref) -> None:
+        self.k, self.k1, self.w = k, k1, w
+
+
+def _segment(b: _Builder, tag: str, what: str, radii: np.ndarray, R: Expr) -> _Segment | None:
+    """Statements finding the segment of ``R`` in ``radii`` (:func:`~tensionctl.design.base.interpolate`)."""
+    n = len(radii)
+    if n <= 1:
+        return None
+    rad = b.const(f"RAD_{tag}", radii, f"schedule radii of {what}, m")
+    k = b.temp(f"k_{tag}", f"schedule segment of {what}", Type.INT)
+    k1 = b.temp(f"k1_{tag}", f"k_{tag} + 1 (k_{tag} at the clamped ends)", Type.INT)
+    w = b.temp(f"w_{tag}", f"interpolation weight of {what} in its segment")
+    b.comment(f"{what}: segment of the measured radius among the schedule radii (clamped at the ends)")
+    inner_branches = tuple((ir.le(R, rad[j + 1]), (Assign(k.ref, Int(j)),)) for j in range(n - 2))
+    inner = If(inner_branches, (Assign(k.ref, Int(n - 2)),)) if inner_branches else Assign(k.ref, Int(0))
+    b.body.append(If(
+        ((ir.le(R, rad[0]), (Assign(k.ref, Int(0)), Assign(k1.ref, Int(0)), Assign(w.ref, Num(0.0)))),
+         (ir.ge(R, rad[n - 1]), (Assign(k.ref, Int(n - 1)), Assign(k1.ref, Int(n - 1)), Assign(w.ref, Num(0.0))))),
+        (inner, Assign(k1.ref, k.ref + Int(1)),
+         Assign(w.ref, (R - rad[k.ref]) / (rad[k1.ref] - rad[k.ref]))),
+    ))
+    return _Segment(k.ref, k1.ref, w.ref)
+
+
+def _at(table: Var, seg: _Segment | None, stride: int = 1, offset: int = 0) -> Expr:
+    """The value of ``table`` (point-major, ``stride`` values per schedule point) at the segment."""
+    if seg is None:
+        return table[offset]
+
+    def idx(k: Ref) -> Expr:
+        e: Expr = k if stride == 1 else k * Int(stride)
+        return e if offset == 0 else e + Int(offset)
+
+    lo = table[idx(seg.k)]
+    hi = table[idx(seg.k1)]
+    return lo + seg.w * (hi - lo)
+
+
+def _is_one(x: float) -> bool:
+    return float(x) == 1.0
+
+
+class _Feedforward:
+    """The feed-forward of :class:`~tensionctl.design.base.Feedforward` as statements."""
+
+    def __init__(self, ctrl: Controller, FF: tuple) -> None:
+        (self.radius, self.inertia, self.friction, self.gain, self.roll_sign, self.core, self.t0, self.ratio,
+         self.zone_of_span, self.setpoint, self.driven, sc, self.u0) = FF
+        self.c_h, self.k_rho, self.enabled, self.jdot = (float(x) for x in sc)
+        self.enabled = bool(self.enabled)
+        self.ctrl = ctrl
+        self.line = ctrl.line
+
+    def tensions(self, b: _Builder, r_t: Sequence[Expr], spans: Sequence[int]) -> dict[int, Expr]:
+        """Steady tension of each span in ``spans`` for zone setpoints ``r_t`` (``Feedforward.tensions``)."""
+        out = {}
+        for j in spans:
+            z = int(self.zone_of_span[j])
+            base = float(self.t0[int(self.setpoint[z])])
+            out[j] = b.let(f"tff_{j}", _f(self.t0[j]) + (r_t[z] - _f(base)),
+                           f"steady tension of span {self.line.spans[j].name} at the setpoints, N")
+        return out
+
+    def needed_spans(self) -> list[int]:
+        ns = len(self.t0)
+        spans = set()
+        for i in (int(i) for i in self.driven):
+            if i < ns:
+                spans.add(i)
+            if i >= 1:
+                spans.add(i - 1)
+        return sorted(spans)
+
+    def inputs(self, b: _Builder, tff: dict[int, Expr], v_line: Expr, accel: Expr | None, R0: Expr, Rn: Expr) -> list[Expr]:
+        """Feed-forward input of every driven roller (the steady inputs ``u0`` when off)."""
+        if not self.enabled:
+            return [_f(u) for u in self.u0]
+        out = []
+        nr, ns = len(self.radius), len(self.t0)
+        for a, i in enumerate(int(i) for i in self.driven):
+            name = self.line.rollers[i].name
+            if i == 0 or i == nr - 1:
+                R = R0 if i == 0 else Rn
+                R4 = b.let(f"R4_{a}", (R * R) * (R * R), f"R^4 of roll {name}, m^4")
+                J = b.let(f"J_{a}", _f(self.inertia[i]) + _f(0.25 * self.k_rho) * (R4 - _f(self.core[i] ** 4)),
+                          f"inertia J(R) of roll {name}, kg m^2")
+            else:
+                R = _f(self.radius[i])
+                J = _f(self.inertia[i])
+            R2 = b.let(f"R2_{a}", R * R, f"R^2 of {name}, m^2")
+            ratio = float(self.ratio[i])
+            v = v_line if _is_one(ratio) else b.let(f"vff_{a}", _f(ratio) * v_line, f"steady speed of {name}, m/s")
+            t_down = tff[i] if i < ns else None
+            t_up = tff[i - 1] if i >= 1 else None
+            net = t_down - t_up if (t_down is not None and t_up is not None) else (
+                t_down if t_down is not None else -t_up)
+            load: Expr = _f(-self.friction[i]) * v
+            if self.roll_sign[i] != 0.0:
+                inner = J / R2 if self.jdot == 0.0 else J / R2 - _f(self.jdot * self.k_rho) * R2
+                load = load + (_f(self.roll_sign[i] * self.c_h) * inner) * (v * v)
+            load = load + net * R2
+            load_v = b.let(f"load_{a}", load, f"friction, winding and tension terms of {name} (J dv/dt - tau R), N m^2")
+            acc = J * accel if _is_one(ratio) else (J * _f(ratio)) * accel
+            out.append(b.let(f"uff_{a}", (-load_v + acc) / (R * _f(self.gain[i])),
+                             f"feed-forward input of {name}"))
+        return out
+
+
+def _signals(ctrl: Controller) -> tuple[tuple[Signal, ...], tuple[Signal, ...], tuple[Signal, ...], tuple[Signal, ...]]:
+    line = ctrl.line
+
+    def describe(n: str) -> Signal:
+        kind, _, elem = n.partition("_")
+        if kind == "t":
+            return Signal(n, "N", f"tension of span {elem}")
+        if kind == "v":
+            return Signal(n, "m/s", f"surface speed of roller {elem}")
+        return Signal(n, "m", f"radius of roll {elem}")
+
+    names = ctrl.measurement_names
+    meas = tuple(describe(n) for n in names[:-2])
+    radii = tuple(describe(n) for n in names[-2:])
+    ref = tuple(Signal(n, "N", f"tension setpoint of the zone of span {n[4:]}") for n in ctrl.reference_names[:-1])
+    ref += (Signal("r_v", "m/s", f"line speed (surface speed of the master {line.master})"),)
+    out = []
+    for n, lim in zip(ctrl.input_names, ctrl.limits):
+        r = line.rollers[line.roller_index(n[2:])]
+        out.append(Signal(n, "input", f"motor input of {r.name} (torque = {r.torque_gain:g} N m per unit), "
+                                      f"saturated at +-{lim:.6g}"))
+    return meas, ref, radii, tuple(out)
+
+
+def _io(b: _Builder, ctrl: Controller) -> tuple[Var, Var, Var, Var, Var]:
+    meas, ref, radii, out = _signals(ctrl)
+    return (b.var("meas", Storage.INPUT, size=len(meas), comment="measurements"),
+            b.var("ref", Storage.INPUT, size=len(ref), comment="references"),
+            b.var("radii", Storage.INPUT, size=len(radii), comment="measured roll radii"),
+            b.var("u", Storage.OUTPUT, size=len(out), comment="motor inputs, saturated"),
+            b.var("saturated", Storage.OUTPUT, Type.BOOL, size=len(out), comment="input at its limit this step"))
+
+
+def _saturate(b: _Builder, u_out: Var, sat: Var, u: Sequence[Expr], limits: np.ndarray,
+              names: Sequence[str]) -> list[tuple[Ref, Ref]]:
+    """Clip each input at ±limit; returns per input the (above, below) flags."""
+    flags = []
+    b.comment("saturation at the torque limits")
+    for a, (ua, lim) in enumerate(zip(u, limits)):
+        hi = b.temp(f"hi_{a}", f"{names[a]} clipped at +limit", Type.BOOL)
+        lo = b.temp(f"lo_{a}", f"{names[a]} clipped at -limit", Type.BOOL)
+        L = b.const(f"LIM_{a}", [lim], f"torque limit of {names[a]}, input units")
+        b.set(hi, ir.gt(ua, L[0]))
+        b.set(lo, ir.lt(ua, -L[0]))
+        b.body.append(If(((hi.ref, (Assign(u_out[a], L[0]),)), (lo.ref, (Assign(u_out[a], -L[0]),))),
+                         (Assign(u_out[a], ua),)))
+        b.set(sat[a], ir.or_(hi.ref, lo.ref))
+        flags.append((hi.ref, lo.ref))
+    return flags
+
+
+def _pushes(flag: tuple[Ref, Ref], effect: Expr) -> Expr:
+    """The input is clipped and ``effect`` (the change's effect on it) pushes it further out."""
+    hi, lo = flag
+    return ir.or_(ir.and_(hi, ir.gt(effect, 0.0)), ir.and_(lo, ir.lt(effect, 0.0)))
+
+
+def _acceleration(b: _Builder, started: Var, last_v: Var, v_line: Expr, Ts: float, needed: bool) -> Ref | None:
+    """The line acceleration (None when the feed-forward, its only user, is off); marks the
+    first step done."""
+    if not needed:
+        b.set(started, ir.Bool(True))
+        return None
+    accel = b.temp("accel", "line acceleration from the speed reference's change, m/s^2")
+    b.comment("line acceleration: change of the speed reference over one sample (0 on the first step)")
+    b.body.append(If(((started.ref, (Assign(accel.ref, (v_line - last_v.ref) / _f(Ts)),)),),
+                     (Assign(accel.ref, Num(0.0)),)))
+    b.set(last_v, v_line)
+    b.set(started, ir.Bool(True))
+    return accel.ref
+
+
+def _common_state(b: _Builder) -> tuple[Var, Var]:
+    started = b.var("started", Storage.STATE, Type.BOOL, value=False, comment="FALSE until the first step")
+    last_v = b.var("last_v", Storage.STATE, value=0.0, comment="speed reference of the last step, m/s")
+    return started, last_v
+
+
+def _pi(ctrl: PIController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
+    cs = compiled_step(ctrl)
+    if len(cs.params) != 10 or len(cs.feedforward) != 13:
+        raise ExportError(f"tensionctl.export does not know this PI step's layout ({len(cs.params)} tables); "
+                          "update tensionctl/export/build.py to the kernel's")
+    tz, ratio, col, npts, radii_t, kv, kt, tcut, rcut, limits = cs.params
+    ff = _Feedforward(ctrl, cs.feedforward)
+    line = ctrl.line
+    b = _Builder()
+    meas, ref, radii, u_out, sat = _io(b, ctrl)
+    nt, nd = len(tz), len(ratio)
+    names = ctrl.input_names
+    zones = ctrl.zones
+    started, last_v = _common_state(b)
+    It = [b.var(f"It_{int(tz[k])}", Storage.STATE, value=0.0, comment=f"tension-loop integrator of zone {zones[int(tz[k])].zone}, m/s")
+          for k in range(nt)]
+    Iv = [b.var(f"Iv_{a}", Storage.STATE, value=0.0, comment=f"speed-loop integrator of zone {zones[a].zone}, input")
+          for a in range(nd)]
+    tf = [b.var(f"tf_{int(tz[k])}", Storage.STATE, value=0.0, comment=f"filtered load-cell tension of zone {zones[int(tz[k])].zone}, N")
+          for k in range(nt)]
+    rf = [b.var(f"rf_{int(tz[k])}", Storage.STATE, value=0.0, comment=f"prefiltered setpoint of zone {zones[int(tz[k])].zone}, N")
+          for k in range(nt)]
+    R0, Rn = radii[0], radii[1]
+    v_line = ref[nt]
+    used_radii = False
+    # schedules and gains
+    segs: list[_Segment | None] = []
+    for a in range(nd):
+        n = int(npts[a])
+        if n > 1 and int(col[a]) >= 0:
+            segs.append(_segment(b, str(a), f"zone {zones[a].zone} (radius of {zones[a].roll})",
+                                 radii_t[a, :n], radii[int(col[a])]))
+            used_radii = True
+        else:
+            segs.append(None)
+
+    def table(name: str, values: np.ndarray, comment: str, a: int) -> Expr:
+        n = int(npts[a]) if segs[a] is not None else 1
+        T = b.const(name, values[:n], comment)
+        e = _at(T, segs[a])
+        return e if segs[a] is None else b.let("s_" + name.lower(), e, comment + " at the measured radius")
+
+    kpv, kiv = [], []
+    for a in range(nd):
+        z = zones[a].zone
+        kpv.append(table(f"KPV_{a}", kv[a, :, 0], f"speed-loop kp of zone {z}, input per m/s", a))
+        kiv.append(table(f"KIV_{a}", kv[a, :, 1], f"speed-loop ki of zone {z}, input per m", a))
+    kpt, kit, cuts, rcuts = [], [], [], []
+    for k in range(nt):
+        a = int(tz[k])
+        z = zones[a].zone
+        kpt.append(table(f"KPT_{a}", kt[k, :, 0], f"tension-loop kp of zone {z}, m/s per N", a))
+        kit.append(table(f"KIT_{a}", kt[k, :, 1], f"tension-loop ki of zone {z}, m/s per N s", a))
+    # filters
+    b.comment("load-cell filters and setpoint prefilters (first order); the first step starts them at their input")
+    b.body.append(If(((ir.not_(started.ref),
+                       tuple(Assign(tf[k].ref, meas[k]) for k in range(nt))
+                       + tuple(Assign(rf[k].ref, ref[k]) for k in range(nt))),)))
+
+    def lowpass(state: Var, x: Expr, cutoffs: np.ndarray, k: int, what: str, tag: str) -> None:
+        a = int(tz[k])
+        if math.isinf(cutoffs[k, 0]):
+            b.set(state, x)  # no filter: pole exp(-inf) = 0
+            return
+        if segs[a] is None:
+            p = b.const(f"{tag}POLE_{a}", [math.exp(-float(cutoffs[k, 0]) * Ts)],
+                        f"pole exp(-wc Ts) of the {what} of zone {zones[a].zone} (wc = {float(cutoffs[k, 0]):.6g} rad/s)")[0]
+        else:
+            T = b.const(f"{tag}CUT_{a}", cutoffs[k, : int(npts[a])], f"{what} cut-off of zone {zones[a].zone}, rad/s")
+            cut = b.let(f"wc_{tag.lower()}_{a}", _at(T, segs[a]), f"{what} cut-off at the measured radius, rad/s")
+            p = b.let(f"p_{tag.lower()}_{a}", ir.exp(-cut * _f(Ts)), f"{what} pole exp(-wc Ts)")
+        b.set(state, p * state.ref + (Num(1.0) - p) * x)
+
+    for k in range(nt):
+        lowpass(tf[k], meas[k], tcut, k, "load-cell filter", "T")
+        lowpass(rf[k], ref[k], rcut, k, "setpoint prefilter", "R")
+    b.comment("tension PI: error of the filtered tension, correction of the zone's speed reference")
+    e_t = [b.let(f"et_{int(tz[k])}", rf[k].ref - tf[k].ref, f"tension error of zone {zones[int(tz[k])].zone}, N")
+           for k in range(nt)]
+    dv: dict[int, Expr] = {}
+    for k in range(nt):
+        dv[int(tz[k])] = b.let(f"dv_{int(tz[k])}", kpt[k] * e_t[k] + It[k].ref,
+                               f"speed-reference correction of zone {zones[int(tz[k])].zone}, m/s")
+    accel = _acceleration(b, started, last_v, v_line, Ts, ff.enabled)
+    b.comment("feed-forward at the prefiltered setpoints")
+    tff = ff.tensions(b, [rf[k].ref for k in range(nt)], ff.needed_spans()) if ff.enabled else {}
+    u_ff = ff.inputs(b, tff, v_line, accel, R0, Rn)
+    used_radii = used_radii or ff.enabled
+    b.comment("speed PI on top of the feed-forward")
+    e_v, u = [], []
+    for a in range(nd):
+        ref_v = v_line if _is_one(ratio[a]) else _f(ratio[a]) * v_line
+        if a in dv:
+            ref_v = ref_v + dv[a]
+        e_v.append(b.let(f"ev_{a}", ref_v - meas[nt + a], f"speed error of zone {zones[a].zone}, m/s"))
+        u.append(b.let(f"uc_{a}", u_ff[a] + kpv[a] * e_v[a] + Iv[a].ref, f"unclipped input {names[a]}"))
+    flags = _saturate(b, u_out, sat, u, limits, names)
+    b.comment("anti-windup: an integrator whose growth would push a clipped input further is held")
+    for a in range(nd):
+        b.body.append(If(((ir.not_(_pushes(flags[a], kiv[a] * e_v[a])),
+                           (Assign(Iv[a].ref, Iv[a].ref + _f(Ts) * kiv[a] * e_v[a]),)),)))
+    for k in range(nt):
+        a = int(tz[k])
+        b.body.append(If(((ir.not_(_pushes(flags[a], kit[k] * e_t[k] * kpv[a])),
+                           (Assign(It[k].ref, It[k].ref + _f(Ts) * kit[k] * e_t[k]),)),)))
+    desc = (
+        "Cascaded PI: per tension zone an outer tension PI on the filtered load-cell tension corrects the",
+        "speed reference of the inner speed PI of the zone's driven roller; the master has a speed PI.",
+        "u = u_ff + kp_v e_v + I_v, e_v = ratio r_v + (kp_t e_t + I_t) - v, e_t = r_f - t_f.",
+        "Anti-windup: conditional integration (an integrator that would push a clipped input further is held).",
+        "Feed-forward " + ("on: steady torque at the prefiltered setpoints and measured radii plus J(R) a / (eta R)."
+                           if ff.enabled else "off: the steady inputs of the operating point."),
+    )
+    return b, desc, _radii_use(any(s is not None for s in segs), ff.enabled)
+
+
+def _radii_use(scheduled: bool, feedforward: bool) -> str:
+    parts = (["gain schedules"] if scheduled else []) + (["feed-forward"] if feedforward else [])
+    return " and ".join(parts) if parts else "unused (no schedule, feed-forward off)"
+
+
+def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
+    cs = compiled_step(ctrl)
+    if len(cs.params) != 14 or len(cs.feedforward) != 13:
+        raise ExportError(f"tensionctl.export does not know this LQR step's layout ({len(cs.params)} tables); "
+                          "update tensionctl/export/build.py to the kernel's")
+    kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff, col, npts, radii_t, K, limits = cs.params
+    ff = _Feedforward(ctrl, cs.feedforward)
+    line = ctrl.line
+    b = _Builder()
+    meas, ref, radii, u_out, sat = _io(b, ctrl)
+    nx, nz, nb = len(kind), len(int_state), len(bns)
+    names = ctrl.input_names
+    layout = ctrl.measurement_names[:-2]
+    started, last_v = _common_state(b)
+    z = [b.var(f"z_{q}", Storage.STATE, value=0.0,
+               comment=f"integral of the error of {layout[int(int_state[q])]}") for q in range(nz)]
+    R0, Rn = radii[0], radii[1]
+    v_line = ref[len(ctrl.reference_names) - 1]
+    b.comment("state references: steady tensions at the setpoints, steady speeds at the line speed")
+    tff = ff.tensions(b, [ref[k] for k in range(len(ctrl.reference_names) - 1)],
+                      sorted({int(elem[i]) for i in range(nx) if kind[i] == 0} | set(ff.needed_spans())))
+    ratio_all = ff.ratio
+    d = []
+    for i in range(nx):
+        if kind[i] == 0:
+            xr = tff[int(elem[i])]
+        else:
+            rt = float(ratio_all[int(elem[i])])
+            xr = v_line if _is_one(rt) else _f(rt) * v_line
+        d.append(b.let(f"dx_{i}", meas[i] - xr, f"deviation of {layout[i]} from its reference"))
+    accel = _acceleration(b, started, last_v, v_line, Ts, ff.enabled)
+    b.comment("feed-forward at the setpoints")
+    u_ff = ff.inputs(b, tff, v_line, accel, R0, Rn)
+    u: list[Expr] = list(u_ff)
+    gains: dict[tuple[int, int, int], Expr] = {}
+    scheduled = False
+    for blk in range(nb):
+        ns, ni, nu, n = int(bns[blk]), int(bni[blk]), int(bnu[blk]), int(npts[blk])
+        bname = ctrl.blocks[blk].name
+        seg = None
+        if n > 1 and int(col[blk]) >= 0:
+            seg = _segment(b, f"b{blk}", f"block {bname} (radius of {ctrl.blocks[blk].roll})",
+                           radii_t[blk, :n], radii[int(col[blk])])
+            scheduled = True
+        npt = n if seg is not None else 1
+        nc = ns + ni
+        flat = [float(K[blk, p, a, c]) for p in range(npt) for a in range(nu) for c in range(nc)]
+        columns = [layout[int(xrows[blk, c])] for c in range(ns)]
+        columns += ["z(" + layout[int(int_state[int(zoff[blk]) + c])] + ")" for c in range(ni)]
+        T = b.const(f"K_{blk}", flat, f"LQR gains of block {bname}: [schedule point][input][column], "
+                                      f"{npt} x {nu} x {nc}; columns: " + ", ".join(columns))
+        b.comment(f"block {bname}: u -= K_x (y - x_ref) + K_z z")
+        for a in range(nu):
+            for c in range(nc):
+                e = _at(T, seg, nu * nc, a * nc + c)
+                gains[blk, a, c] = e if seg is None else b.let(f"g_{blk}_{a}_{c}", e, "scheduled gain")
+            acc_x: Expr | None = None
+            for c in range(ns):
+                term = gains[blk, a, c] * d[int(xrows[blk, c])]
+                acc_x = term if acc_x is None else acc_x + term
+            acc_z: Expr | None = None
+            for c in range(ni):
+                term = gains[blk, a, ns + c] * z[int(zoff[blk]) + c].ref
+                acc_z = term if acc_z is None else acc_z + term
+            total = acc_x if acc_z is None else (acc_z if acc_x is None else acc_x + acc_z)
+            row = int(urows[blk, a])
+            if total is not None:
+                u[row] = b.let(f"uc_{row}_{blk}", u[row] - total, f"input {names[row]} after block {bname}")
+    flags = _saturate(b, u_out, sat, u, limits, names)
+    b.comment("anti-windup: an integral whose growth would push a clipped input further is held")
+    for blk in range(nb):
+        ns, ni, nu = int(bns[blk]), int(bni[blk]), int(bnu[blk])
+        for c in range(ni):
+            q = int(zoff[blk]) + c
+            dz = b.let(f"dz_{q}", _f(Ts) * d[int(int_state[q])], f"change of z_{q} this step")
+            worse = [_pushes(flags[int(urows[blk, a])], -gains[blk, a, ns + c] * dz) for a in range(nu)]
+            b.body.append(If(((ir.not_(ir.or_(*worse)), (Assign(z[q].ref, z[q].ref + dz),)),)))
+    desc = (
+        f"LQR ({ctrl.structure.value}) with integral action: u = u_ff - K_x (y - x_ref) - K_z z,",
+        "z integrates y - x_ref of each block's integrated output (forward Euler).",
+        "Anti-windup: an integral whose growth would push a clipped input further is held.",
+        "Feed-forward " + ("on: steady torque at the setpoints and measured radii plus J(R) a / (eta R)."
+                           if ff.enabled else "off: the steady inputs of the operating point."),
+    )
+    return b, desc, _radii_use(scheduled, ff.enabled)
+
+
+def build_program(ctrl: Controller) -> StepProgram:
+    """The intermediate form of ``ctrl``'s step.
+
+    Parameters
+    ----------
+    ctrl : Controller
+        A designed PI or LQR controller with a sample time.
+
+    Returns
+    -------
+    StepProgram
+
+    Raises
+    ------
+    ExportError
+        For an MPC (its step solves a QP online), a continuous design, or any other controller
+        without a compiled step.
+    """
+    method = ctrl.settings.method.value
+    if isinstance(ctrl, PIController):
+        maker = _pi
+    elif isinstance(ctrl, LQRController):
+        maker = _lqr
+    elif method == "mpc":
+        raise ExportError(
+            "an MPC cannot be exported to C or Structured Text: its step solves a quadratic program online "
+            "(OSQP, warm-started, with soft constraints), and the generated code would need a QP solver on the "
+            "drive; PI and LQR controllers export (methods pi, lqr)", "method", ctrl.name)
+    else:
+        raise ExportError(f"a {type(ctrl).__name__} cannot be exported; PI and LQR controllers export",
+                          "method", ctrl.name)
+    Ts = ctrl.sample_time
+    if Ts is None:
+        raise ExportError("a continuous design cannot be exported: the generated step runs once per sample; "
+                          "give the controller a sample_time (s) and design it again", "sample_time", ctrl.name)
+    b, desc, radii_use = maker(ctrl, float(Ts))
+    meas, ref, radii, out = _signals(ctrl)
+    return StepProgram(ctrl.name, method, ctrl.line.name, float(Ts), desc, meas, ref, radii, out, radii_use,
+                       tuple(b.variables), tuple(b.body))

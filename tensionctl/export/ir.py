@@ -1,0 +1,340 @@
+"""The intermediate form of one controller step, from which every back-end writes its code.
+
+A :class:`StepProgram` is straight-line code over scalar variables and one-dimensional arrays:
+assignments and ``if``/``elif``/``else`` over arithmetic (``+ - * /``, negation, ``exp``),
+comparisons and logic.  The builders (:mod:`tensionctl.export.build`) unroll every loop of
+the controller's step over its zones, blocks and signals when the program is made, so the
+back-ends (:mod:`tensionctl.export.c`, :mod:`tensionctl.export.st`) only print it: the C and
+the Structured Text of one controller are the same tree and cannot drift apart.
+
+An expression tree keeps the order of evaluation of the numpy step it mirrors (``a * b * c``
+is ``(a * b) * c``); the back-ends print it with only the parentheses that order needs.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Union
+
+__all__ = ["Type", "Storage", "Var", "Expr", "Num", "Int", "Bool", "Ref", "Bin", "Neg", "Call", "Cmp", "Logic",
+           "Not", "Stmt", "Assign", "If", "Comment", "Signal", "StepProgram", "num", "lt", "le", "gt", "ge",
+           "and_", "or_", "not_", "exp", "precedence"]
+
+
+class Type(enum.Enum):
+    """Type of a variable: floating point, integer (array indices) or boolean."""
+
+    REAL = "real"
+    INT = "int"
+    BOOL = "bool"
+
+
+class Storage(enum.Enum):
+    """Where a variable lives.
+
+    ``INPUT`` and ``OUTPUT`` are the step's signal arrays (``meas``, ``ref``, ``radii`` in;
+    ``u`` and the ``saturated`` flags out), ``STATE`` the controller's memory between steps
+    (the C state struct, the function block's ``VAR``), ``TEMP`` values of one step, ``CONST``
+    gains, tables and limits.
+    """
+
+    INPUT = "input"
+    OUTPUT = "output"
+    STATE = "state"
+    TEMP = "temp"
+    CONST = "const"
+
+
+@dataclass(frozen=True, eq=False)
+class Var:
+    """A variable of the step.
+
+    Attributes
+    ----------
+    name : str
+        Identifier, valid in C and in IEC 61131-3 (letters, digits, single underscores).
+    storage : Storage
+    type : Type
+    size : int or None
+        Length of a one-dimensional array, None for a scalar.
+    value : tuple or float or int or bool or None
+        The value of a constant, or the initial value of a state variable (a tuple for arrays).
+    comment : str
+        What it is, in words (printed next to its declaration).
+    """
+
+    name: str
+    storage: Storage
+    type: Type = Type.REAL
+    size: int | None = None
+    value: tuple | float | int | bool | None = None
+    comment: str = ""
+
+    def __getitem__(self, index: "Expr | int") -> "Ref":
+        return Ref(self, index if isinstance(index, Expr) else Int(int(index)))
+
+    @property
+    def ref(self) -> "Ref":
+        """The scalar variable as an expression."""
+        return Ref(self)
+
+
+class Expr:
+    """An expression node; ``+ - * /`` and unary ``-`` build :class:`Bin` and :class:`Neg` nodes."""
+
+    def __add__(self, other: "Expr | float") -> "Bin":
+        return Bin("+", self, num(other))
+
+    def __radd__(self, other: "Expr | float") -> "Bin":
+        return Bin("+", num(other), self)
+
+    def __sub__(self, other: "Expr | float") -> "Bin":
+        return Bin("-", self, num(other))
+
+    def __rsub__(self, other: "Expr | float") -> "Bin":
+        return Bin("-", num(other), self)
+
+    def __mul__(self, other: "Expr | float") -> "Bin":
+        return Bin("*", self, num(other))
+
+    def __rmul__(self, other: "Expr | float") -> "Bin":
+        return Bin("*", num(other), self)
+
+    def __truediv__(self, other: "Expr | float") -> "Bin":
+        return Bin("/", self, num(other))
+
+    def __rtruediv__(self, other: "Expr | float") -> "Bin":
+        return Bin("/", num(other), self)
+
+    def __neg__(self) -> "Neg":
+        return Neg(self)
+
+
+@dataclass(frozen=True, eq=False)
+class Num(Expr):
+    """A floating-point literal (finite)."""
+
+    value: float
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.value):
+            raise ValueError(f"a literal must be finite (got {self.value!r})")
+
+
+@dataclass(frozen=True, eq=False)
+class Int(Expr):
+    """An integer literal (array indices)."""
+
+    value: int
+
+
+@dataclass(frozen=True, eq=False)
+class Bool(Expr):
+    """``TRUE`` or ``FALSE``."""
+
+    value: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Ref(Expr):
+    """A variable, or an element of an array variable (``index`` an integer expression)."""
+
+    var: Var
+    index: Expr | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Bin(Expr):
+    """``left op right`` with ``op`` one of ``+ - * /``."""
+
+    op: str
+    left: Expr
+    right: Expr
+
+
+@dataclass(frozen=True, eq=False)
+class Neg(Expr):
+    """``-operand``."""
+
+    operand: Expr
+
+
+@dataclass(frozen=True, eq=False)
+class Call(Expr):
+    """A call of a mathematical function: only ``exp`` (``<math.h>``'s, IEC's ``EXP``)."""
+
+    fn: str
+    args: tuple[Expr, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Cmp(Expr):
+    """``left op right`` with ``op`` one of ``< <= > >=`` (boolean)."""
+
+    op: str
+    left: Expr
+    right: Expr
+
+
+@dataclass(frozen=True, eq=False)
+class Logic(Expr):
+    """``left and right`` or ``left or right``."""
+
+    op: str
+    left: Expr
+    right: Expr
+
+
+@dataclass(frozen=True, eq=False)
+class Not(Expr):
+    """``not operand``."""
+
+    operand: Expr
+
+
+def num(x: "Expr | float | int") -> Expr:
+    """``x`` as an expression (a Python number becomes a :class:`Num` literal)."""
+    if isinstance(x, Expr):
+        return x
+    if isinstance(x, bool):
+        return Bool(x)
+    return Num(float(x))
+
+
+def lt(a: Expr | float, b: Expr | float) -> Cmp:
+    return Cmp("<", num(a), num(b))
+
+
+def le(a: Expr | float, b: Expr | float) -> Cmp:
+    return Cmp("<=", num(a), num(b))
+
+
+def gt(a: Expr | float, b: Expr | float) -> Cmp:
+    return Cmp(">", num(a), num(b))
+
+
+def ge(a: Expr | float, b: Expr | float) -> Cmp:
+    return Cmp(">=", num(a), num(b))
+
+
+def and_(*terms: Expr) -> Expr:
+    """``terms[0] and terms[1] and ...`` (left to right)."""
+    out = terms[0]
+    for t in terms[1:]:
+        out = Logic("and", out, t)
+    return out
+
+
+def or_(*terms: Expr) -> Expr:
+    """``terms[0] or terms[1] or ...`` (left to right)."""
+    out = terms[0]
+    for t in terms[1:]:
+        out = Logic("or", out, t)
+    return out
+
+
+def not_(a: Expr) -> Not:
+    return Not(a)
+
+
+def exp(a: Expr) -> Call:
+    return Call("exp", (a,))
+
+
+def precedence(e: Expr) -> int:
+    """Binding strength of an expression's top node (higher binds tighter)."""
+    if isinstance(e, Bin):
+        return 20 if e.op in "*/" else 10
+    if isinstance(e, (Neg,)) or (isinstance(e, Num) and (e.value < 0 or math.copysign(1.0, e.value) < 0)):
+        return 30
+    if isinstance(e, Cmp):
+        return 5
+    if isinstance(e, Not):
+        return 3
+    if isinstance(e, Logic):
+        return 2 if e.op == "and" else 1
+    return 40
+
+
+Stmt = Union["Assign", "If", "Comment"]
+
+
+@dataclass(frozen=True, eq=False)
+class Assign:
+    """``target := value``."""
+
+    target: Ref
+    value: Expr
+
+
+@dataclass(frozen=True, eq=False)
+class If:
+    """``if c0: b0 elif c1: b1 ... else: orelse``."""
+
+    branches: tuple[tuple[Expr, tuple], ...]
+    orelse: tuple = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Comment:
+    """A comment line in the generated code."""
+
+    text: str
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One element of a signal array: name as tensionctl calls it, unit and meaning."""
+
+    name: str
+    unit: str
+    meaning: str
+
+
+@dataclass(frozen=True)
+class StepProgram:
+    """One controller step in the intermediate form.
+
+    Attributes
+    ----------
+    controller, method, line : str
+        The controller's name, method (``pi``, ``lqr``) and line name.
+    sample_time : float
+        s; the step is called once per sample.
+    description : tuple of str
+        Lines describing the law, for the generated files' header comments.
+    meas, ref, radii, out : tuple of Signal
+        Elements of the arrays ``meas``, ``ref``, ``radii`` (in) and ``u`` (out), in order.
+    radii_use : str
+        What the radii are used for ("gain schedule and feed-forward", ..., or "unused").
+    variables : tuple of Var
+        Every variable (signal arrays, state, temporaries, constants), in declaration order.
+    body : tuple of Stmt
+        The step.
+    """
+
+    controller: str
+    method: str
+    line: str
+    sample_time: float
+    description: tuple[str, ...]
+    meas: tuple[Signal, ...]
+    ref: tuple[Signal, ...]
+    radii: tuple[Signal, ...]
+    out: tuple[Signal, ...]
+    radii_use: str
+    variables: tuple[Var, ...]
+    body: tuple = field(default_factory=tuple)
+
+    def of(self, storage: Storage) -> list[Var]:
+        """The variables of one storage class, in declaration order."""
+        return [v for v in self.variables if v.storage is storage]
+
+    def input(self, name: str) -> Var:
+        """The input or output array called ``name`` (``meas``, ``ref``, ``radii``, ``u``, ``saturated``)."""
+        for v in self.variables:
+            if v.name == name and v.storage in (Storage.INPUT, Storage.OUTPUT):
+                return v
+        raise KeyError(name)
