@@ -12,9 +12,10 @@
 # process/draw zone ~80 %, rewind ~50 %; kappa_bar ~1.4-2, where Neo-Hookean and Hookean
 # linear stiffness differ by tens of per cent), a process zone downstream of the master, an
 # idler in each zone, a thick (0.5 mm) low-density web on large rolls (wound-mass terms).
-# With mass-balance transport the draw roll runs ~1.33x faster than the infeed (draw ratio).
+# With the mass-balance span model (the default, used here) the draw roll runs ~1.34x faster
+# than the infeed (draw ratio) and the unwind ~0.74x: speeds follow the stretches.
 #
-# Key numbers (tensionctl params): strains 34.2-34.5 % (unwind zone), 79.3-79.8 % (process),
+# Key numbers (tensionctl params): strains 34.2-34.5 % (unwind zone), 79.2-79.8 % (process),
 # 50.0-50.4 % (rewind); tensions 32.75-62 N; 2 m/s; unwind R 0.25 m on a 38.1 mm core
 # (brake -8.2 N m), rewind R 0.06 m (2.7 N m).
 line:
@@ -26,7 +27,7 @@ line:
     thickness: 5.0e-4        # m; 0.5 mm, in the typical 0.3-1 mm range of such webs (chosen)
     density: 150             # kg/m3; apparent density, typical 100-200 for a lofty nonwoven (chosen)
   speed: 2.0                 # m/s; v_ref, chosen
-  transport: kinematic       # the paper's Eq. 12
+  transport: mass-balance    # the classical span model (the default; kinematic: the paper's Eq. 12)
   roll_equation: momentum    # J dw/dt = sum of torques (the literature's roll balance; 'paper': Eqs. 1, 4)
   master: infeed
   rollers:
@@ -61,27 +62,35 @@ line:
 # Controllers compared at large strain, where the Neo-Hookean kappa_bar and the Hookean
 # kappa_bar* differ by 54-86 %: pi-hookean is the design a Hookean model would give.
 controllers:
-  - {name: pi, method: pi, material: neo-hookean, sample_time: 0.001}
-  - {name: pi-hookean, method: pi, material: hookean, sample_time: 0.001}
+  # PI loops tuned for 70 deg (default 60): with 60 the rewind zone's tension loop keeps only
+  # 5.7 dB / 16.9 deg on the kinematic (Eq. 12) plant, whose idler modes are barely damped;
+  # with 70 the worst over both laws and span models is 24 dB / 40.6 deg / disk 0.47 (pi) and
+  # 32.7 dB / 48.1 deg / 0.74 (pi-hookean).
+  - {name: pi, method: pi, material: neo-hookean, sample_time: 0.001, phase_margin: 70.0}
+  - {name: pi-hookean, method: pi, material: hookean, sample_time: 0.001, phase_margin: 70.0}
   # LQR input weight: 1/(0.1 x torque limit)^2.  With the default 0.5 the rewind's speed loop
   # crosses at ~1200 rad/s, within 3x of the 1 kHz Nyquist frequency, and keeps only 4.8 dB of
   # gain margin at z = -1; at 0.1 it keeps 9.7 dB and 70 deg, with the same step response
   # (overshoot 20-40 %, IAE within 6 %).
   - {name: lqr, method: lqr, sample_time: 0.001, input_fraction: 0.1}
   - {name: lqr-hookean, method: lqr, material: hookean, sample_time: 0.001, input_fraction: 0.1}
-  - {name: mpc, method: mpc, sample_time: 0.01, horizon: 20}
+  # MPC horizon 40 (0.4 s): with 20 the worst gain margin, on the kinematic plant, is 1.02 dB
+  # (Neo-Hookean) / 1.48 dB (Hookean); with 40, 2.38 / 1.70 dB (PM 25.8 / 7.9 deg, disk 0.26 / 0.11).
+  # Designed on the Hookean kappa_bar* instead, the same MPC keeps 2.4-5.0 dB / 24-40 deg on all four
+  # plant forms (measured, not shipped: tuning to the requirements is the tuner's job).
+  - {name: mpc, method: mpc, sample_time: 0.01, horizon: 40}
 
 requirements:
   gain_margin_db: 6
   phase_margin_deg: 30
   disk_margin: 0.1
   controllers:
-    # The soft web's idler modes (14-23 rad/s, barely damped in the kinematic model) leave the
-    # offset-free MPC at 100 Hz with 3.2 dB / 27 deg on the Neo-Hookean plant it was designed
-    # for, only 2.1 dB / 9.7 deg / disk 0.15 on the Hookean plant, and 1.6 dB / 5.8 deg / 0.09 on
-    # the Hookean mass-balance plant: at 30-80 % strain the model law and the span model matter
-    # (no weight or sample-time choice tried did better on all).  These floors guard against
-    # further erosion; they are not a recommendation.
+    # The soft web's idler modes (14-23 rad/s, lightly damped) leave the offset-free MPC at
+    # 100 Hz (horizon 40) with 4.5 dB / 27 deg / disk 0.39 on the Neo-Hookean mass-balance plant
+    # it was designed for, 2.5 dB / 9.9 deg / 0.15 on the Hookean one, and 2.4 dB / 25.8 deg /
+    # 0.26 and 1.7 dB / 7.9 deg / 0.11 on the kinematic plants: at 30-80 % strain the model law
+    # and the span model matter.  These floors guard against further erosion; they are not a
+    # recommendation.
     mpc: {gain_margin_db: 1.5, phase_margin_deg: 5, disk_margin: 0.05}
 
 # Line-speed change at large strain: 2 -> 2.4 m/s over 2 s.

@@ -22,7 +22,7 @@ line:
     thickness: 2.0e-5        # m; 20 um, a typical packaging-grade OPP gauge (chosen)
     density: 905             # kg/m3; typical for polypropylene
   speed: 1.0                 # m/s; v_ref, the 1 m/s of Giannoccaro et al. (2016)
-  transport: kinematic       # the paper's Eq. 12 (the default is mass-balance)
+  transport: mass-balance    # the classical span model (the default; kinematic: the paper's Eq. 12)
   roll_equation: momentum    # J dw/dt = sum of torques (the literature's roll balance; 'paper': Eqs. 1, 4)
   master: lead               # the driven roller under speed control
   rollers:

@@ -25,7 +25,7 @@ line:
     thickness: 5.0e-5        # m; 50 um, chosen
     density: 920             # kg/m3; typical for LDPE
   speed: 2.0                 # m/s; v_ref, chosen
-  transport: kinematic
+  transport: mass-balance    # the classical span model (the default; kinematic: the paper's Eq. 12)
   roll_equation: momentum    # J dw/dt = sum of torques (the literature's roll balance; 'paper': Eqs. 1, 4)
   master: traction
   rollers:
