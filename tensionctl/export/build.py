@@ -178,7 +178,7 @@ class _Feedforward:
             else:
                 R = _f(self.radius[i])
                 J = _f(self.inertia[i])
-            R2 = b.let(f"R2_{a}", R * R, f"R^2 of {name}, m^2")
+            R2 = b.let(f"R2_{a}", R * R, f"R^2 of {name}, m^2") if isinstance(R, Ref) else _f(float(R.value) * float(R.value))
             ratio = float(self.ratio[i])
             v = v_line if _is_one(ratio) else b.let(f"vff_{a}", _f(ratio) * v_line, f"steady speed of {name}, m/s")
             t_down = tff[i] if i < ns else None
@@ -192,7 +192,8 @@ class _Feedforward:
             load = load + net * R2
             load_v = b.let(f"load_{a}", load, f"friction, winding and tension terms of {name} (J dv/dt - tau R), N m^2")
             acc = J * accel if _is_one(ratio) else (J * _f(ratio)) * accel
-            out.append(b.let(f"uff_{a}", (-load_v + acc) / (R * _f(self.gain[i])),
+            denom = R if _is_one(self.gain[i]) else R * _f(self.gain[i])
+            out.append(b.let(f"uff_{a}", (-load_v + acc) / denom,
                              f"feed-forward input of {name}"))
         return out
 
