@@ -16,8 +16,9 @@ Array layouts (float64 unless marked int):
 
 * plant ``P = (radius, inertia, friction, gain, roll_sign, core, length, scalars)``, from
   :meth:`NonlinearPlant.kernel_arrays`, with ``scalars = [c_h, k_rho, law, stiffness,
-  transport, lam_wound]``: ``law`` 0 Neo-Hookean (``stiffness`` = G A), 1 Hookean (E A);
-  ``transport`` 0 kinematic, 1 mass balance;
+  transport, lam_wound, jdot, damping]``: ``law`` 0 Neo-Hookean (``stiffness`` = G A), 1 Hookean
+  (E A); ``transport`` 0 kinematic, 1 mass balance; ``damping`` the web's Kelvin-Voigt c (N s,
+  0 elastic: :func:`span_tension` then returns the law's tension untouched);
 * feed-forward ``FF = (radius, inertia, friction, gain, roll_sign, core, t0, ratio,
   zone_of_span (int), setpoint (int), driven (int), [c_h, k_rho, enabled, jdot], u0)``;
 * gain schedules: ``radii`` (rows, P) padded, ``npts`` (int, rows) valid points per row, ``col``
@@ -40,7 +41,8 @@ import numpy as np
 
 from ._jit import njit
 
-__all__ = ["feedforward_into", "lqr_step", "pi_step", "rhs_into", "rk4_into", "run_lqr", "run_pi", "tension"]
+__all__ = ["damped", "feedforward_into", "lqr_step", "pi_step", "rhs_into", "rk4_into", "run_lqr", "run_pi",
+           "span_tension", "tension"]
 
 
 # ------------------------------------------------------------------------------------ plant
@@ -55,6 +57,36 @@ def tension(lam: float, law: float, stiffness: float) -> float:
 
 
 @njit(inline=True)
+def damped(t: float, x: np.ndarray, j: int, nr: int, length: np.ndarray, sc: np.ndarray) -> float:
+    """Span ``j``'s elastic tension ``t`` (N) at state ``x`` with a damped web's ``c λ̇/λ`` added
+    (``sc[7]`` = c, N s), λ̇/λ from the span model, clipped at 0; ``t`` itself if slack.  Called
+    only on a damped web, so that the elastic loops stay as they were (a branch inside them
+    doubled the closed loop's cost)."""
+    lam = x[nr + j]
+    if not lam > 1.0:
+        return t
+    if sc[4] == 0.0:  # λ̇/λ: Eq. 12 (kinematic) or the mass balance
+        g = (x[j + 1] - x[j]) / length[j]
+    else:
+        lam_in = sc[5] if j == 0 else x[nr + j - 1]
+        g = (x[j + 1] - x[j] * lam / lam_in) / length[j]
+    t = t + sc[7] * g
+    if t < 0.0:  # a web cannot push
+        t = 0.0
+    return t
+
+
+@njit(inline=True)
+def span_tension(x: np.ndarray, j: int, nr: int, length: np.ndarray, sc: np.ndarray) -> float:
+    """Tension of span ``j`` at state ``x``, N (:meth:`NonlinearPlant.tensions`): the law's, plus on
+    a damped web (``sc[7]`` = c > 0, N s) ``c λ̇/λ`` from the span model, clipped at 0; 0 if slack."""
+    t = tension(x[nr + j], sc[2], sc[3])
+    if sc[7] == 0.0:
+        return t
+    return damped(t, x, j, nr, length, sc)
+
+
+@njit(inline=True)
 def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray) -> None:
     """``out = ẋ`` at state ``x`` with roller torques ``tau`` (N m; motor plus disturbance).
 
@@ -66,6 +98,9 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     ns = length.shape[0]
     for j in range(ns):  # Eqs. 17 / 18
         tens[j] = tension(x[nr + j], law, stiff)
+    if sc[7] != 0.0:  # a damped web: c λ̇/λ
+        for j in range(ns):
+            tens[j] = damped(tens[j], x, j, nr, length, sc)
     R0 = x[nr + ns]
     Rn = x[nr + ns + 1]
     # Roller speeds, Eqs. 1, 3, 4 times R/J (tensionctl._physics).  The same roller terms appear
@@ -370,9 +405,11 @@ def lqr_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tu
 # ------------------------------------------------------------------------------------- loop
 @njit(inline=True)
 def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple,
-             y: np.ndarray, y_filt: np.ndarray) -> bool:
+             y: np.ndarray, y_filt: np.ndarray, damped_web: bool) -> bool:
     """Record the state of sample ``k`` and form the measurements ``y``; False if the state has
-    left the physical range (the run stops there)."""
+    left the physical range (the run stops there).  ``damped_web`` (a constant at each call
+    site, so that the elastic loop compiles without the damping pass) adds ``c λ̇/λ`` to the
+    measured tensions."""
     radius, sc = P[0], P[7]
     nr, ns = radius.shape[0], P[6].shape[0]
     speed_limit, stretch_limit, lc_pole = run[3], run[4], run[5]
@@ -397,6 +434,11 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
             y[m] = x[index[m]]
         else:
             y[m] = x[nr + ns + index[m]]
+    if damped_web:  # the load cells read c λ̇/λ too
+        for m in range(y.shape[0]):
+            if kind[m] == 0:
+                y[m] = damped(y[m], x, index[m], nr, P[6], sc)
+    for m in range(y.shape[0]):
         if noise.shape[0] > 0:
             y[m] = y[m] + noise[k, m]
         if lc_pole != 0.0:
@@ -448,10 +490,27 @@ def run_pi(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec:
            FF: tuple) -> tuple:
     """The closed loop under the PI step (``C``, ``S``, ``FF``: its arrays) from state ``x``
     (advanced in place); returns ``(samples completed, right-hand-side evaluations)``."""
+    if P[7][7] != 0.0:
+        return _run_pi_damped(x, P, run, meas, tables, rec, C, S, FF)
     y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
     calls = 0
     for k in range(rec[1].shape[0]):
-        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
+            return k, calls
+        pi_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
+    return rec[1].shape[0], calls
+
+
+@njit
+def _run_pi_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
+                   FF: tuple) -> tuple:
+    """:func:`run_pi` on a damped web (its own loop: a damping branch in the elastic loop, even
+    never taken, cost 6 % there)."""
+    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+    calls = 0
+    for k in range(rec[1].shape[0]):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, True):
             return k, calls
         pi_step(y, tables[0][k], run[2], C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
@@ -462,10 +521,26 @@ def run_pi(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec:
 def run_lqr(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
             FF: tuple) -> tuple:
     """As :func:`run_pi`, under the LQR step."""
+    if P[7][7] != 0.0:
+        return _run_lqr_damped(x, P, run, meas, tables, rec, C, S, FF)
     y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
     calls = 0
     for k in range(rec[1].shape[0]):
-        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
+            return k, calls
+        lqr_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
+    return rec[1].shape[0], calls
+
+
+@njit
+def _run_lqr_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
+                    FF: tuple) -> tuple:
+    """:func:`run_lqr` on a damped web (see :func:`_run_pi_damped`)."""
+    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+    calls = 0
+    for k in range(rec[1].shape[0]):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, True):
             return k, calls
         lqr_step(y, tables[0][k], run[2], C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)

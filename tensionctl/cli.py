@@ -682,6 +682,53 @@ def bench(quick: bool, only: str | None, json_path: str | None) -> None:
         click.echo(f"wrote {json_path}")
 
 
+def _prefix_option(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """``export --prefix``: an identifier in C and in IEC 61131-3."""
+    from .export import check_prefix
+
+    why = None if value is None else check_prefix(value)
+    if why:
+        raise click.BadParameter(why)
+    return value
+
+
+@cli.command("export")
+@FILE
+@click.option("--controller", "name", required=True, help="Controller to export (PI or LQR).")
+@click.option("--format", "fmt", type=click.Choice(["c", "st"]), required=True,
+              help="c: C99 header and source (<prefix>.h, <prefix>.c); st: IEC 61131-3 Structured Text, "
+                   "one FUNCTION_BLOCK (<prefix>.st).")
+@click.option("--gains", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="Export the controller of this gain file instead of a fresh design.")
+@click.option("--prefix", default=None, callback=_prefix_option,
+              help="Prefix of the C identifiers and the file names, or the function block's name "
+                   "(default tc_<controller>).")
+@click.option("--real-type", type=click.Choice(["LREAL", "REAL"]), default=None,
+              help="Structured Text only: floating-point type (default LREAL, the C code's double).")
+@click.option("-o", "--output", type=OutputDir(), required=True,
+              help="Folder for the code and its drive parameter list <prefix>_params.yaml (created if missing).")
+@_bad_input
+def export_cmd(file: str, name: str, fmt: str, gains: str | None, prefix: str | None, real_type: str | None,
+               output: str) -> None:
+    """Write a controller of FILE as code for the drive (C99 or Structured Text) with the same
+    arithmetic as its step, and its parameters in drive units (Kp, Tn, the feed-forward's
+    torques) next to it.  PI and LQR controllers export; an MPC, whose step solves a QP
+    online, is refused."""
+    from .export import export_controller, refusal
+
+    if real_type is not None and fmt != "st":
+        raise click.BadParameter("applies to --format st only", param_hint="--real-type")
+    spec = load_design(file)
+    [(k, settings)] = _chosen(spec, (name,), file)
+    why = refusal(settings.method.value, settings.sample_time, name)
+    if why is not None:  # known from the settings: refused before anything is designed
+        raise why
+    ctrl = load_gains(gains, spec.line, name) if gains else design_from_file(settings, spec.line, file, k)
+    res = export_controller(ctrl, fmt, output, prefix=prefix, real_type=real_type or "LREAL")
+    for path in res.files:
+        click.echo(f"wrote {path}")
+
+
 def main() -> None:
     """Console-script entry point."""
     cli(prog_name="tensionctl")

@@ -20,14 +20,14 @@ import yaml
 
 from .._version import __version__
 from ..design.base import Controller
-from .build import ExportError, build_program
+from .build import ExportError, build_program, refusal
 from .c import c_sources
 from .ir import StepProgram
 from .st import REAL_TYPES, st_source
 from .units import drive_parameters
 
 __all__ = ["ExportError", "ExportResult", "FORMATS", "REAL_TYPES", "build_program", "check_prefix",
-           "default_prefix", "export_controller"]
+           "default_prefix", "export_controller", "refusal"]
 
 FORMATS = ("c", "st")
 

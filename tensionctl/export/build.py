@@ -32,7 +32,7 @@ from ..design._kernel_arrays import compiled_step
 from . import ir
 from .ir import Assign, Comment, Expr, If, Int, Num, Ref, Signal, Storage, StepProgram, Type, Var
 
-__all__ = ["ExportError", "build_program"]
+__all__ = ["ExportError", "build_program", "refusal"]
 
 
 class ExportError(DesignError):
@@ -484,6 +484,22 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
     return b, desc, _radii_use(scheduled, ff.enabled)
 
 
+def refusal(method: str, sample_time: float | None, name: str) -> ExportError | None:
+    """Why a controller with this method and sample time cannot be exported (None if it can):
+    known from its settings, before it is designed."""
+    if method == "mpc":
+        return ExportError(
+            "an MPC cannot be exported to C or Structured Text: its step solves a quadratic program online "
+            "(OSQP, warm-started, with soft constraints), and the generated code would need a QP solver on the "
+            "drive; PI and LQR controllers export (methods pi, lqr)", "method", name)
+    if method not in ("pi", "lqr"):
+        return ExportError(f"method {method!r} cannot be exported; PI and LQR controllers export", "method", name)
+    if sample_time is None:
+        return ExportError("a continuous design cannot be exported: the generated step runs once per sample; "
+                           "give the controller a sample_time (s) and design it again", "sample_time", name)
+    return None
+
+
 def build_program(ctrl: Controller) -> StepProgram:
     """The intermediate form of ``ctrl``'s step.
 
@@ -503,22 +519,17 @@ def build_program(ctrl: Controller) -> StepProgram:
         without a compiled step.
     """
     method = ctrl.settings.method.value
+    why = refusal(method, ctrl.sample_time, ctrl.name)
+    if why is not None:
+        raise why
     if isinstance(ctrl, PIController):
         maker = _pi
     elif isinstance(ctrl, LQRController):
         maker = _lqr
-    elif method == "mpc":
-        raise ExportError(
-            "an MPC cannot be exported to C or Structured Text: its step solves a quadratic program online "
-            "(OSQP, warm-started, with soft constraints), and the generated code would need a QP solver on the "
-            "drive; PI and LQR controllers export (methods pi, lqr)", "method", ctrl.name)
     else:
         raise ExportError(f"a {type(ctrl).__name__} cannot be exported; PI and LQR controllers export",
                           "method", ctrl.name)
     Ts = ctrl.sample_time
-    if Ts is None:
-        raise ExportError("a continuous design cannot be exported: the generated step runs once per sample; "
-                          "give the controller a sample_time (s) and design it again", "sample_time", ctrl.name)
     b, desc, radii_use = maker(ctrl, float(Ts))
     meas, ref, radii, out = _signals(ctrl)
     return StepProgram(ctrl.name, method, ctrl.line.name, float(Ts), desc, meas, ref, radii, out, radii_use,
