@@ -13,6 +13,8 @@ symbol     definition                                      where
 γ_i        L_i / v_ref                                      every span, s
 κ̄_i        (λ_i + 2/λ_i²) / (λ_ref - 1/λ_ref²)             span, Neo-Hookean (Eq. 32)
 κ̄*_i       λ*_i / (λ*_ref - 1)                              span, Hookean (Eq. 33)
+ζ_i        c v_ref / (L_i t_ref)                            span, Kelvin-Voigt damping c
+                                                            (``web.damping``; 0 elastic)
 k          (π/2) ρ_w b_w r_c⁴ / J_c                          rolls (= ρ̄ J̄ for a solid core)
 ψ          (k (R̃⁴ - 1) + 1) / R̃                             rolls, at the current radius
 ξ          (k (3 R̃⁴ + 1) - 1) / R̃³                          rolls
@@ -25,6 +27,12 @@ k          (π/2) ρ_w b_w r_c⁴ / J_c                          rolls (= ρ̄ J
 designer holding a tension setpoint would.  A span whose steady tension differs from t_ref
 uses its own stretch in the numerator.  The scaling divides by the bearing friction: a
 frictionless roller has no scaled form (the physical model still works).
+
+Damping: a damped span's tension ``t = law(λ) + c λ̇/λ`` scales, for the kinematic span of the
+seed form (``λ̇/λ = (v_i - v_{i-1})/L_i``), to ``t̃_i = t̃_e,i + ζ_i (ṽ_i - ṽ_{i-1})`` with t̃_e the
+elastic (state) tension: ζ is the damping force of a speed difference v_ref across the span, in
+units of t_ref (equivalently the relaxation time c/(E A) over the transport time L/v_ref, times
+E A/t_ref).
 """
 
 from __future__ import annotations
@@ -92,6 +100,9 @@ class SpanParameters:
         Neo-Hookean κ̄ (Eq. 32, own stretch in the numerator).
     kappa_bar_star : float
         Hookean κ̄* (Eq. 33, own stretch in the numerator).
+    zeta : float
+        ζ = c v_ref / (L t_ref), dimensionless: the damping tension of a speed difference
+        v_ref across the span, in units of t_ref (0 for an elastic web).
     """
 
     name: str
@@ -100,6 +111,7 @@ class SpanParameters:
     t_tilde: float
     kappa_bar: float
     kappa_bar_star: float
+    zeta: float = 0.0
 
     @property
     def relative_difference(self) -> float:
@@ -189,6 +201,7 @@ def scaled_parameters(line: Line, t_ref: float | None = None, v_ref: float | Non
             t_tilde=t / t_ref,
             kappa_bar=float(nh.kappa(nh.stretch(t), lam_ref)),
             kappa_bar_star=float(hk.kappa(hk.stretch(t), lam_ref_star)),
+            zeta=line.web.damping * v_ref / (s.length * t_ref),
         )
 
     web = line.web

@@ -3,6 +3,13 @@ and the exact Jacobian of the nonlinear plant, in one zone-ordered state layout.
 
 State layout: zones in web order; within a zone its spans' tensions ``t_<span>``, its idlers'
 speeds ``v_<idler>`` and its driven roller's speed ``v_<roller>`` (the master zone: its speed).
+
+Damped webs (``web.damping`` c > 0, Kelvin-Voigt): the tension states stay the elastic tensions
+``t_e = law(λ)``; the span tension that acts on the rollers and that a load cell measures is
+``t = t_e + c λ̇/λ``.  The damping adds speed-to-speed terms ``± c R²/(J L)`` (and, mass balance,
+tension terms) to the roller rows, and the tension outputs become
+``δt = δt_e + c δ(λ̇/λ)``: rows with speed entries (and, mass balance, tension entries) in
+:attr:`LinearModel.C_tension` and the outputs ``C_out``; there is no feed-through (D = 0).
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from ..materials import MaterialKind
 from ..operating import operating_point
 from ..plant import NonlinearPlant
 from ..scaling import scaled_parameters
-from .model import Form, LinearModel, ZoneBlock, freeze
+from .model import Form, LinearModel, ZoneBlock, freeze, measurement_rows
 
 __all__ = ["linearize", "StateLayout", "ModelCache"]
 
@@ -143,7 +150,22 @@ def _seed_rows(line: Line, layout: StateLayout, material: MaterialKind, t_ref: f
         # a torque disturbance enters like a unit-gain motor: Ω / η
         R = r.core_radius if r.is_roll else r.radius
         Bd[row, i] = R / (r.friction * par.v_ref)
-    return M, C, Bu, Bd, par.t_ref, par.v_ref
+    # Kelvin-Voigt damping: the tension on the rollers is t̃_e + ζ (ṽ_down - ṽ_up) (kinematic
+    # span): each roller row's tension coefficient carries over to the span's two speeds
+    T = np.zeros((line.n_spans, n))
+    for j, s in enumerate(line.spans):
+        tj, up, down = layout.tension[j], layout.speed[j], layout.speed[j + 1]
+        T[j, tj] = 1.0
+        zeta = par.spans[s.name].zeta
+        if zeta == 0.0:
+            continue
+        T[j, down] += zeta
+        T[j, up] -= zeta
+        for row in (up, down):
+            a = C[row, tj]
+            C[row, down] += a * zeta
+            C[row, up] -= a * zeta
+    return M, C, Bu, Bd, T, par.t_ref, par.v_ref
 
 
 def _exact_rows(line: Line, layout: StateLayout, material: MaterialKind, transport: Transport,
@@ -166,7 +188,14 @@ def _exact_rows(line: Line, layout: StateLayout, material: MaterialKind, transpo
     C = fac[:, None] * Jp[np.ix_(idx, idx)] / fac[None, :]
     Bu = fac[:, None] * Bp[idx]
     Bd = fac[:, None] * Ep[idx]
-    return np.ones(n), C, Bu, Bd
+    # measured span tensions in the model's states: δt = (∂t/∂x) δx with δλ = δt_e / (dt/dλ)
+    T = np.zeros((line.n_spans, n))
+    if plant.damping == 0.0:
+        for j, row in layout.tension.items():
+            T[j, row] = 1.0
+    else:
+        T = plant.tension_jacobian(x0)[:, idx] / fac[None, :]
+    return np.ones(n), C, Bu, Bd, T
 
 
 def linearize(
@@ -223,35 +252,35 @@ def linearize(
         if transport is not None and Transport(transport) is not Transport.KINEMATIC:
             raise ValueError("the seed form is the paper's kinematic model; use form='exact' for mass-balance")
         tr = Transport.KINEMATIC
-        M, C, Bu, Bd, t_ref, v_ref = _seed_rows(line, layout, mat, t_ref, v_ref)
+        M, C, Bu, Bd, T, t_ref, v_ref = _seed_rows(line, layout, mat, t_ref, v_ref)
         # seed rows are scaled: to physical units with D = diag(t_ref | v_ref)
         scale = np.array([t_ref if s.startswith("t_") else v_ref for s in layout.names])
         if not scaled:
             C = scale[:, None] * C / scale[None, :]
             Bu, Bd = scale[:, None] * Bu, scale[:, None] * Bd
+            T = t_ref * T / scale[None, :]
     else:
         tr = line.transport if transport is None else Transport(transport)
         t_ref = max(s.tension for s in line.spans if s.tension is not None) if t_ref is None else float(t_ref)
         v_ref = line.speed if v_ref is None else float(v_ref)
         if not (t_ref > 0 and v_ref > 0):
             raise ScalingError(f"t_ref and v_ref must be positive (got {t_ref!r}, {v_ref!r})")
-        M, C, Bu, Bd = _exact_rows(line, layout, mat, tr, t_ref, v_ref)
+        M, C, Bu, Bd, T = _exact_rows(line, layout, mat, tr, t_ref, v_ref)
         scale = np.array([t_ref if s.startswith("t_") else v_ref for s in layout.names])
         if scaled:
             C = C * scale[None, :] / scale[:, None]
             Bu, Bd = Bu / scale[:, None], Bd / scale[:, None]
-    return _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd)
+            T = T * scale[None, :] / t_ref
+    return _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd, T)
 
 
-def _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd) -> LinearModel:
+def _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd, T) -> LinearModel:
     names = layout.names
     inputs = tuple(f"u_{line.rollers[i].name}" for i in line.driven)
     dist = tuple(f"d_{r.name}" for r in line.rollers)
     outputs = [f"t_{line.spans[z.setpoint_span].name}" for z in line.zones if z.setpoint_span is not None]
     outputs += [f"v_{line.rollers[i].name}" for i in line.driven]
-    Cy = np.zeros((len(outputs), len(names)))
-    for k, name in enumerate(outputs):
-        Cy[k, names.index(name)] = 1.0
+    Cy = measurement_rows(line, names, T, outputs)
 
     zone_index = np.empty(len(names), dtype=int)
     for k, z in enumerate(line.zones):
@@ -307,6 +336,7 @@ def _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd) -
         B_u=sp.csr_array(Bu),
         B_d=sp.csr_array(Bd),
         C_out=sp.csr_array(Cy),
+        C_tension=sp.csr_array(T),
         zones=freeze(blocks),
         x_op=freeze(x_op),
     )

@@ -18,7 +18,27 @@ import scipy.sparse as sp
 from ..line import Line, Transport, ZoneKind
 from ..materials import MaterialKind
 
-__all__ = ["Form", "ZoneBlock", "LinearModel", "DiscreteModel", "zoh"]
+__all__ = ["Form", "ZoneBlock", "LinearModel", "DiscreteModel", "zoh", "measurement_rows"]
+
+
+def measurement_rows(line: Line, states: tuple[str, ...], tension_rows: np.ndarray, names) -> np.ndarray:
+    """Rows of the measured signals ``names`` in the model's ``states``: ``t_<span>`` the span's
+    row of ``tension_rows`` (the measured, damping-included tension, shape (n_spans, n)),
+    ``v_<roller>`` a unit row on that speed state.
+
+    Raises
+    ------
+    KeyError
+        For a name that is neither a span tension nor a state.
+    """
+    rows = np.zeros((len(names), len(states)))
+    index = {n: i for i, n in enumerate(states)}
+    for k, name in enumerate(names):
+        if name.startswith("t_"):
+            rows[k] = tension_rows[line.span_index(name[2:])]
+        else:
+            rows[k, index[name]] = 1.0
+    return rows
 
 
 def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -104,7 +124,14 @@ class LinearModel:
     C_full, B_u, B_d : scipy.sparse.csr_array
         Assembled right-hand side: ``M ẋ = C_full x + B_u u + B_d d``.
     C_out : scipy.sparse.csr_array
-        Output selection (load-cell tensions, driven-roller speeds).
+        Output matrix of ``outputs`` (load-cell tensions, driven-roller speeds): a selection of
+        states on an elastic web; on a damped one the tension rows are those of ``C_tension``.
+    C_tension : scipy.sparse.csr_array
+        Measured tension of every span (what acts on the rollers and a load cell reads) in the
+        states, shape (n_spans, n), span order: ``δt_j = δt_e,j`` (the state) on an elastic web,
+        ``δt_e,j + c δ(λ̇/λ)_j`` on a damped one (speed entries ``± c/L_j``, kinematic; mass balance
+        ``c/L_j`` and ``-c λ_j/(λ_{j-1} L_j)``, and tension entries from the stretches in λ̇/λ).
+        Scaled models: ``δt̃`` in the scaled states.
     zones : mapping zone name -> ZoneBlock
     x_op : mapping state name -> float
         Operating-point value of each state (physical units).
@@ -126,6 +153,7 @@ class LinearModel:
     B_u: sp.csr_array
     B_d: sp.csr_array
     C_out: sp.csr_array
+    C_tension: sp.csr_array = field(repr=False)
     zones: Mapping[str, ZoneBlock] = field(repr=False)
     x_op: Mapping[str, float] = field(repr=False)
 
@@ -145,9 +173,16 @@ class LinearModel:
         """Output matrix (sparse, shape (n_y, n))."""
         return self.C_out
 
+    def measurement_matrix(self, names) -> np.ndarray:
+        """Rows of the measured signals ``names`` (``t_<span>`` of any span, ``v_<roller>`` of any
+        roller) in the model's states, dense, shape (len(names), n): what a controller that
+        measures them sees (:func:`measurement_rows`)."""
+        return measurement_rows(self.line, self.states, self.C_tension.toarray(), names)
+
     @property
     def D(self) -> np.ndarray:
-        """Feed-through, zero (shape (n_y, n_u + n_d))."""
+        """Feed-through, zero (shape (n_y, n_u + n_d)): the damping term of a tension output
+        depends on the speeds, not on the inputs."""
         return np.zeros((len(self.outputs), len(self.inputs) + len(self.disturbances)))
 
     @property
