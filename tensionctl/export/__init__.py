@@ -123,7 +123,7 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
     header = (f"# Drive parameters of controller '{controller.name}' (tensionctl {__version__}), next to "
               f"{', '.join(texts)}.\n"
               "# PI gains also as Tn = kp/ki (s); feed-forward split into named torques (N m). SI units.\n")
-    texts[params_name] = header + yaml.safe_dump(doc, sort_keys=False, width=110)
+    texts[params_name] = header + yaml.safe_dump(doc, sort_keys=False, width=110, default_flow_style=None)
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     files = []
