@@ -32,6 +32,7 @@ from .verify import Engine, ScenarioKind, builtin_scenario, simulate, simulate_l
 from .verify.scenarios import MAX_DURATION, find_scenario, scenarios_from
 from .verify.simulate import MAX_STEPS, MAX_STEPS_PYTHON, SimulationLimitError, plan_run
 from .verify.check import requirements_from
+from .verify.envelope import envelope_from, envelope_points
 from .verify.check import CHECK_HEADERS, check_file, check_table
 from .errors import LineError, LineFileError, OperatingPointError, ScalingError
 from .linefile import load_line
@@ -290,6 +291,7 @@ def validate(files: tuple[str, ...]) -> None:
         operating_point(line)
         try:
             requirements_from(spec)
+            envelope_points(line, envelope_from(spec.envelope))
             scenarios = scenarios_from(spec.scenarios, line)
         except LineError as exc:
             raise LineFileError(file, exc.path, exc.problem) from None

@@ -88,6 +88,7 @@ class DesignSchema(_Schema):
     controllers: Any = None
     requirements: Any = None
     scenarios: Any = None
+    envelope: Any = None
 
 
 LINE_KEYS = tuple(LineSchema.model_fields)

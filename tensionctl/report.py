@@ -28,6 +28,7 @@ from .scaling import scaled_parameters
 from .tables import params_text
 from .verify.check import CHECK_HEADERS, check_design, check_table, requirements_from
 from .verify.scenarios import builtin_scenario, scenarios_from
+from .verify.envelope import envelope_from, envelope_points
 from .verify.robustness import default_forms, form_matrix
 from .verify.simulate import simulate, simulate_linear
 
@@ -96,6 +97,7 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     try:
         scenarios_from(design.scenarios, line)  # bad scenarios are input errors: before any work
         requirements_from(design)
+        envelope_points(line, envelope_from(design.envelope))
     except LineError as exc:
         raise LineFileError(str(path), exc.path, exc.problem) from None
     # every controller designed before anything is written: a design that cannot be met leaves

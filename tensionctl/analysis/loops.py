@@ -73,7 +73,8 @@ def loop_model(controller: Controller, line: Line | None = None, material: Mater
     of the model on long lines and only :func:`disturbance_to_tension` needs it.
     """
     line = controller.line if line is None else line
-    K = controller.as_statespace(discrete=discrete)
+    # the gains the controller schedules at this line's roll radii (it measures them)
+    K = controller.as_statespace(discrete=discrete, radii=(line.rollers[0].radius, line.rollers[-1].radius))
     dt = K.dt if K.isdtime(strict=True) else None
     model = linearize(line, "exact", material=material)
     A = model.A.toarray()

@@ -366,12 +366,15 @@ class Controller(ABC):
         """
 
     @abstractmethod
-    def as_statespace(self, discrete: bool | None = None) -> control.StateSpace:
+    def as_statespace(self, discrete: bool | None = None,
+                      radii: tuple[float, float] | None = None) -> control.StateSpace:
         """Linear form without saturation or feed-forward, in deviations from the operating point.
 
         Inputs are ``measurement_names`` (without the radii) then ``reference_names``, outputs
         the input deviations ``u_<roller>``.  ``discrete`` defaults to whether the design has a
-        sample time.
+        sample time.  ``radii`` = (unwind, rewind) roll radii, m, at which gain schedules are
+        evaluated (the controller measures them; default the design line's current radii):
+        the loop around a line at other radii uses the gains the controller would use there.
         """
 
     def _dt(self, dt: float | None) -> float:

@@ -291,11 +291,12 @@ class LQRController(Controller):
         self._z += np.where(worsen, 0.0, dz)
         return u_sat
 
-    def as_statespace(self, discrete: bool | None = None) -> control.StateSpace:
+    def as_statespace(self, discrete: bool | None = None,
+                      radii: tuple[float, float] | None = None) -> control.StateSpace:
         discrete = self.sample_time is not None if discrete is None else discrete
         if discrete and self.sample_time is None:
             raise ValueError(f"controller {self.name!r} is continuous; give discrete=False")
-        R0, Rn = self.line.rollers[0].radius, self.line.rollers[-1].radius
+        R0, Rn = (self.line.rollers[0].radius, self.line.rollers[-1].radius) if radii is None else radii
         nx, nz, nu = len(self._layout), len(self._z), len(self.input_names)
         nr = len(self.reference_names)
         G = self._reference_map(nx, nr)

@@ -352,12 +352,14 @@ class MPCController(Controller):
         if shifted_miss < _SHIFT_FACTOR * np.abs(last.x0 - x0).max():
             self.solver.warm_start(x=last.z[self._shift_x], y=last.y[self._shift_y])
 
-    def as_statespace(self, discrete: bool | None = None) -> control.StateSpace:
+    def as_statespace(self, discrete: bool | None = None,
+                      radii: tuple[float, float] | None = None) -> control.StateSpace:
         """The unconstrained MPC law (no active bounds) as a discrete linear system, deviations.
 
         Then the first move is linear: ``ũ_0 = -K_x x̃_0 - K_d d̂ + K_u ũ_{-1} + K_r ỹ_ref``.
         Controller states: the estimate d̂, the last measured x̃ and the last input ũ (scaled
-        internally; inputs and outputs in physical units).
+        internally; inputs and outputs in physical units).  ``radii`` is accepted and unused:
+        the MPC's model is the design line's at its current radii (not scheduled).
         """
         if discrete is False:
             raise ValueError("MPC is a discrete-time controller")

@@ -434,11 +434,12 @@ class PIController(Controller):
         self._It += np.where(grow_t, 0.0, dt * kit * e_t)
         return u_sat
 
-    def as_statespace(self, discrete: bool | None = None) -> control.StateSpace:
+    def as_statespace(self, discrete: bool | None = None,
+                      radii: tuple[float, float] | None = None) -> control.StateSpace:
         discrete = self.sample_time is not None if discrete is None else discrete
         if discrete and self.sample_time is None:
             raise ValueError(f"controller {self.name!r} is continuous; give discrete=False")
-        R0, Rn = self.line.rollers[0].radius, self.line.rollers[-1].radius
+        R0, Rn = (self.line.rollers[0].radius, self.line.rollers[-1].radius) if radii is None else radii
         kpv, kiv, kpt, kit = self.gains_at(R0, Rn)
         T = self.sample_time if discrete else None
         nt, nd = len(self._tz), len(self.zones)

@@ -318,6 +318,7 @@ class Design:
     requirements: Any = None
     scenarios: Any = None
     source: str | None = None
+    envelope: Any = None
 
     def controller(self, name: str) -> ControllerSettings:
         for c in self.controllers:
@@ -362,7 +363,7 @@ def design_from_mapping(data: Any) -> Design:
             for band in ("tension_band", "speed_band"):
                 if getattr(c, band)[0] >= getattr(c, band)[1]:
                     raise LineError(f"controllers[{i}].{band}", "lower fraction must be below the upper one")
-    return Design(line, specs, data.get("requirements"), data.get("scenarios"))
+    return Design(line, specs, data.get("requirements"), data.get("scenarios"), envelope=data.get("envelope"))
 
 
 def load_design(path: str | os.PathLike[str]) -> Design:
@@ -379,4 +380,4 @@ def load_design(path: str | os.PathLike[str]) -> Design:
         design = design_from_mapping(data)
     except LineError as exc:
         raise LineFileError(file, exc.path, exc.problem) from None
-    return Design(design.line, design.controllers, design.requirements, design.scenarios, file)
+    return Design(design.line, design.controllers, design.requirements, design.scenarios, file, design.envelope)

@@ -41,10 +41,11 @@ from ..analysis.loops import ActuatorMargins, LoopReport, loop_report
 from ..design.base import Controller, design_from_file
 from ..design.gains import GainFileError, gain_file_controllers, load_gains
 from ..design.settings import ControllerSettings, Design, load_design, plain_schema_error
-from ..errors import LineError, LineFileError
+from ..errors import LineError, LineFileError, OperatingPointError
 from ..forms import ModelForm
 from ..line import Line, RollEquation, Transport
 from ..materials import MaterialKind
+from .envelope import EnvelopePoint, envelope_from, envelope_points
 from .scenarios import MAX_DURATION, builtin_scenario, scenarios_from
 from .simulate import SimulationLimitError, plan_run, simulate
 
@@ -194,6 +195,17 @@ class CheckRow:
     """Roll equation of the plant the row was checked on."""
     design_form: str = ""
     """Model form the controller was designed on (:attr:`ModelForm.label`)."""
+    points: int = 1
+    """Envelope points the row's worst values are taken over."""
+    gm_point: str = ""
+    pm_point: str = ""
+    dm_point: str = ""
+    disk_point: str = ""
+    step_point: str = ""
+    unstable_point: str = ""
+    """Labels of the envelope points where each worst value occurs (the first unstable one)."""
+    envelope: list[dict[str, Any]] = field(default_factory=list)
+    """Per envelope point: where it is and the margins there (empty for a one-point envelope)."""
     sample_time: float | None = None
     gm_input: str = ""
     gm_frequency: float = math.nan
@@ -225,11 +237,40 @@ class CheckRow:
                    pm_input=pm.input, pm_frequency=pm.margins.pm_frequency, dm_input=dm.input,
                    actuators=list(rep.actuators))
 
+    def _at_point(self, text: str, point: str) -> str:
+        return f"{text}, {point}" if point and self.points > 1 else text
+
     def gm_at(self) -> str:
-        return _where(self.gm_input, self.gm_frequency, self.sample_time)
+        return self._at_point(_where(self.gm_input, self.gm_frequency, self.sample_time), self.gm_point)
 
     def pm_at(self) -> str:
-        return _where(self.pm_input, self.pm_frequency, self.sample_time)
+        return self._at_point(_where(self.pm_input, self.pm_frequency, self.sample_time), self.pm_point)
+
+    @classmethod
+    def over_envelope(cls, file: str, ctrl: Controller, law: str, reports: list[tuple[EnvelopePoint, LoopReport]]) -> "CheckRow":
+        """The row of the worst envelope point for each margin (the first point's actuators)."""
+        row = cls.from_report(file, ctrl, law, reports[0][1])
+        row.points = len(reports)
+        if len(reports) == 1:
+            return row
+        unstable = [p for p, r in reports if not r.stable]
+        row.stable = not unstable
+        row.unstable_point = unstable[0].label if unstable else ""
+        gm_p, gm = min(((p, r.worst("gain_margin_db")) for p, r in reports), key=lambda t: t[1].margins.gain_margin_db)
+        pm_p, pm = min(((p, r.worst("phase_margin_deg")) for p, r in reports), key=lambda t: t[1].margins.phase_margin_deg)
+        dm_p, dm = min(((p, r.worst("delay_margin")) for p, r in reports), key=lambda t: t[1].margins.delay_margin)
+        disk_p, disk = min(((p, r) for p, r in reports), key=lambda t: t[1].disk_margin)
+        row.gain_margin_db, row.gm_input, row.gm_frequency, row.gm_point = (
+            gm.margins.gain_margin_db, gm.input, gm.margins.gm_frequency, gm_p.label)
+        row.phase_margin_deg, row.pm_input, row.pm_frequency, row.pm_point = (
+            pm.margins.phase_margin_deg, pm.input, pm.margins.pm_frequency, pm_p.label)
+        row.delay_margin, row.dm_input, row.dm_point = dm.margins.delay_margin, dm.input, dm_p.label
+        row.disk_margin, row.disk_method, row.disk_point = disk.disk_margin, disk.disk_method, disk_p.label
+        row.envelope = [dict(p.as_dict(), label=p.label, stable=r.stable, gain_margin_db=float(r.gain_margin_db),
+                             phase_margin_deg=float(r.phase_margin_deg), disk_margin=float(r.disk_margin),
+                             delay_margin_s=float(r.worst("delay_margin").margins.delay_margin))
+                        for p, r in reports]
+        return row
 
     def as_dict(self) -> dict[str, Any]:
         """Plain Python numbers, lists and strings (write with ``tensionctl._json.dumps``: a
@@ -249,6 +290,11 @@ class CheckRow:
                 "sample_time_s": self.sample_time,
                 "overshoot_pct": f(self.overshoot_pct), "settling_time_s": f(self.settling_time),
                 "requirements": self.requirements,
+                "envelope_points": self.points,
+                "worst_points": {"gain_margin": self.gm_point or None, "phase_margin": self.pm_point or None,
+                                 "delay_margin": self.dm_point or None, "disk_margin": self.disk_point or None,
+                                 "step": self.step_point or None, "first_unstable": self.unstable_point or None},
+                "envelope": self.envelope,
                 "actuators": [a.as_dict() for a in self.actuators]}
 
 
@@ -269,7 +315,7 @@ class CheckReport:
 
 def _judge(row: CheckRow, req: Requirements) -> None:
     if not row.stable:
-        row.failures.append("closed loop unstable")
+        row.failures.append("closed loop unstable" + (f" ({row.unstable_point})" if row.unstable_point else ""))
         return
     if row.gain_margin_db < req.gain_margin_db:
         row.failures.append(f"gain margin {row.gain_margin_db:.2f} dB < {req.gain_margin_db:g} ({row.gm_at()})")
@@ -278,9 +324,10 @@ def _judge(row: CheckRow, req: Requirements) -> None:
     if req.delay_margin is not None and row.delay_margin < req.delay_margin:
         samples = f", {row.delay_margin_samples:.2f} samples" if row.sample_time else ""
         row.failures.append(f"delay margin {row.delay_margin * 1e3:.3g} ms < {req.delay_margin * 1e3:g} ms "
-                            f"({row.dm_input}{samples})")
+                            f"({row._at_point(row.dm_input + samples, row.dm_point)})")
     if row.disk_margin < req.disk_margin:
-        row.failures.append(f"disk margin {row.disk_margin:.3f} < {req.disk_margin:g} ({row.disk_method})")
+        row.failures.append(f"disk margin {row.disk_margin:.3f} < {req.disk_margin:g} "
+                            f"({row._at_point(row.disk_method, row.disk_point)})")
 
 
 def _limits(req: Requirements) -> dict[str, Any]:
@@ -305,6 +352,41 @@ def _plan_step(line: Line, settings: ControllerSettings, req: Requirements, req_
         raise LineError(path, f"controller {settings.name!r}: {exc}") from None
 
 
+def _report(ctrl: Controller, form: ModelForm, point: EnvelopePoint) -> LoopReport:
+    try:
+        return loop_report(ctrl, form.on(point.line), form.material)
+    except (OperatingPointError, LineError) as exc:
+        raise LineError("envelope", f"the line has no operating point at the envelope point {point.label} "
+                        f"({form.label}): {exc}") from None
+
+
+def _judge_step(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint],
+                step: StepRequirements) -> None:
+    """The setpoint step on the nonlinear plant of ``form`` at every envelope point: the worst
+    overshoot and settling time (each with its point) and any run that did not end ``ok``."""
+    worst: dict[str, tuple[float, str]] = {"overshoot_pct": (-math.inf, ""), "settling_time": (-math.inf, "")}
+    for p in points:
+        plant = form.on(p.line)
+        res = simulate(plant, ctrl, builtin_scenario("setpoint-step", plant, duration=step.duration),
+                       material=form.material)
+        if res.status != "ok":
+            row.failures.append(f"step run {res.status}" + (f" ({p.label})" if len(points) > 1 else ""))
+        for key in worst:
+            vals = [m[key] for m in res.metrics.values()]
+            v = max(vals) if vals else math.nan
+            if not v <= worst[key][0]:  # nan (never settled) is the worst
+                worst[key] = (v, p.label)
+    row.overshoot_pct, over_at = worst["overshoot_pct"]
+    row.settling_time, settle_at = worst["settling_time"]
+    row.step_point = over_at if step.overshoot_pct is not None else settle_at
+    if step.overshoot_pct is not None and not row.overshoot_pct <= step.overshoot_pct:
+        row.failures.append(f"overshoot {row.overshoot_pct:.1f} % > {step.overshoot_pct:g}"
+                            + row._at_point("", over_at).replace(", ", " (", 1) + (")" if row.points > 1 else ""))
+    if step.settling_time is not None and not row.settling_time <= step.settling_time:
+        row.failures.append(f"settling {row.settling_time:.2f} s > {step.settling_time:g}"
+                            + row._at_point("", settle_at).replace(", ", " (", 1) + (")" if row.points > 1 else ""))
+
+
 def check_design(design: Design, gains: str | None = None) -> CheckReport:
     """Check every controller of ``design``, or, with ``gains``, the controllers that gain file
     holds (each must be a controller of the design file; the others are skipped and listed)."""
@@ -324,6 +406,7 @@ def check_design(design: Design, gains: str | None = None) -> CheckReport:
         chosen = [c for c in design.controllers if c.name in held]
         skipped = [(c.name, f"not in the gain file {os.path.basename(gains)}") for c in design.controllers
                    if c.name not in held]
+    points = envelope_points(line, envelope_from(design.envelope))
     rows: list[CheckRow] = []
     for settings in chosen:
         index = design.controllers.index(settings)
@@ -332,28 +415,16 @@ def check_design(design: Design, gains: str | None = None) -> CheckReport:
         if wants_step:  # refuse a step run beyond the simulator's caps before designing anything
             _plan_step(line, settings, req, req_all)
         ctrl = load_gains(gains, line, settings.name) if gains else design_from_file(settings, line, file, index)
-        own = ModelForm.of(line)
         for form in req.forms(line):
-            plant = form.on(line)
-            row = CheckRow.from_report(file, ctrl, form.material.value, loop_report(ctrl, plant, form.material))
+            reports = [(p, _report(ctrl, form, p)) for p in points]
+            row = CheckRow.over_envelope(file, ctrl, form.material.value, reports)
             row.transport = form.transport.value
             row.roll_equation = form.roll_equation.value
             row.design_form = ctrl.form.label
             row.requirements = _limits(req)
             _judge(row, req)
-            if wants_step and row.stable:  # the step on this plant form's nonlinear plant
-                res = simulate(plant, ctrl, builtin_scenario("setpoint-step", plant, duration=req.step.duration),
-                               material=form.material)
-                overs = [m["overshoot_pct"] for m in res.metrics.values()]
-                settle = [m["settling_time"] for m in res.metrics.values()]
-                row.overshoot_pct = max(overs) if overs else math.nan
-                row.settling_time = max(settle) if settle else math.nan
-                if res.status != "ok":
-                    row.failures.append(f"step run {res.status}")
-                if req.step.overshoot_pct is not None and not row.overshoot_pct <= req.step.overshoot_pct:
-                    row.failures.append(f"overshoot {row.overshoot_pct:.1f} % > {req.step.overshoot_pct:g}")
-                if req.step.settling_time is not None and not row.settling_time <= req.step.settling_time:
-                    row.failures.append(f"settling {row.settling_time:.2f} s > {req.step.settling_time:g}")
+            if wants_step and row.stable:  # the step on the nonlinear plant of this form, at every point
+                _judge_step(row, ctrl, form, points, req.step)
             rows.append(row)
     return CheckReport(file, rows, skipped)
 
