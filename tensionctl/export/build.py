@@ -12,8 +12,9 @@ statements follow those steps operation by operation, in their order of evaluati
   giving the speed-reference correction, the speed PI on top of the feed-forward, saturation
   and anti-windup by conditional integration (an integrator that would push a clipped input
   further is held);
-* LQR: ``u = u_ff - K_x (y - x_ref) - K_z z``, saturation, and each integral held when its
-  growth would push a clipped input further;
+* LQR: ``u = u_ff - K_x (x - x_ref) - K_z z``, saturation, and each integral held when its
+  growth would push a clipped input further; ``x - x_ref`` is ``y - x_ref``, or on a damped web
+  (when the controller carries a measurement map) ``C_y⁻¹ (y - y_op) + (x_op - x_ref)``;
 * feed-forward: the steady torque at the reference tensions and speed at the measured radii
   plus ``J(R)/(η R) · a`` of the speed reference's change (:class:`~tensionctl.design.base.Feedforward`).
 """
@@ -399,10 +400,12 @@ def _radii_use(scheduled: bool, feedforward: bool) -> str:
 
 def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
     cs = compiled_step(ctrl)
-    if len(cs.params) != 14 or len(cs.feedforward) != 13:
+    if len(cs.params) not in (14, 18) or len(cs.feedforward) != 13:
         raise ExportError(f"tensionctl.export does not know this LQR step's layout ({len(cs.params)} tables); "
                           "update tensionctl/export/build.py to the kernel's")
-    kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff, col, npts, radii_t, K, limits = cs.params
+    kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff, col, npts, radii_t, K, limits = cs.params[:14]
+    # a damped web's measurement map C_y^-1 (CSR) and operating point; none: the measurements are the states
+    mptr, mcol, mval, xop = cs.params[14:18] if len(cs.params) == 18 else ((), (), (), ())
     ff = _Feedforward(ctrl, cs.feedforward)
     line = ctrl.line
     b = _Builder()
@@ -419,14 +422,31 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
     tff = ff.tensions(b, [ref[k] for k in range(len(ctrl.reference_names) - 1)],
                       sorted({int(elem[i]) for i in range(nx) if kind[i] == 0} | set(ff.needed_spans())))
     ratio_all = ff.ratio
-    d = []
+    xrs = []
     for i in range(nx):
         if kind[i] == 0:
-            xr = tff[int(elem[i])]
+            xrs.append(tff[int(elem[i])])
         else:
             rt = float(ratio_all[int(elem[i])])
-            xr = v_line if _is_one(rt) else _f(rt) * v_line
-        d.append(b.let(f"dx_{i}", meas[i] - xr, f"deviation of {layout[i]} from its reference"))
+            xrs.append(v_line if _is_one(rt) else _f(rt) * v_line)
+    d = []
+    if len(mptr) == 0:
+        for i in range(nx):
+            d.append(b.let(f"dx_{i}", meas[i] - xrs[i], f"deviation of {layout[i]} from its reference"))
+    else:
+        b.comment("damped web: the states from the measurements, x - x_ref = C_y^-1 (y - y_op) + (x_op - x_ref)")
+        XOP = b.const("XOP", xop, "operating point of the states (measurement order)")
+        MAP = b.const("CYINV", mval, "nonzero entries of the measurement map C_y^-1, row by row")
+        ym = {c: b.let(f"ym_{c}", meas[c] - XOP[c], f"measured {layout[c]} from its operating point")
+              for c in sorted({int(c) for c in mcol})}
+        for i in range(nx):
+            acc: Expr | None = None
+            for p in range(int(mptr[i]), int(mptr[i + 1])):
+                term = MAP[p] * ym[int(mcol[p])]
+                acc = term if acc is None else acc + term
+            rest = XOP[i] - xrs[i]
+            d.append(b.let(f"dx_{i}", rest if acc is None else acc + rest,
+                           f"deviation of the state {layout[i]} from its reference"))
     accel = _acceleration(b, started, last_v, v_line, Ts, ff.enabled)
     b.comment("feed-forward at the setpoints")
     u_ff = ff.inputs(b, tff, v_line, accel, R0, Rn)

@@ -19,6 +19,7 @@ from tensionctl.design import LQRSettings, PISettings, design_controller, load_d
 from tensionctl.design.base import Controller
 
 DESIGNS = Path(__file__).parents[2] / "designs"
+DAMPED_WEB = {**FILM["web"], "damping": 600.0}  # N s: c/(E A) = 10 ms
 
 
 def c_compiler() -> str | None:
@@ -65,6 +66,10 @@ def controller_cases() -> list:
                                      transport="mass-balance")),
         ("film-lqr-centralised", film(LQRSettings(name="lqr-c", sample_time=1e-3, structure="centralised"),
                                       transport="mass-balance")),
+        # a damped web (Kelvin-Voigt, relaxation time 10 ms): whatever the design makes of the
+        # damping, the exported step must still be the controller's own
+        ("film-lqr-damped", film(LQRSettings(name="lqr-d", sample_time=1e-3), web=DAMPED_WEB)),
+        ("film-pi-damped", film(PISettings(name="pi-d", sample_time=1e-3), web={**DAMPED_WEB, "damping": 60.0})),
     ]
     return [pytest.param(factory, id=name) for name, factory in cases]
 
