@@ -351,13 +351,16 @@ def lqr_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tu
     ``C = (kind (int, nx), elem (int, nx), int_state (int, nz), ns (int, nb), ni (int, nb),
     nu (int, nb), xrows (int, nb × max ns), urows (int, nb × max nu), zoff (int, nb),
     col (int, nb), npts (int, nb), radii (nb, P), K (nb, P, max nu, max ns + max ni),
-    limits)``: the layout of the measured states (``kind`` 0 tension of span ``elem``, 1 speed
-    of roller ``elem``), the integrated states, and each block's rows, columns and gain
-    schedule.  ``S = (z, mem, x_ref, e_int, push, t_work)``: integrals, ``mem = [last speed
-    reference (nan at start)]`` and scratch.
+    limits, mptr (int), mcol (int), mval, xop)``: the layout of the measured states (``kind`` 0
+    tension of span ``elem``, 1 speed of roller ``elem``), the integrated states, each block's
+    rows, columns and gain schedule, and on a damped web the measurement map ``C_y⁻¹`` in CSR
+    form with the operating point ``xop`` (state deviation ``C_y⁻¹ (y - xop) + xop - x_ref``;
+    ``mptr`` empty: the measurements are the states).  ``S = (z, mem, x_ref, e_int, push,
+    t_work, dev)``: integrals, ``mem = [last speed reference (nan at start)]`` and scratch.
     """
-    kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff, col, npts, radii, K, limits = C
-    z, mem, x_ref, e_int, push, t_work = S
+    kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff, col, npts, radii, K, limits = C[:14]
+    mptr, mcol, mval, xop = C[14], C[15], C[16], C[17]
+    z, mem, x_ref, e_int, push, t_work, dev = S
     nx = kind.shape[0]
     R0, Rn = y[nx], y[nx + 1]
     v_line = r[r.shape[0] - 1]
@@ -367,8 +370,17 @@ def lqr_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tu
         x_ref[i] = t_work[elem[i]] if kind[i] == 0 else ratio[elem[i]] * v_line
     accel = _acceleration(mem, v_line, dt)
     feedforward_into(FF, r, v_line, accel, R0, Rn, t_work, u)
+    if mptr.shape[0] == 0:
+        for i in range(nx):
+            dev[i] = y[i] - x_ref[i]
+    else:  # a damped web: the state from the load cells' t_e + c λ̇/λ
+        for i in range(nx):
+            acc = 0.0
+            for p in range(mptr[i], mptr[i + 1]):
+                acc += mval[p] * (y[mcol[p]] - xop[mcol[p]])
+            dev[i] = acc + (xop[i] - x_ref[i])
     for q in range(int_state.shape[0]):
-        e_int[q] = y[int_state[q]] - x_ref[int_state[q]]
+        e_int[q] = dev[int_state[q]]
     for b in range(bns.shape[0]):
         n = npts[b]
         j, w, exact = _where(radii[b], n, _radius(col[b], radii[b, 0], R0, Rn))
@@ -378,7 +390,7 @@ def lqr_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tu
             acc_x = 0.0
             for c in range(ns):
                 s = xrows[b, c]
-                acc_x += _gain(K, b, j, j1, w, exact, a, c) * (y[s] - x_ref[s])
+                acc_x += _gain(K, b, j, j1, w, exact, a, c) * dev[s]
             acc_z = 0.0
             for c in range(ni):
                 acc_z += _gain(K, b, j, j1, w, exact, a, ns + c) * z[zoff[b] + c]

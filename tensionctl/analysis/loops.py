@@ -1,7 +1,8 @@
 """Closed loops of a controller around a line's linear model, and their margins.
 
 The plant is the exact linear model of the line (the chosen material law, current radii) in
-physical units; sampled designs see its zero-order-hold discretisation (margins in discrete
+physical units, measured as its sensors read it (:meth:`LinearModel.measurement_matrix`: on a
+damped web a load cell reads ``t_e + c λ̇/λ``, not the tension state t_e); sampled designs see its zero-order-hold discretisation (margins in discrete
 time).  The controller is its linear form (:meth:`Controller.as_statespace`), references held.
 
 * :func:`closed_loop_poles`: every loop closed (margins of an unstable loop mean nothing).
@@ -62,6 +63,11 @@ class LoopModel:
     """Continuous plant state matrix (1/s), shape (n, n); ``A`` is its zero-order hold when sampled."""
     Bc: np.ndarray | None = None
     """Continuous plant input matrix, shape (n, m), columns in ``inputs`` order."""
+    Ct: np.ndarray | None = None
+    """Measured span tensions (what a load cell reads: damping included) in the plant states,
+    shape (n_spans, n), span order; None: the tension states themselves."""
+    spans: tuple[str, ...] = ()
+    """Span names, the rows of ``Ct``."""
 
 
 def loop_model(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None,
@@ -80,9 +86,9 @@ def loop_model(controller: Controller, line: Line | None = None, material: Mater
     A = model.A.toarray()
     B = model.B_u.toarray() / model.M[:, None]
     meas = [n for n in K.input_labels if not n.startswith("r_")]
-    Cm = np.zeros((len(meas), model.n_states))
-    for k, name in enumerate(meas):
-        Cm[k, model.states.index(name)] = 1.0
+    # the plant's measured signals: a tension is the load cell's reading (on a damped web
+    # t_e + c λ̇/λ, with speed entries), a speed its state
+    Cm = model.measurement_matrix(meas)
     order = [model.inputs.index(u) for u in K.output_labels]
     Ac, Bc = A, B[:, order]
     Bd = model.B_d.toarray() / model.M[:, None] if disturbances else None
@@ -94,7 +100,8 @@ def loop_model(controller: Controller, line: Line | None = None, material: Mater
     nm = len(meas)
     return LoopModel(A, B, Cm, np.asarray(K.A, float), np.asarray(K.B, float)[:, :nm],
                      np.asarray(K.C, float), np.asarray(K.D, float)[:, :nm], dt, tuple(K.output_labels),
-                     Bd, model.states, model.disturbances, Ac, Bc)
+                     Bd, model.states, model.disturbances, Ac, Bc, model.C_tension.toarray(),
+                     tuple(s.name for s in model.line.spans))
 
 
 def _ss(A, B, C, D, dt):
@@ -129,14 +136,17 @@ def input_loop(lm: LoopModel) -> control.StateSpace:
 
 def disturbance_to_tension(lm: LoopModel, roller: str, span: str) -> control.StateSpace:
     """Closed loop (all loops closed) from the torque disturbance on ``roller`` (N m) to the
-    tension of ``span`` (N)."""
+    tension of ``span`` (N; the measured tension, ``t_e + c λ̇/λ`` on a damped web)."""
     if lm.Bd is None:
         raise ValueError("loop model built without disturbance inputs (loop_model(..., disturbances=True))")
     A, *_ = _closed(lm, np.zeros(len(lm.inputs), bool))
     nk = lm.Ak.shape[0]
     Bw = np.vstack([lm.Bd[:, [lm.disturbances.index(f"d_{roller}")]], np.zeros((nk, 1))])
     C = np.zeros((1, A.shape[0]))
-    C[0, lm.states.index(f"t_{span}")] = 1.0
+    if lm.Ct is not None and span in lm.spans:  # the measured tension (damping included)
+        C[0, : lm.Ct.shape[1]] = lm.Ct[lm.spans.index(span)]
+    else:
+        C[0, lm.states.index(f"t_{span}")] = 1.0
     return _ss(A, Bw, C, np.zeros((1, 1)), lm.dt)
 
 

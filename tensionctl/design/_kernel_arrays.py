@@ -98,12 +98,23 @@ def _lqr(ctrl) -> tuple[tuple, tuple]:
         K[b, :n, : bnu[b], : bns[b] + bni[b]] = blk.K
         K[b, n:] = K[b, n - 1]
     zoff = _i(np.concatenate(([0], np.cumsum(bni)[:-1])))
+    # a damped web's measurement map C_y⁻¹ (LQRController._meas_map) in CSR form; empty: none
+    if ctrl._meas_map is None:
+        mptr, mcol, mval, xop = _i([]), _i([]), np.zeros(0), np.zeros(0)
+    else:
+        Mm = np.asarray(ctrl._meas_map, float)
+        nz = Mm != 0.0
+        mptr = _i(np.concatenate(([0], np.cumsum(nz.sum(axis=1)))))
+        mcol = _i(np.nonzero(nz)[1])
+        mval = Mm[nz]
+        xop = np.asarray(ctrl._x_op, float)
     params = (kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff,
               _i([-1 if c is None else c for c in ctrl._roll_col]), _i([len(b.radii) for b in blocks]),
-              _padded([np.asarray(b.radii, float) for b in blocks], width), K, np.asarray(ctrl.limits, float))
+              _padded([np.asarray(b.radii, float) for b in blocks], width), K, np.asarray(ctrl.limits, float),
+              mptr, mcol, mval, xop)
     state = (ctrl._z.copy(), np.array([math.nan if ctrl._last_v_ref is None else ctrl._last_v_ref]),
              np.zeros(len(kind)), np.zeros(len(int_state)), np.zeros(len(ctrl.input_names)),
-             np.zeros(line.n_spans))
+             np.zeros(line.n_spans), np.zeros(len(kind)))
     return params, state
 
 

@@ -6,6 +6,12 @@ the tracking errors (the zone's load-cell tension; the master's speed), inputs `
 cost ``∫ x'Qx + z'Q_z z + u'Ru`` has Bryson weights: 1/(allowed deviation)².  Continuous
 designs solve the CARE; sampled designs the DARE of the zero-order-hold model with forward-
 Euler integrators.  The law is ``u = u_ff - K_x (x - x_ref) - K_z z``.
+
+The states are the linear model's: on a damped web (``web.damping``) its tension states are the
+elastic tensions t_e, while a load cell reads ``t_e + c λ̇/λ``.  The controller recovers the
+state from its measurements through the model's (square, invertible) measurement map
+``y - y_op = C_y (x - x_op)``: ``x - x_ref = C_y⁻¹ (y - y_op) - (x_ref - x_op)``, so the
+measurement feedback is ``K C_y⁻¹`` (an elastic web has ``C_y = I`` and skips it).
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ from ..operating import operating_point
 from .base import Controller, DesignError, check_material, designs, interpolate, numerics, schedule_radii, torque_limits
 from .settings import LQRSettings, Structure
 
-__all__ = ["LQRBlock", "LQRDesign", "LQRController", "design_lqr", "interconnected_check", "InterconnectedCheck"]
+__all__ = ["LQRBlock", "LQRDesign", "LQRController", "design_lqr", "interconnected_check", "InterconnectedCheck",
+           "measurement_map"]
 
 
 @dataclass(frozen=True)
@@ -216,11 +223,42 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
     return LQRController(settings, line, material, tuple(blocks), tuple(designs))
 
 
+def measurement_map(line: Line, material, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(C_y⁻¹, x_op)`` of a full-state controller measuring ``names`` (every state of the
+    line's exact linear model, in model order) on a damped web; None on an elastic one, whose
+    measurements are the states (``C_y = I``).
+
+    ``C_y`` (:meth:`LinearModel.measurement_matrix`) does not depend on the roll radii (the
+    steady speeds and stretches do not), so one map serves every schedule point.
+
+    Raises
+    ------
+    DesignError
+        If the measured tensions do not determine the states (``C_y`` singular or nearly so: on
+        a mass-balance span whose ``c v / (L dt/dλ)`` is close to 1 the damping cancels the
+        stretch's own effect on the reading).
+    """
+    if line.web.damping == 0.0:
+        return None
+    model = linearize(line, "exact", material=material)
+    if tuple(model.states) != tuple(names):
+        raise DesignError("measurement map: the controller's states are not the model's")  # pragma: no cover
+    Cy = model.measurement_matrix(names)
+    if not np.linalg.cond(Cy) < 1e10:
+        raise DesignError(f"the measured tensions of the damped web (damping {line.web.damping:g} N s) do not "
+                          "determine the elastic tensions (the measurement map is singular); a full-state design "
+                          "cannot run on load cells here", "controllers")
+    x_op = np.array([model.x_op[n] for n in names])
+    return np.linalg.inv(Cy), x_op
+
+
 class LQRController(Controller):
     """State-feedback LQR with integral action, feed-forward, anti-windup and radius schedules.
 
     Measurements: every state of the linear model (all span tensions, all roller speeds; a
-    full-state design assumes them measured or estimated) and the roll radii.
+    full-state design assumes them measured or estimated) and the roll radii.  On a damped web
+    the measured tensions are the load cells' ``t_e + c λ̇/λ``; the step maps them to the
+    model's states by ``C_y⁻¹`` (module docstring).
     """
 
     def __init__(self, settings: LQRSettings, line: Line, material, blocks: tuple[LQRBlock, ...],
@@ -237,6 +275,9 @@ class LQRController(Controller):
         self._x_rows = [np.array([self._state_index[s] for s in b.states], int) for b in blocks]
         self._u_rows = [np.array([self.input_names.index(u) for u in b.inputs], int) for b in blocks]
         self._integrals = [name for b in blocks for name in b.integrals]
+        self._int_rows = np.array([self._state_index[n] for n in self._integrals], int)
+        mapped = measurement_map(line, material, self._layout)
+        self._meas_map, self._x_op = (None, None) if mapped is None else mapped
         self._reset_state()
 
     @property
@@ -273,13 +314,17 @@ class LQRController(Controller):
         accel = self._acceleration(r[-1], dt)
         u_ff = self.ff(r[:-1], r[-1], accel, R0, Rn) if self.settings.feedforward else self.u0
         u = u_ff.copy()
-        e_int = np.array([x[self._state_index[n]] for n in self._integrals]) - z_ref
+        if self._meas_map is None:
+            dev = x - x_ref
+        else:  # a damped web: the state from the load cells' t_e + c λ̇/λ
+            dev = self._meas_map @ (x - self._x_op) + (self._x_op - x_ref)
+        e_int = dev[self._int_rows]
         zi = 0
         dz_effect = np.zeros((len(self.input_names), len(self._z)))
         for k, b in enumerate(self.blocks):
             K = self.gain_at(k, R0, Rn)
             ns, ni = len(b.states), len(b.integrals)
-            xs = x[self._x_rows[k]] - x_ref[self._x_rows[k]]
+            xs = dev[self._x_rows[k]]
             u[self._u_rows[k]] -= K[:, :ns] @ xs + K[:, ns:] @ self._z[zi : zi + ni]
             dz_effect[np.ix_(self._u_rows[k], np.arange(zi, zi + ni))] = -K[:, ns:]
             zi += ni
@@ -313,9 +358,10 @@ class LQRController(Controller):
         for k, name in enumerate(self._integrals):
             Ci[k, self._state_index[name]] = 1.0
         A = np.zeros((nz, nz))
-        B = np.hstack([Ci, -Ci @ G])
+        My = np.eye(nx) if self._meas_map is None else self._meas_map  # state deviation = My (y - y_op)
+        B = np.hstack([Ci @ My, -Ci @ G])
         C = -Kz
-        D = np.hstack([-Kx, Kx @ G])
+        D = np.hstack([-Kx @ My, Kx @ G])
         names = dict(
             states=[f"Z_{n}" for n in self._integrals],
             inputs=list(self._layout) + list(self.reference_names),
@@ -361,9 +407,10 @@ def interconnected_check(controller: LQRController, plant_material=None) -> Inte
     B = model.B_u.toarray() / model.M[:, None]
     K = controller.as_statespace()
     Ts = controller.sample_time
-    # u = C_k z + D_k [x; r] with r = 0
-    Dx = K.D[:, : model.n_states]
-    Bx = K.B[:, : model.n_states]
+    # u = C_k z + D_k [y; r] with r = 0, y = Cm x the measurements (the states on an elastic web)
+    Cm = model.measurement_matrix(controller._layout)
+    Dx = K.D[:, : model.n_states] @ Cm
+    Bx = K.B[:, : model.n_states] @ Cm
     if Ts:
         Ad, Bd = zoh(A, B, Ts)
         Acl = np.block([[Ad + Bd @ Dx, Bd @ K.C], [Bx, K.A]])

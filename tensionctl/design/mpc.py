@@ -8,6 +8,13 @@ Offset-free tracking uses a constant state-disturbance model: each step estimate
 ``x̃_{k+1} = A x̃_k + B ũ_k + d̂``; any constant model error or load is absorbed by ``d̂`` and
 the tracked outputs settle on their references.
 
+On a damped web (``web.damping``) the model's tension states are the elastic tensions t_e and a
+load cell reads ``t_e + c λ̇/λ``: the step maps the measurements to the state by the model's
+measurement map, ``x̃ = C_y⁻¹ (y - y_op)`` (:func:`~tensionctl.design.lqr.measurement_map`),
+and the tracking cost weighs the tracked outputs as the model's output rows give them (the
+load cells' reading); the bands constrain the states (the elastic tensions, equal to the
+reading in steady state).
+
 QP over the horizon N (decision vector ``[x̃_1..x̃_N, ũ_0..ũ_{N-1}, ε]``)::
 
     min  Σ_k (C_y x̃_k - ỹ_ref)' Q_y (C_y x̃_k - ỹ_ref) + Σ_k Δũ_k' R_Δ Δũ_k + ρ Σ ε + ρ_2 ε'ε
@@ -37,6 +44,7 @@ import scipy.sparse as sp
 from ..line import Line
 from ..linear import linearize
 from .base import Controller, DesignError, check_material, designs, numerics
+from .lqr import measurement_map
 from .settings import MPCSettings
 
 __all__ = ["MPCController", "design_mpc", "MPCPrediction", "cvxpy_problem"]
@@ -119,6 +127,7 @@ class MPCController(Controller):
                 f"and Bode plots need) larger than {_DENSE_LIMIT:.0e}; shorten the horizon to at most "
                 f"{int(math.sqrt(_DENSE_LIMIT / (n * m)))}", "horizon")
         self.Ad, self.Bd = dm.Ad, dm.Bd[:, :m]
+        self._built_radii = (line.rollers[0].radius, line.rollers[-1].radius)
         self.n, self.m = n, m
         self.x_op = np.array([model.x_op[s] for s in model.states])
         self._layout = model.states
@@ -126,9 +135,10 @@ class MPCController(Controller):
         tracked = [f"t_{line.spans[z.setpoint_span].name}" for z in line.zones if z.setpoint_span is not None]
         tracked.append(f"v_{line.master}")
         self.tracked = tuple(tracked)
-        self.Cy = np.zeros((len(tracked), n))
-        for i, name in enumerate(tracked):
-            self.Cy[i, model.states.index(name)] = 1.0
+        self.Cy = model.measurement_matrix(tracked)  # a selection of states on an elastic web
+        self._y_op_tracked = np.array([self.x_op[model.states.index(name)] for name in tracked])
+        mapped = measurement_map(line, material, model.states)
+        self._meas_map = None if mapped is None else mapped[0]
         # scales: tensions by their zone setpoint, speeds by the line speed
         zone_setpoint = {}
         for z in line.zones:
@@ -199,7 +209,7 @@ class MPCController(Controller):
         self._l, self._u = self._l_fixed.copy(), self._u_fixed.copy()
         self._ref_gain = -2.0 * self.Cy_s.T @ self.Qy  # q of every x̃_k = ref_gain @ ỹ_ref
         self._rate_gain = -2.0 * self.Rd_s  # q of ũ_0 = rate_gain @ ũ_{-1}
-        self._y_op = self.Cy @ self.x_op
+        self._y_op = self._y_op_tracked  # the tracked outputs at the operating point
         self._master_ratio = float(self.ff.speed_ratio[self.line.master_index])
         # shifted warm start: the last solution one step further along the horizon
         nC = self.A_qp.shape[0]
@@ -300,11 +310,53 @@ class MPCController(Controller):
         self._x_prev = xs
         return xs, self._d
 
+    # ------------------------------------------------------ re-linearising
+    def _radii_moved(self, R0: float, Rn: float) -> bool:
+        """Whether a roll radius moved by more than ``relinearise`` of its core-to-full range
+        since the model was built."""
+        tol = self.settings.relinearise
+        if tol is None:
+            return False
+        for roll, R, built in ((self.line.rollers[0], R0, self._built_radii[0]),
+                               (self.line.rollers[-1], Rn, self._built_radii[1])):
+            if abs(R - built) > tol * (roll.full_radius - roll.core_radius):
+                return True
+        return False
+
+    def _at_radii(self, R0: float, Rn: float) -> "MPCController":
+        """A fresh MPC of the same settings with its model at roll radii ``(R0, Rn)`` (clamped to
+        [core, full]); its ``line`` is that line."""
+        u, r = self.line.rollers[0], self.line.rollers[-1]
+        R0 = min(max(float(R0), u.core_radius), u.full_radius)
+        Rn = min(max(float(Rn), r.core_radius), r.full_radius)
+        return MPCController(self.settings, self.line.with_radii({u.name: R0, r.name: Rn}), self.material)
+
+    def _relinearise(self, R0: float, Rn: float) -> None:
+        """Rebuild the model and the QP at radii ``(R0, Rn)``, keeping the controller's memory:
+        the last measured state and the disturbance estimate (deviations of tensions and speeds,
+        whose operating point does not depend on the radii) and the last applied input (its
+        deviation re-expressed around the new steady input; before any step, the steady input
+        there)."""
+        fresh = self._at_radii(R0, Rn)
+        u_last = self.u0 + self._u_prev * self.limits
+        for key in ("Ad", "Bd", "As", "Bs", "model", "u0", "op", "ff", "A_qp", "P_qp", "_l_fixed", "_u_fixed", "_l",
+                    "_u", "_q", "solver", "_cold_y", "_built_radii"):
+            setattr(self, key, getattr(fresh, key))
+        # no step since the last reset: no input applied yet, start from the steady one here
+        self._u_prev = np.zeros(self.m) if self._x_prev is None else (u_last - self.u0) / self.limits
+        self._solution, self._prediction = None, None  # the new QP starts cold
+        self.info.relinearised += 1
+
     def step(self, measurements, references, dt: float | None = None) -> np.ndarray:
         self._dt(dt)
         y = self._vector(measurements, self.measurement_names)
         r = self._vector(references, self.reference_names)
-        xs, d = self.estimate(y[:-2])
+        if self._radii_moved(y[-2], y[-1]):
+            self._relinearise(y[-2], y[-1])
+        x = y[:-2]
+        if self._meas_map is not None:  # a damped web: the state from the load cells' t_e + c λ̇/λ
+            x = self.x_op + self._meas_map @ (x - self.x_op)
+        xs, d = self.estimate(x)
         self._fill_vectors(xs, d, self._u_prev, self._y_ref(r))
         solver = self.solver
         solver.update(q=self._q, l=self._l, u=self._u)
@@ -358,11 +410,15 @@ class MPCController(Controller):
 
         Then the first move is linear: ``ũ_0 = -K_x x̃_0 - K_d d̂ + K_u ũ_{-1} + K_r ỹ_ref``.
         Controller states: the estimate d̂, the last measured x̃ and the last input ũ (scaled
-        internally; inputs and outputs in physical units).  ``radii`` is accepted and unused:
-        the MPC's model is the design line's at its current radii (not scheduled).
+        internally; inputs and outputs in physical units).  With ``radii``, the law of the MPC
+        re-linearised there (``relinearise``): the model the controller would hold at those
+        radii; without ``relinearise`` (null) the model stays at the design radii.
         """
         if discrete is False:
             raise ValueError("MPC is a discrete-time controller")
+        if radii is not None and self.settings.relinearise is not None and not np.allclose(
+                radii, self._built_radii, rtol=1e-12, atol=0.0):
+            return self._at_radii(*radii).as_statespace()
         n, m, N = self.n, self.m, self.horizon
         nX, nU, nE = self._sizes
         # eliminate the dynamics: X = Fx x0 + Fd d + H U
@@ -390,6 +446,8 @@ class MPCController(Controller):
         beta = self.settings.disturbance_gain
         # controller state c = [d, x_prev, u_prev] (scaled); measurement xs = δx / scale
         Sx = np.diag(1.0 / self.scale)
+        if self._meas_map is not None:  # measurements to the state: δx = C_y⁻¹ δy
+            Sx = Sx @ self._meas_map
         nr = len(self.reference_names)
         Rsel = np.zeros((len(self.tracked), nr))
         Rsel[: nr - 1, : nr - 1] = np.eye(nr - 1)
