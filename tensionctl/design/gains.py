@@ -82,6 +82,8 @@ def line_parameters(line: Line) -> dict[str, Any]:
     for key in ("material", "youngs_modulus", "width", "thickness", "density"):
         v = getattr(w, key)
         out[f"web.{key}"] = v.value if key == "material" else float(v)
+    if w.damping != 0.0:  # only when damped: the fingerprints of elastic lines stay as they were
+        out["web.damping"] = float(w.damping)
     out["speed"] = float(line.speed)
     out["transport"] = line.transport.value
     out["roll_equation"] = line.roll_equation.value
