@@ -60,13 +60,35 @@ class ExportResult:
 
 
 def default_prefix(name: str) -> str:
-    """``tc_<name>`` with every run of characters other than letters and digits made one ``_``."""
+    """The default prefix of a controller's code.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name.
+
+    Returns
+    -------
+    str
+        ``tc_<name>`` with every run of characters other than letters and digits made one ``_``.
+    """
     core = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
     return f"tc_{core}" if core else "tc_controller"
 
 
 def check_prefix(prefix: str) -> str | None:
-    """Why ``prefix`` is no identifier in both C and IEC 61131-3, or None."""
+    """Check a prefix of the generated code.
+
+    Parameters
+    ----------
+    prefix : str
+
+    Returns
+    -------
+    str or None
+        Why ``prefix`` is no identifier in both C and IEC 61131-3 (a letter, then letters and
+        digits with single underscores between them, at most 80 characters), or None.
+    """
     if len(prefix) > MAX_PREFIX:
         return f"at most {MAX_PREFIX} characters (got {len(prefix)})"
     if not _IDENT.fullmatch(prefix):

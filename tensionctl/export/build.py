@@ -495,8 +495,10 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
             worse = [_pushes(flags[int(urows[blk, a])], -gains[blk, a, ns + c] * dz) for a in range(nu)]
             b.body.append(If(((ir.not_(ir.or_(*worse)), (Assign(z[q].ref, z[q].ref + dz),)),)))
     desc = (
-        f"LQR ({ctrl.structure.value}) with integral action: u = u_ff - K_x (y - x_ref) - K_z z,",
-        "z integrates y - x_ref of each block's integrated output (forward Euler).",
+        f"LQR ({ctrl.structure.value}) with integral action: u = u_ff - K_x (x - x_ref) - K_z z,",
+        "z integrates x - x_ref of each block's integrated output (forward Euler);",
+        ("x - x_ref = y - x_ref (the measurements are the states)." if len(mptr) == 0 else
+         "damped web: x - x_ref = C_y^-1 (y - y_op) + (x_op - x_ref), the states from the load cells' t_e + c dlambda/lambda."),
         "Anti-windup: an integral whose growth would push a clipped input further is held.",
         "Feed-forward " + ("on: steady torque at the setpoints and measured radii plus J(R) a / (eta R)."
                            if ff.enabled else "off: the steady inputs of the operating point."),
@@ -505,8 +507,23 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
 
 
 def refusal(method: str, sample_time: float | None, name: str) -> ExportError | None:
-    """Why a controller with this method and sample time cannot be exported (None if it can):
-    known from its settings, before it is designed."""
+    """Why a controller with this method and sample time cannot be exported: known from its
+    settings, before it is designed.
+
+    Parameters
+    ----------
+    method : str
+        ``pi``, ``lqr`` or ``mpc``.
+    sample_time : float or None
+        s; None for a continuous design.
+    name : str
+        The controller's name (the error names it).
+
+    Returns
+    -------
+    ExportError or None
+        The error to raise (its ``field`` the setting to blame), or None if it exports.
+    """
     if method == "mpc":
         return ExportError(
             "an MPC cannot be exported to C or Structured Text: its step solves a quadratic program online "

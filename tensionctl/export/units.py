@@ -19,7 +19,6 @@ torque, rated speed or gear ratio yet.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -164,6 +163,12 @@ def drive_parameters(ctrl: Controller, files: list[str]) -> dict[str, Any]:
         A PI or LQR controller.
     files : list of str
         The generated code files this list belongs to.
+
+    Returns
+    -------
+    dict
+        The controller, its line and fingerprint, the torque limits, the PI loops in drive
+        units (PI only) and the feed-forward's named torques per driven roller.
     """
     doc: dict[str, Any] = {
         "controller": ctrl.name,
@@ -183,6 +188,4 @@ def drive_parameters(ctrl: Controller, files: list[str]) -> dict[str, Any]:
                       "structure": ctrl.settings.structure.value,
                       "blocks": [b.name for b in ctrl.blocks]}
     doc["feedforward"] = _feedforward(ctrl)
-    if not all(math.isfinite(x) for x in ctrl.limits):
-        raise ValueError("torque limits must be finite")
     return doc

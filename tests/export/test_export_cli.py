@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import copy
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -34,13 +35,14 @@ def test_export_writes_the_code_and_the_parameter_list(fmt, names, tmp_path):
     assert stdout_of(res).splitlines() == [f"wrote {out / n}" for n in names]
 
 
-def test_export_from_a_gain_file_writes_the_same_code(tmp_path):
+@pytest.mark.parametrize("name", ["pi", "lqr"])
+def test_export_from_a_gain_file_writes_the_same_code(name, tmp_path):
     gains = tmp_path / "gains.yaml"
-    assert _run("design", OPP, "--controller", "pi", "-o", str(gains)).exit_code == 0
+    assert _run("design", OPP, "--controller", name, "-o", str(gains)).exit_code == 0
     for fmt in ("c", "st"):
         a, b = tmp_path / f"design-{fmt}", tmp_path / f"gains-{fmt}"
-        assert _run("export", OPP, "--controller", "pi", "--format", fmt, "-o", str(a)).exit_code == 0
-        res = _run("export", OPP, "--controller", "pi", "--format", fmt, "--gains", str(gains), "-o", str(b))
+        assert _run("export", OPP, "--controller", name, "--format", fmt, "-o", str(a)).exit_code == 0
+        res = _run("export", OPP, "--controller", name, "--format", fmt, "--gains", str(gains), "-o", str(b))
         assert res.exit_code == 0, stderr_of(res)
         for f in a.iterdir():
             assert (b / f.name).read_text() == f.read_text(), f.name
@@ -164,3 +166,13 @@ def test_export_result_lists_written_files(tmp_path):
     assert "FUNCTION_BLOCK FB_Tension" in res.files[0].read_text()
     with pytest.raises(ValueError, match="format must be one of c, st"):
         export_controller(ctrl, "fmu", tmp_path)
+
+
+def test_export_runs_without_runtime_warnings(tmp_path):
+    for name in ("pi", "lqr"):
+        for fmt in ("c", "st"):
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", RuntimeWarning)
+                res = _run("export", OPP, "--controller", name, "--format", fmt, "-o", str(tmp_path / f"{name}-{fmt}"))
+            assert res.exit_code == 0, stderr_of(res)
+            assert "Warning" not in stderr_of(res)
