@@ -81,7 +81,19 @@ def test_stretch_equations(transport, film):
     np.testing.assert_allclose(f[p._lam], expected, rtol=1e-12, atol=1e-18)
 
 
-@pytest.mark.parametrize("base", [FILM, NONWOVEN], ids=["film", "nonwoven"])
+def damped(base: dict, per_speed: float = 1.0) -> dict:
+    """``base`` with a Kelvin-Voigt web whose damping tension at a speed difference of
+    ``per_speed`` × the line speed across the shortest span is the smallest setpoint:
+    c = t_min L_min / (per_speed v)."""
+    out = dict(base)
+    t_min = min(s["tension"] for s in base["spans"] if "tension" in s)
+    L_min = min(s["length"] for s in base["spans"])
+    out["web"] = {**base["web"], "damping": t_min * L_min / (per_speed * base["speed"])}
+    return out
+
+
+@pytest.mark.parametrize("base", [FILM, NONWOVEN, damped(FILM), damped(NONWOVEN)],
+                         ids=["film", "nonwoven", "film-damped", "nonwoven-damped"])
 @pytest.mark.parametrize("law", LAWS)
 @pytest.mark.parametrize("transport", TRANSPORTS)
 @pytest.mark.parametrize("roll", ["momentum", "paper"])

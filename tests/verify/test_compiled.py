@@ -46,8 +46,13 @@ def _controllers_and_roll_equation():
 @pytest.mark.parametrize("material", ["neo-hookean", "hookean"])
 @pytest.mark.parametrize("transport", ["kinematic", "mass-balance"])
 @pytest.mark.parametrize("roll", ["momentum", "paper"])
-def test_plant_kernel_equals_the_numpy_plant(path, material, transport, roll):
-    plant = NonlinearPlant(load_design(path).line.replace(roll_equation=roll), material=material, transport=transport)
+@pytest.mark.parametrize("relaxation", [0.0, 0.02], ids=["elastic", "damped"])
+def test_plant_kernel_equals_the_numpy_plant(path, material, transport, roll, relaxation):
+    line = load_design(path).line
+    if relaxation:  # a Kelvin-Voigt web, relaxation time c/(E A) = 20 ms
+        web = line.web
+        line = line.replace(web=type(web)(**{**vars(web), "damping": relaxation * web.youngs_modulus * web.area}))
+    plant = NonlinearPlant(line.replace(roll_equation=roll), material=material, transport=transport)
     rng = np.random.default_rng(7)
     P = plant.kernel_arrays()
     out, tens = np.empty(plant.n_states), np.empty(plant.n_spans)
