@@ -696,10 +696,12 @@ def _prefix_option(ctx: click.Context, param: click.Parameter, value: str | None
 
 @cli.command("export")
 @FILE
-@click.option("--controller", "name", required=True, help="Controller to export (PI or LQR).")
-@click.option("--format", "fmt", type=click.Choice(["c", "st"]), required=True,
+@click.option("--controller", "name", default=None,
+              help="Controller to export (PI or LQR); required for --format c and st.")
+@click.option("--format", "fmt", type=click.Choice(["c", "st", "fmu"]), required=True,
               help="c: C99 header and source (<prefix>.h, <prefix>.c); st: IEC 61131-3 Structured Text, "
-                   "one FUNCTION_BLOCK (<prefix>.st).")
+                   "one FUNCTION_BLOCK (<prefix>.st); fmu: the line's nonlinear plant as an FMI 2.0 co-simulation "
+                   "FMU (<line>.fmu).")
 @click.option("--gains", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="Export the controller of this gain file instead of a fresh design.")
 @click.option("--prefix", default=None, callback=_prefix_option,
@@ -708,18 +710,34 @@ def _prefix_option(ctx: click.Context, param: click.Parameter, value: str | None
 @click.option("--real-type", type=click.Choice(["LREAL", "REAL"]), default=None,
               help="Structured Text only: floating-point type (default LREAL, the C code's double).")
 @click.option("-o", "--output", type=OutputDir(), required=True,
-              help="Folder for the code and its drive parameter list <prefix>_params.yaml (created if missing).")
+              help="Folder for the code and its drive parameter list <prefix>_params.yaml, or for the FMU "
+                   "(created if missing).")
 @_bad_input
-def export_cmd(file: str, name: str, fmt: str, gains: str | None, prefix: str | None, real_type: str | None,
-               output: str) -> None:
+def export_cmd(file: str, name: str | None, fmt: str, gains: str | None, prefix: str | None,
+               real_type: str | None, output: str) -> None:
     """Write a controller of FILE as code for the drive (C99 or Structured Text) with the same
     arithmetic as its step, and its parameters in drive units (Kp, Tn, the feed-forward's
-    torques) next to it.  PI and LQR controllers export; an MPC, whose step solves a QP
-    online, is refused."""
+    torques) next to it; or FILE's line as an FMU.  PI and LQR controllers export; an MPC,
+    whose step solves a QP online, is refused."""
     from .export import export_controller, refusal
 
     if real_type is not None and fmt != "st":
         raise click.BadParameter("applies to --format st only", param_hint="--real-type")
+    if fmt == "fmu":
+        for given, option in ((name, "--controller"), (gains, "--gains"), (prefix, "--prefix")):
+            if given is not None:
+                raise click.BadParameter("applies to --format c and st only (an FMU holds the line, not a "
+                                         "controller)", param_hint=option)
+        from .export.fmu import export_fmu
+
+        line = load_line(file)
+        Path(output).mkdir(parents=True, exist_ok=True)
+        res = export_fmu(line, Path(output) / f"{line.name}.fmu")
+        how = f"C source and a {res.binary} binary" if res.binary else "C source only (no C compiler found)"
+        click.echo(f"wrote {res.path} (FMI 2.0 co-simulation, {how}, RK4 substep {res.substep:.3g} s)")
+        return
+    if name is None:
+        raise click.UsageError("Missing option '--controller' (required for --format c and st).")
     spec = load_design(file)
     [(k, settings)] = _chosen(spec, (name,), file)
     why = refusal(settings.method.value, settings.sample_time, name)

@@ -262,7 +262,11 @@ CASES: list[tuple[str, str, str, str]] = [
     # -------------------------------------------------------------- export
     ("export_no_output", "export {D} --controller pi --format c", "Missing option '-o' / '--output'", USAGE),
     ("export_no_format", "export {D} --controller pi -o {O}/x", "Missing option '--format'", USAGE),
-    ("export_format_fmu", "export {D} --controller pi --format fmu -o {O}/x", "'fmu' is not one of 'c', 'st'", USAGE),
+    ("export_format", "export {D} --controller pi --format fmi -o {O}/x", "'fmi' is not one of 'c', 'st', 'fmu'",
+     USAGE),
+    ("export_no_controller", "export {D} --format c -o {O}/x", "Missing option '--controller'", USAGE),
+    ("export_fmu_controller", "export {D} --controller pi --format fmu -o {O}/x",
+     "applies to --format c and st only", USAGE),
     ("export_unknown_controller", "export {D} --controller nope --format c -o {O}/x", "no controller 'nope'", USAGE),
     ("export_mpc", "export {D} --controller mpc --format st -o {O}/x",
      "{D}: controllers[3].method: controller 'mpc': an MPC cannot be exported", FILE_ERROR),

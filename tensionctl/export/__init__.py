@@ -7,6 +7,9 @@ parameter list in drive units next to it.  Both formats are printed from one int
 (:mod:`tensionctl.export.ir`), built from the controller's arrays at export time
 (:mod:`tensionctl.export.build`).  PI and LQR controllers export; an MPC is refused
 (:class:`ExportError`): its step solves a quadratic program online.
+
+``export_fmu(line, "line.fmu")`` writes the line's nonlinear plant as an FMI 2.0
+co-simulation FMU (:mod:`tensionctl.export.fmu`).
 """
 
 from __future__ import annotations
@@ -22,11 +25,12 @@ from .._version import __version__
 from ..design.base import Controller
 from .build import ExportError, build_program, refusal
 from .c import c_sources
+from .fmu import FMUResult, export_fmu
 from .ir import StepProgram
 from .st import REAL_TYPES, st_source
 from .units import drive_parameters
 
-__all__ = ["ExportError", "ExportResult", "FORMATS", "REAL_TYPES", "build_program", "check_prefix",
+__all__ = ["ExportError", "ExportResult", "FMUResult", "FORMATS", "export_fmu", "REAL_TYPES", "build_program", "check_prefix",
            "default_prefix", "export_controller", "refusal"]
 
 FORMATS = ("c", "st")

@@ -82,7 +82,8 @@ def test_continuous_design_refused_before_designing(tmp_path):
     (["--format", "c", "--real-type", "REAL"], "--real-type: applies to --format st only"),
     (["--format", "st", "--prefix", "9lives"], "must start with a letter"),
     (["--format", "st", "--prefix", "a__b"], "single underscores"),
-    (["--format", "fmu"], "'fmu' is not one of 'c', 'st'"),
+    (["--format", "fmi"], "'fmi' is not one of 'c', 'st', 'fmu'"),
+    (["--format", "fmu", "--prefix", "x"], "applies to --format c and st only"),
     (["--format", "c", "--controller", "nope"], "no controller 'nope'"),
 ])
 def test_bad_options_are_refused(args, message, tmp_path):
@@ -165,7 +166,7 @@ def test_export_result_lists_written_files(tmp_path):
     assert all(Path(p).is_file() for p in res.files)
     assert "FUNCTION_BLOCK FB_Tension" in res.files[0].read_text()
     with pytest.raises(ValueError, match="format must be one of c, st"):
-        export_controller(ctrl, "fmu", tmp_path)
+        export_controller(ctrl, "fmi", tmp_path)
 
 
 def test_export_runs_without_runtime_warnings(tmp_path):
