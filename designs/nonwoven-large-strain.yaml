@@ -74,11 +74,12 @@ controllers:
   # (overshoot 20-40 %, IAE within 6 %).
   - {name: lqr, method: lqr, sample_time: 0.001, input_fraction: 0.1}
   - {name: lqr-hookean, method: lqr, material: hookean, sample_time: 0.001, input_fraction: 0.1}
-  # MPC horizon 40 (0.4 s): with 20 the worst gain margin, on the kinematic plant, is 1.02 dB
-  # (Neo-Hookean) / 1.48 dB (Hookean); with 40, 2.38 / 1.70 dB (PM 25.8 / 7.9 deg, disk 0.26 / 0.11).
-  # Designed on the Hookean kappa_bar* instead, the same MPC keeps 2.4-5.0 dB / 24-40 deg on all four
-  # plant forms (measured, not shipped: tuning to the requirements is the tuner's job).
-  - {name: mpc, method: mpc, sample_time: 0.01, horizon: 40}
+  # MPC designed on the Hookean kappa_bar* with a 40-step (0.4 s) horizon.  Held over the whole
+  # roll (check's default envelope) on all four plant forms, the one designed on the Neo-Hookean
+  # kappa_bar is unstable on the kinematic Neo-Hookean plant with the unwind half empty (horizon
+  # 20 or 40 alike); the kappa_bar* design keeps at worst 2.06 dB / 23.7 deg / disk 0.22 over
+  # the roll and the four forms (horizon 20: 1.82 dB / 23.6 deg / 0.19).
+  - {name: mpc, method: mpc, material: hookean, sample_time: 0.01, horizon: 40}
 
 requirements:
   gain_margin_db: 6
@@ -86,12 +87,12 @@ requirements:
   disk_margin: 0.1
   controllers:
     # The soft web's idler modes (14-23 rad/s, lightly damped) leave the offset-free MPC at
-    # 100 Hz (horizon 40) with 4.5 dB / 27 deg / disk 0.39 on the Neo-Hookean mass-balance plant
-    # it was designed for, 2.5 dB / 9.9 deg / 0.15 on the Hookean one, and 2.4 dB / 25.8 deg /
-    # 0.26 and 1.7 dB / 7.9 deg / 0.11 on the kinematic plants: at 30-80 % strain the model law
-    # and the span model matter.  These floors guard against further erosion; they are not a
+    # 100 Hz, over the roll, with 4.4 dB / 34.8 deg / disk 0.46 on the Neo-Hookean mass-balance
+    # plant, 3.6 dB / 23.7 deg / 0.35 on the Hookean one, 2.1 dB / 39.9 deg / 0.22 and 2.4 dB /
+    # 23.9 deg / 0.25 on the kinematic plants: at 30-80 % strain the model law and the span model
+    # matter.  These floors, 10-15 % below what it keeps, guard against erosion; they are not a
     # recommendation.
-    mpc: {gain_margin_db: 1.5, phase_margin_deg: 5, disk_margin: 0.05}
+    mpc: {gain_margin_db: 1.8, phase_margin_deg: 20, disk_margin: 0.2}
 
 # Line-speed change at large strain: 2 -> 2.4 m/s over 2 s.
 scenarios:

@@ -135,7 +135,7 @@ class StepInfo:
         Inputs at their limit in the last step.
     status : str
         ``ok``, or the solver's status for MPC (``solved``, ``infeasible``, ...).
-    steps, saturated_steps, failed_steps : int
+    steps, saturated_steps, failed_steps, relinearised : int
         Counters since the last :meth:`Controller.reset`.
     """
 
@@ -145,6 +145,8 @@ class StepInfo:
     saturated_steps: int = 0
     failed_steps: int = 0
     solve_time: float = 0.0
+    relinearised: int = 0
+    """Times the controller rebuilt its model at the measured radii (MPC ``relinearise``)."""
 
 
 def torque_limits(line: Line, op: OperatingPoint, given: Mapping[str, float]) -> np.ndarray:

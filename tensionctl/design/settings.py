@@ -227,6 +227,12 @@ class MPCSettings(_Settings):
     """OSQP absolute and relative tolerance."""
     max_iter: Annotated[int, Strict(), Field(ge=10, le=MAX_ITER_LIMIT)] = 4000
     """OSQP iteration limit per step, at most :data:`MAX_ITER_LIMIT` (1e6)."""
+    relinearise: Optional[Annotated[float, Strict(), Field(gt=0, le=1)]] = 0.05
+    """Re-linearise the model at the measured roll radii (and rebuild the QP) when a roll's
+    radius has moved by more than this fraction of its core-to-full range since the model was
+    built: the MPC's counterpart of the PI and LQR gain schedules (roll inertia and the
+    torque-to-tension gain change several-fold over a roll).  ``null``: never, the model at
+    the design radii throughout."""
 
 
 ControllerSettings = Union[PISettings, LQRSettings, MPCSettings]

@@ -215,6 +215,8 @@ class CheckRow:
     overshoot_pct: float = math.nan
     settling_time: float = math.nan
     actuators: list[ActuatorMargins] = field(default_factory=list)
+    """Every actuator's margins at the line as written (the envelope's first point); the row's
+    worst values are over the whole envelope (:attr:`envelope`, ``*_point``)."""
     requirements: dict[str, Any] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
 

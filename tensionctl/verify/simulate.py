@@ -494,6 +494,7 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
             "rhs_evaluations": run.rhs_calls,
             "saturated_steps": controller.info.saturated_steps,
             "failed_steps": controller.info.failed_steps,
+            "relinearised": controller.info.relinearised,
             "substeps": run.substeps,
             "wall_time": wall,
             "compile_time": run.compile_time,

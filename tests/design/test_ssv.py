@@ -275,8 +275,8 @@ def test_pruned_max_equals_brute_force(case):
     assert got.converged
     assert np.all(got.bounds >= brute * (1 - 2 * ssv.RTOL))  # every entry's bound is one
     assert got.optimised < len(M)
-    if case != "response":  # S - I/2 of a design: one sharp worst point, the rest pruned by bounds
-        assert got.optimised <= 5
+    if case != "response":  # S - I/2 of a design: a worst region, the rest pruned by the bounds
+        assert got.optimised <= 0.05 * len(M)
 
 
 def test_refinement_around_the_worst_point_finds_the_fine_grid_maximum():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import yaml
 from click.testing import CliRunner
 
 from tensionctl.cli import cli
+from tensionctl.linefile import read_yaml
 
 from lines import stdout_of
 
@@ -101,6 +103,9 @@ def _strict(text: str):
 
 def test_json_rows_name_the_worst_actuator_and_carry_every_actuator(tmp_path):
     path = _design(tmp_path, [{"name": "lqr", "method": "lqr", "sample_time": 0.001}])
+    one = read_yaml(path)
+    one["envelope"] = {"radii": 1}  # the actuators listed are those at the one point
+    path.write_text(yaml.safe_dump(one, sort_keys=False))
     res = CliRunner().invoke(cli, ["check", str(path), "--format", "json"])
     assert res.exit_code == 0, res.output
     doc = _strict(stdout_of(res))
@@ -119,11 +124,12 @@ def test_json_rows_name_the_worst_actuator_and_carry_every_actuator(tmp_path):
 
 
 def test_table_names_the_loop_and_frequency_of_a_shortfall(tmp_path):
-    # a sampled LQR whose worst gain margin sits at z = -1 (the Nyquist point): 8.5 dB at u_rewind
+    # a sampled LQR whose worst gain margin sits at z = -1 (the Nyquist point), over the roll
+    # with the unwind part-empty: the message names the loop, the frequency and the point
     path = _design(tmp_path, [{"name": "lqr", "method": "lqr", "sample_time": 0.001}], {"gain_margin_db": 12})
     res = CliRunner().invoke(cli, ["check", str(path)])
     assert res.exit_code == 1
-    assert "gain margin" in res.output and "u_rewind at 3142 rad/s (z = -1)" in res.output
+    assert re.search(r"gain margin [\d.]+ dB < 12 \(u_\w+ at 3142 rad/s \(z = -1\), R [\d.]+/[\d.]+ m\)", res.output)
 
 
 def test_delay_margin_requirement(tmp_path):
