@@ -123,7 +123,7 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
     t_pc, resp = _timed(lambda: control.input_output_response(
         sys, T, 0.0, X0, solve_ivp_kwargs={"rtol": 1e-7, "atol": 1e-10, "method": "RK45"}), repeat=2)
     j = line.span_index(span)
-    t_nl = plant.law.tension(resp.states[plant.n_rollers + j])
+    t_nl = plant.tensions(resp.states[: plant.n_states].T)[:, j]
     agree = float(np.max(np.abs(t_nl - res[f"t_{span}"])))
     ratio = t_pc / t_ours
     rtf = duration / t_ours

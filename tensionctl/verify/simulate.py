@@ -472,7 +472,8 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
     line, plant, last = run.line, run.plant, run.last
     X = run.X[:last].T.copy()  # one row per state: every signal below is a contiguous row
     lam = X[plant._lam]
-    tens = np.asarray(plant.law.tension(lam), float).reshape(lam.shape)
+    # what acts on the rollers and what the load cells read (on a damped web law(λ) + c λ̇/λ)
+    tens = np.asarray(plant.tensions(run.X[:last]), float).T.reshape(lam.shape)
     U, r = run.U[:last].T.copy(), run.r[:last].T.copy()
     ed = elastodynamic_term(line, lam, run.DLAM[:last].T, run.Ts)
     out: dict[str, np.ndarray] = {f"t_{s.name}": tens[j] for j, s in enumerate(line.spans)}
