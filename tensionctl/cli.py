@@ -700,8 +700,8 @@ def _prefix_option(ctx: click.Context, param: click.Parameter, value: str | None
               help="Controller to export (PI or LQR); required for --format c and st.")
 @click.option("--format", "fmt", type=click.Choice(["c", "st", "fmu"]), required=True,
               help="c: C99 header and source (<prefix>.h, <prefix>.c); st: IEC 61131-3 Structured Text, "
-                   "one FUNCTION_BLOCK (<prefix>.st); fmu: the line's nonlinear plant as an FMI 2.0 co-simulation "
-                   "FMU (<line>.fmu).")
+                   "one FUNCTION_BLOCK (<prefix>.st); fmu: the line's nonlinear plant as an FMI 2.0 FMU, "
+                   "co-simulation and model exchange (<line>.fmu).")
 @click.option("--gains", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="Export the controller of this gain file instead of a fresh design.")
 @click.option("--prefix", default=None, callback=_prefix_option,
@@ -734,7 +734,8 @@ def export_cmd(file: str, name: str | None, fmt: str, gains: str | None, prefix:
         Path(output).mkdir(parents=True, exist_ok=True)
         res = export_fmu(line, Path(output) / f"{line.name}.fmu")
         how = f"C source and a {res.binary} binary" if res.binary else "C source only (no C compiler found)"
-        click.echo(f"wrote {res.path} (FMI 2.0 co-simulation, {how}, RK4 substep {res.substep:.3g} s)")
+        click.echo(f"wrote {res.path} (FMI 2.0 co-simulation and model exchange, {how}, co-simulation RK4 substep "
+                   f"{res.substep:.3g} s)")
         return
     if name is None:
         raise click.UsageError("Missing option '--controller' (required for --format c and st).")

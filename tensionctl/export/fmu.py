@@ -1,4 +1,5 @@
-"""The line as an FMI 2.0 co-simulation FMU (C source, plus a binary where a C compiler is found).
+"""The line as an FMI 2.0 FMU, co-simulation and model exchange (C source, plus a binary where a
+C compiler is found).
 
 The FMU holds the nonlinear plant of :class:`~tensionctl.plant.NonlinearPlant` (the
 right-hand side of :func:`tensionctl._kernels.rhs_into`, written out in C from the plant's
@@ -10,6 +11,8 @@ Jacobian at the operating point).
   the steady input) and ``d_<roller>`` of every roller (torque disturbance, N m, start 0);
 * outputs: ``v_<roller>`` (m/s), ``t_<span>`` (N, the damping's ``c λ̇/λ`` included),
   ``lambda_<span>`` (stretch), ``R_<unwind>``, ``R_<rewind>`` (m);
+* model exchange: the states ``x_<state>`` and their derivatives ``der(x_<state>)``, the
+  importer's integrator advancing them;
 * parameters (fixed): every number the model uses (radii, inertias, frictions, torque gains,
   core radii, span lengths, the web's stiffness, damping, ``h/2π`` and ``2πρb``, the wound-in
   stretch, the RK4 substep) and the initial state (``start_<state>``, default the operating
@@ -149,6 +152,12 @@ def _variables(plant: NonlinearPlant, P: tuple, h: float) -> tuple[list[_Var], d
         [f"R_{line.rollers[0].name}", f"R_{line.rollers[-1].name}"]
     for n, x in zip(names, plant.x0):
         add("x0", _Var(f"start_{n}", "parameter", float(x), "", f"initial {n}"))
+    units = ["m/s"] * nr + [""] * ns + ["m", "m"]
+    for n, u in zip(names, units):
+        add("xs", _Var(f"x_{n}", "local", 0.0, u, f"state {n} (model exchange)"))
+    rates = ["m/s2"] * nr + ["1/s"] * ns + ["m/s", "m/s"]
+    for n, u in zip(names, rates):
+        add("der", _Var(f"der(x_{n})", "local", 0.0, u, f"derivative of the state {n}"))
     return out, where
 
 
@@ -166,12 +175,19 @@ def _model_description(line: Line, ident: str, guid: str, variables: list[_Var],
             real = f'<Real start="{_lit(v.start)}"' + (f' unit="{v.unit}"' if v.unit not in ("", "1") else "") + "/>"
         else:
             attrs += ' variability="continuous" initial="calculated"'
-            real = "<Real" + (f' unit="{v.unit}"' if v.unit not in ("", "1") else "") + "/>"
+            deriv = ""
+            if v.name.startswith("der(x_"):
+                deriv = f' derivative="{k - (where["der"] - where["xs"]) + 1}"'
+            real = "<Real" + (f' unit="{v.unit}"' if v.unit not in ("", "1") else "") + deriv + "/>"
         rows.append(f"    <ScalarVariable {attrs}>\n      {real}\n    </ScalarVariable>")
     outputs = [k + 1 for k, v in enumerate(variables) if v.causality == "output"]
+    states = [k + 1 for k, v in enumerate(variables) if v.name.startswith("x_") and v.causality == "local"]
+    derivs = [k + 1 for k, v in enumerate(variables) if v.name.startswith("der(x_")]
     units = sorted({v.unit for v in variables if v.unit not in ("", "1")})
     unit_defs = "\n".join(f'    <Unit name="{u}"/>' for u in units)
     unknowns = "\n".join(f'      <Unknown index="{i}"/>' for i in outputs)
+    der_unknowns = "\n".join(f'      <Unknown index="{i}"/>' for i in derivs)
+    initial = "\n".join(f'      <Unknown index="{i}"/>' for i in sorted(outputs + states + derivs))
     return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName={quoteattr(line.name)} guid="{guid}"
   description={quoteattr(f"tensionctl nonlinear plant of line {line.name} ({law}, {transport} transport)")}
@@ -182,6 +198,11 @@ def _model_description(line: Line, ident: str, guid: str, variables: list[_Var],
       <File name="{ident}.c"/>
     </SourceFiles>
   </CoSimulation>
+  <ModelExchange modelIdentifier="{ident}" canNotUseMemoryManagementFunctions="true">
+    <SourceFiles>
+      <File name="{ident}.c"/>
+    </SourceFiles>
+  </ModelExchange>
   <UnitDefinitions>
 {unit_defs}
   </UnitDefinitions>
@@ -193,8 +214,11 @@ def _model_description(line: Line, ident: str, guid: str, variables: list[_Var],
     <Outputs>
 {unknowns}
     </Outputs>
+    <Derivatives>
+{der_unknowns}
+    </Derivatives>
     <InitialUnknowns>
-{unknowns}
+{initial}
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
@@ -223,6 +247,14 @@ typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Sta
 typedef void *(*fmi2CallbackAllocateMemory)(size_t, size_t);
 typedef void (*fmi2CallbackFreeMemory)(void *);
 typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
+typedef struct {
+    fmi2Boolean newDiscreteStatesNeeded;
+    fmi2Boolean terminateSimulation;
+    fmi2Boolean nominalsOfContinuousStatesChanged;
+    fmi2Boolean valuesOfContinuousStatesChanged;
+    fmi2Boolean nextEventTimeDefined;
+    fmi2Real nextEventTime;
+} fmi2EventInfo;
 typedef struct {
     const fmi2CallbackLogger logger;
     const fmi2CallbackAllocateMemory allocateMemory;
@@ -281,6 +313,8 @@ def _c_source(ident: str, guid: str, variables: list[_Var], where: dict[str, int
 #define VR_LAMW ({W["p_scalar"]} + 4)
 #define VR_H ({W["p_scalar"]} + 5)
 #define VR_X0 {W["x0"]}
+#define VR_XS {W["xs"]}
+#define VR_DER {W["der"]}
 #define N_DRIVEN {W["d"] - W["u"]}
 
 static const double START[NV] = {{{starts}}};
@@ -389,11 +423,17 @@ static void rk4(const Instance *m, double *x, const double *tau, double h)
     for (i = 0; i < NX; ++i) x[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }}
 
-/* the outputs from the state */
+/* the outputs, the state variables and their derivatives from the state */
 static void outputs(Instance *m)
 {{
-    double t[NS > 0 ? NS : 1];
+    double t[NS > 0 ? NS : 1], tau[NR], dx[NX];
     int i;
+    torques(m, tau);
+    rhs(m, m->x, tau, dx);
+    for (i = 0; i < NX; ++i) {{
+        m->v[VR_XS + i] = m->x[i];
+        m->v[VR_DER + i] = dx[i];
+    }}
     tensions(m, m->x, t);
     for (i = 0; i < NR; ++i) m->v[VR_V + i] = m->x[i];
     for (i = 0; i < NS; ++i) {{
@@ -432,7 +472,8 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
 {{
     Instance *m;
     (void)resources; (void)visible; (void)logging;
-    if (type != fmi2CoSimulation || guid == NULL || strcmp(guid, GUID) != 0) return NULL;
+    (void)type;  /* both co-simulation and model exchange */
+    if (guid == NULL || strcmp(guid, GUID) != 0) return NULL;
     m = (Instance *)calloc(1, sizeof(Instance));
     if (m == NULL) return NULL;
     if (cb) memcpy((void *)&m->cb, cb, sizeof(fmi2CallbackFunctions));
@@ -486,8 +527,8 @@ FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[
     if (!m->initialised) {{
         int i;
         for (i = 0; i < NX; ++i) m->x[i] = m->v[VR_X0 + i];
-        outputs(m);
     }}
+    outputs(m);
     for (k = 0; k < n; ++k) {{
         if (vr[k] >= NV) return fmi2Error;
         value[k] = m->v[vr[k]];
@@ -502,6 +543,7 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
     for (k = 0; k < n; ++k) {{
         if (vr[k] >= NV) return fmi2Error;
         if (vr[k] >= VR_V && vr[k] < VR_RADIUS) return fmi2Error;  /* outputs cannot be set */
+        if (vr[k] >= VR_XS) return fmi2Error;  /* states and derivatives: fmi2SetContinuousStates */
         if (vr[k] >= VR_RADIUS && m->initialised) return fmi2Error;  /* fixed parameters */
         m->v[vr[k]] = value[k];
     }}
@@ -564,6 +606,65 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
 }}
 
 FMI2_EXPORT fmi2Status fmi2CancelStep(fmi2Component c) {{ (void)c; return fmi2Error; }}
+
+/* model exchange: the importer's integrator advances the state */
+FMI2_EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) {{ ((Instance *)c)->time = t; return fmi2OK; }}
+FMI2_EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n)
+{{
+    Instance *m = (Instance *)c;
+    size_t i;
+    if (n != NX) return fmi2Error;
+    for (i = 0; i < n; ++i) m->x[i] = x[i];
+    return fmi2OK;
+}}
+FMI2_EXPORT fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n)
+{{
+    Instance *m = (Instance *)c;
+    size_t i;
+    if (n != NX) return fmi2Error;
+    for (i = 0; i < n; ++i) x[i] = m->x[i];
+    return fmi2OK;
+}}
+FMI2_EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n)
+{{
+    Instance *m = (Instance *)c;
+    double tau[NR];
+    if (n != NX) return fmi2Error;
+    torques(m, tau);
+    rhs(m, m->x, tau, dx);
+    return fmi2OK;
+}}
+FMI2_EXPORT fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n)
+{{
+    Instance *m = (Instance *)c;
+    size_t i;
+    for (i = 0; i < n && i < NX; ++i) x[i] = fabs(m->v[VR_X0 + i]) > 0.0 ? fabs(m->v[VR_X0 + i]) : 1.0;
+    return fmi2OK;
+}}
+FMI2_EXPORT fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n)
+{{ (void)c; (void)z; return n == 0 ? fmi2OK : fmi2Error; }}
+FMI2_EXPORT fmi2Status fmi2EnterEventMode(fmi2Component c) {{ (void)c; return fmi2OK; }}
+FMI2_EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
+{{
+    (void)c;
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}}
+FMI2_EXPORT fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {{ (void)c; return fmi2OK; }}
+FMI2_EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetPrior, fmi2Boolean *enterEvent,
+                                                   fmi2Boolean *terminate)
+{{
+    Instance *m = (Instance *)c;
+    (void)noSetPrior;
+    *enterEvent = fmi2False;
+    *terminate = finite_state(m) ? fmi2False : fmi2True;
+    return fmi2OK;
+}}
 FMI2_EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v)
 {{ (void)c; (void)s; (void)v; return fmi2Discard; }}
 FMI2_EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v)

@@ -1,7 +1,7 @@
-"""The line as an FMI 2.0 co-simulation FMU: checked by fmpy's model-description validation and
-simulated under fmpy with the operating point's inputs and a torque step, against tensionctl's
-own plant (the same RK4 arithmetic to 1e-10, and a DOP853 integration at rtol 1e-12 within the
-FMU's RK4 error)."""
+"""The line as an FMI 2.0 FMU: checked by fmpy's model-description validation and simulated
+under fmpy with the operating point's inputs and a torque step, against tensionctl's own plant:
+co-simulation under the same RK4 arithmetic to 1e-10, and co-simulation (RK4 at 0.1 ms) and
+model exchange (fmpy's CVode) against a DOP853 integration at rtol 1e-12."""
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ def _lines():
     ]
 
 
-def _simulate(path, line, plant, substep=None):
+def _simulate(path, line, plant, substep=None, fmi_type="CoSimulation"):
     un = [f"u_{line.rollers[i].name}" for i in line.driven]
     dn = [f"d_{r.name}" for r in line.rollers]
     u0 = plant.u0
@@ -48,9 +48,10 @@ def _simulate(path, line, plant, substep=None):
     signals = np.array([(0.0, *u0, *d0), (STEP_AT, *u0, *d0), (STEP_AT, *u1, *d1), (1.0, *u1, *d1)], dtype=dtype)
     outs = [f"t_{s.name}" for s in line.spans] + [f"v_{r.name}" for r in line.rollers] + \
         [f"lambda_{s.name}" for s in line.spans] + [f"R_{line.rollers[0].name}", f"R_{line.rollers[-1].name}"]
-    res = fmpy.simulate_fmu(str(path), start_time=0.0, stop_time=1.0, step_size=1e-3, output_interval=1e-3,
-                            input=signals, output=outs, fmi_type="CoSimulation",
-                            start_values={} if substep is None else {"rk4_substep": substep})
+    extra = {"relative_tolerance": 1e-12} if fmi_type == "ModelExchange" else {"step_size": 1e-3}
+    res = fmpy.simulate_fmu(str(path), start_time=0.0, stop_time=1.0, output_interval=1e-3,
+                            input=signals, output=outs, fmi_type=fmi_type,
+                            start_values={} if substep is None else {"rk4_substep": substep}, **extra)
     return res, (u0, d0), (u1, d1)
 
 
@@ -111,20 +112,26 @@ def test_fmu_validates_and_matches_the_plant(make, tmp_path, compiler):
     assert np.abs(tens[-1] - tens[0]).max() > 1e-3 * np.abs(tens).max()  # the step moved the tensions
 
 
-@pytest.mark.parametrize("make", _lines()[:2])
-def test_fmu_within_its_solver_tolerance_of_an_accurate_integration(make, tmp_path, compiler):
+@pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
+@pytest.mark.parametrize("make", _lines()[:2] + _lines()[3:])
+def test_fmu_within_its_solver_tolerance_of_an_accurate_integration(make, fmi_type, tmp_path, compiler):
+    """Co-simulation with RK4 at 0.1 ms, and model exchange under fmpy's CVode at rtol 1e-12
+    (its global error about 1e-8 of the signal's scale here)."""
     line = make()
     plant = NonlinearPlant(line)
     path = export_fmu(line, tmp_path / "line.fmu").path
-    res, (u0, d0), (u1, d1) = _simulate(path, line, plant, substep=1e-4)
+    res, (u0, d0), (u1, d1) = _simulate(path, line, plant, substep=1e-4, fmi_type=fmi_type)
     T = res["time"]
-    first, second = T[T <= STEP_AT], T[T >= STEP_AT]
+    assert T[-1] == pytest.approx(1.0)
+    times = np.unique(T)  # model exchange records the input event's time twice (the state is continuous)
+    first, second = times[times <= STEP_AT], times[times >= STEP_AT]
     a = solve_ivp(lambda t, x: plant.rhs(t, x, u0, d0), (0.0, STEP_AT), plant.x0, method="DOP853", rtol=1e-12,
                   atol=1e-14, t_eval=first)
     b = solve_ivp(lambda t, x: plant.rhs(t, x, u1, d1), (STEP_AT, 1.0), a.y[:, -1], method="DOP853", rtol=1e-12,
                   atol=1e-14, t_eval=second)
-    ref = np.concatenate([a.y, b.y[:, 1:]], axis=1).T
+    ref = np.concatenate([a.y, b.y[:, 1:]], axis=1).T[np.searchsorted(times, T)]
     X = _states(res, line)
+    assert X.shape == ref.shape
     # RK4 at 0.1 ms: about 2e-8 of each signal's scale here (1e-6 at the default substep)
     worst = float((np.abs(X - ref) / np.abs(ref).max(axis=0)).max())
     assert worst < 1e-6, worst
@@ -135,7 +142,8 @@ def test_export_fmu_from_the_command_line(tmp_path, compiler):
     res = cli_runner().invoke(cli, ["export", file, "--format", "fmu", "-o", str(tmp_path / "fmu")])
     assert res.exit_code == 0, stderr_of(res)
     path = tmp_path / "fmu" / "process-line-6span.fmu"
-    assert stdout_of(res).startswith(f"wrote {path} (FMI 2.0 co-simulation, C source and a linux64 binary")
+    assert stdout_of(res).startswith(f"wrote {path} (FMI 2.0 co-simulation and model exchange, C source and a "
+                                     "linux64 binary")
     assert validate_fmu(str(path)) == []
 
 
@@ -148,3 +156,6 @@ def test_source_only_fmu(tmp_path):
     names = zipfile.ZipFile(res.path).namelist()
     assert sorted(names) == ["modelDescription.xml", f"sources/{res.model_identifier}.c"]
     assert validate_fmu(str(res.path)) == []
+    md = fmpy.read_model_description(str(res.path))
+    assert md.coSimulation is not None and md.modelExchange is not None
+    assert len(md.derivatives) == len(line.rollers) + len(line.spans) + 2
