@@ -30,7 +30,8 @@ from .ir import StepProgram
 from .st import REAL_TYPES, st_source
 from .units import drive_parameters
 
-__all__ = ["ExportError", "ExportResult", "FMUResult", "FORMATS", "export_fmu", "REAL_TYPES", "build_program", "check_prefix",
+__all__ = ["ExportError", "ExportResult", "FMUResult", "FORMATS", "export_fmu", "REAL_TYPES", "build_program",
+           "check_prefix",
            "default_prefix", "export_controller", "refusal"]
 
 FORMATS = ("c", "st")

@@ -163,7 +163,8 @@ class _Feedforward:
                 spans.add(i - 1)
         return sorted(spans)
 
-    def inputs(self, b: _Builder, tff: dict[int, Expr], v_line: Expr, accel: Expr | None, R0: Expr, Rn: Expr) -> list[Expr]:
+    def inputs(self, b: _Builder, tff: dict[int, Expr], v_line: Expr, accel: Expr | None, R0: Expr,
+               Rn: Expr) -> list[Expr]:
         """Feed-forward input of every driven roller (the steady inputs ``u0`` when off)."""
         if not self.enabled:
             return [_f(u) for u in self.u0]
@@ -179,7 +180,10 @@ class _Feedforward:
             else:
                 R = _f(self.radius[i])
                 J = _f(self.inertia[i])
-            R2 = b.let(f"R2_{a}", R * R, f"R^2 of {name}, m^2") if isinstance(R, Ref) else _f(float(R.value) * float(R.value))
+            if isinstance(R, Ref):
+                R2 = b.let(f"R2_{a}", R * R, f"R^2 of {name}, m^2")
+            else:  # a constant radius: its square folded (the same rounding as at run time)
+                R2 = _f(float(R.value) * float(R.value))
             ratio = float(self.ratio[i])
             v = v_line if _is_one(ratio) else b.let(f"vff_{a}", _f(ratio) * v_line, f"steady speed of {name}, m/s")
             t_down = tff[i] if i < ns else None
@@ -284,21 +288,23 @@ def _pi(ctrl: PIController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
                           "update tensionctl/export/build.py to the kernel's")
     tz, ratio, col, npts, radii_t, kv, kt, tcut, rcut, limits = cs.params
     ff = _Feedforward(ctrl, cs.feedforward)
-    line = ctrl.line
     b = _Builder()
     meas, ref, radii, u_out, sat = _io(b, ctrl)
     nt, nd = len(tz), len(ratio)
     names = ctrl.input_names
     zones = ctrl.zones
     started, last_v = _common_state(b)
-    It = [b.var(f"It_{int(tz[k])}", Storage.STATE, value=0.0, comment=f"tension-loop integrator of zone {zones[int(tz[k])].zone}, m/s")
-          for k in range(nt)]
+    def zone_of(k: int) -> str:
+        return zones[int(tz[k])].zone
+
+    It = [b.var(f"It_{int(tz[k])}", Storage.STATE, value=0.0,
+                comment=f"tension-loop integrator of zone {zone_of(k)}, m/s") for k in range(nt)]
     Iv = [b.var(f"Iv_{a}", Storage.STATE, value=0.0, comment=f"speed-loop integrator of zone {zones[a].zone}, input")
           for a in range(nd)]
-    tf = [b.var(f"tf_{int(tz[k])}", Storage.STATE, value=0.0, comment=f"filtered load-cell tension of zone {zones[int(tz[k])].zone}, N")
-          for k in range(nt)]
-    rf = [b.var(f"rf_{int(tz[k])}", Storage.STATE, value=0.0, comment=f"prefiltered setpoint of zone {zones[int(tz[k])].zone}, N")
-          for k in range(nt)]
+    tf = [b.var(f"tf_{int(tz[k])}", Storage.STATE, value=0.0,
+                comment=f"filtered load-cell tension of zone {zone_of(k)}, N") for k in range(nt)]
+    rf = [b.var(f"rf_{int(tz[k])}", Storage.STATE, value=0.0,
+                comment=f"prefiltered setpoint of zone {zone_of(k)}, N") for k in range(nt)]
     R0, Rn = radii[0], radii[1]
     v_line = ref[nt]
     used_radii = False
@@ -324,7 +330,7 @@ def _pi(ctrl: PIController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
         z = zones[a].zone
         kpv.append(table(f"KPV_{a}", kv[a, :, 0], f"speed-loop kp of zone {z}, input per m/s", a))
         kiv.append(table(f"KIV_{a}", kv[a, :, 1], f"speed-loop ki of zone {z}, input per m", a))
-    kpt, kit, cuts, rcuts = [], [], [], []
+    kpt, kit = [], []
     for k in range(nt):
         a = int(tz[k])
         z = zones[a].zone
@@ -342,8 +348,9 @@ def _pi(ctrl: PIController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
             b.set(state, x)  # no filter: pole exp(-inf) = 0
             return
         if segs[a] is None:
-            p = b.const(f"{tag}POLE_{a}", [math.exp(-float(cutoffs[k, 0]) * Ts)],
-                        f"pole exp(-wc Ts) of the {what} of zone {zones[a].zone} (wc = {float(cutoffs[k, 0]):.6g} rad/s)")[0]
+            wc = float(cutoffs[k, 0])
+            p = b.const(f"{tag}POLE_{a}", [math.exp(-wc * Ts)],
+                        f"pole exp(-wc Ts) of the {what} of zone {zones[a].zone} (wc = {wc:.6g} rad/s)")[0]
         else:
             T = b.const(f"{tag}CUT_{a}", cutoffs[k, : int(npts[a])], f"{what} cut-off of zone {zones[a].zone}, rad/s")
             cut = b.let(f"wc_{tag.lower()}_{a}", _at(T, segs[a]), f"{what} cut-off at the measured radius, rad/s")
@@ -407,7 +414,6 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
     # a damped web's measurement map C_y^-1 (CSR) and operating point; none: the measurements are the states
     mptr, mcol, mval, xop = cs.params[14:18] if len(cs.params) == 18 else ((), (), (), ())
     ff = _Feedforward(ctrl, cs.feedforward)
-    line = ctrl.line
     b = _Builder()
     meas, ref, radii, u_out, sat = _io(b, ctrl)
     nx, nz, nb = len(kind), len(int_state), len(bns)
@@ -498,7 +504,8 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
         f"LQR ({ctrl.structure.value}) with integral action: u = u_ff - K_x (x - x_ref) - K_z z,",
         "z integrates x - x_ref of each block's integrated output (forward Euler);",
         ("x - x_ref = y - x_ref (the measurements are the states)." if len(mptr) == 0 else
-         "damped web: x - x_ref = C_y^-1 (y - y_op) + (x_op - x_ref), the states from the load cells' t_e + c dlambda/lambda."),
+         "damped web: x - x_ref = C_y^-1 (y - y_op) + (x_op - x_ref), the states from the load cells' "
+         "t_e + c dlambda/lambda."),
         "Anti-windup: an integral whose growth would push a clipped input further is held.",
         "Feed-forward " + ("on: steady torque at the setpoints and measured radii plus J(R) a / (eta R)."
                            if ff.enabled else "off: the steady inputs of the operating point."),

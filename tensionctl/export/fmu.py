@@ -128,7 +128,8 @@ def _variables(plant: NonlinearPlant, P: tuple, h: float) -> tuple[list[_Var], d
                              f"radius of {r.name}" + (" (unused: a roll's radius is a state)" if r.is_roll else "")))
     for i, r in enumerate(line.rollers):
         add("p_inertia", _Var(f"inertia_{r.name}", "parameter", float(inertia[i]), "kg.m2",
-                              f"inertia of {r.name}" + (" (core and motor; the wound web is added)" if r.is_roll else "")))
+                              f"inertia of {r.name}"
+                              + (" (core and motor; the wound web is added)" if r.is_roll else "")))
     for i, r in enumerate(line.rollers):
         add("p_friction", _Var(f"friction_{r.name}", "parameter", float(friction[i]), "N.m.s/rad",
                                f"viscous bearing friction of {r.name}"))
@@ -141,7 +142,8 @@ def _variables(plant: NonlinearPlant, P: tuple, h: float) -> tuple[list[_Var], d
     for j, s in enumerate(line.spans):
         add("p_length", _Var(f"length_{s.name}", "parameter", float(length[j]), "m", f"length of span {s.name}"))
     c_h, k_rho, law, stiff, transport, lam_wound, jdot, damping = (float(x) for x in sc[:8])
-    law_name = "G A (Neo-Hookean: t = G A (lambda - 1/lambda^2))" if law == 0.0 else "E A (Hookean: t = E A (lambda - 1))"
+    law_name = ("G A (Neo-Hookean: t = G A (lambda - 1/lambda^2))" if law == 0.0
+                else "E A (Hookean: t = E A (lambda - 1))")
     add("p_scalar", _Var("web_stiffness", "parameter", stiff, "N", f"web stiffness {law_name}"))
     out.append(_Var("web_damping", "parameter", damping, "N.s", "Kelvin-Voigt damping c (t += c dlambda/dt / lambda)"))
     out.append(_Var("c_h", "parameter", c_h, "m", "web thickness / (2 pi): roll radius change per radian"))
@@ -724,9 +726,11 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
     if len(P) != 8 or len(P[7]) < 8:
         raise ExportError("tensionctl.export does not know this plant's kernel layout; update tensionctl/export/fmu.py")
     if len(P[7]) > 8:
-        raise ExportError(f"the plant has {len(P[7])} model scalars, the FMU writer knows 8; update tensionctl/export/fmu.py")
+        raise ExportError(f"the plant has {len(P[7])} model scalars, the FMU writer knows 8; "
+                          "update tensionctl/export/fmu.py")
     ident = _identifier(line.name)
-    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "tensionctl:" + repr(tuple(np.concatenate([np.ravel(a) for a in P]))))) + "}"
+    numbers = repr(tuple(np.concatenate([np.ravel(a) for a in P]).tolist()))
+    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"tensionctl:{line.name}:{numbers}")) + "}"
     h = _substep(plant)
     variables, where = _variables(plant, P, h)
     sc = P[7]

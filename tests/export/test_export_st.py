@@ -44,7 +44,8 @@ def _parsed_cases() -> list:
 
 def test_blark_refuses_broken_text():
     """The parser is a real check: a block with an unclosed IF is refused."""
-    text = "FUNCTION_BLOCK fb\nVAR\n    x : LREAL := 0.0;\nEND_VAR\nIF x > 0.0 THEN\n    x := 1.0;\nEND_FUNCTION_BLOCK\n"
+    text = ("FUNCTION_BLOCK fb\nVAR\n    x : LREAL := 0.0;\nEND_VAR\n"
+            "IF x > 0.0 THEN\n    x := 1.0;\nEND_FUNCTION_BLOCK\n")
     assert blark.parse_source_code(text).exception is not None
     assert blark.parse_source_code(text.replace("END_FUNCTION", "END_IF;\nEND_FUNCTION")).exception is None
 
@@ -57,7 +58,8 @@ def test_blark_parses_the_block_and_its_inputs_and_outputs(make, real, tmp_path)
     decl = _declarations(res.files[0].read_text())
     assert decl["name"] == res.prefix
     n_meas, n_ref, n_u = len(ctrl.measurement_names) - 2, len(ctrl.reference_names), len(ctrl.input_names)
-    assert decl["VAR_INPUT"] == {"meas": f"ARRAY [0..{n_meas - 1}] OF {real}", "refs": f"ARRAY [0..{n_ref - 1}] OF {real}",
+    assert decl["VAR_INPUT"] == {"meas": f"ARRAY [0..{n_meas - 1}] OF {real}",
+                                 "refs": f"ARRAY [0..{n_ref - 1}] OF {real}",
                                  "radii": f"ARRAY [0..1] OF {real}", "reset": "BOOL"}
     assert decl["VAR_OUTPUT"] == {"u": f"ARRAY [0..{n_u - 1}] OF {real}", "saturated": f"ARRAY [0..{n_u - 1}] OF BOOL"}
     state = decl["VAR"]
