@@ -8,6 +8,8 @@ the file's ``requirements``, and say what falls short and where.
       gain_margin_db: 6        # loop-at-a-time, smallest over the actuators, dB (up or down)
       phase_margin_deg: 30     # loop-at-a-time, degrees
       delay_margin: 0.002      # loop-at-a-time, s (default: not required)
+      tension_bandwidth: 2.0   # rad/s, the smallest closed-loop -3 dB bandwidth from a zone's
+                               # setpoint to its load cell (default: not required)
       disk_margin: 0.1         # balanced MIMO disk margin at the plant inputs (structured
                                # singular value; the row says which method gave it)
       laws: [neo-hookean, hookean]   # plant laws to check on
@@ -37,6 +39,7 @@ from typing import Annotated, Any, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
+from ..analysis.bandwidth import tension_bandwidths
 from ..analysis.loops import ActuatorMargins, LoopReport, loop_report
 from ..design.base import Controller, design_from_file
 from ..design.gains import GainFileError, gain_file_controllers, load_gains
@@ -69,6 +72,7 @@ class _Limits(BaseModel):
     gain_margin_db: Optional[NonNegative] = None
     phase_margin_deg: Optional[NonNegative] = None
     delay_margin: Optional[Positive] = None
+    tension_bandwidth: Optional[Positive] = None
     disk_margin: Optional[NonNegative] = None
     step: Optional[StepRequirements] = None
 
@@ -96,6 +100,9 @@ class Requirements(BaseModel):
     phase_margin_deg: NonNegative = 30.0
     delay_margin: Optional[Positive] = None
     """s; None: not required."""
+    tension_bandwidth: Optional[Positive] = None
+    """rad/s: the smallest closed-loop bandwidth from a zone's setpoint to its load cell
+    (:func:`~tensionctl.analysis.bandwidth.tension_bandwidths`); None: not required."""
     disk_margin: NonNegative = 0.1
     laws: Annotated[tuple[MaterialKind, ...], Field(min_length=1)] = (MaterialKind.NEO_HOOKEAN, MaterialKind.HOOKEAN)
     """Plant laws to check on: at least one (an empty list would check nothing and pass)."""
@@ -212,6 +219,10 @@ class CheckRow:
     pm_input: str = ""
     pm_frequency: float = math.nan
     dm_input: str = ""
+    tension_bandwidth: float = math.nan
+    """rad/s, the smallest over the zones and the envelope (nan: not required, not computed)."""
+    bw_span: str = ""
+    bw_point: str = ""
     overshoot_pct: float = math.nan
     settling_time: float = math.nan
     actuators: list[ActuatorMargins] = field(default_factory=list)
@@ -289,13 +300,15 @@ class CheckRow:
                 "delay_margin_s": f(self.delay_margin), "delay_margin_samples": f(self.delay_margin_samples),
                 "dm_input": self.dm_input or None,
                 "disk_margin": f(self.disk_margin), "disk_method": self.disk_method,
+                "tension_bandwidth_rad_s": f(self.tension_bandwidth), "bw_span": self.bw_span or None,
                 "sample_time_s": self.sample_time,
                 "overshoot_pct": f(self.overshoot_pct), "settling_time_s": f(self.settling_time),
                 "requirements": self.requirements,
                 "envelope_points": self.points,
                 "worst_points": {"gain_margin": self.gm_point or None, "phase_margin": self.pm_point or None,
                                  "delay_margin": self.dm_point or None, "disk_margin": self.disk_point or None,
-                                 "step": self.step_point or None, "first_unstable": self.unstable_point or None},
+                                 "step": self.step_point or None, "first_unstable": self.unstable_point or None,
+                                 "tension_bandwidth": self.bw_point or None},
                 "envelope": self.envelope,
                 "actuators": [a.as_dict() for a in self.actuators]}
 
@@ -327,6 +340,9 @@ def _judge(row: CheckRow, req: Requirements) -> None:
         samples = f", {row.delay_margin_samples:.2f} samples" if row.sample_time else ""
         row.failures.append(f"delay margin {row.delay_margin * 1e3:.3g} ms < {req.delay_margin * 1e3:g} ms "
                             f"({row._at_point(row.dm_input + samples, row.dm_point)})")
+    if req.tension_bandwidth is not None and not row.tension_bandwidth >= req.tension_bandwidth:
+        row.failures.append(f"tension bandwidth {row.tension_bandwidth:.3g} rad/s < {req.tension_bandwidth:g} "
+                            f"({row._at_point(row.bw_span, row.bw_point)})")
     if row.disk_margin < req.disk_margin:
         row.failures.append(f"disk margin {row.disk_margin:.3f} < {req.disk_margin:g} "
                             f"({row._at_point(row.disk_method, row.disk_point)})")
@@ -335,6 +351,8 @@ def _judge(row: CheckRow, req: Requirements) -> None:
 def _limits(req: Requirements) -> dict[str, Any]:
     out: dict[str, Any] = {"gain_margin_db": req.gain_margin_db, "phase_margin_deg": req.phase_margin_deg,
                            "delay_margin_s": req.delay_margin, "disk_margin": req.disk_margin}
+    if req.tension_bandwidth is not None:
+        out["tension_bandwidth_rad_s"] = req.tension_bandwidth
     if req.step is not None:
         out["step"] = req.step.model_dump()
     return out
@@ -360,6 +378,15 @@ def _report(ctrl: Controller, form: ModelForm, point: EnvelopePoint) -> LoopRepo
     except (OperatingPointError, LineError) as exc:
         raise LineError("envelope", f"the line has no operating point at the envelope point {point.label} "
                         f"({form.label}): {exc}") from None
+
+
+def _bandwidth(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint]) -> None:
+    """The smallest closed-loop tension bandwidth over the zones and the envelope, with where."""
+    row.tension_bandwidth = math.inf
+    for p in points:
+        for span, w in tension_bandwidths(ctrl, form.on(p.line), form.material).items():
+            if not w >= row.tension_bandwidth:  # nan (no DC gain) is the worst
+                row.tension_bandwidth, row.bw_span, row.bw_point = w, span, p.label
 
 
 def _judge_step(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint],
@@ -424,6 +451,8 @@ def check_design(design: Design, gains: str | None = None) -> CheckReport:
             row.roll_equation = form.roll_equation.value
             row.design_form = ctrl.form.label
             row.requirements = _limits(req)
+            if req.tension_bandwidth is not None and row.stable:
+                _bandwidth(row, ctrl, form, points)
             _judge(row, req)
             if wants_step and row.stable:  # the step on the nonlinear plant of this form, at every point
                 _judge_step(row, ctrl, form, points, req.step)

@@ -159,3 +159,20 @@ def test_step_requirement_is_judged_at_every_point(tmp_path):
         res = simulate(p.line, c, builtin_scenario("setpoint-step", p.line, duration=1.5))
         overs.append(max(m["overshoot_pct"] for m in res.metrics.values()))
     assert row.overshoot_pct == pytest.approx(max(overs), rel=1e-12)
+
+
+def test_tension_bandwidth_requirement(tmp_path):
+    """A closed-loop tension bandwidth the design meets passes; one above it fails, naming the
+    span and the envelope point; the number is the smallest over the points."""
+    from tensionctl.analysis.bandwidth import tension_bandwidths
+    env = {"radii": 2}
+    row = check_file(_write(tmp_path, envelope=env, requirements={"tension_bandwidth": 0.01})).rows[0]
+    assert row.passed and 0.01 < row.tension_bandwidth < math.inf
+    design = load_design(_write(tmp_path, envelope=env))
+    c = design_controller(design.controllers[0], design.line)
+    each = [min(tension_bandwidths(c, p.line).values()) for p in envelope_points(design.line, envelope_from(env))]
+    assert row.tension_bandwidth == pytest.approx(min(each), rel=1e-12)
+    high = 2.0 * row.tension_bandwidth
+    bad = check_file(_write(tmp_path, envelope=env, requirements={"tension_bandwidth": high})).rows[0]
+    assert not bad.passed
+    assert any(f.startswith("tension bandwidth") and bad.bw_span in f for f in bad.failures)
