@@ -109,6 +109,13 @@ class InputSensitivity:
         n = self.A.shape[0]
         return self.Cz @ np.linalg.solve(zk * np.eye(n) - self.A, self.Bw[:, cols])
 
+    def _dense_batch(self, zs: np.ndarray) -> np.ndarray:
+        """``T`` at every ``zs`` by dense solves, batched (one LAPACK call per chunk), shape (F, m, m)."""
+        n = self.A.shape[0]
+        M = zs[:, None, None] * np.eye(n)[None, :, :] - self.A[None, :, :]
+        X = np.linalg.solve(M, np.broadcast_to(self.Bw, (len(zs),) + self.Bw.shape))
+        return self.Cz[None, :, :] @ X
+
     def _modal_agrees(self) -> bool:
         """Modal ``T`` against dense solves at the frequency of the pole nearest the stability
         boundary and at three frequencies spread over the band."""
@@ -142,13 +149,17 @@ class InputSensitivity:
                 G = 1.0 / (zs[:, None] - self.poles[None, :])
                 out[s:s + chunk] = (self._P[None, :, :] * G[:, None, :]) @ self._Q
             else:
-                out[s:s + chunk] = [self._dense_T(zk) for zk in zs]
+                out[s:s + chunk] = self._dense_batch(zs)
         return out
 
     def _diag_T(self, w: np.ndarray, chunk: int = 512) -> np.ndarray:
         z = self._z(w)
         if not self.modal:
-            return np.array([np.diag(self._dense_T(zk)) for zk in z]).reshape(len(z), self.m)
+            out = np.empty((len(z), self.m), complex)
+            step = max(1, 4096 // max(1, self.A.shape[0]))  # frequencies per batched solve (memory bound)
+            for s in range(0, len(z), step):
+                out[s:s + step] = np.diagonal(self._dense_batch(z[s:s + step]), axis1=1, axis2=2)
+            return out
         out = np.empty((len(z), self.m), complex)
         for s in range(0, len(z), chunk):
             out[s:s + chunk] = (1.0 / (z[s:s + chunk, None] - self.poles[None, :])) @ self._R.T

@@ -108,18 +108,22 @@ def test_latin_hypercube_is_seeded_and_stratified():
 
 
 def test_a_design_that_passes_only_at_the_current_radii_fails(tmp_path):
-    """The winder's PI keeps ~60 deg at the file's radii and ~43 deg with the unwind near its core:
-    a 50 deg requirement passes on the one point and fails on the envelope, at the empty roll."""
+    """An unscheduled PI on the winder (its gains those of the file's radii) keeps ~61 deg there
+    and ~43 deg with the unwind near its core: a 50 deg requirement passes on the one point and
+    fails on the envelope, at the empty roll.  The scheduled PI keeps 61-63 deg throughout."""
     req = {"phase_margin_deg": 50.0}
-    one = check_file(_write(tmp_path, envelope={"radii": 1}, requirements=req)).rows
+    fixed = [{"name": "pi", "method": "pi", "schedule_points": 1}]
+    one = check_file(_write(tmp_path, envelope={"radii": 1}, requirements=req, controllers=fixed)).rows
     assert len(one) == 1 and one[0].passed, one[0].failures
-    rows = check_file(_write(tmp_path, requirements=req)).rows  # the default envelope: 5 radii
+    scheduled = check_file(_write(tmp_path, requirements=req)).rows
+    assert scheduled[0].passed and scheduled[0].points == 5, scheduled[0].failures
+    rows = check_file(_write(tmp_path, requirements=req, controllers=fixed)).rows  # default envelope: 5 radii
     row = rows[0]
     assert not row.passed and row.points == 5  # the file's radii are the full-unwind point
     assert any("phase margin" in f and row.pm_point in f for f in row.failures)
     # the worst point's margin, computed here directly on the line at that point
     worst = next(e for e in row.envelope if e["label"] == row.pm_point)
-    design = load_design(_write(tmp_path, requirements=req))
+    design = load_design(_write(tmp_path, requirements=req, controllers=fixed))
     c = design_controller(design.controllers[0], design.line)
     at = design.line.with_radii({"unwind": worst["radius_unwind_m"], "rewind": worst["radius_rewind_m"]})
     assert loop_report(c, at).phase_margin_deg == pytest.approx(row.phase_margin_deg, rel=1e-12)

@@ -131,6 +131,7 @@ def test_bad_design_model_is_refused_by_field(tmp_path):
 
 def test_step_requirement_runs_on_every_plant_form(tmp_path):
     data = _data(laws=["neo-hookean"], step={"overshoot_pct": 1000.0, "duration": 2.0})
+    data["envelope"] = {"radii": 1}  # the file's radii only: the step compared below is run there
     design = load_design(_write(tmp_path, data))
     rows = check_design(design).rows
     assert len(rows) == 2 and all(math.isfinite(r.overshoot_pct) for r in rows)
