@@ -7,6 +7,13 @@ one process (ratios, not absolute times, are what transfer between machines).
 2. ``scaling``: cost per simulated second for lines of 5 to 200 spans.
 3. ``mpc-step``: an MPC step with the prebuilt OSQP problem against the same QP through cvxpy.
 4. ``design-at-scale``: linearise, design decentralised LQR and compute margins for 100 zones.
+5. ``tuning``: tune the recipe PI of the stiff foil line (``designs/foil-5span.yaml`` without its
+   ``gain_scale``) over 5 roll radii × both laws on the mass balance, against the time of one
+   full ``check_design`` of the recipe on the same envelope (the ratio: how many full checks the
+   tuning costs).
+6. ``tuning-corpus``: the recipe PI and the tuned PI on 20 seeded generated lines with idlers
+   and stiff webs (:mod:`._corpus`): the share of lines where each meets the goals (slow: tens
+   of minutes; ``--quick`` runs 2 lines with a tiny budget).
 
 Each result: ``name``, ``value``, ``unit``, ``baseline``, ``ratio``, ``goal``, ``met``.  Times
 are the best of a few repeats (3 for tensionctl's simulator, 2 for python-control and for the
@@ -18,7 +25,8 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass
-from typing import Callable
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
@@ -26,7 +34,17 @@ from .design.settings import LQRSettings, MPCSettings, PISettings
 from .line import Line
 from .linefile import line_from_mapping
 
-__all__ = ["BenchResult", "generated_line", "run_benchmarks"]
+__all__ = ["BenchResult", "BENCHMARKS", "generated_line", "run_benchmarks", "foil_recipe_design", "TUNING_REQUIREMENTS"]
+
+BENCHMARKS = ("nonlinear-closed-loop", "scaling", "mpc-step", "design-at-scale", "tuning", "tuning-corpus")
+"""The benchmarks' names, in the order they run (``tensionctl bench --only NAME``)."""
+
+TUNING_REQUIREMENTS: dict[str, Any] = {"gain_margin_db": 6.0, "phase_margin_deg": 35.0, "disk_margin": 0.1,
+                                       "laws": ["neo-hookean", "hookean"], "transports": ["mass-balance"]}
+"""The goals of the tuning benchmarks (issue 14): GM 6 dB, PM 35 deg, disk margin 0.1, on both
+laws and the mass-balance span model (no step requirement)."""
+
+_FOIL = Path(__file__).resolve().parent.parent / "designs" / "foil-5span.yaml"
 
 
 @dataclass(frozen=True)
@@ -207,6 +225,164 @@ def bench_design(zones: int) -> BenchResult:
     )
 
 
+def foil_recipe_design(radii: int = 5):
+    """The stiff foil line of ``designs/foil-5span.yaml`` with its recipe PI (the file's entry
+    without ``gain_scale``), :data:`TUNING_REQUIREMENTS` and an envelope of ``radii`` roll radii.
+
+    Parameters
+    ----------
+    radii : int
+        Envelope points over the roll.
+
+    Returns
+    -------
+    Design
+    """
+    from .design.settings import design_from_mapping
+    from .linefile import read_yaml
+
+    if not _FOIL.is_file():
+        raise FileNotFoundError(f"the tuning benchmark reads the foil line from {_FOIL} (a source checkout)")
+    data = read_yaml(str(_FOIL))
+    data["controllers"] = [{k: v for k, v in c.items() if k != "gain_scale"}
+                           for c in data["controllers"] if c["name"] == "pi"]
+    data["requirements"] = dict(TUNING_REQUIREMENTS)
+    data["envelope"] = {"radii": radii}
+    data.pop("scenarios", None)
+    return design_from_mapping(data)
+
+
+def _tuning_problem(design) -> tuple[Any, Any, list, list]:
+    """Settings, requirements, envelope points and plant forms of a one-controller design."""
+    from .verify.envelope import envelope_from, envelope_points
+    from .verify.requirements import requirements_from
+
+    req = requirements_from(design)
+    points = envelope_points(design.line, envelope_from(design.envelope))
+    return design.controllers[0], req, points, req.forms(design.line)
+
+
+class _FirstMet:
+    """A tuner ``progress`` callback: when (evaluations, s) a full check first met every goal."""
+
+    def __init__(self) -> None:
+        self.t0 = time.perf_counter()
+        self.evaluations: int | None = None
+        self.time = math.nan
+
+    def __call__(self, evaluations: int, worst: float) -> None:
+        if self.evaluations is None and worst >= 0:
+            self.evaluations, self.time = evaluations, time.perf_counter() - self.t0
+
+    def text(self) -> str:
+        if self.evaluations is None:
+            return "(never in a full check)"
+        return f"(first in a full check after {self.evaluations} evaluations, {self.time:.1f} s)"
+
+
+def bench_tuning(budget: int | None = None) -> BenchResult:
+    from .verify.check import check_design
+    from .verify.tune import DEFAULT_EVALUATIONS, tune_controller
+
+    budget = DEFAULT_EVALUATIONS if budget is None else budget
+    design = foil_recipe_design(5)
+    settings, req, points, forms = _tuning_problem(design)
+    check_design(design)  # warm-up (imports, caches), not counted
+    t_check, rep = _timed(lambda: check_design(design), repeat=2)
+    first = _FirstMet()
+    res = tune_controller(settings, design.line, req, points, forms, max_evaluations=budget, progress=first)
+    if res.recipe.value >= 0:
+        first.evaluations, first.time = 0, 0.0
+    # the tuned controller re-checked by check on its own (it must agree with the tuner)
+    again = check_design(design, built={settings.name: (res.controller, res)})
+    zones = sum(z.setpoint_span is not None for z in design.line.zones)
+    return BenchResult(
+        f"tune PI, {zones} tension zones + master, {len(points)} radii x {len(forms)} laws", res.wall_time, "s",
+        t_check, res.wall_time / t_check, "<= 60 s on 2 cores and every goal met",
+        bool(res.wall_time <= 60.0 and res.met),
+        f"{res.evaluations} candidate evaluations (budget {budget}); every goal met: {res.met} "
+        f"{first.text()} "
+        f"(check re-verifies: {again.passed}); recipe worst goal {res.recipe.value:+.3f} {res.recipe.what} "
+        f"({res.recipe.detail}, check: {'pass' if rep.passed else 'FAIL'}); tuned worst goal {res.worst.value:+.3f} "
+        f"{res.worst.what} ({res.worst.detail}); baseline: one full check_design of the recipe on the same "
+        f"envelope; {settings.schedule_points} schedule points",
+    )
+
+
+@dataclass(frozen=True)
+class CorpusOutcome:
+    """The recipe PI and the tuned PI on one corpus line (``tuning-corpus``)."""
+
+    line: str
+    zones: int
+    idlers: int
+    recipe_met: bool
+    """``check_design`` passes the recipe."""
+    tuned_met: bool
+    """The tuner reports every goal met."""
+    verified: bool
+    """``check_design`` passes the tuned controller."""
+    evaluations: int
+    tune_time: float
+    check_time: float
+    recipe_goal: str
+    tuned_goal: str
+    """The tuner's worst goal (the binding one), with its value and where."""
+    first_met: int | None
+    """Evaluations when a full check first found every goal met (None: never)."""
+
+
+def bench_tuning_corpus(n_lines: int, budget: int, seed: int = 0, radii: int = 3) -> BenchResult:
+    from ._corpus import corpus_lines
+    from .design.base import DesignError
+    from .design.settings import Design, PISettings
+    from .verify.check import check_design
+    from .verify.tune import tune_controller
+
+    t0 = time.perf_counter()
+    outcomes: list[CorpusOutcome] = []
+    for line in corpus_lines(n_lines, seed):
+        design = Design(line, (PISettings(name="pi"),), dict(TUNING_REQUIREMENTS), None, line.name, {"radii": radii})
+        settings, req, points, forms = _tuning_problem(design)
+        zones = sum(z.setpoint_span is not None for z in line.zones)
+        idlers = sum(not r.is_driven for r in line.rollers)
+        try:
+            t_check, rep = _timed(lambda: check_design(design))
+            first = _FirstMet()
+            res = tune_controller(settings, line, req, points, forms, max_evaluations=budget, progress=first)
+        except DesignError as exc:  # the recipe cannot be designed: neither meets the goals
+            outcomes.append(CorpusOutcome(line.name, zones, idlers, False, False, False, 0, 0.0, 0.0,
+                                          f"design error: {exc}", f"design error: {exc}", None))
+            continue
+        if res.recipe.value >= 0:
+            first.evaluations = 0
+        again = check_design(design, built={settings.name: (res.controller, res)})
+        outcomes.append(CorpusOutcome(
+            line.name, zones, idlers, rep.passed, res.met, again.passed, res.evaluations, res.wall_time, t_check,
+            f"{res.recipe.value:+.3f} {res.recipe.what}: {res.recipe.detail}",
+            f"{res.worst.value:+.3f} {res.worst.what}: {res.worst.detail}", first.evaluations))
+    total = time.perf_counter() - t0
+    n = len(outcomes)
+    recipe = sum(o.recipe_met for o in outcomes) / n
+    tuned = sum(o.tuned_met for o in outcomes) / n
+    agree = all(o.tuned_met == o.verified for o in outcomes)
+    per_line = "".join(
+        f"\n    {o.line} ({o.zones} tension zones, {o.idlers} idlers): recipe {'met' if o.recipe_met else 'not met'} "
+        f"[{o.recipe_goal}], tuned {'met' if o.tuned_met else 'NOT met'}"
+        f"{'' if o.verified == o.tuned_met else ' (check disagrees)'} in {o.evaluations} evaluations"
+        f"{'' if o.first_met is None else f' (first met after {o.first_met})'}, "
+        f"{o.tune_time:.1f} s [{o.tuned_goal}]" for o in outcomes)
+    return BenchResult(
+        f"tuning corpus: {n} generated lines (seed {seed}), share meeting the goals", tuned, "share of lines",
+        recipe, None, "tuned share >= recipe share, and check agrees with the tuner on every line",
+        bool(tuned >= recipe and agree),
+        f"recipe meets the goals on {sum(o.recipe_met for o in outcomes)}/{n}, tuned on "
+        f"{sum(o.tuned_met for o in outcomes)}/{n} (budget {budget} evaluations; {radii} radii x 2 laws, "
+        f"mass balance); total {total:.0f} s, tuning {sum(o.tune_time for o in outcomes):.0f} s, "
+        f"recipe checks {sum(o.check_time for o in outcomes):.0f} s{per_line}",
+    )
+
+
 def run_benchmarks(quick: bool = False, only: str | None = None) -> list[BenchResult]:
     """Run the benchmarks (``quick``: shorter runs and smaller sizes, for a smoke test)."""
     jobs = {
@@ -214,5 +390,7 @@ def run_benchmarks(quick: bool = False, only: str | None = None) -> list[BenchRe
         "scaling": lambda: bench_scaling(0.2 if quick else 5.0, (5, 20) if quick else (5, 20, 50, 100, 200)),
         "mpc-step": lambda: bench_mpc(30 if quick else 400),
         "design-at-scale": lambda: bench_design(5 if quick else 100),
+        "tuning": lambda: bench_tuning(3 if quick else None),  # None: the tuner's default budget
+        "tuning-corpus": lambda: bench_tuning_corpus(2 if quick else 20, 2 if quick else 80),
     }
     return [job() for name, job in jobs.items() if only is None or name == only]

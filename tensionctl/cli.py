@@ -26,7 +26,7 @@ from .design import DesignError, load_design, load_gains, write_gains
 from .design.base import design_error_in_file, design_from_file
 from .design.settings import Design
 from .analysis.plots import bode_figure, step_figure
-from .bench import run_benchmarks
+from .bench import BENCHMARKS, run_benchmarks
 from .report import make_report
 from .verify import Engine, ScenarioKind, builtin_scenario, simulate, simulate_linear
 from .verify.scenarios import MAX_DURATION, find_scenario, scenarios_from
@@ -665,14 +665,15 @@ def step(file: str, names: tuple[str, ...], duration: float, max_steps: int | No
 
 @cli.command()
 @click.option("--quick", is_flag=True, help="Short runs and small sizes (a smoke test, not a measurement).")
-@click.option("--only", type=click.Choice(["nonlinear-closed-loop", "scaling", "mpc-step", "design-at-scale"]),
-              default=None, help="Run one benchmark.")
+@click.option("--only", type=click.Choice(list(BENCHMARKS)), default=None, help="Run one benchmark.")
 @click.option("--json", "json_path", type=OutputFile(), default=None,
               help="Also write the results as a JSON list (name, value, unit, baseline, ratio, goal, met).")
 def bench(quick: bool, only: str | None, json_path: str | None) -> None:
     """Benchmarks against the tools a user would pick instead, side by side in one process:
     the nonlinear closed loop against python-control, scaling with line length, the MPC step
-    against cvxpy, and design at scale.  Each figure with its baseline, ratio and goal."""
+    against cvxpy, design at scale, tuning a PI on a stiff foil line against one full check, and
+    the recipe and tuned PI on a corpus of generated lines (tens of minutes; --only tuning-corpus).
+    Each figure with its baseline, ratio and goal."""
     results = run_benchmarks(quick=quick, only=only)
     rows = [[r.name, r.value, r.unit, r.baseline, r.ratio, r.goal, "met" if r.met else "NOT met"] for r in results]
     click.echo(format_table(["benchmark", "value", "unit", "baseline", "ratio", "goal", ""], rows))
