@@ -23,7 +23,7 @@ import yaml
 from ._version import __version__
 from .analysis.loops import loop_report
 from .design import DesignError, load_design, load_gains, write_gains
-from .design.base import design_error_in_file, design_from_file
+from .design.base import design_error_in_file
 from .design.settings import Design
 from .analysis.plots import bode_figure, step_figure
 from .bench import BENCHMARKS, run_benchmarks
@@ -33,6 +33,7 @@ from .verify.scenarios import MAX_DURATION, find_scenario, scenarios_from
 from .verify.simulate import MAX_STEPS, MAX_STEPS_PYTHON, SimulationLimitError, plan_run
 from .verify.check import requirements_from
 from .verify.envelope import envelope_from, envelope_points
+from .verify.tune import DEFAULT_EVALUATIONS, controller_for, tune_design_controller
 from .verify.check import CHECK_HEADERS, check_file, check_table
 from .errors import LineError, LineFileError, OperatingPointError, ScalingError
 from .linefile import load_line
@@ -226,8 +227,9 @@ def _chosen(spec: Design, names: tuple[str, ...], file: str) -> list[tuple[int, 
 
 
 def _design_all(spec: Design, chosen: list[tuple[int, Any]], file: str) -> list[Any]:
-    """Design the chosen controllers; a design that cannot be met names the file and the field."""
-    return [design_from_file(settings, spec.line, file, k) for k, settings in chosen]
+    """Design (or, ``tune: true``, tune) the chosen controllers; a design that cannot be met
+    names the file and the field."""
+    return [controller_for(spec, settings, k, file)[0] for k, settings in chosen]
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -451,8 +453,13 @@ def design(file: str, names: tuple[str, ...], output: str) -> None:
     spec = load_design(file)
     if not spec.controllers:
         raise LineFileError(file, "controllers", "the design file has no controllers to design")
-    built = _design_all(spec, _chosen(spec, names, file), file)
-    write_gains(built, spec.line, output)
+    built, tuning = [], {}
+    for k, settings in _chosen(spec, names, file):
+        c, res = controller_for(spec, settings, k, file)
+        built.append(c)
+        if res is not None:
+            tuning[c.name] = res.as_dict()
+    write_gains(built, spec.line, output, tuning)
     for c in built:
         click.echo(f"{c.name}: {c.settings.method.value}, {c.material.value}, "
                    f"sample time {c.sample_time if c.sample_time else 'continuous'}")
@@ -460,6 +467,52 @@ def design(file: str, names: tuple[str, ...], output: str) -> None:
 
 
 EXIT_SHORT = 1
+
+
+@cli.command()
+@FILE
+@click.option("--controller", "name", required=True, help="Controller to tune.")
+@click.option("-o", "--output", type=OutputFile(), default=None, help="Gain file to write (YAML) with the tuned gains.")
+@click.option("--max-evaluations", type=click.IntRange(min=1, max=100_000), default=DEFAULT_EVALUATIONS,
+              show_default=True, help="Largest number of candidate controllers evaluated.")
+@click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
+@_bad_input
+def tune(file: str, name: str, output: str | None, max_evaluations: int, fmt: str) -> None:
+    """Tune a controller of FILE to the file's requirements over its envelope and plant forms.
+
+    Hard goals: stability, gain, phase, disk and delay margins, closed-loop tension bandwidth and
+    the nonlinear setpoint step, at every envelope point and plant form; soft goal: the smallest
+    closed-loop tension bandwidth.  Prints the recipe's and the tuned worst goal, which goal
+    binds and where, and the controller entry that reproduces the tuned design (paste it into
+    FILE).  Exit 0 when every hard goal is met, 1 when not (the best gains are still written).
+    """
+    import yaml
+
+    spec = load_design(file)
+    _chosen(spec, (name,), file)
+    res = tune_design_controller(spec, name, max_evaluations=max_evaluations,
+                                 progress=(lambda n, h: click.echo(f"  {n} evaluations: worst goal {h:+.3f}", err=True))
+                                 if fmt == "table" else None)
+    entry = res.settings.model_dump(mode="json", exclude_defaults=True)
+    entry = {"name": res.settings.name, "method": res.settings.method.value, **entry}
+    if output:
+        write_gains([res.controller], spec.line, output, {res.controller.name: res.as_dict()})
+    if fmt == "json":
+        click.echo(_json.dumps(dict(res.as_dict(), settings=entry, gain_file=output), indent=1))
+    else:
+        click.echo(f"{spec.line.name} / {name}: {'every hard goal met' if res.met else 'NOT every hard goal met'} "
+                   f"over {res.points} envelope point(s) x {res.forms} plant form(s), {res.evaluations} evaluations, "
+                   f"{res.wall_time:.1f} s")
+        click.echo(f"  recipe: worst goal {res.recipe.value:+.3f}, {res.recipe.what}: {res.recipe.detail}")
+        click.echo(f"  tuned:  worst goal {res.worst.value:+.3f}, {res.worst.what}: {res.worst.detail}")
+        if res.soft == res.soft:
+            click.echo(f"  smallest closed-loop tension bandwidth: {res.soft:.3g} rad/s")
+        click.echo("  the tuned controller entry:")
+        click.echo("    - " + yaml.safe_dump(entry, default_flow_style=True, width=10_000).strip())
+        if output:
+            click.echo(f"wrote {output}")
+    if not res.met:
+        raise SystemExit(EXIT_SHORT)
 
 
 def _design_files(paths: tuple[str, ...]) -> list[str]:
@@ -516,7 +569,7 @@ def margins(file: str, names: tuple[str, ...], material: str | None, fmt: str) -
     spec = load_design(file)
     out, rows = [], []
     for k, settings in _chosen(spec, names, file):
-        ctrl = design_from_file(settings, spec.line, file, k)
+        ctrl = controller_for(spec, settings, k, file)[0]
         rep = loop_report(ctrl, spec.line, material)
         for a in rep.actuators:
             m = a.margins
@@ -571,7 +624,7 @@ def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, materia
                  python=_python_engine(settings, engine))
     except SimulationLimitError as exc:
         raise LineFileError(file, _scenario_path(spec, run.name), str(exc)) from None
-    ctrl = load_gains(gains, spec.line, name) if gains else design_from_file(settings, spec.line, file, k)
+    ctrl = load_gains(gains, spec.line, name) if gains else controller_for(spec, settings, k, file)[0]
     try:
         res = simulate(spec.line, ctrl, run, material=material, engine=engine, max_steps=max_steps)
     except ValueError as exc:
@@ -745,7 +798,7 @@ def export_cmd(file: str, name: str | None, fmt: str, gains: str | None, prefix:
     why = refusal(settings.method.value, settings.sample_time, name)
     if why is not None:  # known from the settings: refused before anything is designed
         raise why
-    ctrl = load_gains(gains, spec.line, name) if gains else design_from_file(settings, spec.line, file, k)
+    ctrl = load_gains(gains, spec.line, name) if gains else controller_for(spec, settings, k, file)[0]
     res = export_controller(ctrl, fmt, output, prefix=prefix, real_type=real_type or "LREAL")
     for path in res.files:
         click.echo(f"wrote {path}")

@@ -17,7 +17,6 @@ from . import _json
 from .analysis.kappa import kappa_figure, kappa_table
 from .analysis.plots import bode_figure, step_figure
 from .analysis.sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
-from .design.base import design_from_file
 from .design.gains import write_gains
 from .design.settings import load_design
 from .errors import LineError, LineFileError, ScalingError
@@ -31,6 +30,7 @@ from .verify.scenarios import builtin_scenario, scenarios_from
 from .verify.envelope import envelope_from, envelope_points
 from .verify.robustness import default_forms, form_matrix
 from .verify.simulate import simulate, simulate_linear
+from .verify.tune import controller_for
 
 __all__ = ["make_report"]
 
@@ -102,7 +102,9 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
         raise LineFileError(str(path), exc.path, exc.problem) from None
     # every controller designed before anything is written: a design that cannot be met leaves
     # no half-written report behind
-    controllers = [design_from_file(s, line, str(path), k) for k, s in enumerate(design.controllers)]
+    built = [controller_for(design, s, k, str(path)) for k, s in enumerate(design.controllers)]
+    controllers = [c for c, _ in built]
+    tuning = {c.name: res.as_dict() for c, res in built if res is not None}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     md = [f"# tensionctl report: {line.name}", "", f"Design file: `{path}`", ""]
@@ -135,13 +137,13 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     md += ["Neo-Hookean κ̄ against Hookean κ̄* over strain:", "", "![kappa](kappa.png)", ""]
 
     # 3. controllers and gains
-    write_gains(controllers, line, out / "gains.yaml")
+    write_gains(controllers, line, out / "gains.yaml", tuning)
     md += ["## Controllers", "", "Gains with units, per loop and schedule radius: [gains.yaml](gains.yaml)", ""]
     md += [_md_table(["controller", "method", "design material", "sample time s"],
                      [[c.name, c.settings.method.value, c.material.value, c.sample_time or "continuous"] for c in controllers]), ""]
 
     # 4. margins against requirements
-    rows = check_design(design).rows
+    rows = check_design(design, built={c.name: (c, res) for c, res in built}).rows
     md += ["## Stability and margins (loop at a time at each actuator, others closed; MIMO disk margin)", ""]
     md += [_md_table(list(CHECK_HEADERS[1:]), [r[1:] for r in check_table(rows)]), ""]
     (out / "margins.json").write_text(_json.dumps([r.as_dict() for r in rows], indent=1))

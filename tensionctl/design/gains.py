@@ -31,7 +31,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Annotated, Any, Literal, Optional
+from typing import Annotated, Any, Literal, Mapping, Optional
 
 import numpy as np
 import yaml
@@ -201,8 +201,11 @@ def _mpc_document(c: MPCController) -> dict[str, Any]:
     }
 
 
-def gains_document(controllers: list[Controller], line: Line) -> dict[str, Any]:
-    """The gain-file content for ``controllers`` designed for ``line``."""
+def gains_document(controllers: list[Controller], line: Line,
+                   tuning: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+    """The gain-file content for ``controllers`` designed for ``line``; ``tuning`` (by controller
+    name) records how a tuned controller was tuned: the envelope, the goals reached
+    (``TuneResult.as_dict``).  It is kept as written; ``check --gains`` re-verifies the gains."""
     entries = []
     for c in controllers:
         entry: dict[str, Any] = {
@@ -213,6 +216,8 @@ def gains_document(controllers: list[Controller], line: Line) -> dict[str, Any]:
             "settings": c.settings.model_dump(mode="json"),
             "torque_limits": dict(zip(c.input_names, _f(c.limits))),
         }
+        if tuning and c.name in tuning:
+            entry["tuning"] = dict(tuning[c.name])
         if isinstance(c, PIController):
             entry["pi"] = _pi_document(c)
         elif isinstance(c, LQRController):
@@ -228,10 +233,11 @@ def gains_document(controllers: list[Controller], line: Line) -> dict[str, Any]:
     }
 
 
-def write_gains(controllers: list[Controller], line: Line, path: str | os.PathLike[str]) -> Path:
-    """Write a gain file for ``controllers``."""
+def write_gains(controllers: list[Controller], line: Line, path: str | os.PathLike[str],
+                tuning: Mapping[str, Mapping[str, Any]] | None = None) -> Path:
+    """Write a gain file for ``controllers`` (``tuning``: see :func:`gains_document`)."""
     path = Path(path)
-    text = yaml.safe_dump(gains_document(controllers, line), sort_keys=False, width=120)
+    text = yaml.safe_dump(gains_document(controllers, line, tuning), sort_keys=False, width=120)
     header = (f"# tensionctl gain file (schema {SCHEMA_VERSION})\n"
               "# The controllers are rebuilt from the PI 'continuous' gains and the LQR 'K' matrices, which may be\n"
               "# edited. Each PI 'discrete' block is derived from them (kp, ki * sample_time): update or delete it\n"
@@ -317,6 +323,7 @@ class _Controller(_Strict):
     pi: Optional[_PIDoc] = None
     lqr: Optional[_LQRDoc] = None
     mpc: Optional[dict[str, Any]] = None
+    tuning: Optional[dict[str, Any]] = None
 
 
 class _GainFile(_Strict):

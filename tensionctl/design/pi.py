@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import cmath
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Mapping
 
 import control
 import numpy as np
@@ -318,7 +319,7 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
             tension_g.append(gt)
             filters.append(settings.load_cell_filter * wt if settings.load_cell_filter else None)
             prefilters.append(settings.reference_filter * wt if settings.reference_filter else None)
-        zones.append(
+        zones.append(scale_gains(
             ZoneLoops(
                 zone=z.name,
                 roller=roller.name,
@@ -329,9 +330,23 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
                 tension=tuple(tension_g) if z.setpoint_span is not None else None,
                 tension_filter=tuple(filters) if (filters and filters[0] is not None) else None,
                 reference_filter=tuple(prefilters) if (prefilters and prefilters[0] is not None) else None,
-            )
-        )
+            ), settings.gain_scale))
     return PIController(settings, line, material, tuple(zones), tuple(designs))
+
+
+GAIN_SCALE_KEYS = ("kp_speed", "ki_speed", "kp_tension", "ki_tension")
+"""The gains ``PISettings.gain_scale`` multiplies, per zone (``<zone>.<gain>``)."""
+
+
+def scale_gains(z: ZoneLoops, scale: Mapping[str, float]) -> ZoneLoops:
+    """Zone ``z`` with its gains multiplied, at every schedule radius, by ``scale``'s entries
+    ``<zone>.kp_speed`` ... ``<zone>.ki_tension`` (absent: 1), as ``tensionctl tune`` finds them."""
+    f = {k: float(scale.get(f"{z.zone}.{k}", 1.0)) for k in GAIN_SCALE_KEYS}
+    if all(v == 1.0 for v in f.values()):
+        return z
+    return replace(z, speed=tuple(PIGains(g.kp * f["kp_speed"], g.ki * f["ki_speed"]) for g in z.speed),
+                   tension=None if z.tension is None else tuple(
+                       PIGains(g.kp * f["kp_tension"], g.ki * f["ki_tension"]) for g in z.tension))
 
 
 class PIController(Controller):

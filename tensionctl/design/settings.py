@@ -120,6 +120,12 @@ class _Settings(BaseModel):
     """Per driven roller, the largest |motor input| around zero, in input units (N m for a
     unit torque gain).  Default for each: 3 × the larger of its steady input and the input that
     accelerates it at 1 m/s²."""
+    tune: Flag = False
+    """Tune the controller to the file's requirements over its envelope (``tensionctl tune``)
+    whenever ``design``, ``check`` or ``report`` builds it (minutes on a long line: to keep the
+    result, write what ``tune`` prints into the entry instead)."""
+    tune_evaluations: Annotated[int, Strict(), Field(ge=1, le=100_000)] = 150
+    """Largest number of candidate controllers a ``tune: true`` run evaluates."""
 
 
 class PILoop(BaseModel):
@@ -174,6 +180,11 @@ class PISettings(_Settings):
     """Radii from core to full roll at which the unwind and rewind zones are designed (1: no schedule)."""
     feedforward: Flag = True
     """Steady-state and inertia (acceleration) torque feed-forward."""
+    gain_scale: dict[Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+\.(kp|ki)_(speed|tension)$")],
+                     Annotated[float, Strict(), Field(gt=0, le=1e6, allow_inf_nan=False)]] = {}
+    """Multipliers on the tuned gains of a zone at every schedule radius, ``<zone>.kp_speed``,
+    ``.ki_speed``, ``.kp_tension``, ``.ki_tension`` (absent: 1): what ``tensionctl tune`` finds,
+    written back into the design file so that the tuned design is reproduced without tuning."""
 
 
 class LQRSettings(_Settings):
@@ -365,6 +376,16 @@ def design_from_mapping(data: Any) -> Design:
                 for pair in pairs:
                     if len(pair & set(given)) == 1:
                         raise LineError(f"controllers[{i}].loops.{zone}", f"give both of {' and '.join(sorted(pair))} or neither")
+        if isinstance(c, PISettings):
+            tension_zones = {z.name for z in line.zones if z.setpoint_span is not None}
+            for key in c.gain_scale:
+                zone, gain = key.split(".")
+                if zone not in zones:
+                    raise LineError(f"controllers[{i}].gain_scale.{key}",
+                                    f"no zone {zone!r}; zones: {', '.join(z.name for z in line.zones)}")
+                if gain.endswith("_tension") and zone not in tension_zones:
+                    raise LineError(f"controllers[{i}].gain_scale.{key}",
+                                    f"zone {zone!r} has no tension loop (it is the master's speed loop)")
         if isinstance(c, MPCSettings):
             for band in ("tension_band", "speed_band"):
                 if getattr(c, band)[0] >= getattr(c, band)[1]:

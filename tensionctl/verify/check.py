@@ -21,7 +21,7 @@ from typing import Any
 
 from ..analysis.bandwidth import tension_bandwidths
 from ..analysis.loops import ActuatorMargins, LoopReport, loop_report
-from ..design.base import Controller, design_from_file
+from ..design.base import Controller
 from ..design.gains import GainFileError, gain_file_controllers, load_gains
 from ..design.settings import ControllerSettings, Design, load_design
 from ..errors import LineError, LineFileError, OperatingPointError
@@ -31,6 +31,7 @@ from .envelope import EnvelopePoint, envelope_from, envelope_points
 from .requirements import Requirements, StepRequirements, requirements_from
 from .scenarios import builtin_scenario, scenarios_from
 from .simulate import SimulationLimitError, plan_run, simulate
+from .tune import controller_for
 
 __all__ = ["Requirements", "CheckRow", "CheckReport", "CHECK_HEADERS", "requirements_from", "check_design", "check_file",
            "check_table"]
@@ -69,6 +70,8 @@ class CheckRow:
     """Model form the controller was designed on (:attr:`ModelForm.label`)."""
     points: int = 1
     """Envelope points the row's worst values are taken over."""
+    tuned: bool = False
+    """The controller was tuned to the requirements first (``tune: true``)."""
     gm_point: str = ""
     pm_point: str = ""
     dm_point: str = ""
@@ -157,6 +160,7 @@ class CheckRow:
         f = float
         return {"file": self.file, "controller": self.controller, "method": self.method, "law": self.law,
                 "transport": self.transport, "roll_equation": self.roll_equation, "design_form": self.design_form,
+                "tuned": self.tuned,
                 "stable": self.stable, "passed": self.passed, "failures": list(self.failures),
                 "gain_margin_db": f(self.gain_margin_db), "gm_input": self.gm_input or None,
                 "gm_frequency_rad_s": f(self.gm_frequency),
@@ -281,9 +285,12 @@ def _judge_step(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[E
                             + row._at_point("", settle_at).replace(", ", " (", 1) + (")" if row.points > 1 else ""))
 
 
-def check_design(design: Design, gains: str | None = None) -> CheckReport:
+def check_design(design: Design, gains: str | None = None,
+                 built: dict[str, tuple[Controller, Any]] | None = None) -> CheckReport:
     """Check every controller of ``design``, or, with ``gains``, the controllers that gain file
-    holds (each must be a controller of the design file; the others are skipped and listed)."""
+    holds (each must be a controller of the design file; the others are skipped and listed).
+    ``built``: controllers already designed (or tuned), by name, as :func:`.tune.controller_for`
+    returns them, used instead of designing them again."""
     req_all = requirements_from(design)
     scenarios_from(design.scenarios, design.line)  # validate the file's scenarios too
     file = design.source or design.line.name
@@ -308,13 +315,20 @@ def check_design(design: Design, gains: str | None = None) -> CheckReport:
         wants_step = req.step is not None and (req.step.overshoot_pct is not None or req.step.settling_time is not None)
         if wants_step:  # refuse a step run beyond the simulator's caps before designing anything
             _plan_step(line, settings, req, req_all)
-        ctrl = load_gains(gains, line, settings.name) if gains else design_from_file(settings, line, file, index)
+        tuned = None
+        if gains:
+            ctrl = load_gains(gains, line, settings.name)
+        elif built and settings.name in built:
+            ctrl, tuned = built[settings.name]
+        else:
+            ctrl, tuned = controller_for(design, settings, index, file)
         for form in req.forms(line):
             reports = [(p, _report(ctrl, form, p)) for p in points]
             row = CheckRow.over_envelope(file, ctrl, form.material.value, reports)
             row.transport = form.transport.value
             row.roll_equation = form.roll_equation.value
             row.design_form = ctrl.form.label
+            row.tuned = tuned is not None
             row.requirements = _limits(req)
             if req.tension_bandwidth is not None and row.stable:
                 _bandwidth(row, ctrl, form, points)
@@ -351,7 +365,7 @@ def check_table(rows: list[CheckRow]) -> list[list[Any]]:
         delay = f"{r.delay_margin * 1e3:.3g}" if math.isfinite(r.delay_margin) else "inf"
         if r.sample_time and math.isfinite(r.delay_margin):
             delay += f" ({r.delay_margin_samples:.3g} smp)"
-        out.append([os.path.basename(r.file), r.controller, r.method, r.law, r.transport, r.roll_equation,
+        out.append([os.path.basename(r.file), r.controller + (" (tuned)" if r.tuned else ""), r.method, r.law, r.transport, r.roll_equation,
                     "yes" if r.stable else "NO",
                     r.gain_margin_db, r.gm_at() if math.isfinite(r.gain_margin_db) else "-", r.phase_margin_deg,
                     r.pm_at() if math.isfinite(r.phase_margin_deg) else "-", delay,
