@@ -259,6 +259,14 @@ CASES: list[tuple[str, str, str, str]] = [
     ("report_output_under_a_file", "report {D} -o {FILE}/report", "its parent folder '{FILE}' is a file", USAGE),
     ("report_no_controllers", "report {NO_CONTROLLERS} -o {O}/r", "the design file has no controllers", FILE_ERROR),
     ("report_nyquist", "report {NYQUIST} -o {O}/r --quick", "{NYQUIST}: " + NYQ, FILE_ERROR),
+    # -------------------------------------------------------------- tune
+    ("tune_no_controller", "tune {D}", "Missing option '--controller'", USAGE),
+    ("tune_unknown_controller", "tune {D} --controller nope", "no controller 'nope'", USAGE),
+    ("tune_output_under_a_file", "tune {D} --controller pi -o {FILE}/g.yaml", "is a file, not a folder", USAGE),
+    ("tune_output_is_a_folder", "tune {D} --controller pi -o {O}", "is a directory", USAGE),
+    ("tune_max_evaluations", "tune {D} --controller pi --max-evaluations 0", "0 is not in the range", USAGE),
+    ("tune_format", "tune {D} --controller pi --format xml", "'xml' is not one of", USAGE),
+    ("tune_nyquist", "tune {NYQUIST} --controller fast", "{NYQUIST}: " + NYQ, FILE_ERROR),
     # -------------------------------------------------------------- export
     ("export_no_output", "export {D} --controller pi --format c", "Missing option '-o' / '--output'", USAGE),
     ("export_no_format", "export {D} --controller pi -o {O}/x", "Missing option '--format'", USAGE),
