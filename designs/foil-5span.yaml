@@ -63,3 +63,9 @@ requirements:
   phase_margin_deg: 35
   disk_margin: 0.1
   step: {overshoot_pct: 40, settling_time: 4.0, duration: 6.0}
+
+# Line-speed change: 3 -> 3.6 m/s over 2 s (a 20 % speed-up on a stiff web).
+scenarios:
+  - name: speed-up
+    duration: 6.0
+    speed_ramps: [{start: 1.0, end: 3.0, size: 0.6}]

@@ -10,14 +10,15 @@ laws against the file's requirements; Bode and step comparisons; nonlinear verif
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
 from . import _json
 from .analysis.kappa import kappa_figure, kappa_table
-from .analysis.plots import bode_figure, step_figure
+from .analysis.plots import bode_figure, envelope_figure, step_figure
 from .analysis.sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
-from .design.gains import write_gains
+from .design.gains import design_controller, write_gains
 from .design.settings import load_design
 from .errors import LineError, LineFileError, ScalingError
 from .linear import compare_forms, linearize
@@ -45,6 +46,70 @@ def _md_table(headers, rows) -> str:
     out = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     out += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows]
     return "\n".join(out)
+
+
+def _own_rows(rows, line) -> dict:
+    """Each controller's check row on the line's own plant form."""
+    return {r.controller: r for r in rows
+            if r.law == line.web.material.value and r.transport == line.transport.value
+            and r.roll_equation == line.roll_equation.value}
+
+
+def _recipe_settings(settings):
+    """The recipe a tuned controller started from: ``tune`` off and, for a PI, no ``gain_scale``;
+    None when the controller is not tuned."""
+    pi_scaled = getattr(settings, "gain_scale", None)
+    if not settings.tune and not pi_scaled:
+        return None
+    upd = {"tune": False}
+    if pi_scaled:
+        upd["gain_scale"] = {}
+    return settings.model_copy(update=upd)
+
+
+def _envelope_section(design, rows, built, out: Path, *, duration: float) -> list[str]:
+    """Margins against roll radius over the envelope; recipe against tuned for tuned controllers."""
+    line = design.line
+    own = _own_rows(rows, line)
+    if not own or max(r.points for r in own.values()) <= 1:
+        return []
+    req = next(iter(own.values())).requirements
+    envelope_figure({n: r.envelope for n, r in own.items()}, req, out / "envelope.png",
+                    f"{line.name}: margins over the roll ({line.web.material.value} / {line.transport.value})")
+    md = ["## Margins over the operating envelope", "",
+          "Each controller's smallest gain, phase and disk margin at each envelope point on the line's own plant "
+          "form, against the unwind radius (the rewind fills as it empties); dashed: required.", "",
+          "![envelope](envelope.png)", ""]
+    for c, res in built:
+        recipe_s = _recipe_settings(c.settings)
+        if recipe_s is None:
+            continue
+        recipe = design_controller(recipe_s, line)
+        rec_design = replace(design, controllers=(recipe_s,))
+        rec_rows = _own_rows(check_design(rec_design, built={recipe_s.name: (recipe, None)}).rows, line)
+        tuned_row, rec_row = own.get(c.name), rec_rows.get(recipe_s.name)
+        if tuned_row is None or rec_row is None:
+            continue
+        stem = f"tuning-{c.name}"
+        envelope_figure({"recipe": rec_row.envelope, "tuned": tuned_row.envelope}, req, out / f"{stem}.png",
+                        f"{c.name}: recipe against tuned")
+        recipe.name = f"{c.name}-recipe"
+        bode_figure([recipe, c], line, out / f"{stem}-bode.png")
+        step = builtin_scenario("setpoint-step", line, duration=duration)
+        step_figure({k.name: (simulate(line, k, step), simulate_linear(line, k, step)) for k in (recipe, c)}, line,
+                    out / f"{stem}-step.png")
+        how = "tuned by `tune: true`" if c.settings.tune else "its `gain_scale` from `tensionctl tune`"
+        md += [f"### {c.name}: recipe against tuned ({how})", "",
+               _md_table(["", "stable", "GM dB", "PM deg", "disk", "verdict"],
+                         [[label, "yes" if r.stable else "NO", r.gain_margin_db, r.phase_margin_deg, r.disk_margin,
+                           "pass" if r.passed else "FAIL: " + "; ".join(r.failures)]
+                          for label, r in (("recipe", rec_row), ("tuned", tuned_row))]), "",
+               f"![{stem}]({stem}.png)", "", f"![{stem}-bode]({stem}-bode.png)", "",
+               f"![{stem}-step]({stem}-step.png)", ""]
+        if res is not None:
+            md += [f"Tuning: {res.evaluations} evaluations, {res.wall_time:.1f} s, worst goal {res.worst.value:+.3f} "
+                   f"({res.worst.what}: {res.worst.detail}).", ""]
+    return md
 
 
 def _cell(c) -> str:
@@ -147,6 +212,7 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     md += ["## Stability and margins (loop at a time at each actuator, others closed; MIMO disk margin)", ""]
     md += [_md_table(list(CHECK_HEADERS[1:]), [r[1:] for r in check_table(rows)]), ""]
     (out / "margins.json").write_text(_json.dumps([r.as_dict() for r in rows], indent=1))
+    md += _envelope_section(design, rows, built, out, duration=3.0 if quick else 6.0)
 
     # 4b. model-form robustness
     md += _form_section(design, out, duration=3.0 if quick else 6.0)

@@ -7,6 +7,8 @@ with units.
   overlaid by colour, plant laws by line style.
 * :func:`step_figure`: per tension zone, the load-cell tension of a setpoint step on the linear
   model (dashed) and on the nonlinear plant (solid), controllers overlaid.
+* :func:`envelope_figure`: gain, phase and disk margin against the unwind radius over the
+  operating envelope (``check``'s rows), recipe against tuned or controllers overlaid.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from ..materials import MaterialKind
 from .loops import actuator_loop, disturbance_to_tension, loop_model
 from .margins import response
 
-__all__ = ["bode_figure", "step_figure"]
+__all__ = ["bode_figure", "step_figure", "envelope_figure"]
 
 _STYLES = {MaterialKind.NEO_HOOKEAN: "-", MaterialKind.HOOKEAN: "--"}
 
@@ -113,4 +115,43 @@ def step_figure(runs: dict[str, tuple[object, object]], line: Line, path: str | 
     fig.suptitle(f"{line.name}: setpoint step, linear model against nonlinear plant")
     path = Path(path)
     fig.savefig(path, dpi=100)
+    return path
+
+
+def envelope_figure(series: dict[str, list[dict]], requirements: dict[str, float], path: str | Path,
+                    title: str = "") -> Path:
+    """Gain, phase and disk margin against the unwind roll's radius over the envelope.
+
+    ``series``: per label (a controller, or "recipe"/"tuned"), the envelope points of one plant
+    form as :attr:`~tensionctl.verify.check.CheckRow.envelope` gives them (``radius_unwind_m``,
+    ``gain_margin_db``, ``phase_margin_deg``, ``disk_margin``); points at other speeds or
+    parameters are left out.  ``requirements``: the required ``gain_margin_db``,
+    ``phase_margin_deg`` and ``disk_margin``, drawn dashed.  Points where the closed loop is
+    unstable are crossed in red (their margins mean nothing).
+    """
+    keys = (("gain_margin_db", "gain margin (dB)"), ("phase_margin_deg", "phase margin (deg)"),
+            ("disk_margin", "disk margin"))
+    fig, axes = new_figure(1, 3, (12, 3.6))
+    for label, pts in series.items():
+        pts = sorted((p for p in pts if p.get("speed_fraction", 1.0) == 1.0 and not p.get("factors")),
+                     key=lambda p: p["radius_unwind_m"])
+        R = [p["radius_unwind_m"] for p in pts]
+        for ax, (k, _) in zip(axes[0], keys):
+            vals = [p[k] if p[k] is not None else math.nan for p in pts]
+            ax.plot(R, vals, "o-", label=label)
+            bad = [(r, v) for r, v, p in zip(R, vals, pts) if not p.get("stable", True)]
+            if bad:  # an unstable loop's margins mean nothing: marked, not hidden
+                ax.plot(*zip(*bad), "x", color="red", ms=11, mew=2.5,
+                        label="unstable" if ax is axes[0][0] and label == next(iter(series)) else None)
+    for ax, (k, name) in zip(axes[0], keys):
+        if k in requirements and requirements[k] is not None:
+            ax.axhline(requirements[k], color="k", ls="--", lw=1, label="required")
+        ax.set_xlabel("unwind roll radius (m)")
+        ax.set_ylabel(name)
+        ax.grid(True, alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
     return path

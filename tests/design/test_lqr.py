@@ -13,6 +13,9 @@ from tensionctl import load_line
 from tensionctl.design import LQRSettings, design_lqr, interconnected_check
 
 DESIGNS = sorted((Path(__file__).resolve().parents[2] / "designs").glob("*.yaml"))
+STRONGLY_COUPLED = {"foil-5span"}
+"""Lines whose web couples the zones strongly: on the stiff foil the decentralised continuous
+LQR's slowest mode decays at under half the rate of its blocks' (continuous: -0.62 against -1.33 1/s)."""
 
 
 @pytest.mark.parametrize("path", DESIGNS, ids=lambda p: p.stem)
@@ -31,7 +34,10 @@ def test_riccati_and_closed_loop_eigenvalues(path, structure, Ts):
             assert ev.real.max() < 0.0
     check = interconnected_check(ctrl)
     assert check.stable, check
-    assert check.couplings_benign, check
+    if path.stem in STRONGLY_COUPLED and structure == "decentralised":
+        assert not check.couplings_benign, check  # the finding that makes the line a tuning case
+    else:
+        assert check.couplings_benign, check
 
 
 def test_decentralised_blocks_are_the_zones_and_scheduled(nonwoven):

@@ -51,8 +51,9 @@ def test_report_quick(tmp_path):
     for c in cells:
         if c["design"] == own:  # designed as the check designs them; on every plant form the check holds
             row = checked[c["controller"], c["plant"]["material"], c["plant"]["transport"]]
-            assert c["phase_margin_deg"] == pytest.approx(row["phase_margin_deg"], rel=1e-9)
-            assert c["gain_margin_db"] == pytest.approx(row["gain_margin_db"], rel=1e-9)
+            at_file_radii = row["envelope"][0] if row["envelope"] else row  # the cells are at the file's radii
+            assert c["phase_margin_deg"] == pytest.approx(at_file_radii["phase_margin_deg"], rel=1e-9)
+            assert c["gain_margin_db"] == pytest.approx(at_file_radii["gain_margin_db"], rel=1e-9)
             compared += 1
     assert compared == 3 * 4
 
@@ -77,3 +78,17 @@ def test_report_needs_controllers(tmp_path):
     path.write_text(yaml.safe_dump(data))
     res = CliRunner().invoke(cli, ["report", str(path), "-o", str(tmp_path / "r")])
     assert res.exit_code == 2 and "no controllers" in res.stderr
+
+
+def test_report_shows_recipe_against_tuned_over_the_envelope(tmp_path):
+    """The foil line's PI carries a tuned gain_scale: the report holds the margins over the roll
+    and a recipe-against-tuned section (table, margins against radius, Bode, steps)."""
+    out = tmp_path / "report"
+    res = CliRunner().invoke(cli, ["report", str(ROOT / "designs" / "foil-5span.yaml"), "-o", str(out), "--quick"])
+    assert res.exit_code == 0, res.output
+    index = (out / "index.md").read_text()
+    assert "## Margins over the operating envelope" in index and "### pi: recipe against tuned" in index
+    for fig in ("envelope.png", "tuning-pi.png", "tuning-pi-bode.png", "tuning-pi-step.png"):
+        assert (out / fig).read_bytes()[:8] == PNG and f"({fig})" in index
+    table = index.split("### pi: recipe against tuned")[1]
+    assert "| recipe | NO |" in table and "| tuned | yes |" in table

@@ -50,7 +50,8 @@ def test_no_slack_web_in_the_shipped_scenarios(path):
         for sc in file_scenarios:
             res = simulate(d.line, ctrl, sc)
             assert res.status == "ok" and not [e for e in res.events if e.kind in ("slack", "diverged")], (name, sc.name, res.events)
-    _, lqr = _controller(path, "lqr")
+    names = [c.name for c in d.controllers]
+    _, lqr = _controller(path, "lqr" if "lqr" in names else names[0])  # the foil line ships its tuned PI only
     for kind in ("speed-ramp", "torque-disturbance", "run-down", "large-strain"):
         res = simulate(d.line, lqr, builtin_scenario(kind, d.line, duration=4.0))
         assert res.status == "ok", (kind, res.events)
