@@ -325,6 +325,19 @@ def plain_schema_error(exc: ValidationError, root: type[BaseModel], prefix: str 
     return schema_error(plain, root, prefix)
 
 
+def section_from(raw: Any, root: type[BaseModel], path: str) -> Any:
+    """A design-file section (a mapping; None: the defaults) validated as ``root``, errors at
+    ``path`` in the loader's words."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise LineError(path, f"must be a mapping of keys to values (got {type(raw).__name__})")
+    try:
+        return root.model_validate(raw)
+    except ValidationError as exc:
+        raise plain_schema_error(exc, root, path) from None
+
+
 @dataclass(frozen=True)
 class Design:
     """A design file: the line and its controller settings (requirements and scenarios are

@@ -30,9 +30,9 @@ from dataclasses import dataclass, replace
 from typing import Annotated, Any, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, Strict
 
-from ..design.settings import plain_schema_error
+from ..design.settings import section_from
 from ..errors import LineError
 from ..line import Line
 
@@ -111,14 +111,7 @@ class EnvelopePoint:
 
 def envelope_from(raw: Any) -> EnvelopeSettings:
     """Typed envelope settings from a design file's ``envelope`` section (None: defaults)."""
-    if raw is None:
-        return EnvelopeSettings()
-    if not isinstance(raw, dict):
-        raise LineError("envelope", f"must be a mapping of keys to values (got {type(raw).__name__})")
-    try:
-        env = EnvelopeSettings.model_validate(raw)
-    except ValidationError as exc:
-        raise plain_schema_error(exc, EnvelopeSettings, "envelope") from None
+    env = section_from(raw, EnvelopeSettings, "envelope")
     if len(set(env.speeds)) != len(env.speeds):
         raise LineError("envelope.speeds", "a speed is listed twice")
     varied = [k for k in UNCERTAIN if getattr(env.uncertainty, k) > 0]

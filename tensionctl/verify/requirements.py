@@ -27,9 +27,9 @@ from __future__ import annotations
 
 from typing import Annotated, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, Strict
 
-from ..design.settings import Design, plain_schema_error
+from ..design.settings import Design, section_from
 from ..errors import LineError
 from ..forms import ModelForm
 from ..line import Line, RollEquation, Transport
@@ -124,12 +124,7 @@ class Requirements(BaseModel):
 def requirements_from(design: Design) -> Requirements:
     """Typed requirements of a design (defaults when the file has none)."""
     raw = design.requirements or {}
-    if not isinstance(raw, dict):
-        raise LineError("requirements", f"must be a mapping of keys to values (got {type(raw).__name__})")
-    try:
-        req = Requirements.model_validate(raw)
-    except ValidationError as exc:
-        raise plain_schema_error(exc, Requirements, "requirements") from None
+    req = section_from(raw, Requirements, "requirements")
     if len(set(req.laws)) != len(req.laws):
         raise LineError("requirements.laws", "a law is listed twice")
     if len(set(req.transports)) != len(req.transports):
