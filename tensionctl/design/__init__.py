@@ -1,6 +1,7 @@
 """Design layer: PI, LQR and MPC controllers tuned on the linear models, and gain files.
 
-``design_controller(settings, line)`` dispatches on the settings' method; ``write_gains`` and
+``design_controller(settings, line)`` dispatches on the settings' method through the method
+registry (:mod:`.registry`: settings, controller class, design function, compiled step, export); ``write_gains`` and
 ``load_gains`` write and rebuild versioned YAML gain files (``gain_file_controllers`` lists the
 controllers one holds).
 """
@@ -10,6 +11,7 @@ from .gains import GainFileError, design_controller, fingerprint, gain_file_cont
 from .lqr import LQRController, design_lqr, interconnected_check
 from .mpc import MPCController, cvxpy_problem, design_mpc
 from .pi import PIController, design_pi
+from .registry import METHODS, MethodEntry, method_entry
 from .settings import (
     Design,
     LQRSettings,
@@ -28,6 +30,8 @@ __all__ = [
     "DesignError",
     "GainFileError",
     "LQRController",
+    "METHODS",
+    "MethodEntry",
     "LQRSettings",
     "MPCController",
     "MPCSettings",
@@ -48,5 +52,6 @@ __all__ = [
     "interconnected_check",
     "load_design",
     "load_gains",
+    "method_entry",
     "write_gains",
 ]

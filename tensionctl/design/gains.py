@@ -31,7 +31,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Annotated, Any, Literal, Mapping, Optional
+from typing import Annotated, Any, Callable, Literal, Mapping, Optional
 
 import numpy as np
 import yaml
@@ -42,10 +42,12 @@ from ..errors import LineError, LineFileError, clip, shorten
 from ..line import Line
 from ..linefile import read_yaml
 from .base import Controller, DesignError, check_material, design_line
-from .lqr import LQRBlock, LQRController, design_lqr, linearize_layout
+from .lqr import LQRBlock, LQRController, linearize_layout
 from .mpc import MPCController, design_mpc
-from .pi import PIController, PIGains, ZoneLoops, design_pi
-from .settings import ControllerSettings, LQRSettings, PISettings, controller_settings, plain_schema_error
+from .pi import PIController, PIGains, ZoneLoops
+from .registry import METHODS, method_entry
+from .settings import (ControllerSettings, LQRSettings, Method, MPCSettings, PISettings, controller_settings,
+                       plain_schema_error)
 
 __all__ = ["GainFileError", "SCHEMA_VERSION", "REL_TOL", "design_controller", "line_parameters", "fingerprint",
            "gains_document", "write_gains", "load_gains", "gain_file_controllers"]
@@ -68,11 +70,7 @@ def design_controller(settings: ControllerSettings, line: Line) -> Controller:
     """Design the controller that ``settings`` describes for ``line`` (on the model form its
     ``material`` and ``model`` settings name: :func:`~tensionctl.design.base.design_form`)."""
     line = design_line(settings, line)
-    if isinstance(settings, PISettings):
-        return design_pi(settings, line)
-    if isinstance(settings, LQRSettings):
-        return design_lqr(settings, line)
-    return design_mpc(settings, line)
+    return method_entry(settings).design(settings, line)
 
 
 def line_parameters(line: Line) -> dict[str, Any]:
@@ -218,12 +216,8 @@ def gains_document(controllers: list[Controller], line: Line,
         }
         if tuning and c.name in tuning:
             entry["tuning"] = dict(tuning[c.name])
-        if isinstance(c, PIController):
-            entry["pi"] = _pi_document(c)
-        elif isinstance(c, LQRController):
-            entry["lqr"] = _lqr_document(c)
-        else:
-            entry["mpc"] = _mpc_document(c)
+        method = method_entry(c).method
+        entry[method.value] = _SECTIONS[method][0](c)
         entries.append(entry)
     return {
         "schema_version": SCHEMA_VERSION,
@@ -476,18 +470,7 @@ def _rebuild(entry: _Controller, settings: ControllerSettings, line: Line, path:
         line = design_line(settings, line)
     except DesignError as exc:
         raise LineError(f"{path}.settings.model", exc.problem) from None
-    if isinstance(settings, PISettings):
-        c: Controller = _rebuild_pi(entry, settings, line, material, path)
-    elif isinstance(settings, LQRSettings):
-        c = _rebuild_lqr(entry, settings, line, material, path)
-    else:
-        if entry.mpc is None:
-            raise LineError(f"{path}.mpc", "required for an MPC controller")
-        c = design_mpc(settings, line)
-        found = _first_difference(raw.get("mpc"), _mpc_document(c), f"{path}.mpc")
-        if found:
-            raise LineError(found[0], f"is {found[1]!r} but the settings give {found[2]!r} for this line "
-                            f"(the MPC is rebuilt from {path}.settings: edit those)")
+    c: Controller = _SECTIONS[method_entry(settings).method][1](entry, settings, line, material, path, raw)
     found = _first_difference(raw.get("torque_limits"), dict(zip(c.input_names, _f(c.limits))), f"{path}.torque_limits")
     if found:
         raise LineError(found[0], f"is {found[1]!r} but the settings give {found[2]!r} for this line "
@@ -617,3 +600,31 @@ def _rebuild_lqr(entry: _Controller, settings: LQRSettings, line: Line, material
         raise
     except (ValueError, KeyError) as exc:
         raise LineError(f"{path}.lqr.blocks", f"does not fit this line: {exc}") from None
+
+
+def _rebuild_mpc(entry: _Controller, settings: MPCSettings, line: Line, material: Any, path: str,
+                 raw: dict[str, Any]) -> MPCController:
+    """The MPC is rebuilt from its settings; the file's ``mpc`` section must agree with them."""
+    if entry.mpc is None:
+        raise LineError(f"{path}.mpc", "required for an MPC controller")
+    c = design_mpc(settings, line)
+    found = _first_difference(raw.get("mpc"), _mpc_document(c), f"{path}.mpc")
+    if found:
+        raise LineError(found[0], f"is {found[1]!r} but the settings give {found[2]!r} for this line "
+                        f"(the MPC is rebuilt from {path}.settings: edit those)")
+    return c
+
+
+_SECTIONS: dict[Method, tuple[Callable[..., dict[str, Any]], Callable[..., Controller]]] = {
+    Method.PI: (_pi_document, lambda entry, settings, line, material, path, raw:
+                _rebuild_pi(entry, settings, line, material, path)),
+    Method.LQR: (_lqr_document, lambda entry, settings, line, material, path, raw:
+                 _rebuild_lqr(entry, settings, line, material, path)),
+    Method.MPC: (_mpc_document, _rebuild_mpc),
+}
+"""Per method, its gain-file section: ``(document(controller) -> dict, rebuild(entry, settings,
+line, material, path, raw) -> Controller)``; the section's key is the method's name."""
+
+_missing = set(METHODS) - set(_SECTIONS)
+if _missing:  # a new method registered without its gain-file section fails at import, by name
+    raise ImportError(f"gain files have no section for the design method(s) {sorted(m.value for m in _missing)}")

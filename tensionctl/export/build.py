@@ -30,6 +30,7 @@ from ..design.base import Controller, DesignError
 from ..design.lqr import LQRController
 from ..design.pi import PIController
 from ..design._kernel_arrays import compiled_step
+from ..design.registry import method_entry
 from . import ir
 from .ir import Assign, Comment, Expr, If, Int, Num, Ref, Signal, Storage, StepProgram, Type, Var
 
@@ -531,12 +532,16 @@ def refusal(method: str, sample_time: float | None, name: str) -> ExportError | 
     ExportError or None
         The error to raise (its ``field`` the setting to blame), or None if it exports.
     """
-    if method == "mpc":
+    try:
+        entry = method_entry(method)
+    except KeyError as exc:
+        return ExportError(f"{exc.args[0]}; PI and LQR controllers export", "method", name)
+    if entry.method.value == "mpc":
         return ExportError(
             "an MPC cannot be exported to C or Structured Text: its step solves a quadratic program online "
             "(OSQP, warm-started, with soft constraints), and the generated code would need a QP solver on the "
             "drive; PI and LQR controllers export (methods pi, lqr)", "method", name)
-    if method not in ("pi", "lqr"):
+    if not entry.exportable:
         return ExportError(f"method {method!r} cannot be exported; PI and LQR controllers export", "method", name)
     if sample_time is None:
         return ExportError("a continuous design cannot be exported: the generated step runs once per sample; "

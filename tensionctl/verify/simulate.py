@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..design.base import Controller
+from ..design.registry import method_entry
 from ..line import Line, Transport
 from ..linear import linearize
 from ..materials import MaterialKind
@@ -93,11 +94,8 @@ def default_max_steps(python: bool) -> int:
 def runs_compiled(controller: Controller, engine: "Engine | str" = "auto") -> bool:
     """Whether :func:`simulate` runs ``controller`` on the compiled engine."""
     from .._jit import available
-    from ..design.lqr import LQRController
-    from ..design.pi import PIController
 
-    return Engine(engine) is not Engine.PYTHON and isinstance(controller, (PIController, LQRController)) \
-        and available()
+    return Engine(engine) is not Engine.PYTHON and method_entry(controller).compiled and available()
 
 
 def _check_cap(max_steps: int | None, python: bool = False) -> int:
