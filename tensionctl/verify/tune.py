@@ -49,6 +49,10 @@ __all__ = ["TuneResult", "Goal", "tune_controller", "tune_design_controller", "t
 DEFAULT_EVALUATIONS = 150
 """Largest number of candidate controllers one tuning run evaluates (``tune_evaluations``)."""
 
+SOFT_GAIN = 0.02
+"""Once every hard goal holds, the search stops when a sweep improves the soft goal (the
+smallest closed-loop tension bandwidth) by less than this fraction."""
+
 _ACTIVE = 3
 """(Point, form) pairs the search evaluates between full re-checks (the worst ones)."""
 
@@ -136,21 +140,21 @@ def _goals(ctrl: Controller, req: Requirements, point: EnvelopePoint, form: Mode
     out = []
     gm, pm = rep.worst("gain_margin_db"), rep.worst("phase_margin_deg")
     out.append(Goal(_norm(gm.margins.gain_margin_db, req.gain_margin_db, 1.0), "gain margin",
-                    f"{gm.margins.gain_margin_db:.2f} dB < {req.gain_margin_db:g} ({gm.input}, {at})"))
+                    f"{gm.margins.gain_margin_db:.2f} dB, required {req.gain_margin_db:g} ({gm.input}, {at})"))
     out.append(Goal(_norm(pm.margins.phase_margin_deg, req.phase_margin_deg, 1.0), "phase margin",
-                    f"{pm.margins.phase_margin_deg:.1f} deg < {req.phase_margin_deg:g} ({pm.input}, {at})"))
+                    f"{pm.margins.phase_margin_deg:.1f} deg, required {req.phase_margin_deg:g} ({pm.input}, {at})"))
     out.append(Goal(_norm(rep.disk_margin, req.disk_margin, 0.01), "disk margin",
-                    f"{rep.disk_margin:.3f} < {req.disk_margin:g} ({at})"))
+                    f"{rep.disk_margin:.3f}, required {req.disk_margin:g} ({at})"))
     if req.delay_margin is not None:
         dm = rep.worst("delay_margin")
         out.append(Goal(_norm(dm.margins.delay_margin, req.delay_margin, 1e-9), "delay margin",
-                        f"{dm.margins.delay_margin * 1e3:.3g} ms < {req.delay_margin * 1e3:g} ({dm.input}, {at})"))
+                        f"{dm.margins.delay_margin * 1e3:.3g} ms, required {req.delay_margin * 1e3:g} ({dm.input}, {at})"))
     if req.tension_bandwidth is not None:
         bws = tension_bandwidths(ctrl, form.on(point.line), form.material)
         span, w = min(bws.items(), key=lambda kv: kv[1] if kv[1] == kv[1] else -math.inf)
         w = w if w == w else 0.0
         out.append(Goal(_norm(w, req.tension_bandwidth, 1e-9), "tension bandwidth",
-                        f"{w:.3g} rad/s < {req.tension_bandwidth:g} ({span}, {at})"))
+                        f"{w:.3g} rad/s, required {req.tension_bandwidth:g} ({span}, {at})"))
     return out
 
 
@@ -168,11 +172,11 @@ def _step_goals(ctrl: Controller, req: Requirements, point: EnvelopePoint, form:
     if step.overshoot_pct is not None:
         o = max(m["overshoot_pct"] for m in res.metrics.values())
         out.append(Goal(_norm(step.overshoot_pct, o, 1.0) if o == o else -1.0, "overshoot",
-                        f"{o:.1f} % > {step.overshoot_pct:g} ({at})"))
+                        f"{o:.1f} %, at most {step.overshoot_pct:g} ({at})"))
     if step.settling_time is not None:
         s = max(m["settling_time"] for m in res.metrics.values())
         out.append(Goal((step.settling_time - s) / step.settling_time if s == s else -1.0, "settling time",
-                        f"{s:.2f} s > {step.settling_time:g} ({at})"))
+                        f"{s:.2f} s, at most {step.settling_time:g} ({at})"))
     return out
 
 
@@ -294,6 +298,7 @@ def tune_controller(settings: ControllerSettings, line, req: Requirements, point
         return first + [k for k in knobs if k not in first]
 
     step, binding = 2.0, worst0
+    last_soft = math.nan  # the soft goal at the previous full check (feasible incumbents only)
     while step > 1.04 and evaluations < max_evaluations:
         improved = False
         for k in binding_order(binding):
@@ -332,6 +337,11 @@ def tune_controller(settings: ControllerSettings, line, req: Requirements, point
             continue
         if not improved:
             step = math.sqrt(step)
+        elif hf >= 0 and sf == sf:
+            # every hard goal holds: stop once a sweep gains less than SOFT_GAIN on the soft goal
+            if last_soft == last_soft and sf < last_soft * (1.0 + SOFT_GAIN):
+                break
+            last_soft = sf
     ctrl, mult, h_best, worst_best, s_best = best
     return TuneResult(ctrl, tuned_settings(settings, mult), worst0, worst_best, h_best >= 0, {k: v for k, v in mult.items() if v != 1.0},
                       s_best if h_best >= 0 else math.nan, evaluations, time.perf_counter() - t0, len(points),

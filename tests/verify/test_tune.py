@@ -94,7 +94,7 @@ def test_cli_reports_what_cannot_be_met_and_still_writes_the_best(tmp_path):
     res = CliRunner().invoke(cli, ["tune", str(path), "--controller", "pi", "--max-evaluations", "6", "-o", str(out)])
     assert res.exit_code == 1, res.output
     text = stdout_of(res)
-    assert "NOT every hard goal met" in text and "gain margin" in text and "< 80" in text
+    assert "NOT every hard goal met" in text and "gain margin" in text and "required 80" in text
     assert out.exists() and yaml.safe_load(out.read_text())["controllers"][0]["tuning"]["met"] is False
     res = CliRunner().invoke(cli, ["tune", str(path), "--controller", "pi", "--max-evaluations", "3", "--format", "json"])
     doc = json.loads(stdout_of(res))
