@@ -17,7 +17,6 @@ from typing import Callable
 from . import _json
 from .analysis.kappa import kappa_figure, kappa_table
 from .analysis.plots import bode_figure, envelope_figure, step_figure
-from .analysis.sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
 from .design.gains import design_controller, write_gains
 from .design.settings import load_design
 from .errors import LineError, LineFileError, ScalingError
@@ -31,6 +30,7 @@ from .verify.scenarios import builtin_scenario, scenarios_from
 from .verify.envelope import envelope_from, envelope_points
 from .verify.robustness import default_forms, form_matrix
 from .verify.simulate import simulate, simulate_linear
+from .verify.sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
 from .verify.tune import controller_for
 
 __all__ = ["make_report"]

@@ -14,13 +14,15 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..analysis.loops import loop_report
 from ..design.base import DesignError
 from ..design.gains import design_controller
 from ..design.settings import ControllerSettings
 from ..errors import LineError
 from ..line import Line
 from ..materials import MaterialKind
-from .loops import loop_report
+from .scenarios import builtin_scenario
+from .simulate import SimulationLimitError, simulate
 
 __all__ = ["SweepPoint", "strain_sweep", "line_at_strain", "sweep_figure"]
 
@@ -58,8 +60,6 @@ def strain_sweep(line: Line, settings: Sequence[ControllerSettings], strains: Se
     """For every strain and controller: design on κ̄* (Hookean) and on κ̄ (Neo-Hookean), verify
     each on the Neo-Hookean plant: margins, and (unless ``step_duration`` is None) a setpoint
     step on the nonlinear plant.  ``progress(done, total)`` is called after each point."""
-    from ..verify.scenarios import builtin_scenario
-    from ..verify.simulate import SimulationLimitError, simulate
 
     # the sweep designs on both laws itself: settings that differ only in material are one
     unique, seen = [], set()
@@ -114,7 +114,7 @@ def strain_sweep(line: Line, settings: Sequence[ControllerSettings], strains: Se
 def sweep_figure(points: Sequence[SweepPoint], path: str | Path, title: str = "") -> Path:
     """Phase margin, disk margin and step overshoot against strain, per controller and design
     law (PNG)."""
-    from .plots import new_figure
+    from ..analysis.plots import new_figure
 
     fig, grid = new_figure(1, 3, (17, 4.4))
     axes = grid[0]
