@@ -39,6 +39,9 @@ __all__ = ["BenchResult", "BENCHMARKS", "generated_line", "run_benchmarks", "foi
 BENCHMARKS = ("nonlinear-closed-loop", "scaling", "mpc-step", "design-at-scale", "tuning", "tuning-corpus")
 """The benchmarks' names, in the order they run (``tensionctl bench --only NAME``)."""
 
+OPT_IN = ("tuning-corpus",)
+"""Benchmarks a full ``tensionctl bench`` leaves out (minutes each): run them with ``--only``."""
+
 TUNING_REQUIREMENTS: dict[str, Any] = {"gain_margin_db": 6.0, "phase_margin_deg": 35.0, "disk_margin": 0.1,
                                        "laws": ["neo-hookean", "hookean"], "transports": ["mass-balance"]}
 """The goals of the tuning benchmarks (issue 14): GM 6 dB, PM 35 deg, disk margin 0.1, on both
@@ -393,4 +396,7 @@ def run_benchmarks(quick: bool = False, only: str | None = None) -> list[BenchRe
         "tuning": lambda: bench_tuning(3 if quick else None),  # None: the tuner's default budget
         "tuning-corpus": lambda: bench_tuning_corpus(2 if quick else 20, 2 if quick else 80),
     }
-    return [job() for name, job in jobs.items() if only is None or name == only]
+    if only is not None:
+        return [jobs[only]()]
+    # a full run leaves the 15-minute corpus out (``--only tuning-corpus``); a quick one smokes all
+    return [job() for name, job in jobs.items() if quick or name not in OPT_IN]

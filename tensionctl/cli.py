@@ -725,8 +725,8 @@ def bench(quick: bool, only: str | None, json_path: str | None) -> None:
     """Benchmarks against the tools a user would pick instead, side by side in one process:
     the nonlinear closed loop against python-control, scaling with line length, the MPC step
     against cvxpy, design at scale, tuning a PI on a stiff foil line against one full check, and
-    the recipe and tuned PI on a corpus of generated lines (tens of minutes; --only tuning-corpus).
-    Each figure with its baseline, ratio and goal."""
+    the recipe and tuned PI on a corpus of generated lines (about 15 minutes: run only with
+    --only tuning-corpus, or in a --quick smoke run).  Each figure with its baseline, ratio and goal."""
     results = run_benchmarks(quick=quick, only=only)
     rows = [[r.name, r.value, r.unit, r.baseline, r.ratio, r.goal, "met" if r.met else "NOT met"] for r in results]
     click.echo(format_table(["benchmark", "value", "unit", "baseline", "ratio", "goal", ""], rows))

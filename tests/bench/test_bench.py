@@ -123,3 +123,17 @@ def test_a_refused_draw_is_drawn_again_deterministically(monkeypatch):
     expected = _corpus.line_from_mapping(real(np.random.default_rng([0, 3, 1]), "corpus-0-3"))
     assert line == expected
     assert line != _corpus.line_from_mapping(real(np.random.default_rng([0, 3, 0]), "corpus-0-3"))
+
+
+def test_a_full_run_leaves_the_corpus_to_only(monkeypatch):
+    """``tensionctl bench`` without --only runs every benchmark but the 15-minute corpus."""
+    import tensionctl.bench as bench
+
+    ran = []
+    for name, attr in (("nonlinear-closed-loop", "bench_nonlinear_closed_loop"), ("scaling", "bench_scaling"),
+                       ("mpc-step", "bench_mpc"), ("design-at-scale", "bench_design"), ("tuning", "bench_tuning"),
+                       ("tuning-corpus", "bench_tuning_corpus")):
+        monkeypatch.setattr(bench, attr, lambda *a, _n=name, **k: ran.append(_n) or _n)
+    assert bench.run_benchmarks() == [n for n in bench.BENCHMARKS if n not in bench.OPT_IN]
+    assert bench.run_benchmarks(only="tuning-corpus") == ["tuning-corpus"]
+    assert bench.run_benchmarks(quick=True) == list(bench.BENCHMARKS)
