@@ -282,7 +282,22 @@ def tune_controller(settings: ControllerSettings, line, req: Requirements, point
     history = [h0]
     # the search compares candidates on an active set of pairs (the worst ones); every sweep
     # ends with a full check of the incumbent, which adds any pair the active set missed
-    active = sorted(per0, key=lambda k: per0[k].value)[:_ACTIVE]
+    nf = len(forms)
+
+    def worst_pairs(per: dict, n: int, exclude=()) -> list[int]:
+        """The ``n`` worst pairs at distinct envelope points (the forms at one point tend to
+        bind together: at small strain the two laws' margins agree to 0.01 dB)."""
+        out, points_seen = [], {j // nf for j in exclude}
+        for j in sorted(per, key=lambda j: per[j].value):
+            if j in exclude or j // nf in points_seen:
+                continue
+            out.append(j)
+            points_seen.add(j // nf)
+            if len(out) == n:
+                break
+        return out
+
+    active = worst_pairs(per0, _ACTIVE)
     cur_m = {k: 1.0 for k in knobs}
     cur_c = recipe
     cur_h = min(per0[k].value for k in active) if h0 >= 0 else h0
@@ -329,6 +344,8 @@ def tune_controller(settings: ControllerSettings, line, req: Requirements, point
         if key(hf, sf) > key(best[2], best[4]):
             best = (cur_c, dict(cur_m), hf, worstf, sf)
         missed = [j for j in sorted(perf, key=lambda j: perf[j].value) if j not in active][:2]
+        if missed and perf[missed[0]].value >= cur_h:
+            missed = []
         if hf < cur_h - 1e-12 and missed and perf[missed[0]].value < cur_h:  # the active set missed a binding pair
             active += [j for j in missed if perf[j].value < cur_h]
             cur_h, binding = hf, worstf
