@@ -210,7 +210,9 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     # 4. margins against requirements
     rows = check_design(design, built={c.name: (c, res) for c, res in built}).rows
     md += ["## Stability and margins (loop at a time at each actuator, others closed; MIMO disk margin)", ""]
-    md += [_md_table(list(CHECK_HEADERS[1:]), [r[1:] for r in check_table(rows)]), ""]
+    md += [_md_table(list(CHECK_HEADERS[1:]), [r[1:] for r in check_table(rows)]), "",
+           "Each margin is the worst over the envelope's points, with the loop, frequency and point where it occurs. "
+           "`inf`: no crossing (the margin is unbounded); `-`: not measured (no step requirement).", ""]
     (out / "margins.json").write_text(_json.dumps([r.as_dict() for r in rows], indent=1))
     md += _envelope_section(design, rows, built, out, duration=3.0 if quick else 6.0)
 
@@ -243,7 +245,11 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     md += ["", _md_table(["scenario", "controller", "zone", "status", "IAE N s", "peak dev %", "overshoot %",
                           "settle s", "peak torque", "elastodynamic / t"], table), "",
            "Runs as CSV (one column per signal) and JSON metadata: `runs/<scenario>-<controller>.csv|json`. The last "
-           "column is the largest ratio of the paper's dropped elastodynamic term (Eq. 15) to the tension.", ""]
+           "column is the largest ratio of the paper's dropped elastodynamic term (Eq. 15) to the tension. "
+           "Overshoot and settling refer to the scenario's last setpoint step (`-`: the scenario has none; `inf` "
+           "settling: the tension never stayed within 2 % until the end of the run); peak dev % is the largest "
+           "|tension - setpoint| over the run in per cent of the setpoint (after a setpoint step it includes the "
+           "step itself: compare it under disturbances, not steps).", ""]
 
     # 7. strain sweep
     strains = (0.001, 0.03, 1.0) if quick else DEFAULT_STRAINS
