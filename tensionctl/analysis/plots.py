@@ -2,7 +2,8 @@
 with units.
 
 * :func:`bode_figure`: per tension zone, the loop transfer at the zone's actuator (others
-  closed), its sensitivity S = 1/(1+L), complementary sensitivity T = L/(1+L) and the closed-loop
+  closed) in magnitude and phase with its gain crossover and phase margin marked, its
+  sensitivity S = 1/(1+L), complementary sensitivity T = L/(1+L) and the closed-loop
   response from a torque disturbance on the zone's roller to its load-cell tension; controllers
   overlaid by colour, plant laws by line style.
 * :func:`step_figure`: per tension zone, the load-cell tension of a setpoint step on the linear
@@ -25,7 +26,7 @@ from ..materials import MaterialKind
 from .loops import actuator_loop, disturbance_to_tension, loop_model
 from .margins import response
 
-__all__ = ["bode_figure", "step_figure", "envelope_figure"]
+__all__ = ["bode_figure", "step_figure", "envelope_figure", "crossover_phase_margin"]
 
 _STYLES = {MaterialKind.NEO_HOOKEAN: "-", MaterialKind.HOOKEAN: "--"}
 
@@ -54,17 +55,38 @@ def _db(h: np.ndarray) -> np.ndarray:
     return 20 * np.log10(np.maximum(np.abs(h), 1e-300))
 
 
+def crossover_phase_margin(L: np.ndarray, w: np.ndarray) -> tuple[int, float, float] | None:
+    """``(index, ω_c, PM)`` of the gain crossover of ``L`` (sampled on ``w``, rad/s) with the
+    smallest phase margin, degrees, in :mod:`.margins`' convention (``180° - |∠L|``, the phase
+    distance to -1, in [0, 180]), on the grid point where |L| crosses 1 (a figure's mark, not a
+    refined margin: :mod:`.margins` refines); None when |L| never crosses 1."""
+    mag = np.abs(L)
+    cross = np.nonzero((mag[:-1] >= 1.0) != (mag[1:] >= 1.0))[0]
+    if not cross.size:
+        return None
+    pms = 180.0 - np.abs(np.degrees(np.angle(L[cross])))
+    j = int(np.argmin(pms))
+    return int(cross[j]), float(w[cross[j]]), float(pms[j])
+
+
 def bode_figure(controllers: Sequence[Controller], line: Line, path: str | Path,
                 laws: Sequence[MaterialKind | str] = (MaterialKind.NEO_HOOKEAN, MaterialKind.HOOKEAN)) -> Path:
-    """Write the Bode comparison of ``controllers`` on ``line`` to ``path`` (PNG)."""
+    """Write the Bode comparison of ``controllers`` on ``line`` to ``path`` (PNG).
+
+    Per tension zone: the loop L at the zone's actuator (others closed) in magnitude and phase,
+    its gain crossover marked (a dot at 0 dB, and on the phase plot with the phase margin to
+    -180° written next to it); S, T and the torque-disturbance response in magnitude.  Sampled
+    loops end at their Nyquist frequency."""
     zones = _tension_zones(line)
     w = _grid(controllers)
-    fig, axes = new_figure(len(zones), 4, (17, 3.2 * len(zones) + 0.8))
+    fig, axes = new_figure(len(zones), 5, (21, 3.2 * len(zones) + 0.8))
+    sampled = False
     for ci, ctrl in enumerate(controllers):
         colour = f"C{ci}"
         for law in laws:
             law = MaterialKind(law)
             lm = loop_model(ctrl, line, law)
+            sampled = sampled or bool(lm.dt)
             ww = w[w < math.pi / lm.dt] if lm.dt else w
             for zi, z in enumerate(zones):
                 roller = line.rollers[z.roller].name
@@ -73,20 +95,35 @@ def bode_figure(controllers: Sequence[Controller], line: Line, path: str | Path,
                 S, T = 1 / (1 + L), L / (1 + L)
                 D = response(disturbance_to_tension(lm, roller, span), ww)
                 label = f"{ctrl.name} ({ctrl.material.value} design) on {law.value} plant"
-                for k, h in enumerate((L, S, T, D)):
+                phase = np.degrees(np.unwrap(np.angle(L)))
+                for k, h in ((0, L), (2, S), (3, T), (4, D)):
                     axes[zi, k].semilogx(ww, _db(h), _STYLES[law], color=colour, lw=1.2, label=label)
-    titles = ("loop L at the zone's actuator", "sensitivity S = 1/(1+L)", "complementary T = L/(1+L)",
+                axes[zi, 1].semilogx(ww, phase, _STYLES[law], color=colour, lw=1.2)
+                found = crossover_phase_margin(L, ww)
+                if found is not None:  # the gain crossover with the smallest phase margin
+                    k, wc, pm = found
+                    axes[zi, 0].plot([wc], [0.0], "o", color=colour, ms=5)
+                    axes[zi, 1].plot([wc], [phase[k]], "o", color=colour, ms=5)
+                    axes[zi, 1].annotate(f"PM {pm:.0f}°", (wc, phase[k]), textcoords="offset points",
+                                         xytext=(4, 4 + 9 * ci), fontsize=7, color=colour)
+    titles = ("loop L at the zone's actuator", "phase of L", "sensitivity S = 1/(1+L)", "complementary T = L/(1+L)",
               "torque disturbance -> load-cell tension")
     for zi, z in enumerate(zones):
         span = line.spans[z.setpoint_span].name
-        for k in range(4):
+        for k in range(5):
             ax = axes[zi, k]
             ax.grid(True, which="both", alpha=0.3)
             ax.set_xlabel("frequency (rad/s)")
-            ax.set_ylabel("magnitude (dB)" if k < 3 else "magnitude (dB re 1 N per N m)")
+            ax.set_ylabel(("magnitude (dB)", "phase (deg)", "magnitude (dB)", "magnitude (dB)",
+                           "magnitude (dB re 1 N per N m)")[k])
             ax.set_title(f"zone {z.name} (t_{span}): {titles[k]}", fontsize=9)
-    axes[0, 0].legend(fontsize=7, loc="lower left")
-    fig.suptitle(f"{line.name}: Bode comparison (solid: Neo-Hookean plant, dashed: Hookean plant)")
+        axes[zi, 0].axhline(0.0, color="k", lw=0.8)
+        for ref in (-180.0, 180.0, -540.0):
+            axes[zi, 1].axhline(ref, color="k", lw=0.8, ls=":")
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), fontsize=7, loc="outside lower center", ncol=2)
+    note = "; sampled loops end at their Nyquist frequency" if sampled else ""
+    fig.suptitle(f"{line.name}: Bode comparison (solid: Neo-Hookean plant, dashed: Hookean plant; "
+                 f"dots: gain crossover{note})")
     path = Path(path)
     fig.savefig(path, dpi=100)
     return path

@@ -64,3 +64,26 @@ def test_a_faster_tension_loop_has_a_wider_closed_loop_bandwidth():
     for span in slow:
         assert fast[span] > 2.0 * slow[span]
         assert 0.5 < slow[span] < 5.0  # near the 1 rad/s crossover asked for
+
+
+@pytest.mark.parametrize("name", ["pi", "lqr", "mpc"])
+def test_bode_crossover_mark_is_the_loop_phase_margin(name):
+    """The phase margin a Bode figure writes at the crossover (grid point) agrees with the
+    refined loop-at-a-time margin of :mod:`tensionctl.analysis.margins` to the grid's spacing."""
+    from tensionctl.analysis.loops import actuator_loop, loop_margins, loop_model
+    from tensionctl.analysis.margins import response
+    from tensionctl.analysis.plots import crossover_phase_margin
+
+    d = load_design(ROOT / "designs" / "opp-film-4roll.yaml")
+    ctrl = design_controller(d.controller(name), d.line)
+    lm = loop_model(ctrl, d.line)
+    for k, inp in enumerate(lm.inputs):
+        sys = actuator_loop(lm, k)
+        top = np.pi / lm.dt if lm.dt else 1e5
+        w = np.logspace(-3, np.log10(top), 20000)[:-1]
+        found = crossover_phase_margin(response(sys, w), w)
+        ref = loop_margins(sys).phase_margin_deg
+        if found is None:
+            assert not np.isfinite(ref), inp
+        else:
+            assert found[2] == pytest.approx(ref, abs=0.5), inp
