@@ -258,6 +258,11 @@ def _bandwidth(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[En
                 row.tension_bandwidth, row.bw_span, row.bw_point = w, span, p.label
 
 
+def _point_suffix(row: CheckRow, point: str) -> str:
+    """`` (R 0.07/0.045 m)``: where a step metric was worst, when the envelope has more than one point."""
+    return f" ({point})" if point and row.points > 1 else ""
+
+
 def _judge_step(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint],
                 step: StepRequirements) -> None:
     """The setpoint step on the nonlinear plant of ``form`` at every envelope point: the worst
@@ -279,10 +284,10 @@ def _judge_step(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[E
     row.step_point = over_at if step.overshoot_pct is not None else settle_at
     if step.overshoot_pct is not None and not row.overshoot_pct <= step.overshoot_pct:
         row.failures.append(f"overshoot {row.overshoot_pct:.1f} % > {step.overshoot_pct:g}"
-                            + row._at_point("", over_at).replace(", ", " (", 1) + (")" if row.points > 1 else ""))
+                            + _point_suffix(row, over_at))
     if step.settling_time is not None and not row.settling_time <= step.settling_time:
         row.failures.append(f"settling {row.settling_time:.2f} s > {step.settling_time:g}"
-                            + row._at_point("", settle_at).replace(", ", " (", 1) + (")" if row.points > 1 else ""))
+                            + _point_suffix(row, settle_at))
 
 
 def check_design(design: Design, gains: str | None = None,

@@ -17,8 +17,8 @@ from ..design.base import DesignError
 from ..design.gains import design_controller
 from ..design.settings import ControllerSettings, DesignModel
 from ..forms import ModelForm
-from ..line import Line, Transport
-from ..materials import MaterialKind
+from ..line import Line
+from .requirements import Requirements
 from .scenarios import builtin_scenario
 from .simulate import simulate
 
@@ -65,11 +65,9 @@ class FormCell:
 
 
 def default_forms(line: Line) -> list[ModelForm]:
-    """Both laws × both span models, with the line's roll equation (the line's own form first)."""
-    own = ModelForm.of(line)
-    forms = [ModelForm(m, t, line.roll_equation) for t in (Transport.MASS_BALANCE, Transport.KINEMATIC)
-             for m in (MaterialKind.NEO_HOOKEAN, MaterialKind.HOOKEAN)]
-    return sorted(forms, key=lambda f: f != own)
+    """Both laws × both span models, with the line's roll equation (the line's own form first):
+    the plant forms ``check`` holds by default (:meth:`Requirements.forms`)."""
+    return Requirements().forms(line)
 
 
 def form_matrix(settings: ControllerSettings, line: Line, design_forms: Sequence[ModelForm] | None = None,
