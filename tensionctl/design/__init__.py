@@ -1,4 +1,5 @@
-"""Design layer: PI, LQR and MPC controllers tuned on the linear models, and gain files.
+"""Design layer: PI, LQR and MPC controllers tuned on the linear models, generic linear
+state-space controllers given by their matrices, and gain files.
 
 ``design_controller(settings, line)`` dispatches on the settings' method through the method
 registry (:mod:`.registry`: settings, controller class, design function, compiled step, export); ``write_gains`` and
@@ -12,12 +13,14 @@ from .lqr import LQRController, design_lqr, interconnected_check
 from .mpc import MPCController, cvxpy_problem, design_mpc
 from .pi import PIController, design_pi
 from .registry import METHODS, MethodEntry, method_entry
+from .statespace import StateSpaceController, design_statespace
 from .settings import (
     Design,
     LQRSettings,
     Method,
     MPCSettings,
     PISettings,
+    StateSpaceSettings,
     Structure,
     controller_settings,
     design_from_mapping,
@@ -38,6 +41,8 @@ __all__ = [
     "Method",
     "PIController",
     "PISettings",
+    "StateSpaceController",
+    "StateSpaceSettings",
     "StepInfo",
     "Structure",
     "controller_settings",
@@ -47,6 +52,7 @@ __all__ = [
     "design_lqr",
     "design_mpc",
     "design_pi",
+    "design_statespace",
     "fingerprint",
     "gain_file_controllers",
     "interconnected_check",

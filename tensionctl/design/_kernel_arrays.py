@@ -1,12 +1,18 @@
-"""Gains, schedules and memory of the PI and LQR controllers as the arrays the compiled steps
-(:mod:`tensionctl._kernels`) take, and back.  Plain numpy: importing this module
-does not import numba."""
+"""Gains, schedules and memory of the compiled controllers (PI, LQR, state-space) as the arrays
+the compiled steps (:mod:`tensionctl._kernels`, :mod:`tensionctl._kernels_ss`) take, and back.
+Plain numpy: importing this module does not import numba (:meth:`KernelKind.loop` imports the
+kernels when asked).
+
+Each compiled method of the registry (``MethodEntry.compiled``) has the :class:`KernelKind` of
+its name; the kind packs the controller's arrays, writes the kernel's memory back and names its
+step and closed-loop kernels, so that the simulator dispatches on the kind alone."""
 
 from __future__ import annotations
 
 import enum
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -16,10 +22,19 @@ __all__ = ["CompiledStep", "KernelKind", "compiled_step", "finish_compiled_step"
 
 
 class KernelKind(enum.Enum):
-    """Which compiled step a controller runs."""
+    """Which compiled step a controller runs (the name of its design method)."""
 
     PI = "pi"
     LQR = "lqr"
+    STATESPACE = "statespace"
+
+    def step(self) -> Callable:
+        """The compiled step ``step(y, r, dt, C, S, FF, u, hit)`` (imports numba)."""
+        return _KERNELS[self].functions()[0]
+
+    def loop(self) -> Callable:
+        """The compiled closed loop ``run(x, P, run, meas, tables, rec, C, S, FF)`` (imports numba)."""
+        return _KERNELS[self].functions()[1]
 
 
 @dataclass(frozen=True)
@@ -118,18 +133,91 @@ def _lqr(ctrl) -> tuple[tuple, tuple]:
     return params, state
 
 
-def compiled_step(ctrl: Controller) -> CompiledStep | None:
-    """The compiled form of ``ctrl``'s step, from its current memory; None for controllers
-    without one (MPC, whose step is a QP solve)."""
-    from .lqr import LQRController
-    from .pi import PIController
+def _statespace(ctrl, dt: float | None) -> tuple[tuple, tuple]:
+    """``C = (A_d, B_d, C_d, D_d, y_op, r_op, hold (bool), limits)``, ``S = (x, mem, w, x_next,
+    push, t_work)`` (:func:`tensionctl._kernels_ss.ss_step`); the matrices at ``dt`` (s;
+    default the sample time, 1 ms for a continuous controller, as the simulator's)."""
+    dt = dt or ctrl.sample_time or 1e-3
+    A, B, C, D = ctrl.discrete_matrices(dt)
+    params = (A, B, C, D, np.asarray(ctrl.y_op, float), np.asarray(ctrl.r_op, float),
+              np.asarray(ctrl.hold, np.bool_), np.asarray(ctrl.limits, float))
+    n, nw = A.shape[0], B.shape[1]
+    state = (np.asarray(ctrl.x, float).copy(), np.array([math.nan if ctrl._last_v_ref is None else ctrl._last_v_ref]),
+             np.zeros(nw), np.zeros(n), np.zeros(len(ctrl.input_names)), np.zeros(ctrl.line.n_spans))
+    return params, state
 
-    if isinstance(ctrl, PIController):
-        kind, (params, state) = KernelKind.PI, _pi(ctrl)
-    elif isinstance(ctrl, LQRController):
-        kind, (params, state) = KernelKind.LQR, _lqr(ctrl)
-    else:
+
+def _finish_pi(ctrl, state: tuple) -> np.ndarray:
+    It, Iv, tf, rf, mem = state[:5]
+    ctrl._It, ctrl._Iv, ctrl._tf, ctrl._rf = It.copy(), Iv.copy(), tf.copy(), rf.copy()
+    return mem
+
+
+def _finish_lqr(ctrl, state: tuple) -> np.ndarray:
+    ctrl._z = state[0].copy()
+    return state[1]
+
+
+def _finish_statespace(ctrl, state: tuple) -> np.ndarray:
+    ctrl.x = state[0].copy()
+    return state[1]
+
+
+def _pi_kernels() -> tuple[Callable, Callable]:
+    from .._kernels import pi_step, run_pi
+
+    return pi_step, run_pi
+
+
+def _lqr_kernels() -> tuple[Callable, Callable]:
+    from .._kernels import lqr_step, run_lqr
+
+    return lqr_step, run_lqr
+
+
+def _statespace_kernels() -> tuple[Callable, Callable]:
+    from .._kernels_ss import run_ss, ss_step
+
+    return ss_step, run_ss
+
+
+@dataclass(frozen=True)
+class _Kernel:
+    """A kind's arrays and kernels: ``pack(ctrl, dt) -> (params, state)``; ``finish(ctrl,
+    state) -> mem`` writes the kernel's memory back into the controller and returns its
+    ``mem`` array (``mem[0]`` the last speed reference, nan before the first step);
+    ``functions() -> (step, loop)``."""
+
+    pack: Callable[[Controller, float | None], tuple[tuple, tuple]]
+    finish: Callable[[Controller, tuple], np.ndarray]
+    functions: Callable[[], tuple[Callable, Callable]]
+
+
+_KERNELS: dict[KernelKind, _Kernel] = {
+    KernelKind.PI: _Kernel(lambda c, dt: _pi(c), _finish_pi, _pi_kernels),
+    KernelKind.LQR: _Kernel(lambda c, dt: _lqr(c), _finish_lqr, _lqr_kernels),
+    KernelKind.STATESPACE: _Kernel(_statespace, _finish_statespace, _statespace_kernels),
+}
+
+
+def compiled_step(ctrl: Controller, dt: float | None = None) -> CompiledStep | None:
+    """The compiled form of ``ctrl``'s step, from its current memory; None for controllers
+    without one (MPC, whose step is a QP solve, and any controller no method builds).
+
+    ``dt`` (s) is the time step the run will take (the simulator's sample time): a continuous
+    state-space controller is discretised at it (default its sample time, else 1 ms); the PI
+    and LQR kernels take the time step at each call instead.
+    """
+    from .registry import method_entry  # the registry imports every method's module
+
+    try:
+        entry = method_entry(ctrl)
+    except KeyError:
         return None
+    if not entry.compiled:
+        return None
+    kind = KernelKind(entry.method.value)
+    params, state = _KERNELS[kind].pack(ctrl, dt)
     return CompiledStep(kind, _contiguous(params), _contiguous(state),
                         _contiguous(_feedforward(ctrl.ff, bool(ctrl.settings.feedforward), ctrl.u0)))
 
@@ -146,12 +234,7 @@ def finish_compiled_step(ctrl: Controller, cs: CompiledStep, steps: int, saturat
     the controller is in the state its own :meth:`~Controller.step` would have left."""
     if steps == 0:
         return
-    if cs.kind is KernelKind.PI:
-        It, Iv, tf, rf, mem = cs.state[:5]
-        ctrl._It, ctrl._Iv, ctrl._tf, ctrl._rf = It.copy(), Iv.copy(), tf.copy(), rf.copy()
-    else:
-        z, mem = cs.state[:2]
-        ctrl._z = z.copy()
+    mem = _KERNELS[cs.kind].finish(ctrl, cs.state)
     ctrl._last_v_ref = None if math.isnan(mem[0]) else float(mem[0])
     info = ctrl.info
     info.steps += steps

@@ -11,7 +11,11 @@ the full settings, torque limits, and
   the load-cell filter and the radius schedule;
 * LQR: per block the gain matrices K (one per schedule radius) with their state, integral and
   input names;
-* MPC: horizon, weights and constraints (the QP is rebuilt from them on load).
+* MPC: horizon, weights and constraints (the QP is rebuilt from them on load);
+* statespace: the law, the matrices the step runs (discrete at the sample time; continuous for a
+  continuous controller) with their state, input and output names, and the operating point the
+  inputs are measured from (the controller is rebuilt from its settings, which hold the
+  matrices as given: edit those).
 
 Floats are written with ``repr`` precision, so a round trip is exact.
 
@@ -46,8 +50,9 @@ from .lqr import LQRBlock, LQRController, linearize_layout
 from .mpc import MPCController, design_mpc
 from .pi import PIController, PIGains, ZoneLoops
 from .registry import METHODS, method_entry
-from .settings import (ControllerSettings, LQRSettings, Method, MPCSettings, PISettings, controller_settings,
-                       plain_schema_error)
+from .settings import (ControllerSettings, LQRSettings, Method, MPCSettings, PISettings, StateSpaceSettings,
+                       controller_settings, plain_schema_error)
+from .statespace import StateSpaceController, design_statespace
 
 __all__ = ["GainFileError", "SCHEMA_VERSION", "REL_TOL", "design_controller", "line_parameters", "fingerprint",
            "gains_document", "write_gains", "load_gains", "gain_file_controllers"]
@@ -199,6 +204,24 @@ def _mpc_document(c: MPCController) -> dict[str, Any]:
     }
 
 
+def _statespace_document(c: StateSpaceController) -> dict[str, Any]:
+    Ts = c.sample_time
+    A, B, C, D = c.discrete_matrices(Ts) if Ts else (c.A, c.B, c.C, c.D)
+    return {
+        "law": ("x[k+1] = A x[k] + B w[k]; u[k] = u_ff + C x[k] + D w[k]" if Ts else
+                "x' = A x + B w; u = u_ff + C x + D w") + ";  w = [y - y_op; r - r_op]",
+        "dt": Ts,
+        "discretized": None if not (Ts and c.continuous) else c.method.value,
+        "states": list(c.state_names),
+        "inputs": list(c.measurement_names[:-2]) + list(c.reference_names),
+        "outputs": list(c.input_names),
+        "A": _f(A), "B": _f(B), "C": _f(C), "D": _f(D),
+        "operating_point": dict(zip(list(c.measurement_names[:-2]) + list(c.reference_names),
+                                    _f(np.concatenate([c.y_op, c.r_op])))),
+        "units": "w: N for t_ and r_t_, m/s for v_ and r_v; u: input units",
+    }
+
+
 def gains_document(controllers: list[Controller], line: Line,
                    tuning: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """The gain-file content for ``controllers`` designed for ``line``; ``tuning`` (by controller
@@ -309,7 +332,7 @@ class _LQRDoc(_Strict):
 
 class _Controller(_Strict):
     name: str
-    method: Literal["pi", "lqr", "mpc"]
+    method: Literal["pi", "lqr", "mpc", "statespace"]
     material: Literal["neo-hookean", "hookean"]
     sample_time: Optional[_Number]
     settings: dict[str, Any]
@@ -317,6 +340,7 @@ class _Controller(_Strict):
     pi: Optional[_PIDoc] = None
     lqr: Optional[_LQRDoc] = None
     mpc: Optional[dict[str, Any]] = None
+    statespace: Optional[dict[str, Any]] = None
     tuning: Optional[dict[str, Any]] = None
 
 
@@ -615,12 +639,30 @@ def _rebuild_mpc(entry: _Controller, settings: MPCSettings, line: Line, material
     return c
 
 
+def _rebuild_statespace(entry: _Controller, settings: StateSpaceSettings, line: Line, material: Any, path: str,
+                       raw: dict[str, Any]) -> StateSpaceController:
+    """Rebuilt from its settings (which hold the matrices); the file's ``statespace`` section
+    must agree with them."""
+    if entry.statespace is None:
+        raise LineError(f"{path}.statespace", "required for a statespace controller")
+    try:
+        c = design_statespace(settings, line)
+    except DesignError as exc:
+        raise LineError(f"{path}.settings" + (f".{exc.field}" if exc.field else ""), exc.problem) from None
+    found = _first_difference(raw.get("statespace"), _statespace_document(c), f"{path}.statespace")
+    if found:
+        raise LineError(found[0], f"is {shorten(found[1])} but the settings give {shorten(found[2])} for this line "
+                        f"(the controller is rebuilt from {path}.settings: edit those)")
+    return c
+
+
 _SECTIONS: dict[Method, tuple[Callable[..., dict[str, Any]], Callable[..., Controller]]] = {
     Method.PI: (_pi_document, lambda entry, settings, line, material, path, raw:
                 _rebuild_pi(entry, settings, line, material, path)),
     Method.LQR: (_lqr_document, lambda entry, settings, line, material, path, raw:
                  _rebuild_lqr(entry, settings, line, material, path)),
     Method.MPC: (_mpc_document, _rebuild_mpc),
+    Method.STATESPACE: (_statespace_document, _rebuild_statespace),
 }
 """Per method, its gain-file section: ``(document(controller) -> dict, rebuild(entry, settings,
 line, material, path, raw) -> Controller)``; the section's key is the method's name."""

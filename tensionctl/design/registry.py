@@ -19,7 +19,8 @@ from .base import Controller
 from .lqr import LQRController, design_lqr
 from .mpc import MPCController, design_mpc
 from .pi import PIController, design_pi
-from .settings import LQRSettings, Method, MPCSettings, PISettings
+from .settings import LQRSettings, Method, MPCSettings, PISettings, StateSpaceSettings
+from .statespace import StateSpaceController, design_statespace
 
 __all__ = ["MethodEntry", "METHODS", "method_entry"]
 
@@ -38,7 +39,9 @@ class MethodEntry:
     design : callable
         ``design(settings, line) -> Controller``.
     compiled : bool
-        The simulator's compiled engine has its step (else it runs on the python engine).
+        The simulator's compiled engine has its step (else it runs on the python engine): then
+        :class:`~._kernel_arrays.KernelKind` has a member of the method's name, which packs its
+        arrays and names its kernels.
     exportable : bool
         Its step exports as C and Structured Text (:mod:`tensionctl.export`).
     """
@@ -55,6 +58,8 @@ METHODS: Mapping[Method, MethodEntry] = MappingProxyType({
     Method.PI: MethodEntry(Method.PI, PISettings, PIController, design_pi, compiled=True, exportable=True),
     Method.LQR: MethodEntry(Method.LQR, LQRSettings, LQRController, design_lqr, compiled=True, exportable=True),
     Method.MPC: MethodEntry(Method.MPC, MPCSettings, MPCController, design_mpc, compiled=False, exportable=False),
+    Method.STATESPACE: MethodEntry(Method.STATESPACE, StateSpaceSettings, StateSpaceController, design_statespace,
+                                   compiled=True, exportable=False),
 })
 """Every design method, by :class:`Method`."""
 

@@ -7,9 +7,11 @@ controller runs sampled-data: at each sample it reads the measurements (with opt
 noise), returns saturated inputs, and these are held (zero-order hold) until the next sample.
 A plant law and span model different from the design's are allowed; that is the point.
 
-Two engines run the same loop (:class:`Engine`): PI and LQR designs run compiled
-(:mod:`tensionctl._kernels`: plant, RK4 and controller step in machine code, about a
-microsecond per 1 ms sample on a 5-span line), MPC and anything else in numpy with the
+Two engines run the same loop (:class:`Engine`): PI, LQR and state-space designs run compiled
+(:mod:`tensionctl._kernels`, :mod:`tensionctl._kernels_ss`: plant, RK4 and controller step in
+machine code, about a microsecond per 1 ms sample on a 5-span line; the registry's
+``compiled`` methods, each with its :class:`~tensionctl.design._kernel_arrays.KernelKind`),
+MPC and anything else in numpy with the
 controller's own :meth:`~Controller.step`, which is also the reference the compiled engine is
 tested against.  Both fill the same raw record, and one post-processing turns it into signals,
 events, status and metrics.
@@ -136,7 +138,8 @@ def _check_record(n: int, width: int, scenario: Scenario) -> None:
 class Engine(str, enum.Enum):
     """How :func:`simulate` runs the loop.
 
-    ``compiled``: plant, integrator and controller step compiled with numba (PI and LQR);
+    ``compiled``: plant, integrator and controller step compiled with numba (PI, LQR and
+    state-space controllers);
     ``python``: the reference loop in numpy, the controller's own :meth:`~Controller.step`
     (any controller, MPC included); ``auto``: compiled when the controller has a compiled step
     and numba is importable, else python.
@@ -370,17 +373,16 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
     from .._jit import available
     from ..design._kernel_arrays import compiled_step
 
-    cs = compiled_step(controller) if available() else None
+    cs = compiled_step(controller, run.Ts) if available() else None
     if cs is None:
         if engine is Engine.COMPILED:
             why = "numba is not importable" if not available() else \
                 f"controller {controller.name!r} ({controller.settings.method.value}) has no compiled step"
             raise ValueError(f"engine 'compiled' is not available: {why}; use engine 'python' or 'auto'")
         return None
-    from ..design._kernel_arrays import KernelKind, finish_compiled_step
-    from .._kernels import run_lqr, run_pi
+    from ..design._kernel_arrays import finish_compiled_step
 
-    kernel = run_pi if cs.kind is KernelKind.PI else run_lqr
+    kernel = cs.kind.loop()  # the kind names its closed-loop kernel
     P = run.plant.kernel_arrays()
     args = (run.Ts / run.substeps, np.int64(run.substeps), run.Ts, run.speed_limit,
             run.stretch_limit, run.lc_pole, np.asarray(run.line.driven, np.int64))

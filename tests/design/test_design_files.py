@@ -89,9 +89,9 @@ CASES: list[tuple[str, Any, str, str]] = [
     # required keys, method
     ("missing_name", _at(0, name=DROP), "controllers[0].name", "required key is missing"),
     ("missing_method", _at(1, method=DROP), "controllers[1].method",
-     "required key is missing; expected 'pi', 'lqr' or 'mpc'"),
-    ("unknown_method_pid", _at(0, method="pid"), "controllers[0].method", "got 'pid'; expected 'pi', 'lqr' or 'mpc'"),
-    ("method_not_text", _at(2, method=3), "controllers[2].method", "got 3; expected 'pi', 'lqr' or 'mpc'"),
+     "required key is missing; expected 'pi', 'lqr', 'mpc' or 'statespace'"),
+    ("unknown_method_pid", _at(0, method="pid"), "controllers[0].method", "got 'pid'; expected 'pi', 'lqr', 'mpc' or 'statespace'"),
+    ("method_not_text", _at(2, method=3), "controllers[2].method", "got 3; expected 'pi', 'lqr', 'mpc' or 'statespace'"),
     ("name_with_space", _at(0, name="pi nh"), "controllers[0].name", "name must be letters, digits, '_' and '-' only"),
     # unknown keys
     ("misspelled_horizon", _at(2, horizon=DROP, horizn=20), "controllers[2].horizn",
@@ -450,7 +450,7 @@ GAIN_CASES: list[tuple[str, Any, Any, str, str]] = [
     ("duplicate_controller_names", _m("controllers", 1, "name", "pi-nh"), "pi-nh", "controllers[1].name",
      "duplicate controller name 'pi-nh' (controllers[0])"),
     ("method_pid", _m("controllers", 0, "method", "pid"), "pi-nh", "controllers[0].method",
-     "got 'pid'; expected 'pi', 'lqr' or 'mpc'"),
+     "got 'pid'; expected 'pi', 'lqr', 'mpc' or 'statespace'"),
     ("method_not_the_settings", _m("controllers", 0, "method", "lqr"), "pi-nh", "controllers[0].method",
      "is 'lqr' but the settings give 'pi'"),
     ("name_not_the_settings", _m("controllers", 0, "settings", "name", "other"), "pi-nh", "controllers[0].name",

@@ -29,7 +29,7 @@ def test_settings_and_controller_find_the_same_entry(settings):
 
 
 def test_unknown_methods_fail_by_name():
-    with pytest.raises(KeyError, match="unknown design method 'hinf'; methods: pi, lqr, mpc"):
+    with pytest.raises(KeyError, match="unknown design method 'hinf'; methods: pi, lqr, mpc, statespace"):
         method_entry("hinf")
 
     class Other(Controller):  # a controller no method builds

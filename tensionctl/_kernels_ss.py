@@ -1,0 +1,115 @@
+"""The compiled step of the generic linear state-space controller and the closed loop that runs
+it (:class:`tensionctl.design.statespace.StateSpaceController`).
+
+Its own file, so that it is written next to the plant's kernels without editing them: it reuses
+their observation, integration, feed-forward and saturation helpers from
+:mod:`tensionctl._kernels` (inlined by numba into :func:`run_ss`).  numba's cache of
+:func:`run_ss` must therefore be invalidated when :mod:`tensionctl._kernels` changes:
+:mod:`tensionctl._jit` keys its cache on every ``tensionctl/_kernels*.py`` file.
+
+Array layouts as :mod:`tensionctl._kernels` (plant, feed-forward, loop); the controller's, as
+:mod:`tensionctl.design._kernel_arrays` packs them:
+
+* ``C = (A (n, n), B (n, n_w), Cm (n_u, n), D (n_u, n_w), y_op (n_y), r_op (n_r), hold (bool, n),
+  limits (n_u))``: the discrete system at the run's time step (columns of B and D: the
+  measurements without the radii, then the references; rows: the driven rollers' inputs), the
+  operating point the inputs are measured from, the states anti-windup may hold, the torque
+  limits;
+* ``S = (x (n), mem (1), w (n_w), x_next (n), push (n_u), t_work (n_spans))``: the controller's
+  state, ``mem = [last speed reference (nan at start)]``, scratch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import njit
+from ._kernels import _acceleration, _advance, _observe, _saturate, _scratch, _sign, feedforward_into
+
+__all__ = ["ss_step", "run_ss"]
+
+
+@njit(inline=True)
+def ss_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tuple,
+            u: np.ndarray, hit: np.ndarray) -> None:
+    """One step of the state-space controller (:meth:`StateSpaceController.step`):
+    ``u = clip(u_ff + Cm x + D w)``, ``x <- A x + B w`` with conditional anti-windup.
+
+    ``y`` (n_y + 2,) measurements then the roll radii (m), ``r`` (n_r,) references, ``dt`` s;
+    writes ``u`` (n_u,) and ``hit`` (bool, n_u).
+    """
+    A, B, Cm, D, y_op, r_op, hold, limits = C
+    x, mem, w, xn, push, t_work = S
+    ny, nr, n, nu = y_op.shape[0], r_op.shape[0], x.shape[0], u.shape[0]
+    nw = ny + nr
+    R0, Rn = y[ny], y[ny + 1]
+    v_line = r[nr - 1]
+    for i in range(ny):
+        w[i] = y[i] - y_op[i]
+    for i in range(nr):
+        w[ny + i] = r[i] - r_op[i]
+    accel = _acceleration(mem, v_line, dt)
+    feedforward_into(FF, r, v_line, accel, R0, Rn, t_work, u)
+    for a in range(nu):
+        acc_x = 0.0
+        for j in range(n):
+            acc_x += Cm[a, j] * x[j]
+        acc_w = 0.0
+        for i in range(nw):
+            acc_w += D[a, i] * w[i]
+        u[a] = u[a] + acc_x + acc_w
+    _saturate(u, limits, hit, push)
+    any_hit = False
+    for a in range(nu):
+        if hit[a]:
+            any_hit = True
+    for j in range(n):
+        acc = 0.0
+        for c in range(n):
+            acc += A[j, c] * x[c]
+        acc_w = 0.0
+        for i in range(nw):
+            acc_w += B[j, i] * w[i]
+        xn[j] = acc + acc_w
+    for j in range(n):
+        held = False
+        if any_hit and hold[j]:  # anti-windup: hold a state whose update pushes a clipped input further
+            dx = xn[j] - x[j]
+            for a in range(nu):
+                if hit[a] and Cm[a, j] != 0.0 and _sign(Cm[a, j] * dx) == push[a]:
+                    held = True
+        if not held:
+            x[j] = xn[j]
+
+
+@njit
+def run_ss(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
+           FF: tuple) -> tuple:
+    """The closed loop under the state-space step (``C``, ``S``, ``FF``: its arrays) from state
+    ``x`` (advanced in place); returns ``(samples completed, right-hand-side evaluations)``, as
+    :func:`tensionctl._kernels.run_pi`."""
+    if P[7][7] != 0.0:
+        return _run_ss_damped(x, P, run, meas, tables, rec, C, S, FF)
+    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+    calls = 0
+    for k in range(rec[1].shape[0]):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
+            return k, calls
+        ss_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
+    return rec[1].shape[0], calls
+
+
+@njit
+def _run_ss_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
+                   FF: tuple) -> tuple:
+    """:func:`run_ss` on a damped web (its own loop, as :func:`tensionctl._kernels._run_pi_damped`:
+    ``_observe``'s damping pass is compiled in only here)."""
+    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+    calls = 0
+    for k in range(rec[1].shape[0]):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, True):
+            return k, calls
+        ss_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
+    return rec[1].shape[0], calls
