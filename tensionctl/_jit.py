@@ -1,18 +1,29 @@
 """Compilation of the closed-loop kernels with numba, when it can be imported.
 
-The kernels (:mod:`tensionctl._kernels`) are plain numerical Python; :func:`njit` compiles them
-to machine code (cached on disk next to the source, so a process pays the compile once per
-machine).  Importing this module does not import numba: :func:`available` does, on first use.
+The kernels (:mod:`tensionctl._kernels` and its siblings ``_kernels_*.py``) and the equations
+they inline (:mod:`tensionctl.equations`) are plain numerical Python; :func:`njit` compiles them
+to machine code, cached on disk so that a process pays the compile once per machine.
+Importing this module does not import numba: :func:`available` does, on first use.
+
+numba keys a cached function on its own source file only, so a change in an inlined callee in
+another file (an equation) would leave a stale compiled kernel in the cache.  :func:`njit`
+therefore points numba's cache at a folder named after a digest of every kernel source file
+(:func:`cache_dir`): an edit anywhere in them starts a fresh cache.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
+from pathlib import Path
 from typing import Callable, TypeVar
 
 F = TypeVar("F", bound=Callable)
 
-__all__ = ["available", "njit"]
+__all__ = ["available", "cache_dir", "kernel_sources", "njit"]
+
+_PACKAGE = Path(__file__).resolve().parent
 
 
 @functools.cache
@@ -25,6 +36,31 @@ def available() -> bool:
     return True
 
 
+def kernel_sources() -> list[Path]:
+    """The source files whose code the compiled kernels contain: ``_kernels*.py``,
+    ``equations.py`` and this module."""
+    return sorted([*_PACKAGE.glob("_kernels*.py"), _PACKAGE / "equations.py", Path(__file__).resolve()])
+
+
+@functools.cache
+def cache_dir() -> Path:
+    """numba's cache folder for the kernels: ``kernels-<digest>`` (the first 16 hex digits of
+    the SHA-256 of :func:`kernel_sources`) under ``$NUMBA_CACHE_DIR`` if set, else in the
+    package's ``__pycache__`` if writable, else in ``~/.cache/tensionctl``."""
+    digest = hashlib.sha256()
+    for path in kernel_sources():
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    name = f"kernels-{digest.hexdigest()[:16]}"
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    if user:
+        return Path(user) / name
+    local = _PACKAGE / "__pycache__"
+    if os.access(local if local.exists() else _PACKAGE, os.W_OK):
+        return local / name
+    return Path.home() / ".cache" / "tensionctl" / name
+
+
 def njit(fn: F | None = None, *, inline: bool = False):
     """Compile ``fn`` in nopython mode with an on-disk cache (numba must be importable).
 
@@ -35,6 +71,13 @@ def njit(fn: F | None = None, *, inline: bool = False):
     import numba
 
     def wrap(f: F) -> F:
-        return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always" if inline else "never")(f)
+        # numba reads CACHE_DIR when the decorator sets up the function's cache (not later), so
+        # it is set only around the decoration and other numba users in the process keep theirs
+        saved = numba.config.CACHE_DIR
+        numba.config.CACHE_DIR = str(cache_dir())
+        try:
+            return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always" if inline else "never")(f)
+        finally:
+            numba.config.CACHE_DIR = saved
 
     return wrap if fn is None else wrap(fn)

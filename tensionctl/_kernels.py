@@ -2,8 +2,10 @@
 RK4 step, the PI and LQR controllers' sampled-data steps (with their feed-forward), and the
 closed loop that runs them sample by sample.
 
-One module on purpose: numba caches each compiled function against its own source file, and
-the loop inlines the plant and the steps, so they must live in the file the cache checks.
+The physics is not written here: the plant and the feed-forward call the scalar equations of
+:mod:`tensionctl.equations` (the numpy plant's too), compiled and inlined.  numba keys its cache
+on each function's own file, so :mod:`tensionctl._jit` names the cache folder after a digest of
+the kernel files and the equations (an edit in an inlined callee cannot leave a stale kernel).
 
 Everything here is plain numerical Python written element by element without allocation;
 :func:`tensionctl._jit.njit` compiles it.  The numpy code stays the reference: the plant kernel
@@ -39,6 +41,7 @@ import math
 
 import numpy as np
 
+from . import equations as _eq
 from ._jit import njit
 
 __all__ = ["damped", "feedforward_into", "lqr_step", "pi_step", "rhs_into", "rk4_into", "run_lqr", "run_pi",
@@ -46,14 +49,28 @@ __all__ = ["damped", "feedforward_into", "lqr_step", "pi_step", "rhs_into", "rk4
 
 
 # ------------------------------------------------------------------------------------ plant
+# the equations (tensionctl.equations), compiled to be inlined: scalar arguments only, so that
+# inlining them costs no reference counting
+_neo_hookean = njit(inline=True)(_eq.neo_hookean_tension)
+_hookean = njit(inline=True)(_eq.hookean_tension)
+_roll_inertia = njit(inline=True)(_eq.roll_inertia)
+_winding = njit(inline=True)(_eq.winding_factor)
+_roller_load = njit(inline=True)(_eq.roller_load)
+_speed_rate = njit(inline=True)(_eq.speed_rate)
+_feedforward_input = njit(inline=True)(_eq.feedforward_input)
+_radius_rate = njit(inline=True)(_eq.radius_rate)
+_kinematic = njit(inline=True)(_eq.kinematic_relative_rate)
+_mass_balance = njit(inline=True)(_eq.mass_balance_relative_rate)
+
+
 @njit(inline=True)
 def tension(lam: float, law: float, stiffness: float) -> float:
     """Span tension at stretch ``lam``, N: Eq. 17 (Neo-Hookean) or Eq. 18 (Hookean), 0 if slack."""
     if lam < 1.0:
         return 0.0
     if law == 0.0:
-        return stiffness * (lam - 1.0 / (lam * lam))
-    return stiffness * (lam - 1.0)
+        return _neo_hookean(lam, stiffness)
+    return _hookean(lam, stiffness)
 
 
 @njit(inline=True)
@@ -66,10 +83,10 @@ def damped(t: float, x: np.ndarray, j: int, nr: int, length: np.ndarray, sc: np.
     if not lam > 1.0:
         return t
     if sc[4] == 0.0:  # λ̇/λ: Eq. 12 (kinematic) or the mass balance
-        g = (x[j + 1] - x[j]) / length[j]
+        g = _kinematic(x[j], x[j + 1], length[j])
     else:
         lam_in = sc[5] if j == 0 else x[nr + j - 1]
-        g = (x[j + 1] - x[j] * lam / lam_in) / length[j]
+        g = _mass_balance(lam, lam_in, x[j], x[j + 1], length[j])
     t = t + sc[7] * g
     if t < 0.0:  # a web cannot push
         t = 0.0
@@ -103,35 +120,28 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
             tens[j] = damped(tens[j], x, j, nr, length, sc)
     R0 = x[nr + ns]
     Rn = x[nr + ns + 1]
-    # Roller speeds, Eqs. 1, 3, 4 times R/J (tensionctl._physics).  The same roller terms appear
-    # again in feedforward_into: a shared inlined helper was tried and cost 0.4 us per sample
-    # (1.1 against 0.65 on the 5-span loop), so the two stay written out; tests check both
-    # against LineArrays.load.
-    for i in range(nr):
+    for i in range(nr):  # roller speeds, Eqs. 1, 3, 4 times R/J
         R = radius[i]
         J = inertia[i]
         if i == 0:
             R = R0
-            J += 0.25 * k_rho * (R**4 - core[i] ** 4)
+            J = _roll_inertia(J, k_rho, R, core[i])
         elif i == nr - 1:
             R = Rn
-            J += 0.25 * k_rho * (R**4 - core[i] ** 4)
-        v = x[i]
+            J = _roll_inertia(J, k_rho, R, core[i])
         t_down = tens[i] if i < ns else 0.0
         t_up = tens[i - 1] if i >= 1 else 0.0
-        R2 = R * R
-        wound = roll_sign[i] * c_h * (J / R2 - jdot * k_rho * R2) * (v * v)
-        load = -friction[i] * v + wound + (t_down - t_up) * R2
-        out[i] = (load + tau[i] * R) / J
-    for j in range(ns):  # stretches: Eq. 12 (kinematic) or the mass balance
+        load = _roller_load(x[i], t_down, t_up, R, _winding(J, R, k_rho, jdot), friction[i], roll_sign[i], c_h)
+        out[i] = _speed_rate(load, tau[i], R, J)
+    for j in range(ns):  # stretches λ̇ = λ g: Eq. 12 (kinematic) or the mass balance
         lam = x[nr + j]
         if transport == 0.0:
-            out[nr + j] = lam * (x[j + 1] - x[j]) / length[j]
+            out[nr + j] = lam * _kinematic(x[j], x[j + 1], length[j])
         else:
             lam_in = lam_wound if j == 0 else x[nr + j - 1]
-            out[nr + j] = lam / length[j] * (x[j + 1] - x[j] * lam / lam_in)
-    out[nr + ns] = -c_h * x[0] / R0  # roll radii, Eqs. 2, 5
-    out[nr + ns + 1] = c_h * x[nr - 1] / Rn
+            out[nr + j] = lam * _mass_balance(lam, lam_in, x[j], x[j + 1], length[j])
+    out[nr + ns] = _radius_rate(-1.0, c_h, x[0], R0)  # roll radii, Eqs. 2, 5
+    out[nr + ns + 1] = _radius_rate(1.0, c_h, x[nr - 1], Rn)
 
 
 @njit(inline=True)
@@ -234,17 +244,15 @@ def feedforward_into(FF: tuple, r_t: np.ndarray, v_line: float, accel: float, R0
         J = inertia[i]
         if i == 0:
             R = R0
-            J += 0.25 * k_rho * (R**4 - core[i] ** 4)
+            J = _roll_inertia(J, k_rho, R, core[i])
         elif i == nr - 1:
             R = Rn
-            J += 0.25 * k_rho * (R**4 - core[i] ** 4)
+            J = _roll_inertia(J, k_rho, R, core[i])
         v = ratio[i] * v_line
         t_down = t_work[i] if i < ns else 0.0
         t_up = t_work[i - 1] if i >= 1 else 0.0
-        R2 = R * R
-        wound = roll_sign[i] * c_h * (J / R2 - jdot * k_rho * R2) * (v * v)
-        load = -friction[i] * v + wound + (t_down - t_up) * R2
-        out[a] = (-load + J * ratio[i] * accel) / (R * gain[i])
+        load = _roller_load(v, t_down, t_up, R, _winding(J, R, k_rho, jdot), friction[i], roll_sign[i], c_h)
+        out[a] = _feedforward_input(load, J, ratio[i], accel, R, gain[i])
 
 
 @njit(inline=True)

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import equations as eq
 from .line import Line, RollEquation, RollerKind
 
 __all__ = ["LineArrays", "stretch_rate_ratio", "damped_tension", "damped_tension_partials"]
@@ -42,8 +43,8 @@ def stretch_rate_ratio(v: np.ndarray, lam: np.ndarray, length: np.ndarray, lam_i
     paper Eq. 12) or ``(v_{j+1} - v_j λ_j/λ_in,j)/L_j`` (mass balance; ``lam_in`` the stretch of
     the web entering each span).  Written as the compiled kernel writes it (same roundings)."""
     if lam_in is None:
-        return (v[..., 1:] - v[..., :-1]) / length
-    return (v[..., 1:] - v[..., :-1] * lam / lam_in) / length
+        return eq.kinematic_relative_rate(v[..., :-1], v[..., 1:], length)
+    return eq.mass_balance_relative_rate(lam, lam_in, v[..., :-1], v[..., 1:], length)
 
 
 def damped_tension(elastic: np.ndarray, lam: np.ndarray, g: np.ndarray, damping: float) -> np.ndarray:
@@ -165,20 +166,19 @@ class LineArrays:
         """Inertia of every roller at radii ``R`` (wound web added on the rolls), kg m²."""
         J = self.inertia.copy()
         for i in (0, -1):
-            J[i] += 0.25 * self.k_rho * (R[i] ** 4 - self.core[i] ** 4)
+            J[i] = eq.roll_inertia(self.inertia[i], self.k_rho, R[i], self.core[i])
         return J
 
     def load(self, v: np.ndarray, t: np.ndarray, R: np.ndarray, J: np.ndarray) -> np.ndarray:
         """``J v̇ - τ R`` of every roller: friction, wound-mass and tension terms, N m² (module doc)."""
         t_pad = np.concatenate(([0.0], t, [0.0]))
-        net = t_pad[1:] - t_pad[:-1]  # t_down - t_up
-        wound = self.roll_sign * self.c_h * (J / R**2 - self.jdot * self.k_rho * R**2) * v**2
-        return -self.friction * v + wound + net * R**2
+        winding = eq.winding_factor(J, R, self.k_rho, self.jdot)
+        return eq.roller_load(v, t_pad[1:], t_pad[:-1], R, winding, self.friction, self.roll_sign, self.c_h)
 
     def speed_rate(self, v: np.ndarray, t: np.ndarray, R: np.ndarray, J: np.ndarray, torque: np.ndarray) -> np.ndarray:
         """Acceleration of every roller surface, m/s² (paper Eqs. 1, 3, 4)."""
-        return (self.load(v, t, R, J) + torque * R) / J
+        return eq.speed_rate(self.load(v, t, R, J), torque, R, J)
 
     def radius_rate(self, v0: float, vn: float, R0: float, Rn: float) -> tuple[float, float]:
         """``(Ṙ_0, Ṙ_n)``, m/s (paper Eqs. 2, 5)."""
-        return -self.c_h * v0 / R0, self.c_h * vn / Rn
+        return eq.radius_rate(-1.0, self.c_h, v0, R0), eq.radius_rate(1.0, self.c_h, vn, Rn)

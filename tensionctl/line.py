@@ -23,6 +23,7 @@ from typing import Callable, Iterable, Mapping, NamedTuple
 import numpy as np
 from scipy.optimize import brentq
 
+from . import equations as eq
 from .errors import LineError, shorten
 from .materials import MaterialKind, MaterialLaw, material_law
 
@@ -690,7 +691,7 @@ class Line:
         if not r.is_roll:
             return r.inertia
         R = r.radius if radius is None else radius
-        return r.inertia + 0.5 * math.pi * self.web.density * self.web.width * (R**4 - r.core_radius**4)
+        return eq.roll_inertia(r.inertia, 2.0 * math.pi * self.web.density * self.web.width, R, r.core_radius)
 
     def with_radii(self, radii: Mapping[str, float]) -> "Line":
         """A copy with the unwind and/or rewind roll at other radii (m), checked.

@@ -31,6 +31,8 @@ from typing import Union
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import equations as eq
+
 __all__ = ["MaterialKind", "MaterialLaw", "NeoHookean", "Hookean", "material_law"]
 
 FloatOrArray = Union[float, NDArray[np.float64]]
@@ -174,12 +176,12 @@ class NeoHookean(MaterialLaw):
     def tension(self, stretch: ArrayLike) -> FloatOrArray:
         """Tension ``G A (λ - 1/λ²)`` for ``λ ≥ 1``, 0 for a slack web, N (Eq. 17)."""
         lam = _as_array(stretch)  # λ > 0 always: a web has positive length
-        return _out(np.where(lam >= 1.0, self.GA * (lam - 1.0 / (lam * lam)), 0.0))
+        return _out(np.where(lam >= 1.0, eq.neo_hookean_tension(lam, self.GA), 0.0))
 
     def stiffness(self, stretch: ArrayLike) -> FloatOrArray:
         """``dt/dλ = G A (1 + 2/λ³)`` for ``λ ≥ 1``, 0 for a slack web, N."""
         lam = _as_array(stretch)
-        return _out(np.where(lam >= 1.0, self.GA * (1.0 + 2.0 / (lam * lam * lam)), 0.0))
+        return _out(np.where(lam >= 1.0, eq.neo_hookean_stiffness(lam, self.GA), 0.0))
 
     def strain(self, tension: ArrayLike) -> FloatOrArray:
         """Strain ``λ - 1`` at a given tension, to full relative precision.
@@ -227,7 +229,7 @@ class Hookean(MaterialLaw):
     def tension(self, stretch: ArrayLike) -> FloatOrArray:
         """Tension ``E A (λ - 1)`` for ``λ ≥ 1``, 0 for a slack web, N (Eq. 18)."""
         lam = _as_array(stretch)
-        return _out(np.where(lam >= 1.0, self.EA * (lam - 1.0), 0.0))
+        return _out(np.where(lam >= 1.0, eq.hookean_tension(lam, self.EA), 0.0))
 
     def stiffness(self, stretch: ArrayLike) -> FloatOrArray:
         """``dt/dλ = E A`` for ``λ ≥ 1``, 0 for a slack web, N."""

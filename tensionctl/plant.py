@@ -31,6 +31,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import equations as eq
 from ._physics import LineArrays, damped_tension, damped_tension_partials, stretch_rate_ratio
 from .line import Line, Transport
 from .materials import MaterialKind, MaterialLaw
@@ -223,10 +224,8 @@ class NonlinearPlant:
         J = a.inertias(R)
         tension = self._span_tensions(v, lam)
         dv = a.speed_rate(v, tension, R, J, self._torque(u, d))
-        if self.transport is Transport.KINEMATIC:
-            dlam = lam * (v[1:] - v[:-1]) / a.length
-        else:
-            dlam = lam / a.length * (v[1:] - v[:-1] * lam / self._lam_in(lam))
+        lam_in = None if self.transport is Transport.KINEMATIC else self._lam_in(lam)
+        dlam = lam * stretch_rate_ratio(v, lam, a.length, lam_in)  # λ̇ = λ g
         dR0, dRn = a.radius_rate(v[0], v[-1], R[0], R[-1])
         return np.concatenate((dv, dlam, [dR0, dRn]))
 
@@ -249,7 +248,7 @@ class NonlinearPlant:
         il = n_r + np.arange(n_s)
 
         # roller speeds
-        geom = J / R**2 - a.jdot * a.k_rho * R**2
+        geom = eq.winding_factor(J, R, a.k_rho, a.jdot)
         jac[iv, iv] = (-a.friction + 2.0 * a.roll_sign * a.c_h * geom * v) / J
         # t_down of roller i is span i (i < n); t_up is span i-1 (i >= 1)
         if a.damping == 0.0:
@@ -263,8 +262,8 @@ class NonlinearPlant:
         net = t_pad[1:] - t_pad[:-1]
         N = a.load(v, tension, R, J) + tau * R
         for i, col in ((0, self._iR[0]), (n_r - 1, self._iR[1])):
-            dJ = a.k_rho * R[i] ** 3
-            dgeom = dJ / R[i] ** 2 - 2.0 * J[i] / R[i] ** 3 - 2.0 * a.jdot * a.k_rho * R[i]
+            dJ = eq.roll_inertia_slope(a.k_rho, R[i])
+            dgeom = eq.winding_factor_slope(J[i], dJ, R[i], a.k_rho, a.jdot)
             dN = a.roll_sign[i] * a.c_h * dgeom * v[i] ** 2 + 2.0 * net[i] * R[i] + tau[i]
             jac[i, col] = dN / J[i] - N[i] * dJ / J[i] ** 2
 
@@ -310,8 +309,12 @@ class NonlinearPlant:
         (:mod:`tensionctl._kernels`): ``(radius, inertia, friction, gain, roll_sign, core,
         length, [c_h, k_rho, law, stiffness, transport, lam_wound, jdot, damping])``."""
         a = self._arr
-        law = 0.0 if self.law.kind is MaterialKind.NEO_HOOKEAN else 1.0
-        stiffness = self.law.GA if law == 0.0 else self.law.EA
+        kinds = {MaterialKind.NEO_HOOKEAN: (0.0, "GA"), MaterialKind.HOOKEAN: (1.0, "EA")}
+        if self.law.kind not in kinds:  # never run a law the kernel does not know as another one
+            raise NotImplementedError(f"the compiled kernels have no {self.law.kind.value} law "
+                                      f"(they know {', '.join(k.value for k in kinds)}); use engine 'python'")
+        law, attr = kinds[self.law.kind]
+        stiffness = float(getattr(self.law, attr))
         scalars = np.array([a.c_h, a.k_rho, law, stiffness,
                             0.0 if self.transport is Transport.KINEMATIC else 1.0, self._lam_wound, a.jdot,
                             a.damping], float)

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
 
+from . import equations as eq
 from .errors import ScalingError
 from .line import Line, RollEquation
 from .materials import Hookean, NeoHookean
@@ -219,14 +220,16 @@ def scaled_parameters(line: Line, t_ref: float | None = None, v_ref: float | Non
         if r.is_roll:
             k = 0.5 * math.pi * web.density * web.width * r.core_radius**4 / r.inertia
             Rt = r.radius / r.core_radius
+            # J(R)/J_c = k(R̃⁴ - 1) + 1: the roll inertia with J_c = 1, r_c = 1 and k_rho r_c⁴/J_c = 4k
+            J_tilde = eq.roll_inertia(1.0, 4.0 * k, Rt, 1.0)
             rollers[r.name] = RollerParameters(
                 **common,
                 R_tilde=Rt,
                 k=k,
-                psi=(k * (Rt**4 - 1.0) + 1.0) / Rt,
+                psi=J_tilde / Rt,
                 # the wound-roll term J/R² - j 2πρb R² of the roll equation as -(J_c/r_c²) ξ R̃:
                 # paper (j = 1) ξ = (k(3R̃⁴ + 1) - 1)/R̃³; momentum (j = 0) ξ = -(k(R̃⁴ - 1) + 1)/R̃³
-                xi=(jdot * 4.0 * k * Rt**4 - (k * (Rt**4 - 1.0) + 1.0)) / Rt**3,
+                xi=-eq.winding_factor(J_tilde, Rt, 4.0 * k, jdot) / Rt,
                 phi=2.0 * math.pi * r.core_radius / v_ref,
                 beta=web.thickness / r.core_radius,
             )

@@ -22,6 +22,7 @@ from typing import Callable, Iterator, Mapping, Sequence
 import control
 import numpy as np
 
+from .. import equations as eq
 from .._physics import LineArrays
 from ..errors import LineError, LineFileError, OperatingPointError
 from ..forms import ModelForm
@@ -232,7 +233,7 @@ class Feedforward:
         v = self._ratio * v_line
         load = a.load(v, self.tensions(r_t), R, J)
         d = self._driven
-        return (-load[d] + J[d] * self._ratio[d] * accel) / (R[d] * a.gain[d])
+        return eq.feedforward_input(load[d], J[d], self._ratio[d], accel, R[d], a.gain[d])
 
 
 class Controller(ABC):

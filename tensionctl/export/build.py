@@ -26,6 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .. import equations as eq
 from ..design.base import Controller, DesignError
 from ..design.lqr import LQRController
 from ..design.pi import PIController
@@ -173,33 +174,23 @@ class _Feedforward:
         nr, ns = len(self.radius), len(self.t0)
         for a, i in enumerate(int(i) for i in self.driven):
             name = self.line.rollers[i].name
-            if i == 0 or i == nr - 1:
+            if i == 0 or i == nr - 1:  # a roll: its inertia at the measured radius
                 R = R0 if i == 0 else Rn
-                R4 = b.let(f"R4_{a}", (R * R) * (R * R), f"R^4 of roll {name}, m^4")
-                J = b.let(f"J_{a}", _f(self.inertia[i]) + _f(0.25 * self.k_rho) * (R4 - _f(self.core[i] ** 4)),
+                J = b.let(f"J_{a}", eq.roll_inertia(_f(self.inertia[i]), _f(self.k_rho), R, _f(self.core[i])),
                           f"inertia J(R) of roll {name}, kg m^2")
             else:
                 R = _f(self.radius[i])
                 J = _f(self.inertia[i])
-            if isinstance(R, Ref):
-                R2 = b.let(f"R2_{a}", R * R, f"R^2 of {name}, m^2")
-            else:  # a constant radius: its square folded (the same rounding as at run time)
-                R2 = _f(float(R.value) * float(R.value))
             ratio = float(self.ratio[i])
             v = v_line if _is_one(ratio) else b.let(f"vff_{a}", _f(ratio) * v_line, f"steady speed of {name}, m/s")
-            t_down = tff[i] if i < ns else None
-            t_up = tff[i - 1] if i >= 1 else None
-            net = t_down - t_up if (t_down is not None and t_up is not None) else (
-                t_down if t_down is not None else -t_up)
-            load: Expr = _f(-self.friction[i]) * v
-            if self.roll_sign[i] != 0.0:
-                inner = J / R2 if self.jdot == 0.0 else J / R2 - _f(self.jdot * self.k_rho) * R2
-                load = load + (_f(self.roll_sign[i] * self.c_h) * inner) * (v * v)
-            load = load + net * R2
+            t_down = tff[i] if i < ns else _f(0.0)
+            t_up = tff[i - 1] if i >= 1 else _f(0.0)
+            # the equations on expressions: the winding term folds away where roll_sign is 0
+            winding = eq.winding_factor(J, R, _f(self.k_rho), _f(self.jdot))
+            load = eq.roller_load(v, t_down, t_up, R, winding, _f(self.friction[i]), _f(self.roll_sign[i]),
+                                  _f(self.c_h))
             load_v = b.let(f"load_{a}", load, f"friction, winding and tension terms of {name} (J dv/dt - tau R), N m^2")
-            acc = J * accel if _is_one(ratio) else (J * _f(ratio)) * accel
-            denom = R if _is_one(self.gain[i]) else R * _f(self.gain[i])
-            out.append(b.let(f"uff_{a}", (-load_v + acc) / denom,
+            out.append(b.let(f"uff_{a}", eq.feedforward_input(load_v, J, _f(ratio), accel, R, _f(self.gain[i])),
                              f"feed-forward input of {name}"))
         return out
 

@@ -82,34 +82,50 @@ class Var:
 
 
 class Expr:
-    """An expression node; ``+ - * /`` and unary ``-`` build :class:`Bin` and :class:`Neg` nodes."""
+    """An expression node; ``+ - * /``, unary ``-`` and ``**`` with a small integer exponent build
+    :class:`Bin` and :class:`Neg` nodes (through :func:`binary`, which folds literals), so that
+    the scalar equations of :mod:`tensionctl.equations` evaluate on expressions as on numbers."""
 
-    def __add__(self, other: "Expr | float") -> "Bin":
-        return Bin("+", self, num(other))
+    def __add__(self, other: "Expr | float") -> Expr:
+        return binary("+", self, num(other))
 
-    def __radd__(self, other: "Expr | float") -> "Bin":
-        return Bin("+", num(other), self)
+    def __radd__(self, other: "Expr | float") -> Expr:
+        return binary("+", num(other), self)
 
-    def __sub__(self, other: "Expr | float") -> "Bin":
-        return Bin("-", self, num(other))
+    def __sub__(self, other: "Expr | float") -> Expr:
+        return binary("-", self, num(other))
 
-    def __rsub__(self, other: "Expr | float") -> "Bin":
-        return Bin("-", num(other), self)
+    def __rsub__(self, other: "Expr | float") -> Expr:
+        return binary("-", num(other), self)
 
-    def __mul__(self, other: "Expr | float") -> "Bin":
-        return Bin("*", self, num(other))
+    def __mul__(self, other: "Expr | float") -> Expr:
+        return binary("*", self, num(other))
 
-    def __rmul__(self, other: "Expr | float") -> "Bin":
-        return Bin("*", num(other), self)
+    def __rmul__(self, other: "Expr | float") -> Expr:
+        return binary("*", num(other), self)
 
-    def __truediv__(self, other: "Expr | float") -> "Bin":
-        return Bin("/", self, num(other))
+    def __truediv__(self, other: "Expr | float") -> Expr:
+        return binary("/", self, num(other))
 
-    def __rtruediv__(self, other: "Expr | float") -> "Bin":
-        return Bin("/", num(other), self)
+    def __rtruediv__(self, other: "Expr | float") -> Expr:
+        return binary("/", num(other), self)
 
-    def __neg__(self) -> "Neg":
+    def __neg__(self) -> Expr:
+        if isinstance(self, Num):
+            return Num(-self.value)
         return Neg(self)
+
+    def __pow__(self, n: int) -> Expr:
+        """``x**n`` for ``n`` = 2, 3, 4 as products (``x⁴ = (x x)(x x)``); a literal's power folded."""
+        if isinstance(self, Num):
+            return Num(self.value**n)
+        if n == 2:
+            return self * self
+        if n == 3:
+            return (self * self) * self
+        if n == 4:
+            return (self * self) * (self * self)
+        raise ValueError(f"only the powers 2, 3 and 4 are written out (got {n!r})")
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,6 +217,43 @@ def num(x: "Expr | float | int") -> Expr:
     if isinstance(x, bool):
         return Bool(x)
     return Num(float(x))
+
+
+_FOLD = {"+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b, "/": lambda a, b: a / b}
+
+
+def binary(op: str, left: Expr, right: Expr) -> Expr:
+    """``left op right``, folded where that is exact: two literals become their value (the same
+    IEEE double operation the generated code would do), ``x*1``, ``1*x``, ``x/1``, ``x+0``,
+    ``0+x`` and ``x-0`` become ``x``, ``0-x`` becomes ``-x``, and a literal zero factor drops
+    its product (``0*x`` is 0 for every finite ``x``: a term the equations carry for other
+    rollers, such as the winding term of a roller that is not a roll)."""
+    a = left.value if isinstance(left, Num) else None
+    b = right.value if isinstance(right, Num) else None
+    if a is not None and b is not None and not (op == "/" and b == 0.0):
+        value = _FOLD[op](a, b)
+        if math.isfinite(value):
+            return Num(value)
+    if op == "*":
+        if a == 0.0 or b == 0.0:
+            return Num(0.0)
+        if a == 1.0:
+            return right
+        if b == 1.0:
+            return left
+    elif op == "/" and b == 1.0:
+        return left
+    elif op == "+":
+        if a == 0.0:
+            return right
+        if b == 0.0:
+            return left
+    elif op == "-":
+        if b == 0.0:
+            return left
+        if a == 0.0:
+            return -right
+    return Bin(op, left, right)
 
 
 def lt(a: Expr | float, b: Expr | float) -> Cmp:

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import equations as eq
 from .._version import __version__
 from ..design.base import Controller
 from ..design.gains import fingerprint
@@ -94,7 +95,7 @@ def _feedforward(ctrl: Controller) -> dict[str, Any]:
         r = line.rollers[i]
         roll = i in (0, nr - 1)
         R = float(op.radius[r.name]) if roll else float(radius[i])
-        J = float(inertia[i]) + (0.25 * k_rho * (R ** 4 - float(core[i]) ** 4) if roll else 0.0)
+        J = eq.roll_inertia(float(inertia[i]), k_rho, R, float(core[i])) if roll else float(inertia[i])
         v = float(ratio[i]) * line.speed
         spans_in = [int(i) - 1] if i >= 1 else []
         spans_out = [int(i)] if i < ns else []
@@ -125,7 +126,7 @@ def _feedforward(ctrl: Controller) -> dict[str, Any]:
         }
         wind = 0.0
         if roll_sign[i] != 0.0:
-            wind = -float(roll_sign[i]) * c_h * (J / R ** 2 - jdot * k_rho * R ** 2) * v * v / R
+            wind = -float(roll_sign[i]) * c_h * eq.winding_factor(J, R, k_rho, jdot) * v * v / R
             parts["winding_term_Nm"] = {
                 "formula": "-s * c_h * (J(R)/R^2 - j * k_rho * R^2) * v^2 / R "
                            "(the roll's kinematic term; s = -1 unwind, +1 rewind)",
