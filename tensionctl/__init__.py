@@ -9,6 +9,7 @@ The pipeline, each stage usable alone::
     load_design(path) -> settings -> design_controller(settings, line) -> Controller
                                   -> write_gains / load_gains (YAML gain files)
     simulate(line, controller, scenario) -> SimulationResult (nonlinear closed loop)
+    check_file(design_path) -> CheckReport (margins against the requirements, the CI check)
     make_report(design_path, out_dir)    (the main job)
 """
 
@@ -21,8 +22,8 @@ from .linefile import line_from_mapping, load_line
 from .materials import Hookean, MaterialKind, NeoHookean, material_law
 from .operating import OperatingPoint, operating_point
 from .plant import NonlinearPlant
-from .report import make_report
 from .scaling import ScaledParameters, scaled_parameters
+from .studies import CheckReport, check_file, make_report
 from .verify import Scenario, SimulationResult, builtin_scenario, simulate, simulate_linear
 
 __all__ = [
@@ -46,9 +47,11 @@ __all__ = [
     "Web",
     "Zone",
     "ZoneKind",
+    "CheckReport",
     "Scenario",
     "SimulationResult",
     "builtin_scenario",
+    "check_file",
     "compare_forms",
     "make_report",
     "simulate",

@@ -26,15 +26,15 @@ from .design import DesignError, load_design, load_gains, write_gains
 from .design.base import design_error_in_file
 from .design.settings import Design
 from .analysis.plots import bode_figure, step_figure
-from .bench import BENCHMARKS, run_benchmarks
-from .report import make_report
+from .studies.bench import BENCHMARKS, run_benchmarks
+from .studies.report import make_report
 from .verify import Engine, ScenarioKind, builtin_scenario, simulate, simulate_linear
 from .verify.scenarios import MAX_DURATION, find_scenario, scenarios_from
 from .verify.simulate import MAX_STEPS, MAX_STEPS_PYTHON, SimulationLimitError, plan_run
-from .verify.check import requirements_from
+from .verify.requirements import requirements_from
 from .verify.envelope import envelope_from, envelope_points
-from .verify.tune import DEFAULT_EVALUATIONS, controller_for, tune_design_controller
-from .verify.check import CHECK_HEADERS, check_file, check_table
+from .studies.tune import DEFAULT_EVALUATIONS, controller_for, tune_design_controller
+from .studies.check import CHECK_HEADERS, check_file, check_table
 from .errors import LineError, LineFileError, OperatingPointError, ScalingError
 from .linefile import load_line
 from .operating import operating_point

@@ -19,7 +19,7 @@ import yaml
 import tensionctl.cli
 from lines import FILM, cli_runner, stderr_of, stdout_of
 from tensionctl import _json
-from tensionctl.bench import BenchResult
+from tensionctl.studies.bench import BenchResult
 from tensionctl.cli import cli
 
 

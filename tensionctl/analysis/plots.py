@@ -160,7 +160,7 @@ def envelope_figure(series: dict[str, list[dict]], requirements: dict[str, float
     """Gain, phase and disk margin against the unwind roll's radius over the envelope.
 
     ``series``: per label (a controller, or "recipe"/"tuned"), the envelope points of one plant
-    form as :attr:`~tensionctl.verify.check.CheckRow.envelope` gives them (``radius_unwind_m``,
+    form as :attr:`~tensionctl.studies.check.CheckRow.envelope` gives them (``radius_unwind_m``,
     ``gain_margin_db``, ``phase_margin_deg``, ``disk_margin``); points at other speeds or
     parameters are left out.  ``requirements``: the required ``gain_margin_db``,
     ``phase_margin_deg`` and ``disk_margin``, drawn dashed.  Points where the closed loop is

@@ -244,15 +244,15 @@ def test_stiff_foil_line_margins_match_eigenvalues(transport, kind):
 # --- a tuned controller on a line nobody tuned for --------------------------------------------
 
 def test_tuned_pi_on_a_generated_line_matches_eigenvalues_over_the_envelope():
-    """A generated stiff line (tensionctl._corpus, seed 0, line 0), its PI tuned by the tuner:
+    """A generated stiff line (tensionctl.studies._corpus, seed 0, line 0), its PI tuned by the tuner:
     at every envelope point the margins the tuner and check saw agree with the eigenvalue
     reference (which shares no frequency response with them)."""
-    from tensionctl._corpus import corpus_line
+    from tensionctl.studies._corpus import corpus_line
     from tensionctl.design import PISettings
     from tensionctl.forms import ModelForm
     from tensionctl.verify.envelope import envelope_from, envelope_points
     from tensionctl.verify.requirements import Requirements
-    from tensionctl.verify.tune import tune_controller
+    from tensionctl.studies.tune import tune_controller
 
     line = corpus_line(0, 0)
     req = Requirements(gain_margin_db=6.0, phase_margin_deg=35.0, disk_margin=0.1)

@@ -33,7 +33,7 @@ from tensionctl.analysis.loops import (InputSensitivity, _closed, _grid, actuato
                                        loop_model, loop_report)
 from tensionctl.analysis.sensitivity import PlantModalSensitivity
 from tensionctl.analysis.margins import loop_margins, response
-from tensionctl.bench import generated_line
+from tensionctl.studies.bench import generated_line
 from tensionctl.design.settings import LQRSettings, PISettings
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -175,7 +175,7 @@ def test_engine_choice():
 
 
 def test_step_sizing_on_long_lines_matches_the_dense_spectrum():
-    from tensionctl.bench import generated_line
+    from tensionctl.studies.bench import generated_line
     from tensionctl.verify.simulate import _stiffest_rate
 
     for n in (60, 120):  # past the dense/ARPACK switch

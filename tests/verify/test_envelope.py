@@ -15,7 +15,7 @@ from tensionctl.analysis.loops import loop_report
 from tensionctl.design.gains import design_controller
 from tensionctl.design.settings import load_design
 from tensionctl.linefile import read_yaml
-from tensionctl.verify.check import check_file
+from tensionctl.studies.check import check_file
 from tensionctl.verify.envelope import EnvelopeSettings, envelope_from, envelope_points, roll_radii
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -14,24 +14,24 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
-from . import _json
-from .analysis.kappa import kappa_figure, kappa_table
-from .analysis.plots import bode_figure, envelope_figure, step_figure
-from .design.gains import design_controller, write_gains
-from .design.settings import load_design
-from .errors import LineError, LineFileError, ScalingError
-from .linear import compare_forms, linearize
-from .linear.export import write_model
-from .operating import operating_point
-from .scaling import scaled_parameters
-from .tables import params_text
-from .verify.check import CHECK_HEADERS, check_design, check_table, requirements_from
-from .verify.scenarios import builtin_scenario, scenarios_from
-from .verify.envelope import envelope_from, envelope_points
-from .verify.robustness import default_forms, form_matrix
-from .verify.simulate import simulate, simulate_linear
-from .verify.sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
-from .verify.tune import controller_for
+from .. import _json
+from ..analysis.kappa import kappa_figure, kappa_table
+from ..analysis.plots import bode_figure, envelope_figure, step_figure
+from ..design.gains import design_controller, write_gains
+from ..design.settings import load_design
+from ..errors import LineError, LineFileError, ScalingError
+from ..linear import compare_forms, linearize
+from ..linear.export import write_model
+from ..operating import operating_point
+from ..scaling import scaled_parameters
+from ..tables import params_text
+from .check import CHECK_HEADERS, check_design, check_table, requirements_from
+from ..verify.scenarios import builtin_scenario, scenarios_from
+from ..verify.envelope import envelope_from, envelope_points
+from .robustness import default_forms, form_matrix
+from ..verify.simulate import simulate, simulate_linear
+from .sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
+from .tune import controller_for
 
 __all__ = ["make_report"]
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from tensionctl import _corpus
-from tensionctl._corpus import corpus_line, corpus_lines, corpus_mapping
-from tensionctl.bench import BENCHMARKS, TUNING_REQUIREMENTS, foil_recipe_design
+from tensionctl.studies import _corpus
+from tensionctl.studies._corpus import corpus_line, corpus_lines, corpus_mapping
+from tensionctl.studies.bench import BENCHMARKS, TUNING_REQUIREMENTS, foil_recipe_design
 from tensionctl.cli import cli
 from tensionctl.line import Transport
 from tensionctl.operating import operating_point
@@ -127,7 +127,7 @@ def test_a_refused_draw_is_drawn_again_deterministically(monkeypatch):
 
 def test_a_full_run_leaves_the_corpus_to_only(monkeypatch):
     """``tensionctl bench`` without --only runs every benchmark but the 15-minute corpus."""
-    import tensionctl.bench as bench
+    import tensionctl.studies.bench as bench
 
     ran = []
     for name, attr in (("nonlinear-closed-loop", "bench_nonlinear_closed_loop"), ("scaling", "bench_scaling"),

@@ -21,8 +21,8 @@ from ..design.settings import ControllerSettings
 from ..errors import LineError
 from ..line import Line
 from ..materials import MaterialKind
-from .scenarios import builtin_scenario
-from .simulate import SimulationLimitError, simulate
+from ..verify.scenarios import builtin_scenario
+from ..verify.simulate import SimulationLimitError, simulate
 
 __all__ = ["SweepPoint", "strain_sweep", "line_at_strain", "sweep_figure"]
 

@@ -30,9 +30,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .design.settings import LQRSettings, MPCSettings, PISettings
-from .line import Line
-from .linefile import line_from_mapping
+from ..design.settings import LQRSettings, MPCSettings, PISettings
+from ..line import Line
+from ..linefile import line_from_mapping
 
 __all__ = ["BenchResult", "BENCHMARKS", "generated_line", "run_benchmarks", "foil_recipe_design", "TUNING_REQUIREMENTS"]
 
@@ -102,10 +102,10 @@ def _timed(fn: Callable[[], object], repeat: int = 1) -> tuple[float, object]:
 def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
     import control
 
-    from .design.gains import design_controller
-    from .plant import NonlinearPlant
-    from .verify.scenarios import Scenario, Step
-    from .verify.simulate import simulate
+    from ..design.gains import design_controller
+    from ..plant import NonlinearPlant
+    from ..verify.scenarios import Scenario, Step
+    from ..verify.simulate import simulate
 
     line = generated_line(5)
     settings = PISettings(name="pi", sample_time=None, feedforward=False, schedule_points=1,
@@ -159,9 +159,9 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
 
 
 def bench_scaling(duration: float, sizes=(5, 20, 50, 100, 200)) -> BenchResult:
-    from .design.gains import design_controller
-    from .verify.scenarios import Scenario
-    from .verify.simulate import simulate
+    from ..design.gains import design_controller
+    from ..verify.scenarios import Scenario
+    from ..verify.simulate import simulate
 
     cost = {}
     for n in sizes:
@@ -181,7 +181,7 @@ def bench_scaling(duration: float, sizes=(5, 20, 50, 100, 200)) -> BenchResult:
 def bench_mpc(steps: int) -> BenchResult:
     import cvxpy as cp
 
-    from .design.mpc import cvxpy_problem, design_mpc
+    from ..design.mpc import cvxpy_problem, design_mpc
 
     line = generated_line(6)  # unwind, 3 driven, rewind: 4 tension zones with the master
     ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=20), line)
@@ -209,9 +209,9 @@ def bench_mpc(steps: int) -> BenchResult:
 
 
 def bench_design(zones: int) -> BenchResult:
-    from .analysis.loops import loop_report
-    from .design.gains import design_controller
-    from .linear import linearize
+    from ..analysis.loops import loop_report
+    from ..design.gains import design_controller
+    from ..linear import linearize
 
     line = generated_line(2 * zones - 1 if zones > 1 else 1)
 
@@ -241,8 +241,8 @@ def foil_recipe_design(radii: int = 5):
     -------
     Design
     """
-    from .design.settings import design_from_mapping
-    from .linefile import read_yaml
+    from ..design.settings import design_from_mapping
+    from ..linefile import read_yaml
 
     if not _FOIL.is_file():
         raise FileNotFoundError(f"the tuning benchmark reads the foil line from {_FOIL} (a source checkout)")
@@ -257,8 +257,8 @@ def foil_recipe_design(radii: int = 5):
 
 def _tuning_problem(design) -> tuple[Any, Any, list, list]:
     """Settings, requirements, envelope points and plant forms of a one-controller design."""
-    from .verify.envelope import envelope_from, envelope_points
-    from .verify.requirements import requirements_from
+    from ..verify.envelope import envelope_from, envelope_points
+    from ..verify.requirements import requirements_from
 
     req = requirements_from(design)
     points = envelope_points(design.line, envelope_from(design.envelope))
@@ -284,8 +284,8 @@ class _FirstMet:
 
 
 def bench_tuning(budget: int | None = None) -> BenchResult:
-    from .verify.check import check_design
-    from .verify.tune import DEFAULT_EVALUATIONS, tune_controller
+    from .check import check_design
+    from .tune import DEFAULT_EVALUATIONS, tune_controller
 
     budget = DEFAULT_EVALUATIONS if budget is None else budget
     design = foil_recipe_design(5)
@@ -337,10 +337,10 @@ class CorpusOutcome:
 
 def bench_tuning_corpus(n_lines: int, budget: int, seed: int = 0, radii: int = 3) -> BenchResult:
     from ._corpus import corpus_lines
-    from .design.base import DesignError
-    from .design.settings import Design, PISettings
-    from .verify.check import check_design
-    from .verify.tune import tune_controller
+    from ..design.base import DesignError
+    from ..design.settings import Design, PISettings
+    from .check import check_design
+    from .tune import tune_controller
 
     t0 = time.perf_counter()
     outcomes: list[CorpusOutcome] = []

@@ -29,10 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from .errors import LineError, OperatingPointError
-from .line import Line
-from .linefile import line_from_mapping
-from .operating import operating_point
+from ..errors import LineError, OperatingPointError
+from ..line import Line
+from ..linefile import line_from_mapping
+from ..operating import operating_point
 
 __all__ = ["corpus_mapping", "corpus_line", "corpus_lines", "MAX_ATTEMPTS"]
 

@@ -18,7 +18,7 @@ from tensionctl.forms import ModelForm
 from tensionctl.line import RollEquation, Transport
 from tensionctl.linefile import read_yaml
 from tensionctl.materials import MaterialKind
-from tensionctl.verify.check import check_design, check_file
+from tensionctl.studies.check import check_design, check_file
 from tensionctl.verify.scenarios import builtin_scenario
 from tensionctl.verify.simulate import simulate
 

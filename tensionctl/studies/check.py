@@ -2,9 +2,9 @@
 compute its closed-loop stability and margins on each plant form at each point of the operating
 envelope, compare with the file's ``requirements``, and say what falls short and where.
 
-The ``requirements`` keys are :mod:`.requirements`' (margins, delay, bandwidth, the nonlinear
+The ``requirements`` keys are :mod:`tensionctl.verify.requirements`' (margins, delay, bandwidth, the nonlinear
 step, the plant forms, per-controller overrides); the points they are held at are the design
-file's ``envelope`` (:mod:`.envelope`).  A controller with ``tune: true`` is tuned to them first
+file's ``envelope`` (:mod:`tensionctl.verify.envelope`).  A controller with ``tune: true`` is tuned to them first
 (:mod:`.tune`).
 
 Each row names the actuator loop with the smallest gain, phase and delay margin and the
@@ -27,10 +27,10 @@ from ..design.settings import ControllerSettings, Design, load_design
 from ..errors import LineError, LineFileError, OperatingPointError
 from ..forms import ModelForm
 from ..line import Line
-from .envelope import EnvelopePoint, envelope_from, envelope_points
-from .requirements import Requirements, StepRequirements, requirements_from
-from .scenarios import builtin_scenario, scenarios_from
-from .simulate import SimulationLimitError, plan_run, simulate
+from ..verify.envelope import EnvelopePoint, envelope_from, envelope_points
+from ..verify.requirements import Requirements, StepRequirements, requirements_from
+from ..verify.scenarios import builtin_scenario, scenarios_from
+from ..verify.simulate import SimulationLimitError, plan_run, simulate
 from .tune import controller_for
 
 __all__ = ["Requirements", "CheckRow", "CheckReport", "CHECK_HEADERS", "requirements_from", "check_design", "check_file",

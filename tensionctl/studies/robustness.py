@@ -18,9 +18,9 @@ from ..design.gains import design_controller
 from ..design.settings import ControllerSettings, DesignModel
 from ..forms import ModelForm
 from ..line import Line
-from .requirements import Requirements
-from .scenarios import builtin_scenario
-from .simulate import simulate
+from ..verify.requirements import Requirements
+from ..verify.scenarios import builtin_scenario
+from ..verify.simulate import simulate
 
 __all__ = ["FormCell", "default_forms", "form_matrix"]
 

@@ -18,8 +18,8 @@ from tensionctl.cli import cli
 from tensionctl.design.gains import design_controller, load_gains
 from tensionctl.design.settings import load_design
 from tensionctl.linefile import read_yaml
-from tensionctl.verify.check import check_design, check_file
-from tensionctl.verify.tune import tune_design_controller
+from tensionctl.studies.check import check_design, check_file
+from tensionctl.studies.tune import tune_design_controller
 
 ROOT = Path(__file__).resolve().parents[2]
 OPP = ROOT / "designs" / "opp-film-4roll.yaml"

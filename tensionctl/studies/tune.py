@@ -38,10 +38,10 @@ from ..design.gains import design_controller
 from ..design.pi import PIController, scale_gains
 from ..design.settings import ControllerSettings, Design, LQRSettings, PISettings
 from ..forms import ModelForm
-from .requirements import Requirements, requirements_from
-from .envelope import EnvelopePoint, envelope_from, envelope_points
-from .scenarios import builtin_scenario
-from .simulate import simulate
+from ..verify.requirements import Requirements, requirements_from
+from ..verify.envelope import EnvelopePoint, envelope_from, envelope_points
+from ..verify.scenarios import builtin_scenario
+from ..verify.simulate import simulate
 
 __all__ = ["TuneResult", "Goal", "tune_controller", "tune_design_controller", "tuned_settings", "controller_for",
            "DEFAULT_EVALUATIONS"]
