@@ -280,7 +280,8 @@ arithmetic per step)."""
 
 Entry = Annotated[float, Strict(), Field(ge=-1e15, le=1e15, allow_inf_nan=False)]
 """A matrix entry of a ``statespace`` controller: finite, at most 1e15 in magnitude."""
-Signal = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+$", max_length=80)]
+Signal = Annotated[str, Strict(), Field(pattern=r"^\S+$", max_length=80)]
+"""A signal name (checked against the line's signals when the line is known)."""
 StateName = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_.\[\]-]+$", max_length=80)]
 
 
