@@ -16,7 +16,7 @@ import numpy as np
 from ..design.base import Controller
 from ..line import Line
 from ..materials import MaterialKind
-from .loops import loop_model
+from .loop_model import loop_model
 
 __all__ = ["tension_bandwidths", "closed_loop_reference"]
 

@@ -4,6 +4,8 @@ The plant is the exact linear model of the line (the chosen material law, curren
 physical units, measured as its sensors read it (:meth:`LinearModel.measurement_matrix`: on a
 damped web a load cell reads ``t_e + c λ̇/λ``, not the tension state t_e); sampled designs see its zero-order-hold discretisation (margins in discrete
 time).  The controller is its linear form (:meth:`Controller.as_statespace`), references held.
+The loop model itself (:class:`LoopModel`, :func:`loop_model`) is :mod:`.loop_model`'s, below this
+module and :mod:`.sensitivity`; both names stay importable from here.
 
 * :func:`closed_loop_poles`: every loop closed (margins of an unstable loop mean nothing).
 * :func:`actuator_loop`: the SISO loop broken at one plant input with every other loop closed
@@ -25,83 +27,15 @@ import numpy as np
 
 from ..design.base import Controller
 from ..line import Line
-from ..linear import linearize
-from ..linear.model import zoh
 from ..materials import MaterialKind
+from .loop_model import LoopModel, closed_matrices as _closed, loop_model
 from .margins import Margins, frequency_range, grid_margins, loop_margins, response
-from .sensitivity import InputSensitivity, PlantModalSensitivity, closed_matrices as _closed
+from .sensitivity import InputSensitivity, PlantModalSensitivity
 from .ssv import mu_max
 
 __all__ = ["LoopModel", "loop_model", "closed_loop_poles", "actuator_loop", "input_loop", "disk_margin",
            "disturbance_to_tension", "InputSensitivity",
            "ActuatorMargins", "LoopReport", "loop_report"]
-
-
-@dataclass(frozen=True)
-class LoopModel:
-    """Plant and controller matrices of one closed loop (deviations, references at zero).
-
-    ``x⁺ (or ẋ) = A x + B u``, measurements ``y = Cm x``; controller ``ξ⁺ = Ak ξ + Bk y``,
-    ``u = Ck ξ + Dk y``.  ``dt`` is None for continuous loops.
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    Cm: np.ndarray
-    Ak: np.ndarray
-    Bk: np.ndarray
-    Ck: np.ndarray
-    Dk: np.ndarray
-    dt: float | None
-    inputs: tuple[str, ...]
-    Bd: np.ndarray | None = None
-    """Torque-disturbance input matrix (one column per roller), same time base."""
-    states: tuple[str, ...] = ()
-    """Plant state names (``t_<span>``, ``v_<roller>``)."""
-    disturbances: tuple[str, ...] = ()
-    Ac: np.ndarray | None = None
-    """Continuous plant state matrix (1/s), shape (n, n); ``A`` is its zero-order hold when sampled."""
-    Bc: np.ndarray | None = None
-    """Continuous plant input matrix, shape (n, m), columns in ``inputs`` order."""
-    Ct: np.ndarray | None = None
-    """Measured span tensions (what a load cell reads: damping included) in the plant states,
-    shape (n_spans, n), span order; None: the tension states themselves."""
-    spans: tuple[str, ...] = ()
-    """Span names, the rows of ``Ct``."""
-
-
-def loop_model(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None,
-               discrete: bool | None = None, disturbances: bool = True) -> LoopModel:
-    """The loop of ``controller`` around the linear model of ``line`` (default the controller's)
-    with the plant law ``material`` (default the line's).
-
-    ``disturbances=False`` leaves ``Bd`` out (None): its zero-order hold is a third of the cost
-    of the model on long lines and only :func:`disturbance_to_tension` needs it.
-    """
-    line = controller.line if line is None else line
-    # the gains the controller schedules at this line's roll radii (it measures them)
-    K = controller.as_statespace(discrete=discrete, radii=(line.rollers[0].radius, line.rollers[-1].radius))
-    dt = K.dt if K.isdtime(strict=True) else None
-    model = linearize(line, "exact", material=material)
-    A = model.A.toarray()
-    B = model.B_u.toarray() / model.M[:, None]
-    meas = [n for n in K.input_labels if not n.startswith("r_")]
-    # the plant's measured signals: a tension is the load cell's reading (on a damped web
-    # t_e + c λ̇/λ, with speed entries), a speed its state
-    Cm = model.measurement_matrix(meas)
-    order = [model.inputs.index(u) for u in K.output_labels]
-    Ac, Bc = A, B[:, order]
-    Bd = model.B_d.toarray() / model.M[:, None] if disturbances else None
-    A, B = Ac, Bc
-    if dt:
-        m = Bc.shape[1]
-        A, BB = zoh(Ac, Bc if Bd is None else np.hstack([Bc, Bd]), dt)
-        B, Bd = BB[:, :m], (None if Bd is None else BB[:, m:])
-    nm = len(meas)
-    return LoopModel(A, B, Cm, np.asarray(K.A, float), np.asarray(K.B, float)[:, :nm],
-                     np.asarray(K.C, float), np.asarray(K.D, float)[:, :nm], dt, tuple(K.output_labels),
-                     Bd, model.states, model.disturbances, Ac, Bc, model.C_tension.toarray(),
-                     tuple(s.name for s in model.line.spans))
 
 
 def _ss(A, B, C, D, dt):

@@ -23,7 +23,8 @@ import numpy as np
 from ..design.base import Controller
 from ..line import Line
 from ..materials import MaterialKind
-from .loops import actuator_loop, disturbance_to_tension, loop_model
+from .loop_model import loop_model
+from .loops import actuator_loop, disturbance_to_tension
 from .margins import response
 
 __all__ = ["bode_figure", "step_figure", "envelope_figure", "crossover_phase_margin"]

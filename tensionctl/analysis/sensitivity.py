@@ -28,12 +28,9 @@ once: one (m × n)·(n × m) product per frequency, then ``S = (I + L)⁻¹``.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-if TYPE_CHECKING:
-    from .loops import LoopModel
+from .loop_model import LoopModel, closed_matrices
 
 __all__ = ["InputSensitivity", "PlantModalSensitivity", "closed_matrices"]
 
@@ -47,16 +44,6 @@ _PLANT_RTOL = 1e-9
 """Largest relative error (max-norm) of the modal ``Ad``, ``Bd`` against the loop model's own."""
 _CHUNK = 16
 """Frequencies per stacked evaluation (keeps the (chunk, m, n) work array in cache)."""
-
-
-def closed_matrices(lm: LoopModel, open_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """State matrices with the inputs in ``open_mask`` not fed back; returns (A, Bw, Cz, Dz) with
-    w injected at every plant input and z the controller outputs."""
-    S = np.diag((~open_mask).astype(float))
-    A = np.block([[lm.A + lm.B @ S @ lm.Dk @ lm.Cm, lm.B @ S @ lm.Ck], [lm.Bk @ lm.Cm, lm.Ak]])
-    Bw = np.vstack([lm.B, np.zeros((lm.Ak.shape[0], lm.B.shape[1]))])
-    Cz = np.hstack([lm.Dk @ lm.Cm, lm.Ck])
-    return A, Bw, Cz, np.zeros((Cz.shape[0], Bw.shape[1]))
 
 
 class InputSensitivity:
