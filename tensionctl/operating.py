@@ -7,10 +7,18 @@ roller runs at ``v_i = q λ`` of the span arriving on it; ``q`` is fixed by the 
 In both cases the tension of each zone is its setpoint, carried across idle rollers by the
 steady roller equation ``t_k = t_{k-1} + b_fk v_k / R_k²``, and the driven-roller torques
 are those that hold every roller speed steady.
+
+The operating point is computed once per (line, law, span model) and shared: a design, the linear
+models it builds and the plants around them all ask for the same few points (a PI design over 11
+schedule radii asked 25 times for 11 distinct points).  :func:`operating_point` keeps the last
+:data:`CACHE_SIZE` in a bounded cache keyed on the line (frozen, hashed and compared by value) and
+the resolved law and span model; what it hands out is immutable (a frozen dataclass of read-only
+mappings of floats), so a caller cannot change the point another caller receives.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
@@ -23,7 +31,12 @@ from .errors import OperatingPointError
 from .line import Line, Transport, steady_tensions
 from .materials import MaterialKind
 
-__all__ = ["OperatingPoint", "operating_point"]
+__all__ = ["OperatingPoint", "operating_point", "CACHE_SIZE"]
+
+CACHE_SIZE = 512
+"""Operating points :func:`operating_point` keeps, the least recently used dropped first: a design
+over its schedule radii and a check over a few dozen envelope points and plant forms fit (the
+4-controller film line's check asks for 40 distinct points); a larger envelope recomputes some."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +129,20 @@ def operating_point(
     """
     law = line.web.law(material)
     transport = line.transport if transport is None else Transport(transport)
+    return _cached(line, law.kind, transport)
+
+
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _cached(line: Line, material: MaterialKind, transport: Transport) -> OperatingPoint:
+    """:func:`_compute`, once per (line, law, span model); an :class:`OperatingPointError` is not
+    kept (it is raised again on the next call)."""
+    return _compute(line, material, transport)
+
+
+def _compute(line: Line, material: MaterialKind, transport: Transport) -> OperatingPoint:
+    """The operating point of ``line`` on the law ``material`` with the span model ``transport``
+    (both resolved), computed (:func:`operating_point` without its cache)."""
+    law = line.web.law(material)
     n = line.n_rollers
     m = line.master_index
 
