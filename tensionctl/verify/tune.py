@@ -1,0 +1,28 @@
+"""Deprecated: moved to :mod:`tensionctl.studies.tune` (the studies sit above verify and analysis).
+
+This module forwards every name to its new home for one release, with a
+:class:`DeprecationWarning`; import from ``tensionctl.studies.tune`` instead.
+
+The import of the new module sits inside :func:`__getattr__`: ``verify`` lies below ``studies``
+and does not import it at load time (``tests/test_layering.py`` exempts exactly these
+forwarding imports).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+
+def __getattr__(name: str) -> Any:
+    if name.startswith("__") and name != "__all__":
+        raise AttributeError(name)
+    from ..studies import tune as new  # the layering exemption: a shim forwards upward
+
+    warnings.warn(f"tensionctl.verify.tune.{name} has moved: import it from tensionctl.studies.tune",
+                  DeprecationWarning, stacklevel=2)
+    return getattr(new, name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | {"__all__"})
