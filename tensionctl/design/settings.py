@@ -349,8 +349,10 @@ class StateSpaceSettings(_Settings):
 def statespace_shape_problem(s: StateSpaceSettings) -> tuple[str, str] | None:
     """The first inconsistency of a ``statespace`` entry that needs no line, as ``(field path
     inside the entry, problem)``, or None: matrix shapes against each other and the signal
-    lists, repeated names, the time base against the sample time."""
+    lists, repeated names, the time base against the sample time, ``tune`` (nothing to tune)."""
     n, m, p = len(s.A), len(s.inputs), len(s.outputs)
+    if s.tune:
+        return "tune", "a statespace controller has nothing to tune: its matrices are the design"
     if n > MAX_CONTROLLER_STATES:
         return "A", f"has {n} rows: at most {MAX_CONTROLLER_STATES} states"
     for key, names in (("inputs", s.inputs), ("outputs", s.outputs), ("states", s.states or []),

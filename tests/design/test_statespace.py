@@ -328,6 +328,7 @@ BAD = [
     ("windup_without_anti_windup", lambda e: {**e, "anti_windup": "none", "windup_states": []}, "windup_states",
      "only with anti_windup: conditional"),
     ("unknown_key", lambda e: {**e, "Q": [[1.0]]}, "Q", "unknown key 'Q'"),
+    ("tune", lambda e: {**e, "tune": True}, "tune", "has nothing to tune"),
 ]
 
 
@@ -447,3 +448,35 @@ def test_built_from_another_controllers_gain_file(tmp_path):
     ss = StateSpaceController.from_controller(load_gains(path, line), name="from-file")
     for u_lqr, u_ss in _random_run([lqr, ss], steps=100):
         np.testing.assert_allclose(u_ss, u_lqr, rtol=TOL, atol=TOL * lqr.limits.max())
+
+
+def test_the_readmes_example_loads_and_holds_the_loop():
+    """The YAML entry of the README's state-space subsection, on the line it names: it loads,
+    its loop is stable at the file's radii with the margins the README quotes, and it tracks
+    a setpoint step on the nonlinear plant without offset."""
+    from tensionctl.verify import builtin_scenario, simulate
+
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("### State-space controllers"):]
+    block = section[section.index("```yaml\n") + 8:]
+    entry = yaml.safe_load(block[: block.index("```")])
+    from tensionctl.design import design_from_mapping
+    from tensionctl.linefile import read_yaml
+
+    data = read_yaml(str(DESIGN))  # the loader's YAML (2.0e9 is a number)
+    data["controllers"] = entry
+
+    design = design_from_mapping(data)
+    ctrl = design_controller(design.controllers[0], design.line)
+    assert isinstance(ctrl, StateSpaceController) and ctrl.continuous and ctrl.sample_time == 0.001
+    rep = loop_report(ctrl)
+    assert rep.stable
+    gm = [a.margins.gain_margin_db for a in rep.actuators]
+    pm = [a.margins.phase_margin_deg for a in rep.actuators]
+    assert min(gm) == pytest.approx(35, abs=0.5) and 86.5 <= min(pm) and max(pm) <= 103.5
+    assert rep.disk_margin == pytest.approx(0.97, abs=0.005)
+    res = simulate(design.line, ctrl, builtin_scenario("setpoint-step", design.line, 3.0))
+    assert res.status == "ok"
+    for zone in ("s1", "s3"):
+        final = res[f"t_{zone}"][-100:].mean()
+        assert final == pytest.approx(res[f"r_t_{zone}"][-1], rel=1e-3)
