@@ -25,6 +25,8 @@ from scipy.optimize import brentq
 
 from . import equations as eq
 from .errors import LineError, shorten
+from .layout import PlantLayout
+from .signals import Signal, SignalKind
 from .materials import MaterialKind, MaterialLaw, material_law
 
 __all__ = ["RollerKind", "RollEquation", "Transport", "ZoneKind", "Web", "Roller", "Span", "Zone", "Line", "Range", "RANGES",
@@ -333,6 +335,12 @@ class Roller:
         """True for rollers with a torque input (driven rollers and both rolls)."""
         return self.kind is not RollerKind.IDLE
 
+    @property
+    def states(self) -> tuple[Signal, ...]:
+        """The plant states this roller declares: its surface speed, and a roll its radius."""
+        own = (Signal(SignalKind.SPEED, self.name),)
+        return own + ((Signal(SignalKind.RADIUS, self.name),) if self.is_roll else ())
+
 
 @dataclass(frozen=True)
 class Span:
@@ -358,6 +366,11 @@ class Span:
         _check_number("length", self.length, key="length")
         if self.tension is not None:
             _check_number("tension", self.tension, key="tension")
+
+    @property
+    def states(self) -> tuple[Signal, ...]:
+        """The plant state this span declares: its stretch."""
+        return (Signal(SignalKind.STRETCH, self.name),)
 
 
 @dataclass(frozen=True)
@@ -721,5 +734,25 @@ class Line:
         return replace(self, **changes)
 
     def iter_rolls(self) -> Iterable[int]:
-        """Indices of the unwind and rewind rolls."""
-        return (0, len(self.rollers) - 1)
+        """Indices of the rolls (unwind, then rewind), found by their kind."""
+        return tuple(i for i, r in enumerate(self.rollers) if r.is_roll)
+
+    @property
+    def unwind(self) -> Roller:
+        """The unwind roll."""
+        return next(r for r in self.rollers if r.kind is RollerKind.UNWIND)
+
+    @property
+    def rewind(self) -> Roller:
+        """The rewind roll."""
+        return next(r for r in self.rollers if r.kind is RollerKind.REWIND)
+
+    @property
+    def rolls(self) -> tuple[Roller, ...]:
+        """The rolls, unwind first."""
+        return tuple(r for r in self.rollers if r.is_roll)
+
+    @functools.cached_property
+    def layout(self) -> PlantLayout:
+        """The plant's state layout: what the rollers and spans declare (:mod:`tensionctl.layout`)."""
+        return PlantLayout.of([s for r in self.rollers for s in r.states] + [s for sp in self.spans for s in sp.states])

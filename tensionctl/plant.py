@@ -33,9 +33,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import equations as eq
 from ._physics import LineArrays, damped_tension, damped_tension_partials, stretch_rate_ratio
+from . import signals as sig
 from .line import Line, Transport
 from .materials import MaterialKind, MaterialLaw
 from .operating import OperatingPoint, operating_point
+from .signals import SignalKind
 
 __all__ = ["NonlinearPlant"]
 
@@ -78,30 +80,23 @@ class NonlinearPlant:
         self._arr = LineArrays.from_line(line)
         n_r, n_s = line.n_rollers, line.n_spans
         self.n_rollers, self.n_spans = n_r, n_s
-        self.n_states = n_r + n_s + 2
-        self._v = slice(0, n_r)
-        self._lam = slice(n_r, n_r + n_s)
-        self._iR = (n_r + n_s, n_r + n_s + 1)
+        self.layout = line.layout
+        self.n_states = len(self.layout)
+        self._v = self.layout.block(SignalKind.SPEED)
+        self._lam = self.layout.block(SignalKind.STRETCH)
+        self._iR = (self.layout.radius(line.unwind.name), self.layout.radius(line.rewind.name))
         self._driven = np.array(line.driven, dtype=int)
         self._lam_wound = float(self.law.stretch(line.wound_tension))
 
-        self.state_names: tuple[str, ...] = (
-            tuple(f"v_{r.name}" for r in line.rollers)
-            + tuple(f"lambda_{s.name}" for s in line.spans)
-            + (f"R_{line.rollers[0].name}", f"R_{line.rollers[-1].name}")
-        )
-        self.input_names: tuple[str, ...] = tuple(f"u_{line.rollers[i].name}" for i in line.driven)
-        self.disturbance_names: tuple[str, ...] = tuple(f"d_{r.name}" for r in line.rollers)
+        self.state_names: tuple[str, ...] = self.layout.names
+        self.input_names: tuple[str, ...] = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
+        self.disturbance_names: tuple[str, ...] = tuple(sig.disturbance(r.name) for r in line.rollers)
 
         self.operating_point: OperatingPoint = operating_point(line, self.law.kind, self.transport)
         op = self.operating_point
-        self.x0: Array = np.concatenate(
-            (
-                [op.speed[r.name] for r in line.rollers],
-                [op.stretch[s.name] for s in line.spans],
-                [line.rollers[0].radius, line.rollers[-1].radius],
-            )
-        ).astype(float)
+        steady = {SignalKind.SPEED: op.speed, SignalKind.STRETCH: op.stretch,
+                  SignalKind.RADIUS: {r.name: r.radius for r in line.rolls}}
+        self.x0: Array = np.array([steady[s.kind][s.element] for s in self.layout.signals], float)
         self.u0: Array = np.array([op.torque[line.rollers[i].name] for i in line.driven], float)
 
     # ------------------------------------------------------------ helpers
@@ -111,7 +106,7 @@ class NonlinearPlant:
 
     def state_index(self, name: str) -> int:
         """Position of the state called ``name`` in ``x``."""
-        return self.state_names.index(name)
+        return self.layout.index(name)
 
     def input_index(self, name: str) -> int:
         """Position of the input called ``name`` in ``u``."""
@@ -325,7 +320,7 @@ class NonlinearPlant:
         included: :meth:`tensions`)."""
         x = np.asarray(x, float)
         out = dict(zip(self.state_names, map(float, x)))
-        out.update({f"t_{s.name}": float(t) for s, t in zip(self.line.spans, self.tensions(x))})
+        out.update({sig.tension(s.name): float(t) for s, t in zip(self.line.spans, self.tensions(x))})
         return out
 
     def __repr__(self) -> str:

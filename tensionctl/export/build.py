@@ -32,6 +32,7 @@ from ..design.lqr import LQRController
 from ..design.pi import PIController
 from ..design._kernel_arrays import compiled_step
 from ..design.registry import method_entry
+from ..signals import SPEED_REFERENCE, signal
 from . import ir
 from .ir import Assign, Comment, Expr, If, Int, Num, Ref, Signal, Storage, StepProgram, Type, Var
 
@@ -171,11 +172,12 @@ class _Feedforward:
         if not self.enabled:
             return [_f(u) for u in self.u0]
         out = []
-        nr, ns = len(self.radius), len(self.t0)
+        ns = len(self.t0)
         for a, i in enumerate(int(i) for i in self.driven):
             name = self.line.rollers[i].name
-            if i == 0 or i == nr - 1:  # a roll: its inertia at the measured radius
-                R = R0 if i == 0 else Rn
+            roller = self.line.rollers[i]
+            if roller.is_roll:  # its inertia at the measured radius
+                R = R0 if roller is self.line.unwind else Rn
                 J = b.let(f"J_{a}", eq.roll_inertia(_f(self.inertia[i]), _f(self.k_rho), R, _f(self.core[i])),
                           f"inertia J(R) of roll {name}, kg m^2")
             else:
@@ -199,21 +201,18 @@ def _signals(ctrl: Controller) -> tuple[tuple[Signal, ...], tuple[Signal, ...], 
     line = ctrl.line
 
     def describe(n: str) -> Signal:
-        kind, _, elem = n.partition("_")
-        if kind == "t":
-            return Signal(n, "N", f"tension of span {elem}")
-        if kind == "v":
-            return Signal(n, "m/s", f"surface speed of roller {elem}")
-        return Signal(n, "m", f"radius of roll {elem}")
+        s = signal(n)
+        return Signal(n, s.unit, s.description)
 
     names = ctrl.measurement_names
     meas = tuple(describe(n) for n in names[:-2])
     radii = tuple(describe(n) for n in names[-2:])
-    ref = tuple(Signal(n, "N", f"tension setpoint of the zone of span {n[4:]}") for n in ctrl.reference_names[:-1])
-    ref += (Signal("r_v", "m/s", f"line speed (surface speed of the master {line.master})"),)
+    ref = tuple(Signal(n, "N", f"tension setpoint of the zone of span {signal(n).element}")
+                for n in ctrl.reference_names[:-1])
+    ref += (Signal(SPEED_REFERENCE, "m/s", f"line speed (surface speed of the master {line.master})"),)
     out = []
     for n, lim in zip(ctrl.input_names, ctrl.limits):
-        r = line.rollers[line.roller_index(n[2:])]
+        r = line.rollers[line.roller_index(signal(n).element)]
         out.append(Signal(n, "input", f"motor input of {r.name} (torque = {r.torque_gain:g} N m per unit), "
                                       f"saturated at +-{lim:.6g}"))
     return meas, ref, radii, tuple(out)

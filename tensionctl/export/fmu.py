@@ -38,6 +38,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from .. import equations as eq
+from .. import signals as sig
 from .._version import __version__
 from ..line import Line
 from ..plant import NonlinearPlant
@@ -99,7 +100,6 @@ def _substep(plant: NonlinearPlant) -> float:
 def _variables(plant: NonlinearPlant, P: tuple, h: float) -> tuple[list[_Var], dict[str, int]]:
     line = plant.line
     radius, inertia, friction, gain, roll_sign, core, length, sc = P
-    nr, ns = len(radius), len(length)
     out: list[_Var] = []
     where: dict[str, int] = {}
 
@@ -109,20 +109,22 @@ def _variables(plant: NonlinearPlant, P: tuple, h: float) -> tuple[list[_Var], d
 
     for a, i in enumerate(line.driven):
         r = line.rollers[i]
-        add("u", _Var(f"u_{r.name}", "input", float(plant.u0[a]), "1",
+        add("u", _Var(sig.motor_input(r.name), "input", float(plant.u0[a]), "1",
                       f"motor input of {r.name} (torque = {r.torque_gain:g} N m per unit)"))
     for r in line.rollers:
-        add("d", _Var(f"d_{r.name}", "input", 0.0, "N.m", f"torque disturbance on {r.name}"))
-    for i, r in enumerate(line.rollers):
-        add("v", _Var(f"v_{r.name}", "output", float(plant.x0[i]), "m/s", f"surface speed of {r.name}"))
+        add("d", _Var(sig.disturbance(r.name), "input", 0.0, "N.m", f"torque disturbance on {r.name}"))
+    for r in line.rollers:
+        add("v", _Var(sig.speed(r.name), "output", float(plant.x0[plant.layout.speed(r.name)]), "m/s",
+                      f"surface speed of {r.name}"))
     tens = plant.tensions(plant.x0)
     for j, s in enumerate(line.spans):
-        add("t", _Var(f"t_{s.name}", "output", float(tens[j]), "N", f"tension of span {s.name}"))
-    for j, s in enumerate(line.spans):
-        add("lam", _Var(f"lambda_{s.name}", "output", float(plant.x0[nr + j]), "1", f"stretch of span {s.name}"))
-    for k, i in enumerate((0, nr - 1)):
-        name = line.rollers[i].name
-        add("R", _Var(f"R_{name}", "output", float(plant.x0[nr + ns + k]), "m", f"radius of roll {name}"))
+        add("t", _Var(sig.tension(s.name), "output", float(tens[j]), "N", f"tension of span {s.name}"))
+    for s in line.spans:
+        add("lam", _Var(sig.stretch(s.name), "output", float(plant.x0[plant.layout.stretch(s.name)]), "1",
+                        f"stretch of span {s.name}"))
+    for r in line.rolls:
+        add("R", _Var(sig.radius(r.name), "output", float(plant.x0[plant.layout.radius(r.name)]), "m",
+                      f"radius of roll {r.name}"))
     # parameters: the kernel arrays, then the initial state
     for i, r in enumerate(line.rollers):
         add("p_radius", _Var(f"radius_{r.name}", "parameter", float(radius[i]), "m",
@@ -151,16 +153,13 @@ def _variables(plant: NonlinearPlant, P: tuple, h: float) -> tuple[list[_Var], d
     out.append(_Var("k_rho", "parameter", k_rho, "kg/m2", "2 pi rho b: dJ/dR = k_rho R^3"))
     out.append(_Var("wound_stretch", "parameter", lam_wound, "1", "stretch of the web wound off the unwind"))
     out.append(_Var("rk4_substep", "parameter", h, "s", "longest RK4 substep inside a communication step"))
-    names = [f"v_{r.name}" for r in line.rollers] + [f"lambda_{s.name}" for s in line.spans] + \
-        [f"R_{line.rollers[0].name}", f"R_{line.rollers[-1].name}"]
-    for n, x in zip(names, plant.x0):
+    for n, x in zip(plant.layout.names, plant.x0):
         add("x0", _Var(f"start_{n}", "parameter", float(x), "", f"initial {n}"))
-    units = ["m/s"] * nr + [""] * ns + ["m", "m"]
-    for n, u in zip(names, units):
-        add("xs", _Var(f"x_{n}", "local", 0.0, u, f"state {n} (model exchange)"))
-    rates = ["m/s2"] * nr + ["1/s"] * ns + ["m/s", "m/s"]
-    for n, u in zip(names, rates):
-        add("der", _Var(f"der(x_{n})", "local", 0.0, u, f"derivative of the state {n}"))
+    for s in plant.layout.signals:
+        add("xs", _Var(f"x_{s.name}", "local", 0.0, "" if s.unit == "1" else s.unit, f"state {s.name} (model exchange)"))
+    for s in plant.layout.signals:
+        rate = {"m/s": "m/s2", "1": "1/s", "m": "m/s"}[s.unit]
+        add("der", _Var(f"der(x_{s.name})", "local", 0.0, rate, f"derivative of the state {s.name}"))
     return out, where
 
 

@@ -89,11 +89,11 @@ def _feedforward(ctrl: Controller) -> dict[str, Any]:
     c_h, k_rho, enabled, jdot = (float(x) for x in sc)
     line, op = ctrl.line, ctrl.op
     setpoints = [line.spans[int(j)].name for j in setpoint]
-    ns, nr = len(t0), len(radius)
+    ns = len(t0)
     rollers = []
     for a, i in enumerate(int(i) for i in driven):
         r = line.rollers[i]
-        roll = i in (0, nr - 1)
+        roll = r.is_roll
         R = float(op.radius[r.name]) if roll else float(radius[i])
         J = eq.roll_inertia(float(inertia[i]), k_rho, R, float(core[i])) if roll else float(inertia[i])
         v = float(ratio[i]) * line.speed

@@ -26,6 +26,8 @@ from ..materials import MaterialKind
 from ..operating import operating_point
 from ..plant import NonlinearPlant
 from ..scaling import scaled_parameters
+from .. import signals as sig
+from ..signals import SignalKind
 from .model import Form, LinearModel, ZoneBlock, freeze, measurement_rows
 
 __all__ = ["linearize", "StateLayout", "ModelCache"]
@@ -77,12 +79,17 @@ class StateLayout:
             start = len(names)
             for j in z.spans:
                 tension[j] = len(names)
-                names.append(f"t_{line.spans[j].name}")
+                names.append(sig.tension(line.spans[j].name))
             for i in (*z.idlers, z.roller):
                 speed[i] = len(names)
-                names.append(f"v_{line.rollers[i].name}")
+                names.append(sig.speed(line.rollers[i].name))
             zone_states[z.name] = tuple(range(start, len(names)))
         return cls(tuple(names), tension, speed, zone_states)
+
+
+def _scale(layout: StateLayout, t_ref: float, v_ref: float) -> np.ndarray:
+    """``t_ref`` for the tension states, ``v_ref`` for the speeds: the scaling of each state."""
+    return np.array([t_ref if sig.signal(s).kind is SignalKind.TENSION else v_ref for s in layout.names])
 
 
 def _resolve(line: Line, radius: Mapping[str, float] | None) -> Line:
@@ -254,7 +261,7 @@ def linearize(
         tr = Transport.KINEMATIC
         M, C, Bu, Bd, T, t_ref, v_ref = _seed_rows(line, layout, mat, t_ref, v_ref)
         # seed rows are scaled: to physical units with D = diag(t_ref | v_ref)
-        scale = np.array([t_ref if s.startswith("t_") else v_ref for s in layout.names])
+        scale = _scale(layout, t_ref, v_ref)
         if not scaled:
             C = scale[:, None] * C / scale[None, :]
             Bu, Bd = scale[:, None] * Bu, scale[:, None] * Bd
@@ -266,7 +273,7 @@ def linearize(
         if not (t_ref > 0 and v_ref > 0):
             raise ScalingError(f"t_ref and v_ref must be positive (got {t_ref!r}, {v_ref!r})")
         M, C, Bu, Bd, T = _exact_rows(line, layout, mat, tr, t_ref, v_ref)
-        scale = np.array([t_ref if s.startswith("t_") else v_ref for s in layout.names])
+        scale = _scale(layout, t_ref, v_ref)
         if scaled:
             C = C * scale[None, :] / scale[:, None]
             Bu, Bd = Bu / scale[:, None], Bd / scale[:, None]
@@ -276,10 +283,10 @@ def linearize(
 
 def _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd, T) -> LinearModel:
     names = layout.names
-    inputs = tuple(f"u_{line.rollers[i].name}" for i in line.driven)
-    dist = tuple(f"d_{r.name}" for r in line.rollers)
-    outputs = [f"t_{line.spans[z.setpoint_span].name}" for z in line.zones if z.setpoint_span is not None]
-    outputs += [f"v_{line.rollers[i].name}" for i in line.driven]
+    inputs = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
+    dist = tuple(sig.disturbance(r.name) for r in line.rollers)
+    outputs = [sig.tension(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None]
+    outputs += [sig.speed(line.rollers[i].name) for i in line.driven]
     Cy = measurement_rows(line, names, T, outputs)
 
     zone_index = np.empty(len(names), dtype=int)

@@ -17,6 +17,7 @@ import scipy.sparse as sp
 
 from ..line import Line, Transport, ZoneKind
 from ..materials import MaterialKind
+from ..signals import SignalKind, signal
 
 __all__ = ["Form", "ZoneBlock", "LinearModel", "DiscreteModel", "zoh", "measurement_rows"]
 
@@ -34,8 +35,9 @@ def measurement_rows(line: Line, states: tuple[str, ...], tension_rows: np.ndarr
     rows = np.zeros((len(names), len(states)))
     index = {n: i for i, n in enumerate(states)}
     for k, name in enumerate(names):
-        if name.startswith("t_"):
-            rows[k] = tension_rows[line.span_index(name[2:])]
+        s = signal(name)
+        if s.kind is SignalKind.TENSION:
+            rows[k] = tension_rows[line.span_index(s.element)]
         else:
             rows[k, index[name]] = 1.0
     return rows
