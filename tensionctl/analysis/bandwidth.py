@@ -15,20 +15,23 @@ import numpy as np
 
 from ..design.base import Controller
 from ..line import Line
+from ..linear import LinearModel
 from ..materials import MaterialKind
 from .loop_model import loop_model
 
 __all__ = ["tension_bandwidths", "closed_loop_reference"]
 
 
-def closed_loop_reference(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None):
+def closed_loop_reference(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None,
+                          *, plant: LinearModel | None = None):
     """``(A, B, C, dt, zones)`` of the closed loop from the tension setpoints to the load cells.
 
     State ``[x; ξ]`` (plant, controller), input the setpoint deviations ``r_t`` in
     ``controller.reference_names`` order (the line-speed reference ``r_v`` held), output each
-    setpoint's load cell in the same order; ``zones`` names the spans.
+    setpoint's load cell in the same order; ``zones`` names the spans.  ``plant``: the plant's
+    linear model, already built (:func:`.loop_model.loop_model`).
     """
-    lm = loop_model(controller, line, material, disturbances=False)
+    lm = loop_model(controller, line, material, disturbances=False, plant=plant)
     line = controller.line if line is None else line
     K = controller.as_statespace(discrete=lm.dt is not None,
                                  radii=(line.rollers[0].radius, line.rollers[-1].radius))
@@ -50,12 +53,13 @@ def _gain(A, B, C, dt, k, s) -> float:
 
 
 def tension_bandwidths(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None,
-                       points: int = 400) -> dict[str, float]:
+                       points: int = 400, *, plant: LinearModel | None = None) -> dict[str, float]:
     """Per setpoint span, the closed-loop bandwidth from its setpoint to its load cell, rad/s:
     the lowest frequency where the gain falls 3 dB below its DC gain (searched on a log grid
     from 1e-4 rad/s to the Nyquist frequency, or 1e5 rad/s, then bisected).  ``inf`` when it
-    never falls that far below; ``nan`` when the DC gain is zero or the loop is unstable."""
-    A, B, C, dt, spans = closed_loop_reference(controller, line, material)
+    never falls that far below; ``nan`` when the DC gain is zero or the loop is unstable.
+    ``plant``: the plant's linear model, already built (:func:`.loop_model.loop_model`)."""
+    A, B, C, dt, spans = closed_loop_reference(controller, line, material, plant=plant)
     poles = np.linalg.eigvals(A)
     if (np.abs(poles).max() >= 1.0) if dt else (poles.real.max() >= 0.0):
         return {s: math.nan for s in spans}

@@ -17,11 +17,11 @@ import numpy as np
 
 from ..design.base import Controller
 from ..line import Line
-from ..linear import linearize
-from ..linear.model import zoh
+from ..linear import LinearModel, linearize
+from ..linear.model import Form, zoh
 from ..materials import MaterialKind
 
-__all__ = ["LoopModel", "loop_model", "closed_matrices"]
+__all__ = ["LoopModel", "loop_model", "plant_model", "PlantModels", "closed_matrices"]
 
 
 @dataclass(frozen=True)
@@ -57,19 +57,66 @@ class LoopModel:
     """Span names, the rows of ``Ct``."""
 
 
+def plant_model(line: Line, material: MaterialKind | str | None = None) -> LinearModel:
+    """The plant a loop is closed around: the exact linear model of ``line`` in physical units
+    with the law ``material`` (default the line's).  Build it once and hand it to
+    :func:`loop_model` (and the functions built on it: ``loop_report``, ``tension_bandwidths``)
+    as ``plant=`` to close several controllers around one plant."""
+    return linearize(line, "exact", material=material)
+
+
+class PlantModels:
+    """Plant models (:func:`plant_model`) by line and law, each built once, for a study that
+    closes many controllers around the same few plants (a check: every controller at every
+    envelope point and plant form; a tuning run: every candidate on the same pairs).  Keyed on the
+    line (frozen, hashed and compared by value) and the resolved law; unbounded, so keep one per
+    study, not for the process.  The models are only read by :func:`loop_model`, which copies what
+    it uses."""
+
+    def __init__(self) -> None:
+        self._models: dict[tuple[Line, MaterialKind], LinearModel] = {}
+
+    def get(self, line: Line, material: MaterialKind | str | None = None) -> LinearModel:
+        """:func:`plant_model` of ``line`` and ``material``, built on the first request."""
+        key = (line, line.web.material if material is None else MaterialKind(material))
+        if key not in self._models:
+            self._models[key] = plant_model(line, material)
+        return self._models[key]
+
+    def __len__(self) -> int:
+        return len(self._models)
+
+
+def _check_plant(plant: LinearModel, line: Line, material: MaterialKind | str | None) -> None:
+    """A handed-over plant must be :func:`plant_model` of ``line`` and ``material``: another
+    would give the margins of another loop without a word."""
+    law = line.web.material if material is None else MaterialKind(material)
+    if (plant.form is not Form.EXACT or plant.scaled or plant.material is not law or plant.transport is not line.transport
+            or plant.line != line):
+        raise ValueError(f"the plant model handed over is not the exact linear model of line {line.name!r} on the "
+                         f"{law.value} law at these radii (build it with plant_model(line, material))")
+
+
 def loop_model(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None,
-               discrete: bool | None = None, disturbances: bool = True) -> LoopModel:
+               discrete: bool | None = None, disturbances: bool = True, *,
+               plant: LinearModel | None = None) -> LoopModel:
     """The loop of ``controller`` around the linear model of ``line`` (default the controller's)
     with the plant law ``material`` (default the line's).
 
     ``disturbances=False`` leaves ``Bd`` out (None): its zero-order hold is a third of the cost
-    of the model on long lines and only :func:`disturbance_to_tension` needs it.
+    of the model on long lines and only :func:`disturbance_to_tension` needs it.  ``plant``:
+    :func:`plant_model` of ``line`` and ``material``, already built (only read: every matrix of
+    the loop model is a copy); checked to be that model (ValueError otherwise).
     """
     line = controller.line if line is None else line
     # the gains the controller schedules at this line's roll radii (it measures them)
     K = controller.as_statespace(discrete=discrete, radii=(line.rollers[0].radius, line.rollers[-1].radius))
     dt = K.dt if K.isdtime(strict=True) else None
-    model = linearize(line, "exact", material=material)
+    if plant is None:
+        model = plant_model(line, material)
+    else:
+        _check_plant(plant, line, material)
+        model = plant
     A = model.A.toarray()
     B = model.B_u.toarray() / model.M[:, None]
     meas = [n for n in K.input_labels if not n.startswith("r_")]

@@ -27,13 +27,14 @@ import numpy as np
 
 from ..design.base import Controller
 from ..line import Line
+from ..linear import LinearModel
 from ..materials import MaterialKind
-from .loop_model import LoopModel, closed_matrices as _closed, loop_model
+from .loop_model import LoopModel, closed_matrices as _closed, loop_model, plant_model
 from .margins import Margins, frequency_range, grid_margins, loop_margins, response
 from .sensitivity import InputSensitivity, PlantModalSensitivity
 from .ssv import mu_max
 
-__all__ = ["LoopModel", "loop_model", "closed_loop_poles", "actuator_loop", "input_loop", "disk_margin",
+__all__ = ["LoopModel", "loop_model", "plant_model", "closed_loop_poles", "actuator_loop", "input_loop", "disk_margin",
            "disturbance_to_tension", "InputSensitivity",
            "ActuatorMargins", "LoopReport", "loop_report"]
 
@@ -420,7 +421,8 @@ def _axis_ends(ev: InputSensitivity | PlantModalSensitivity, lm: LoopModel) -> l
     return out
 
 
-def loop_report(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None) -> LoopReport:
+def loop_report(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None, *,
+                plant: LinearModel | None = None) -> LoopReport:
     """Closed-loop poles, loop-at-a-time margins at every actuator and the MIMO disk margin.
 
     The input sensitivity ``S`` (every loop closed) gives every loop-at-a-time transfer
@@ -438,8 +440,11 @@ def loop_report(controller: Controller, line: Line | None = None, material: Mate
     ill-conditioned (eigenvalue condition numbers 1e12–1e14 measured at 100 zones: a pole may
     be off by ~1e-4 relative), so ``spectral`` is reported as it is; a verdict within that of
     the stability boundary is not resolved.
+
+    ``plant``: :func:`plant_model` of ``line`` and ``material``, built once for several
+    controllers (:func:`loop_model`).
     """
-    lm = loop_model(controller, line, material, disturbances=False)
+    lm = loop_model(controller, line, material, disturbances=False, plant=plant)
     sens = InputSensitivity(lm, try_modal=lm.A.shape[0] + lm.Ak.shape[0] <= _CLOSED_MODAL_MAX_STATES)
     poles = sens.poles
     spectral = float(np.abs(poles).max()) if lm.dt else float(poles.real.max())
