@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..analysis.bandwidth import tension_bandwidths
+from ..analysis.loop_model import PlantModels
 from ..analysis.loops import ActuatorMargins, LoopReport, loop_report
 from ..design.base import Controller
 from ..design.gains import GainFileError, gain_file_controllers, load_gains
@@ -241,19 +242,25 @@ def _plan_step(line: Line, settings: ControllerSettings, req: Requirements, req_
         raise LineError(path, f"controller {settings.name!r}: {exc}") from None
 
 
-def _report(ctrl: Controller, form: ModelForm, point: EnvelopePoint) -> LoopReport:
+def _report(ctrl: Controller, form: ModelForm, point: EnvelopePoint, plants: PlantModels | None = None) -> LoopReport:
+    plants = PlantModels() if plants is None else plants
+    plant = form.on(point.line)
     try:
-        return loop_report(ctrl, form.on(point.line), form.material)
+        return loop_report(ctrl, plant, form.material, plant=plants.get(plant, form.material))
     except (OperatingPointError, LineError) as exc:
         raise LineError("envelope", f"the line has no operating point at the envelope point {point.label} "
                         f"({form.label}): {exc}") from None
 
 
-def _bandwidth(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint]) -> None:
+def _bandwidth(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint],
+               plants: PlantModels | None = None) -> None:
     """The smallest closed-loop tension bandwidth over the zones and the envelope, with where."""
+    plants = PlantModels() if plants is None else plants
     row.tension_bandwidth = math.inf
     for p in points:
-        for span, w in tension_bandwidths(ctrl, form.on(p.line), form.material).items():
+        plant = form.on(p.line)
+        bws = tension_bandwidths(ctrl, plant, form.material, plant=plants.get(plant, form.material))
+        for span, w in bws.items():
             if not w >= row.tension_bandwidth:  # nan (no DC gain) is the worst
                 row.tension_bandwidth, row.bw_span, row.bw_point = w, span, p.label
 
@@ -313,6 +320,7 @@ def check_design(design: Design, gains: str | None = None,
         skipped = [(c.name, f"not in the gain file {os.path.basename(gains)}") for c in design.controllers
                    if c.name not in held]
     points = envelope_points(line, envelope_from(design.envelope))
+    plants = PlantModels()  # every controller is closed around the same plants: each linearised once
     rows: list[CheckRow] = []
     for settings in chosen:
         index = design.controllers.index(settings)
@@ -328,7 +336,7 @@ def check_design(design: Design, gains: str | None = None,
         else:
             ctrl, tuned = controller_for(design, settings, index, file)
         for form in req.forms(line):
-            reports = [(p, _report(ctrl, form, p)) for p in points]
+            reports = [(p, _report(ctrl, form, p, plants)) for p in points]
             row = CheckRow.over_envelope(file, ctrl, form.material.value, reports)
             row.transport = form.transport.value
             row.roll_equation = form.roll_equation.value
@@ -336,7 +344,7 @@ def check_design(design: Design, gains: str | None = None,
             row.tuned = tuned is not None
             row.requirements = _limits(req)
             if req.tension_bandwidth is not None and row.stable:
-                _bandwidth(row, ctrl, form, points)
+                _bandwidth(row, ctrl, form, points, plants)
             _judge(row, req)
             if wants_step and row.stable:  # the step on the nonlinear plant of this form, at every point
                 _judge_step(row, ctrl, form, points, req.step)

@@ -16,6 +16,7 @@ from typing import Callable
 
 from .. import _json
 from ..analysis.kappa import kappa_figure, kappa_table
+from ..analysis.loop_model import PlantModels
 from ..analysis.plots import bode_figure, envelope_figure, step_figure
 from ..design.gains import design_controller, write_gains
 from ..design.settings import load_design
@@ -121,8 +122,11 @@ def _cell(c) -> str:
     return text if c.status == "ok" else f"{text} ({c.status})"
 
 
-def _form_section(design, out: Path, *, duration: float) -> list[str]:
-    """Design form × plant form for the first controller of each method (``forms.json``: every cell)."""
+def _form_section(design, built, out: Path, *, duration: float) -> list[str]:
+    """Design form × plant form for the first controller of each method (``forms.json``: every cell);
+    ``built``: the report's controllers, ``(controller, tune result)`` in the file's order: a cell
+    whose design one of them is uses it (a tuned one is not used: the table shows the settings'
+    design on every form)."""
     line = design.line
     forms = default_forms(line)
     short = {f: f"{f.material.value} / {f.transport.value}" for f in forms}
@@ -134,9 +138,11 @@ def _form_section(design, out: Path, *, duration: float) -> list[str]:
     firsts = {}
     for s in design.controllers:
         firsts.setdefault(s.method, s)
+    designed = [c for c, res in built if res is None]
     cells = []
+    plants = PlantModels()  # the four plant forms, linearised once for every method
     for s in firsts.values():
-        got = form_matrix(s, line, forms, forms, duration=duration)
+        got = form_matrix(s, line, forms, forms, duration=duration, designed=designed, plants=plants)
         cells += got
         md += [f"**{s.name}** ({s.method.value}):", ""]
         rows = [[f"designed on {short[df]}"] + [_cell(c) for c in got if c.design == df] for df in forms]
@@ -217,7 +223,7 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     md += _envelope_section(design, rows, built, out, duration=3.0 if quick else 6.0)
 
     # 4b. model-form robustness
-    md += _form_section(design, out, duration=3.0 if quick else 6.0)
+    md += _form_section(design, built, out, duration=3.0 if quick else 6.0)
 
     # 5. Bode and step comparisons
     bode_figure(controllers, line, out / "bode.png")

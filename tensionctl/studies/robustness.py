@@ -12,8 +12,9 @@ import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
+from ..analysis.loop_model import PlantModels
 from ..analysis.loops import loop_report
-from ..design.base import DesignError
+from ..design.base import Controller, DesignError
 from ..design.gains import design_controller
 from ..design.settings import ControllerSettings, DesignModel
 from ..forms import ModelForm
@@ -70,23 +71,45 @@ def default_forms(line: Line) -> list[ModelForm]:
     return Requirements().forms(line)
 
 
+def _what(settings: ControllerSettings) -> dict[str, Any]:
+    """What a design depends on besides its model form: the settings but for name, law and model."""
+    return settings.model_dump(exclude={"name", "material", "model"}, mode="json")
+
+
+def _already(designed: Sequence[Controller], settings: ControllerSettings, form: ModelForm,
+             line: Line) -> Controller | None:
+    """The controller of ``designed`` that is ``settings`` designed on ``form`` of ``line``, if any."""
+    what = _what(settings)
+    for c in designed:
+        if not getattr(c.settings, "tune", False) and c.form == form and c.line == form.on(line) and _what(c.settings) == what:
+            return c
+    return None
+
+
 def form_matrix(settings: ControllerSettings, line: Line, design_forms: Sequence[ModelForm] | None = None,
-                plant_forms: Sequence[ModelForm] | None = None, *, duration: float = 6.0) -> list[FormCell]:
+                plant_forms: Sequence[ModelForm] | None = None, *, duration: float = 6.0,
+                designed: Sequence[Controller] = (), plants: PlantModels | None = None) -> list[FormCell]:
     """The controller ``settings`` designed on each of ``design_forms`` and closed around each of
     ``plant_forms`` (both default :func:`default_forms`), in design-major order.
 
     The setting's own ``material`` and ``model`` are replaced by each design form; a design that
     cannot be made on a form gives cells with ``status = "design failed: ..."`` instead of an
     error (the point of the table is to show where a form does not work).
+
+    ``designed``: controllers already designed on ``line`` (``design_controller``, not tuned); one
+    whose settings are these but for name and model form, designed on one of ``design_forms``,
+    is used for that form instead of designing it again (a tuned one never is: its gains are not
+    its settings' design).  ``plants``: the plant forms' linear models, if already built.
     """
     design_forms = default_forms(line) if design_forms is None else list(design_forms)
     plant_forms = default_forms(line) if plant_forms is None else list(plant_forms)
+    plants = PlantModels() if plants is None else plants
     cells: list[FormCell] = []
     for df in design_forms:
         s = settings.model_copy(update={"material": df.material,
                                         "model": DesignModel(transport=df.transport, roll_equation=df.roll_equation)})
         try:
-            ctrl = design_controller(s, line)
+            ctrl = _already(designed, s, df, line) or design_controller(s, line)
         except DesignError as exc:
             nan = math.nan
             cells += [FormCell(settings.name, settings.method.value, df, pf, False, nan, nan, nan, nan,
@@ -94,7 +117,7 @@ def form_matrix(settings: ControllerSettings, line: Line, design_forms: Sequence
             continue
         for pf in plant_forms:
             plant = pf.on(line)
-            rep = loop_report(ctrl, plant, pf.material)
+            rep = loop_report(ctrl, plant, pf.material, plant=plants.get(plant, pf.material))
             gm = rep.worst("gain_margin_db").margins.gain_margin_db
             pm = rep.worst("phase_margin_deg").margins.phase_margin_deg
             iae, status = math.nan, "unstable"

@@ -14,6 +14,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..analysis.loop_model import PlantModels
 from ..analysis.loops import loop_report
 from ..design.base import DesignError
 from ..design.gains import design_controller
@@ -84,11 +85,12 @@ def strain_sweep(line: Line, settings: Sequence[ControllerSettings], strains: Se
                     if progress:
                         progress(done, total)
             continue
+        plants = PlantModels()  # every design at this strain is verified on the one Neo-Hookean plant
         for s in settings:
             for law in (MaterialKind.HOOKEAN, MaterialKind.NEO_HOOKEAN):
                 try:
                     c = design_controller(s.model_copy(update={"material": law}), ln)
-                    rep = loop_report(c, ln, MaterialKind.NEO_HOOKEAN)
+                    rep = loop_report(c, ln, MaterialKind.NEO_HOOKEAN, plant=plants.get(ln, MaterialKind.NEO_HOOKEAN))
                     step: dict[str, object] = {}
                     if step_duration and rep.stable:
                         try:

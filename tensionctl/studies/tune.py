@@ -32,6 +32,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..analysis.bandwidth import tension_bandwidths
+from ..analysis.loop_model import PlantModels
 from ..analysis.loops import LoopReport, loop_report
 from ..design.base import Controller, DesignError, design_error_in_file, design_from_file
 from ..design.gains import design_controller
@@ -129,10 +130,15 @@ def _where(point: EnvelopePoint, form: ModelForm, many: bool) -> str:
     return f"{point.label}, {form.label}" if many else form.label
 
 
-def _goals(ctrl: Controller, req: Requirements, point: EnvelopePoint, form: ModelForm, many: bool) -> list[Goal]:
-    """Normalised hard goals of ``ctrl`` at one (point, form) pair (linear ones)."""
+def _goals(ctrl: Controller, req: Requirements, point: EnvelopePoint, form: ModelForm, many: bool,
+           plants: PlantModels | None = None) -> list[Goal]:
+    """Normalised hard goals of ``ctrl`` at one (point, form) pair (linear ones); ``plants``: the
+    pairs' plant models, built once for every candidate."""
     at = _where(point, form, many)
-    rep: LoopReport = loop_report(ctrl, form.on(point.line), form.material)
+    plants = PlantModels() if plants is None else plants
+    plant_line = form.on(point.line)
+    plant = plants.get(plant_line, form.material)
+    rep: LoopReport = loop_report(ctrl, plant_line, form.material, plant=plant)
     if not rep.stable:
         excess = rep.spectral - 1.0 if rep.dt else rep.spectral
         return [Goal(-1.0 - min(excess / (1.0 if rep.dt else 10.0), 10.0), "stability",
@@ -150,7 +156,7 @@ def _goals(ctrl: Controller, req: Requirements, point: EnvelopePoint, form: Mode
         out.append(Goal(_norm(dm.margins.delay_margin, req.delay_margin, 1e-9), "delay margin",
                         f"{dm.margins.delay_margin * 1e3:.3g} ms, required {req.delay_margin * 1e3:g} ({dm.input}, {at})"))
     if req.tension_bandwidth is not None:
-        bws = tension_bandwidths(ctrl, form.on(point.line), form.material)
+        bws = tension_bandwidths(ctrl, plant_line, form.material, plant=plant)
         span, w = min(bws.items(), key=lambda kv: kv[1] if kv[1] == kv[1] else -math.inf)
         w = w if w == w else 0.0
         out.append(Goal(_norm(w, req.tension_bandwidth, 1e-9), "tension bandwidth",
@@ -242,13 +248,14 @@ def tune_controller(settings: ControllerSettings, line, req: Requirements, point
     pairs = [(p, f) for p in points for f in forms]
     many = len(points) > 1
     evaluations = 0
+    plants = PlantModels()  # every candidate is closed around the pairs' plants: each linearised once
 
     step_active: set[int] = set()  # pairs whose step bound at the last full check
 
     def score(ctrl: Controller, which) -> tuple[float, Goal, dict]:
         per = {}
         for k in which:
-            gs = _goals(ctrl, req, *pairs[k], many)
+            gs = _goals(ctrl, req, *pairs[k], many, plants)
             if k in step_active and min(g.value for g in gs) >= 0:
                 gs += _step_goals(ctrl, req, *pairs[k], many)
             per[k] = min(gs, key=lambda g: g.value)
@@ -272,7 +279,7 @@ def tune_controller(settings: ControllerSettings, line, req: Requirements, point
 
     def soft(ctrl: Controller) -> float:
         try:
-            bws = tension_bandwidths(ctrl, line)
+            bws = tension_bandwidths(ctrl, line, plant=plants.get(line))
         except (np.linalg.LinAlgError, ValueError):
             return math.nan
         vals = [w for w in bws.values() if w == w]
