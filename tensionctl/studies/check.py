@@ -244,9 +244,9 @@ def _plan_step(line: Line, settings: ControllerSettings, req: Requirements, req_
 
 def _report(ctrl: Controller, form: ModelForm, point: EnvelopePoint, plants: PlantModels | None = None) -> LoopReport:
     plants = PlantModels() if plants is None else plants
-    plant = form.on(point.line)
+    plant_line = form.on(point.line)
     try:
-        return loop_report(ctrl, plant, form.material, plant=plants.get(plant, form.material))
+        return loop_report(ctrl, plant_line, form.material, plant=plants.get(plant_line, form.material))
     except (OperatingPointError, LineError) as exc:
         raise LineError("envelope", f"the line has no operating point at the envelope point {point.label} "
                         f"({form.label}): {exc}") from None
@@ -258,8 +258,8 @@ def _bandwidth(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[En
     plants = PlantModels() if plants is None else plants
     row.tension_bandwidth = math.inf
     for p in points:
-        plant = form.on(p.line)
-        bws = tension_bandwidths(ctrl, plant, form.material, plant=plants.get(plant, form.material))
+        plant_line = form.on(p.line)
+        bws = tension_bandwidths(ctrl, plant_line, form.material, plant=plants.get(plant_line, form.material))
         for span, w in bws.items():
             if not w >= row.tension_bandwidth:  # nan (no DC gain) is the worst
                 row.tension_bandwidth, row.bw_span, row.bw_point = w, span, p.label

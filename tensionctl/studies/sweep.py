@@ -90,7 +90,8 @@ def strain_sweep(line: Line, settings: Sequence[ControllerSettings], strains: Se
             for law in (MaterialKind.HOOKEAN, MaterialKind.NEO_HOOKEAN):
                 try:
                     c = design_controller(s.model_copy(update={"material": law}), ln)
-                    rep = loop_report(c, ln, MaterialKind.NEO_HOOKEAN, plant=plants.get(ln, MaterialKind.NEO_HOOKEAN))
+                    neo = MaterialKind.NEO_HOOKEAN
+                    rep = loop_report(c, ln, neo, plant=plants.get(ln, neo))
                     step: dict[str, object] = {}
                     if step_duration and rep.stable:
                         try:
