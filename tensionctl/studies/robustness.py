@@ -81,7 +81,8 @@ def _already(designed: Sequence[Controller], settings: ControllerSettings, form:
     """The controller of ``designed`` that is ``settings`` designed on ``form`` of ``line``, if any."""
     what = _what(settings)
     for c in designed:
-        if not getattr(c.settings, "tune", False) and c.form == form and c.line == form.on(line) and _what(c.settings) == what:
+        tuned = getattr(c.settings, "tune", False)
+        if not tuned and c.form == form and c.line == form.on(line) and _what(c.settings) == what:
             return c
     return None
 
