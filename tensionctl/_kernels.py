@@ -14,25 +14,11 @@ equals :meth:`tensionctl.NonlinearPlant.rhs` (paper Eqs. 1-5 and 12, or the mass
 :meth:`LQRController.step`, and tests check each of them and whole runs against the numpy loop
 of :func:`tensionctl.verify.simulate`.
 
-Array layouts (float64 unless marked int):
-
-* plant ``P = (radius, inertia, friction, gain, roll_sign, core, length, scalars)``, from
-  :meth:`NonlinearPlant.kernel_arrays`, with ``scalars = [c_h, k_rho, law, stiffness,
-  transport, lam_wound, jdot, damping]``: ``law`` 0 Neo-Hookean (``stiffness`` = G A), 1 Hookean
-  (E A); ``transport`` 0 kinematic, 1 mass balance; ``damping`` the web's Kelvin-Voigt c (N s,
-  0 elastic: :func:`span_tension` then returns the law's tension untouched);
-* feed-forward ``FF = (radius, inertia, friction, gain, roll_sign, core, t0, ratio,
-  zone_of_span (int), setpoint (int), driven (int), [c_h, k_rho, enabled, jdot], u0)``;
-* gain schedules: ``radii`` (rows, P) padded, ``npts`` (int, rows) valid points per row, ``col``
-  (int, rows) the roll whose radius schedules the row (0 unwind, 1 rewind, -1 none: the row's
-  first radius);
-* the controllers' arrays as :mod:`tensionctl.design._kernel_arrays` packs them (see
-  :func:`pi_step`, :func:`lqr_step`);
-* the loop: ``run = (h, substeps (int), Ts, speed_limit, stretch_limit, lc_pole, driven (int))``;
-  ``meas = (kind (int), index (int), is_tension (bool))`` with ``kind`` 0 span tension,
-  1 roller speed, 2 roll radius; ``tables = (r (n, n_refs), d (n, n_rollers), noise (n or 0,
-  n_meas))``; ``rec = (X (n, n_states), U (n, n_inputs), HIT (n, n_inputs) bool,
-  DLAM (n, n_spans))``.
+The kernels' arguments are the named tuples of :mod:`tensionctl._kernel_types` (``P`` the
+plant, ``FF`` the feed-forward, ``C`` and ``S`` a controller's constants and memory, ``run``,
+``meas``, ``tables`` and ``rec`` the loop's); numba compiles a named tuple as a tuple, so the
+names cost nothing.  The inlined helpers take scalars or single arrays where they can: an array
+handed to an inlined helper costs a reference count per call.
 """
 
 from __future__ import annotations
@@ -74,33 +60,35 @@ def tension(lam: float, law: float, stiffness: float) -> float:
 
 
 @njit(inline=True)
-def damped(t: float, x: np.ndarray, j: int, nr: int, length: np.ndarray, sc: np.ndarray) -> float:
+def damped(t: float, x: np.ndarray, j: int, nr: int, length: np.ndarray, transport: float, lam_wound: float,
+           c: float) -> float:
     """Span ``j``'s elastic tension ``t`` (N) at state ``x`` with a damped web's ``c λ̇/λ`` added
-    (``sc[7]`` = c, N s), λ̇/λ from the span model, clipped at 0; ``t`` itself if slack.  Called
-    only on a damped web, so that the elastic loops stay as they were (a branch inside them
-    doubled the closed loop's cost)."""
+    (``c`` N s; ``transport``, ``lam_wound`` as :class:`PlantArrays`), λ̇/λ from the span model,
+    clipped at 0; ``t`` itself if slack.  Called only on a damped web, so that the elastic loops
+    stay as they were (a branch inside them doubled the closed loop's cost)."""
     lam = x[nr + j]
     if not lam > 1.0:
         return t
-    if sc[4] == 0.0:  # λ̇/λ: Eq. 12 (kinematic) or the mass balance
+    if transport == 0.0:  # λ̇/λ: Eq. 12 (kinematic) or the mass balance
         g = _kinematic(x[j], x[j + 1], length[j])
     else:
-        lam_in = sc[5] if j == 0 else x[nr + j - 1]
+        lam_in = lam_wound if j == 0 else x[nr + j - 1]
         g = _mass_balance(lam, lam_in, x[j], x[j + 1], length[j])
-    t = t + sc[7] * g
+    t = t + c * g
     if t < 0.0:  # a web cannot push
         t = 0.0
     return t
 
 
 @njit(inline=True)
-def span_tension(x: np.ndarray, j: int, nr: int, length: np.ndarray, sc: np.ndarray) -> float:
+def span_tension(x: np.ndarray, j: int, P: tuple) -> float:
     """Tension of span ``j`` at state ``x``, N (:meth:`NonlinearPlant.tensions`): the law's, plus on
-    a damped web (``sc[7]`` = c > 0, N s) ``c λ̇/λ`` from the span model, clipped at 0; 0 if slack."""
-    t = tension(x[nr + j], sc[2], sc[3])
-    if sc[7] == 0.0:
+    a damped web (``P.damping`` = c > 0, N s) ``c λ̇/λ`` from the span model, clipped at 0; 0 if slack."""
+    nr = P.radius.shape[0]
+    t = tension(x[nr + j], P.law, P.stiffness)
+    if P.damping == 0.0:
         return t
-    return damped(t, x, j, nr, length, sc)
+    return damped(t, x, j, nr, P.length, P.transport, P.lam_wound, P.damping)
 
 
 @njit(inline=True)
@@ -109,15 +97,16 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
 
     ``tens`` (n_spans,) is scratch space; on return it holds the span tensions at ``x``.
     """
-    radius, inertia, friction, _, roll_sign, core, length, sc = P
-    c_h, k_rho, law, stiff, transport, lam_wound, jdot = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6]
+    radius, inertia, friction, roll_sign, core, length = P.radius, P.inertia, P.friction, P.roll_sign, P.core, P.length
+    c_h, k_rho, law, stiff, transport, lam_wound, jdot = P.c_h, P.k_rho, P.law, P.stiffness, P.transport, \
+        P.lam_wound, P.jdot
     nr = radius.shape[0]
     ns = length.shape[0]
     for j in range(ns):  # Eqs. 17 / 18
         tens[j] = tension(x[nr + j], law, stiff)
-    if sc[7] != 0.0:  # a damped web: c λ̇/λ
+    if P.damping != 0.0:  # a damped web: c λ̇/λ
         for j in range(ns):
-            tens[j] = damped(tens[j], x, j, nr, length, sc)
+            tens[j] = damped(tens[j], x, j, nr, length, transport, lam_wound, P.damping)
     R0 = x[nr + ns]
     Rn = x[nr + ns + 1]
     for i in range(nr):  # roller speeds, Eqs. 1, 3, 4 times R/J
@@ -216,7 +205,7 @@ def _radius(col: int, first: float, R0: float, Rn: float) -> float:
 @njit(inline=True)
 def _ff_tensions(FF: tuple, r_t: np.ndarray, out: np.ndarray) -> None:
     """Steady span tensions for zone setpoints ``r_t`` (:meth:`Feedforward.tensions`)."""
-    t0, zone_of_span, setpoint = FF[6], FF[8], FF[9]
+    t0, zone_of_span, setpoint = FF.t0, FF.zone_of_span, FF.setpoint
     for j in range(t0.shape[0]):
         z = zone_of_span[j]
         out[j] = t0[j] + (r_t[z] - t0[setpoint[z]])
@@ -227,14 +216,15 @@ def feedforward_into(FF: tuple, r_t: np.ndarray, v_line: float, accel: float, R0
                      t_work: np.ndarray, out: np.ndarray) -> None:
     """Feed-forward input of every driven roller (:class:`Feedforward`), or the steady input
     ``u0`` when the design has feed-forward off."""
-    if FF[11][2] == 0.0:  # checked before the tuple is unpacked: the unpacking costs as much
-        u0 = FF[12]
+    if FF.enabled == 0.0:  # checked before the arrays are read: reading them costs as much
+        u0 = FF.u0
         for a in range(u0.shape[0]):
             out[a] = u0[a]
         return
-    radius, inertia, friction, gain, roll_sign, core = FF[0], FF[1], FF[2], FF[3], FF[4], FF[5]
-    ratio, driven, sc = FF[7], FF[10], FF[11]
-    c_h, k_rho, jdot = sc[0], sc[1], sc[3]
+    radius, inertia, friction, gain, roll_sign, core = FF.radius, FF.inertia, FF.friction, FF.gain, FF.roll_sign, \
+        FF.core
+    ratio, driven = FF.ratio, FF.driven
+    c_h, k_rho, jdot = FF.c_h, FF.k_rho, FF.jdot
     nr = radius.shape[0]
     ns = t_work.shape[0]
     _ff_tensions(FF, r_t, t_work)
@@ -286,18 +276,12 @@ def _pole(cache: np.ndarray, k: int, at: int, cut: float, dt: float) -> float:
 @njit(inline=True)
 def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tuple,
             u: np.ndarray, hit: np.ndarray) -> None:
-    """One step of the cascaded PI (:meth:`PIController.step`).
-
-    ``C = (tz (int), ratio, col (int), npts (int), radii, kv (nd, P, 2), kt (nt, P, 2),
-    tcut (nt, P), rcut (nt, P), limits)``: tension zones' driven index, steady speed ratios,
-    schedules, PI gains, load-cell filter and prefilter cut-offs (rad/s, inf: none), torque
-    limits.  ``S = (It, Iv, tf, rf, mem, work, t_work, poles)``: integrators, filter states,
-    ``mem = [last speed reference (nan at start), 1 before the first step]``, scratch
-    ``work`` (8, max(nd, nt)) and ``t_work`` (n_spans,), and the filter poles of the last
-    cut-offs and step (``poles`` (nt, 6), nan at start; see :func:`_pole`).
-    """
-    tz, ratio, col, npts, radii, kv, kt, tcut, rcut, limits = C
-    It, Iv, tf, rf, mem, work, t_work, poles = S
+    """One step of the cascaded PI (:meth:`PIController.step`): ``C`` its
+    :class:`~tensionctl._kernel_types.PIParams`, ``S`` its :class:`~tensionctl._kernel_types.PIMemory`
+    (updated in place), ``FF`` the feed-forward; writes ``u`` and ``hit``."""
+    tz, ratio, col, npts, radii, kv, kt = C.tz, C.ratio, C.col, C.npts, C.radii, C.kv, C.kt
+    tcut, rcut, limits = C.tcut, C.rcut, C.limits
+    It, Iv, tf, rf, mem, work, poles = S.It, S.Iv, S.tf, S.rf, S.mem, S.work, S.poles
     nt, nd = tz.shape[0], ratio.shape[0]
     R0, Rn = y[nt + nd], y[nt + nd + 1]
     v_line = r[nt]
@@ -326,7 +310,7 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
         dv[zi] = kpt[k] * e_t[k] + It[k]
     mem[1] = 0.0
     accel = _acceleration(mem, v_line, dt)
-    feedforward_into(FF, rf, v_line, accel, R0, Rn, t_work, u)
+    feedforward_into(FF, rf, v_line, accel, R0, Rn, S.t_work, u)
     for a in range(nd):
         n = npts[a]
         R = _radius(col[a], radii[a, 0], R0, Rn)
@@ -354,25 +338,18 @@ def _gain(K: np.ndarray, b: int, j: int, j1: int, w: float, exact: bool, a: int,
 @njit(inline=True)
 def lqr_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tuple,
              u: np.ndarray, hit: np.ndarray) -> None:
-    """One step of the LQR with integral action (:meth:`LQRController.step`).
-
-    ``C = (kind (int, nx), elem (int, nx), int_state (int, nz), ns (int, nb), ni (int, nb),
-    nu (int, nb), xrows (int, nb × max ns), urows (int, nb × max nu), zoff (int, nb),
-    col (int, nb), npts (int, nb), radii (nb, P), K (nb, P, max nu, max ns + max ni),
-    limits, mptr (int), mcol (int), mval, xop)``: the layout of the measured states (``kind`` 0
-    tension of span ``elem``, 1 speed of roller ``elem``), the integrated states, each block's
-    rows, columns and gain schedule, and on a damped web the measurement map ``C_y⁻¹`` in CSR
-    form with the operating point ``xop`` (state deviation ``C_y⁻¹ (y - xop) + xop - x_ref``;
-    ``mptr`` empty: the measurements are the states).  ``S = (z, mem, x_ref, e_int, push,
-    t_work, dev)``: integrals, ``mem = [last speed reference (nan at start)]`` and scratch.
-    """
-    kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff, col, npts, radii, K, limits = C[:14]
-    mptr, mcol, mval, xop = C[14], C[15], C[16], C[17]
-    z, mem, x_ref, e_int, push, t_work, dev = S
+    """One step of the LQR with integral action (:meth:`LQRController.step`): ``C`` its
+    :class:`~tensionctl._kernel_types.LQRParams` (on a damped web with the measurement map
+    ``C_y⁻¹`` in CSR form: state deviation ``C_y⁻¹ (y - xop) + xop - x_ref``; ``mptr`` empty: the
+    measurements are the states), ``S`` its :class:`~tensionctl._kernel_types.LQRMemory`."""
+    kind, elem, int_state, bns, bni, bnu = C.kind, C.elem, C.int_state, C.bns, C.bni, C.bnu
+    xrows, urows, zoff, col, npts, radii, K, limits = C.xrows, C.urows, C.zoff, C.col, C.npts, C.radii, C.K, C.limits
+    mptr, mcol, mval, xop = C.mptr, C.mcol, C.mval, C.xop
+    z, mem, x_ref, e_int, push, t_work, dev = S.z, S.mem, S.x_ref, S.e_int, S.push, S.t_work, S.dev
     nx = kind.shape[0]
     R0, Rn = y[nx], y[nx + 1]
     v_line = r[r.shape[0] - 1]
-    ratio = FF[7]
+    ratio = FF.ratio
     _ff_tensions(FF, r, t_work)
     for i in range(nx):
         x_ref[i] = t_work[elem[i]] if kind[i] == 0 else ratio[elem[i]] * v_line
@@ -430,11 +407,10 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
     left the physical range (the run stops there).  ``damped_web`` (a constant at each call
     site, so that the elastic loop compiles without the damping pass) adds ``c λ̇/λ`` to the
     measured tensions."""
-    radius, sc = P[0], P[7]
-    nr, ns = radius.shape[0], P[6].shape[0]
-    speed_limit, stretch_limit, lc_pole = run[3], run[4], run[5]
-    kind, index, is_t = meas
-    X = rec[0]
+    nr, ns = P.radius.shape[0], P.length.shape[0]
+    speed_limit, stretch_limit, lc_pole = run.speed_limit, run.stretch_limit, run.lc_pole
+    kind, index, is_t = meas.kind, meas.index, meas.is_tension
+    X = rec.X
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
             return False
@@ -446,10 +422,10 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
             return False
     for i in range(x.shape[0]):
         X[k, i] = x[i]
-    noise = tables[2]
+    noise = tables.noise
     for m in range(y.shape[0]):
         if kind[m] == 0:
-            y[m] = tension(x[nr + index[m]], sc[2], sc[3])
+            y[m] = tension(x[nr + index[m]], P.law, P.stiffness)
         elif kind[m] == 1:
             y[m] = x[index[m]]
         else:
@@ -457,7 +433,7 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
     if damped_web:  # the load cells read c λ̇/λ too
         for m in range(y.shape[0]):
             if kind[m] == 0:
-                y[m] = damped(y[m], x, index[m], nr, P[6], sc)
+                y[m] = damped(y[m], x, index[m], nr, P.length, P.transport, P.lam_wound, P.damping)
     for m in range(y.shape[0]):
         if noise.shape[0] > 0:
             y[m] = y[m] + noise[k, m]
@@ -475,10 +451,10 @@ def _advance(k: int, x: np.ndarray, u: np.ndarray, hit: np.ndarray, P: tuple, ru
              rec: tuple, tau: np.ndarray, k1: np.ndarray, work: np.ndarray, tens: np.ndarray) -> int:
     """Record the inputs of sample ``k`` and integrate to the next sample with them held;
     returns the right-hand-side evaluations spent."""
-    gain = P[3]
-    h, substeps, driven = run[0], run[1], run[6]
-    d = tables[1]
-    _, U, HIT, DLAM = rec
+    gain = P.gain
+    h, substeps, driven = run.h, run.substeps, run.driven
+    d = tables.d
+    U, HIT, DLAM = rec.U, rec.HIT, rec.DLAM
     nr = tau.shape[0]
     ns = DLAM.shape[1]
     for a in range(u.shape[0]):
@@ -500,9 +476,9 @@ def _advance(k: int, x: np.ndarray, u: np.ndarray, hit: np.ndarray, P: tuple, ru
 
 @njit(inline=True)
 def _scratch(x: np.ndarray, P: tuple, meas: tuple, rec: tuple) -> tuple:
-    ny, m = meas[0].shape[0], rec[1].shape[1]
-    return (np.empty(ny), np.empty(ny), np.empty(m), np.zeros(m, np.bool_), np.empty(P[0].shape[0]),
-            np.empty(x.shape[0]), np.empty((5, x.shape[0])), np.empty(rec[3].shape[1]))
+    ny, m = meas.kind.shape[0], rec.U.shape[1]
+    return (np.empty(ny), np.empty(ny), np.empty(m), np.zeros(m, np.bool_), np.empty(P.radius.shape[0]),
+            np.empty(x.shape[0]), np.empty((5, x.shape[0])), np.empty(rec.DLAM.shape[1]))
 
 
 @njit
@@ -510,16 +486,16 @@ def run_pi(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec:
            FF: tuple) -> tuple:
     """The closed loop under the PI step (``C``, ``S``, ``FF``: its arrays) from state ``x``
     (advanced in place); returns ``(samples completed, right-hand-side evaluations)``."""
-    if P[7][7] != 0.0:
+    if P.damping != 0.0:
         return _run_pi_damped(x, P, run, meas, tables, rec, C, S, FF)
     y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
     calls = 0
-    for k in range(rec[1].shape[0]):
+    for k in range(rec.U.shape[0]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
             return k, calls
-        pi_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        pi_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec[1].shape[0], calls
+    return rec.U.shape[0], calls
 
 
 @njit
@@ -529,28 +505,28 @@ def _run_pi_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tup
     never taken, cost 6 % there)."""
     y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
     calls = 0
-    for k in range(rec[1].shape[0]):
+    for k in range(rec.U.shape[0]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, True):
             return k, calls
-        pi_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        pi_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec[1].shape[0], calls
+    return rec.U.shape[0], calls
 
 
 @njit
 def run_lqr(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
             FF: tuple) -> tuple:
     """As :func:`run_pi`, under the LQR step."""
-    if P[7][7] != 0.0:
+    if P.damping != 0.0:
         return _run_lqr_damped(x, P, run, meas, tables, rec, C, S, FF)
     y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
     calls = 0
-    for k in range(rec[1].shape[0]):
+    for k in range(rec.U.shape[0]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
             return k, calls
-        lqr_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        lqr_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec[1].shape[0], calls
+    return rec.U.shape[0], calls
 
 
 @njit
@@ -559,9 +535,9 @@ def _run_lqr_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tu
     """:func:`run_lqr` on a damped web (see :func:`_run_pi_damped`)."""
     y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
     calls = 0
-    for k in range(rec[1].shape[0]):
+    for k in range(rec.U.shape[0]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, True):
             return k, calls
-        lqr_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        lqr_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec[1].shape[0], calls
+    return rec.U.shape[0], calls

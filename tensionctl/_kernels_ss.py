@@ -7,16 +7,10 @@ their observation, integration, feed-forward and saturation helpers from
 :func:`run_ss` must therefore be invalidated when :mod:`tensionctl._kernels` changes:
 :mod:`tensionctl._jit` keys its cache on every ``tensionctl/_kernels*.py`` file.
 
-Array layouts as :mod:`tensionctl._kernels` (plant, feed-forward, loop); the controller's, as
-:mod:`tensionctl.design._kernel_arrays` packs them:
-
-* ``C = (A (n, n), B (n, n_w), Cm (n_u, n), D (n_u, n_w), y_op (n_y), r_op (n_r), hold (bool, n),
-  limits (n_u))``: the discrete system at the run's time step (columns of B and D: the
-  measurements without the radii, then the references; rows: the driven rollers' inputs), the
-  operating point the inputs are measured from, the states anti-windup may hold, the torque
-  limits;
-* ``S = (x (n), mem (1), w (n_w), x_next (n), push (n_u), t_work (n_spans))``: the controller's
-  state, ``mem = [last speed reference (nan at start)]``, scratch.
+Its arguments are the named tuples of :mod:`tensionctl._kernel_types` (the controller's
+:class:`~tensionctl._kernel_types.StateSpaceParams` and
+:class:`~tensionctl._kernel_types.StateSpaceMemory`, the plant's, feed-forward's and loop's as
+:mod:`tensionctl._kernels`).
 """
 
 from __future__ import annotations
@@ -38,8 +32,8 @@ def ss_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
     ``y`` (n_y + 2,) measurements then the roll radii (m), ``r`` (n_r,) references, ``dt`` s;
     writes ``u`` (n_u,) and ``hit`` (bool, n_u).
     """
-    A, B, Cm, D, y_op, r_op, hold, limits = C
-    x, mem, w, xn, push, t_work = S
+    A, B, Cm, D, y_op, r_op, hold, limits = C.A, C.B, C.Cm, C.D, C.y_op, C.r_op, C.hold, C.limits
+    x, mem, w, xn, push, t_work = S.x, S.mem, S.w, S.x_next, S.push, S.t_work
     ny, nr, n, nu = y_op.shape[0], r_op.shape[0], x.shape[0], u.shape[0]
     nw = ny + nr
     R0, Rn = y[ny], y[ny + 1]
@@ -88,16 +82,16 @@ def run_ss(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec:
     """The closed loop under the state-space step (``C``, ``S``, ``FF``: its arrays) from state
     ``x`` (advanced in place); returns ``(samples completed, right-hand-side evaluations)``, as
     :func:`tensionctl._kernels.run_pi`."""
-    if P[7][7] != 0.0:
+    if P.damping != 0.0:
         return _run_ss_damped(x, P, run, meas, tables, rec, C, S, FF)
     y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
     calls = 0
-    for k in range(rec[1].shape[0]):
+    for k in range(rec.U.shape[0]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
             return k, calls
-        ss_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        ss_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec[1].shape[0], calls
+    return rec.U.shape[0], calls
 
 
 @njit
@@ -107,9 +101,9 @@ def _run_ss_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tup
     ``_observe``'s damping pass is compiled in only here)."""
     y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
     calls = 0
-    for k in range(rec[1].shape[0]):
+    for k in range(rec.U.shape[0]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, True):
             return k, calls
-        ss_step(y, tables[0][k], run[2], C, S, FF, u, hit)
+        ss_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec[1].shape[0], calls
+    return rec.U.shape[0], calls

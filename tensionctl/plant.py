@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import equations as eq
+from ._kernel_types import PlantArrays, contiguous
 from ._physics import LineArrays, damped_tension, damped_tension_partials, stretch_rate_ratio
 from . import signals as sig
 from .line import Line, Transport
@@ -299,21 +300,26 @@ class NonlinearPlant:
         E[np.arange(self.n_rollers), np.arange(self.n_rollers)] = R / J
         return E
 
-    def kernel_arrays(self) -> tuple:
-        """The plant's parameters in the layout of the compiled kernels
-        (:mod:`tensionctl._kernels`): ``(radius, inertia, friction, gain, roll_sign, core,
-        length, [c_h, k_rho, law, stiffness, transport, lam_wound, jdot, damping])``."""
+    def kernel_arrays(self) -> PlantArrays:
+        """The plant's parameters for the compiled kernels (:mod:`tensionctl._kernels`).
+
+        Raises
+        ------
+        NotImplementedError
+            For a law the kernels do not know (never run as another one).
+        """
         a = self._arr
         kinds = {MaterialKind.NEO_HOOKEAN: (0.0, "GA"), MaterialKind.HOOKEAN: (1.0, "EA")}
-        if self.law.kind not in kinds:  # never run a law the kernel does not know as another one
+        if self.law.kind not in kinds:
             raise NotImplementedError(f"the compiled kernels have no {self.law.kind.value} law "
                                       f"(they know {', '.join(k.value for k in kinds)}); use engine 'python'")
         law, attr = kinds[self.law.kind]
-        stiffness = float(getattr(self.law, attr))
-        scalars = np.array([a.c_h, a.k_rho, law, stiffness,
-                            0.0 if self.transport is Transport.KINEMATIC else 1.0, self._lam_wound, a.jdot,
-                            a.damping], float)
-        return (a.radius, a.inertia, a.friction, a.gain, a.roll_sign, a.core, a.length, scalars)
+        return contiguous(PlantArrays(
+            radius=a.radius, inertia=a.inertia, friction=a.friction, gain=a.gain, roll_sign=a.roll_sign,
+            core=a.core, length=a.length, c_h=float(a.c_h), k_rho=float(a.k_rho), law=law,
+            stiffness=float(getattr(self.law, attr)),
+            transport=0.0 if self.transport is Transport.KINEMATIC else 1.0, lam_wound=self._lam_wound,
+            jdot=float(a.jdot), damping=float(a.damping)))
 
     def signals(self, x: ArrayLike) -> dict[str, float]:
         """Named values at state ``x``: the states plus the tensions ``t_<span>`` (N, damping

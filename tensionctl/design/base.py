@@ -23,6 +23,7 @@ import control
 import numpy as np
 
 from .. import equations as eq
+from .._kernel_types import FeedforwardArrays, contiguous
 from .._physics import LineArrays
 from ..errors import LineError, LineFileError, OperatingPointError
 from ..forms import ModelForm
@@ -226,6 +227,16 @@ class Feedforward:
         shift = np.asarray(r_t, float) - self._t0[self._setpoint]
         return self._t0 + shift[self._zone_of_span]
 
+    def kernel_arrays(self, enabled: bool, u0: np.ndarray) -> FeedforwardArrays:
+        """This feed-forward for the compiled steps (:mod:`tensionctl._kernels`); ``enabled``
+        False gives the steady inputs ``u0`` instead."""
+        a, i = self._arr, (lambda v: np.asarray(v, dtype=np.int64).reshape(-1))
+        return contiguous(FeedforwardArrays(
+            radius=a.radius, inertia=a.inertia, friction=a.friction, gain=a.gain, roll_sign=a.roll_sign,
+            core=a.core, t0=self._t0, ratio=self._ratio, zone_of_span=i(self._zone_of_span),
+            setpoint=i(self._setpoint), driven=i(self.line.driven), u0=np.asarray(u0, float),
+            c_h=float(a.c_h), k_rho=float(a.k_rho), enabled=1.0 if enabled else 0.0, jdot=float(a.jdot)))
+
     def __call__(self, r_t: np.ndarray, v_line: float, accel: float, R0: float, Rn: float) -> np.ndarray:
         a = self._arr
         R = a.radii(R0, Rn)
@@ -286,6 +297,30 @@ class Controller(ABC):
                 )
         self.info = StepInfo()
         self._last_v_ref: float | None = None
+
+    # ---------------------------------------------------- compiled step
+    def kernel_arrays(self, dt: float | None = None) -> tuple[tuple, tuple]:
+        """This controller's constants and memory for its compiled step (named tuples of
+        :mod:`tensionctl._kernel_types`); ``dt`` the run's time step, s.  Methods with a compiled
+        step (``MethodEntry.compiled``) override it."""
+        raise NotImplementedError(f"{type(self).__name__} has no compiled step")
+
+    def restore_kernel_memory(self, S: tuple) -> np.ndarray:
+        """Take back the memory a compiled step left in ``S`` (as :meth:`kernel_arrays` packed
+        it); returns its ``mem`` array (``mem[0]`` the last speed reference, nan before the first
+        step)."""
+        raise NotImplementedError(f"{type(self).__name__} has no compiled step")
+
+    def finish_compiled_run(self, S: tuple, steps: int, saturated_steps: int, last_hit: np.ndarray) -> None:
+        """Leave the controller as its own :meth:`step` would have after ``steps`` compiled steps
+        that left memory ``S``: its state, last speed reference and step counters."""
+        if steps == 0:
+            return
+        mem = self.restore_kernel_memory(S)
+        self._last_v_ref = None if math.isnan(mem[0]) else float(mem[0])
+        self.info.steps += steps
+        self.info.saturated_steps += saturated_steps
+        self.info.saturated = tuple(n for n, h in zip(self.input_names, last_hit) if h)
 
     # ---------------------------------------------------------- helpers
     @property

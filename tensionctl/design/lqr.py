@@ -16,12 +16,15 @@ measurement feedback is ``K C_y⁻¹`` (an elastic web has ``C_y = I`` and skips
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import control
 import numpy as np
 import scipy.linalg
 
+from .._kernel_types import LQRMemory, LQRParams, contiguous, ints, padded
+from ..signals import SignalKind, signal
 from ..line import Line
 from ..linear import linearize
 from ..linear.build import ModelCache
@@ -304,6 +307,55 @@ class LQRController(Controller):
             kind, element = name[0], name[2:]
             x_ref[i] = t_ref[self.line.span_index(element)] if kind == "t" else v_ref[self.line.roller_index(element)]
         return x_ref, np.array([x_ref[self._state_index[n]] for n in self._integrals])
+
+    # ------------------------------------------------------ compiled step
+    def kernel_arrays(self, dt: float | None = None) -> tuple[LQRParams, LQRMemory]:
+        """This controller's constants and memory for the compiled step (:func:`tensionctl._kernels.lqr_step`;
+        ``dt`` unused: the kernel takes the time step at each call)."""
+        line, blocks = self.line, self.blocks
+        sigs = [signal(n) for n in self._layout]
+        kind = ints([0 if s.kind is SignalKind.TENSION else 1 for s in sigs])
+        elem = ints([line.span_index(s.element) if s.kind is SignalKind.TENSION else line.roller_index(s.element)
+                     for s in sigs])
+        int_state = ints([self._state_index[n] for n in self._integrals])
+        nb = len(blocks)
+        bns, bni, bnu = (ints([len(getattr(b, f)) for b in blocks]) for f in ("states", "integrals", "inputs"))
+        width = max(len(b.radii) for b in blocks)
+        mx, mu = int(bns.max()), int(bnu.max())
+        mc = int((bns + bni).max())
+        xrows, urows = np.zeros((nb, mx), np.int64), np.zeros((nb, mu), np.int64)
+        K = np.zeros((nb, width, mu, mc))
+        for b, blk in enumerate(blocks):
+            xrows[b, : bns[b]] = self._x_rows[b]
+            urows[b, : bnu[b]] = self._u_rows[b]
+            n = len(blk.radii)
+            K[b, :n, : bnu[b], : bns[b] + bni[b]] = blk.K
+            K[b, n:] = K[b, n - 1]
+        zoff = ints(np.concatenate(([0], np.cumsum(bni)[:-1])))
+        # a damped web's measurement map C_y⁻¹ (LQRController._meas_map) in CSR form; empty: none
+        if self._meas_map is None:
+            mptr, mcol, mval, xop = ints([]), ints([]), np.zeros(0), np.zeros(0)
+        else:
+            Mm = np.asarray(self._meas_map, float)
+            nz = Mm != 0.0
+            mptr = ints(np.concatenate(([0], np.cumsum(nz.sum(axis=1)))))
+            mcol = ints(np.nonzero(nz)[1])
+            mval = Mm[nz]
+            xop = np.asarray(self._x_op, float)
+        params = LQRParams(kind=kind, elem=elem, int_state=int_state, bns=bns, bni=bni, bnu=bnu, xrows=xrows,
+                           urows=urows, zoff=zoff, col=ints([-1 if c is None else c for c in self._roll_col]),
+                           npts=ints([len(b.radii) for b in blocks]),
+                           radii=padded([np.asarray(b.radii, float) for b in blocks], width), K=K,
+                           limits=np.asarray(self.limits, float), mptr=mptr, mcol=mcol, mval=mval, xop=xop)
+        state = LQRMemory(z=self._z.copy(), mem=np.array([math.nan if self._last_v_ref is None else self._last_v_ref]),
+                          x_ref=np.zeros(len(kind)), e_int=np.zeros(len(int_state)),
+                          push=np.zeros(len(self.input_names)), t_work=np.zeros(line.n_spans), dev=np.zeros(len(kind)))
+        return contiguous(params), contiguous(state)
+
+    def restore_kernel_memory(self, S: LQRMemory) -> np.ndarray:
+        """Take the memory the compiled step left in ``S``; returns its ``mem`` array."""
+        self._z = S.z.copy()
+        return S.mem
 
     def step(self, measurements, references, dt: float | None = None) -> np.ndarray:
         dt = self._dt(dt)

@@ -23,6 +23,7 @@ from typing import Mapping
 import control
 import numpy as np
 
+from .._kernel_types import PIMemory, PIParams, contiguous, ints, padded
 from ..line import Line
 from ..linear.build import ModelCache
 from ..linear.model import zoh
@@ -416,6 +417,44 @@ class PIController(Controller):
         kv = np.array(kv)
         kt = np.array(kt).reshape(-1, 2)
         return kv[:, 0], kv[:, 1], kt[:, 0], kt[:, 1]
+
+    # ------------------------------------------------------ compiled step
+    def kernel_arrays(self, dt: float | None = None) -> tuple[PIParams, PIMemory]:
+        """This controller's constants and memory for the compiled step (:func:`tensionctl._kernels.pi_step`;
+        ``dt`` unused: the kernel takes the time step at each call)."""
+        zones, tz = self.zones, self._tz
+        width = max(len(z.radii) for z in zones)
+        radii = padded([np.asarray(z.radii, float) for z in zones], width)
+        kv = np.stack([padded([np.array([g.kp for g in z.speed]), np.array([g.ki for g in z.speed])], width).T
+                       for z in zones])
+        kt = np.stack([padded([np.array([g.kp for g in zones[k].tension]), np.array([g.ki for g in zones[k].tension])],
+                               width).T for k in tz]).reshape(len(tz), width, 2)
+
+        def cutoffs(which: str) -> np.ndarray:
+            rows = [np.array(getattr(zones[k], which), float) if getattr(zones[k], which) is not None
+                    else np.array([math.inf]) for k in tz]
+            return padded(rows, width) if rows else np.zeros((0, width))
+
+        params = PIParams(tz=ints(tz), ratio=np.asarray(self._ratio, float),
+                          col=ints([-1 if c is None else c for c in self._roll_col]),
+                          npts=ints([len(z.radii) for z in zones]), radii=radii, kv=kv, kt=kt,
+                          tcut=cutoffs("tension_filter"), rcut=cutoffs("reference_filter"),
+                          limits=np.asarray(self.limits, float))
+        nt, nd = len(tz), len(zones)
+        first = self._tf is None
+        state = PIMemory(It=self._It.copy(), Iv=self._Iv.copy(),
+                         tf=np.zeros(nt) if first else self._tf.copy(), rf=np.zeros(nt) if first else self._rf.copy(),
+                         mem=np.array([math.nan if self._last_v_ref is None else self._last_v_ref,
+                                       1.0 if first else 0.0]),
+                         work=np.zeros((8, max(nt, nd, 1))), t_work=np.zeros(self.line.n_spans),
+                         poles=np.full((nt, 6), math.nan))
+        return contiguous(params), contiguous(state)
+
+    def restore_kernel_memory(self, S: PIMemory) -> np.ndarray:
+        """Take the memory the compiled step left in ``S``; returns its ``mem`` array."""
+        self._It, self._Iv, self._tf, self._rf = S.It.copy(), S.Iv.copy(), S.tf.copy(), S.rf.copy()
+        return S.mem
+
 
     def step(self, measurements, references, dt: float | None = None) -> np.ndarray:
         dt = self._dt(dt)

@@ -38,6 +38,7 @@ import numpy as np
 import scipy.signal
 from pydantic import ValidationError
 
+from .._kernel_types import StateSpaceMemory, StateSpaceParams, contiguous
 from ..line import Line
 from .base import Controller, DesignError, check_material, designs, numerics
 from .settings import (AntiWindup, Discretize, StateSpaceSettings, plain_schema_error, statespace_shape_problem,
@@ -192,6 +193,28 @@ class StateSpaceController(Controller):
                                   "discretize", self.name)
             self._disc = (dt, mats)
         return self._disc[1]
+
+    # ------------------------------------------------------ compiled step
+    def kernel_arrays(self, dt: float | None = None) -> tuple[StateSpaceParams, StateSpaceMemory]:
+        """This controller's matrices at the time step ``dt`` (s; default the sample time, 1 ms for a
+        continuous controller, as the simulator's) and memory for the compiled step
+        (:func:`tensionctl._kernels_ss.ss_step`)."""
+        dt = dt or self.sample_time or 1e-3
+        A, B, C, D = self.discrete_matrices(dt)
+        params = StateSpaceParams(A=A, B=B, Cm=C, D=D, y_op=np.asarray(self.y_op, float),
+                                  r_op=np.asarray(self.r_op, float), hold=np.asarray(self.hold, np.bool_),
+                                  limits=np.asarray(self.limits, float))
+        n, nw = A.shape[0], B.shape[1]
+        state = StateSpaceMemory(x=np.asarray(self.x, float).copy(),
+                                 mem=np.array([math.nan if self._last_v_ref is None else self._last_v_ref]),
+                                 w=np.zeros(nw), x_next=np.zeros(n), push=np.zeros(len(self.input_names)),
+                                 t_work=np.zeros(self.line.n_spans))
+        return contiguous(params), contiguous(state)
+
+    def restore_kernel_memory(self, S: StateSpaceMemory) -> np.ndarray:
+        """Take the memory the compiled step left in ``S``; returns its ``mem`` array."""
+        self.x = S.x.copy()
+        return S.mem
 
     def step(self, measurements, references, dt: float | None = None) -> np.ndarray:
         dt = self._dt(dt)

@@ -27,6 +27,7 @@ from typing import Sequence
 import numpy as np
 
 from .. import equations as eq
+from .._kernel_types import FeedforwardArrays
 from ..design.base import Controller, DesignError
 from ..design.lqr import LQRController
 from ..design.pi import PIController
@@ -138,11 +139,12 @@ def _is_one(x: float) -> bool:
 class _Feedforward:
     """The feed-forward of :class:`~tensionctl.design.base.Feedforward` as statements."""
 
-    def __init__(self, ctrl: Controller, FF: tuple) -> None:
-        (self.radius, self.inertia, self.friction, self.gain, self.roll_sign, self.core, self.t0, self.ratio,
-         self.zone_of_span, self.setpoint, self.driven, sc, self.u0) = FF
-        self.c_h, self.k_rho, self.enabled, self.jdot = (float(x) for x in sc)
-        self.enabled = bool(self.enabled)
+    def __init__(self, ctrl: Controller, FF: FeedforwardArrays) -> None:
+        self.radius, self.inertia, self.friction, self.gain = FF.radius, FF.inertia, FF.friction, FF.gain
+        self.roll_sign, self.core, self.t0, self.ratio = FF.roll_sign, FF.core, FF.t0, FF.ratio
+        self.zone_of_span, self.setpoint, self.driven, self.u0 = FF.zone_of_span, FF.setpoint, FF.driven, FF.u0
+        self.c_h, self.k_rho, self.jdot = FF.c_h, FF.k_rho, FF.jdot
+        self.enabled = bool(FF.enabled)
         self.ctrl = ctrl
         self.line = ctrl.line
 
@@ -274,10 +276,9 @@ def _common_state(b: _Builder) -> tuple[Var, Var]:
 
 def _pi(ctrl: PIController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
     cs = compiled_step(ctrl)
-    if len(cs.params) != 10 or len(cs.feedforward) != 13:
-        raise ExportError(f"tensionctl.export does not know this PI step's layout ({len(cs.params)} tables); "
-                          "update tensionctl/export/build.py to the kernel's")
-    tz, ratio, col, npts, radii_t, kv, kt, tcut, rcut, limits = cs.params
+    C = cs.params
+    tz, ratio, col, npts, radii_t, kv, kt = C.tz, C.ratio, C.col, C.npts, C.radii, C.kv, C.kt
+    tcut, rcut, limits = C.tcut, C.rcut, C.limits
     ff = _Feedforward(ctrl, cs.feedforward)
     b = _Builder()
     meas, ref, radii, u_out, sat = _io(b, ctrl)
@@ -398,12 +399,11 @@ def _radii_use(scheduled: bool, feedforward: bool) -> str:
 
 def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
     cs = compiled_step(ctrl)
-    if len(cs.params) not in (14, 18) or len(cs.feedforward) != 13:
-        raise ExportError(f"tensionctl.export does not know this LQR step's layout ({len(cs.params)} tables); "
-                          "update tensionctl/export/build.py to the kernel's")
-    kind, elem, int_state, bns, bni, bnu, xrows, urows, zoff, col, npts, radii_t, K, limits = cs.params[:14]
+    C = cs.params
+    kind, elem, int_state, bns, bni, bnu = C.kind, C.elem, C.int_state, C.bns, C.bni, C.bnu
+    xrows, urows, zoff, col, npts, radii_t, K, limits = C.xrows, C.urows, C.zoff, C.col, C.npts, C.radii, C.K, C.limits
     # a damped web's measurement map C_y^-1 (CSR) and operating point; none: the measurements are the states
-    mptr, mcol, mval, xop = cs.params[14:18] if len(cs.params) == 18 else ((), (), (), ())
+    mptr, mcol, mval, xop = C.mptr, C.mcol, C.mval, C.xop
     ff = _Feedforward(ctrl, cs.feedforward)
     b = _Builder()
     meas, ref, radii, u_out, sat = _io(b, ctrl)

@@ -38,6 +38,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from .. import equations as eq
+from .._kernel_types import PlantArrays
 from .. import signals as sig
 from .._version import __version__
 from ..line import Line
@@ -97,9 +98,9 @@ def _substep(plant: NonlinearPlant) -> float:
     return 0.5 / lam if lam > 0 else 1e-3
 
 
-def _variables(plant: NonlinearPlant, P: tuple, h: float) -> tuple[list[_Var], dict[str, int]]:
+def _variables(plant: NonlinearPlant, P: PlantArrays, h: float) -> tuple[list[_Var], dict[str, int]]:
     line = plant.line
-    radius, inertia, friction, gain, roll_sign, core, length, sc = P
+    radius, inertia, friction, gain, core, length = P.radius, P.inertia, P.friction, P.gain, P.core, P.length
     out: list[_Var] = []
     where: dict[str, int] = {}
 
@@ -144,7 +145,7 @@ def _variables(plant: NonlinearPlant, P: tuple, h: float) -> tuple[list[_Var], d
                            f"core radius of {r.name} (0: not a roll)"))
     for j, s in enumerate(line.spans):
         add("p_length", _Var(f"length_{s.name}", "parameter", float(length[j]), "m", f"length of span {s.name}"))
-    c_h, k_rho, law, stiff, transport, lam_wound, jdot, damping = (float(x) for x in sc[:8])
+    c_h, k_rho, law, stiff, lam_wound, damping = P.c_h, P.k_rho, P.law, P.stiffness, P.lam_wound, P.damping
     law_name = ("G A (Neo-Hookean: t = G A (lambda - 1/lambda^2))" if law == 0.0
                 else "E A (Hookean: t = E A (lambda - 1))")
     add("p_scalar", _Var("web_stiffness", "parameter", stiff, "N", f"web stiffness {law_name}"))
@@ -773,20 +774,19 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
     """
     plant = NonlinearPlant(line, material=material, transport=transport)
     P = plant.kernel_arrays()
-    if len(P) != 8 or len(P[7]) < 8:
-        raise ExportError("tensionctl.export does not know this plant's kernel layout; update tensionctl/export/fmu.py")
-    if len(P[7]) > 8:
-        raise ExportError(f"the plant has {len(P[7])} model scalars, the FMU writer knows 8; "
+    known = ("radius", "inertia", "friction", "gain", "roll_sign", "core", "length", "c_h", "k_rho", "law",
+             "stiffness", "transport", "lam_wound", "jdot", "damping")
+    if P._fields != known:  # a plant parameter the C source below would not carry
+        raise ExportError(f"the plant's kernel arrays are {P._fields}, the FMU writer knows {known}; "
                           "update tensionctl/export/fmu.py")
     ident = _identifier(line.name)
     numbers = repr(tuple(np.concatenate([np.ravel(a) for a in P]).tolist()))
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"tensionctl:{line.name}:{numbers}")) + "}"
     h = _substep(plant)
     variables, where = _variables(plant, P, h)
-    sc = P[7]
     law = plant.law.kind.value
-    source = _c_source(ident, guid, variables, where, len(P[0]), len(P[6]), float(sc[2]), float(sc[4]),
-                       float(sc[6]), P[4])
+    source = _c_source(ident, guid, variables, where, len(P.radius), len(P.length), P.law, P.transport,
+                       P.jdot, P.roll_sign)
     xml = _model_description(line, ident, guid, variables, where, h, plant.transport.value, law)
     path = Path(path)
     with tempfile.TemporaryDirectory() as tmp:

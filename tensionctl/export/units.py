@@ -85,8 +85,9 @@ def _pi_loops(ctrl: PIController) -> list[dict[str, Any]]:
 
 def _feedforward(ctrl: Controller) -> dict[str, Any]:
     FF = compiled_step(ctrl).feedforward
-    radius, inertia, friction, gain, roll_sign, core, t0, ratio, zone_of_span, setpoint, driven, sc, u0 = FF
-    c_h, k_rho, enabled, jdot = (float(x) for x in sc)
+    radius, inertia, friction, gain, roll_sign, core = FF.radius, FF.inertia, FF.friction, FF.gain, FF.roll_sign, FF.core
+    t0, ratio, zone_of_span, setpoint, driven, u0 = FF.t0, FF.ratio, FF.zone_of_span, FF.setpoint, FF.driven, FF.u0
+    c_h, k_rho, enabled, jdot = FF.c_h, FF.k_rho, FF.enabled, FF.jdot
     line, op = ctrl.line, ctrl.op
     setpoints = [line.spans[int(j)].name for j in setpoint]
     ns = len(t0)

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..design.base import Controller
+from .._kernel_types import Measurements, Record, RunSettings, Tables
 from ..design.registry import method_entry
 from ..line import Line, Transport
 from ..linear import linearize
@@ -384,18 +385,20 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
 
     kernel = cs.kind.loop()  # the kind names its closed-loop kernel
     P = run.plant.kernel_arrays()
-    args = (run.Ts / run.substeps, np.int64(run.substeps), run.Ts, run.speed_limit,
-            run.stretch_limit, run.lc_pole, np.asarray(run.line.driven, np.int64))
-    meas = (run.meas_kind, run.meas_index, run.is_t)
+    settings = RunSettings(h=run.Ts / run.substeps, substeps=np.int64(run.substeps), Ts=run.Ts,
+                           speed_limit=run.speed_limit, stretch_limit=run.stretch_limit, lc_pole=run.lc_pole,
+                           driven=np.asarray(run.line.driven, np.int64))
+    meas = Measurements(kind=run.meas_kind, index=run.meas_index, is_tension=run.is_t)
+    tables = Tables(r=run.r, d=run.d, noise=run.noise)
+    rec = Record(X=run.X, U=run.U, HIT=run.HIT, DLAM=run.DLAM)
     if not kernel.signatures:  # first use in this process: compile, or load numba's cache, apart
         t0 = _time.perf_counter()
-        kernel(run.plant.x0.copy(), P, args, meas, tuple(a[:1] for a in (run.r, run.d, run.noise)),
-               tuple(a[:1].copy() for a in (run.X, run.U, run.HIT, run.DLAM)),
-               cs.params, tuple(a.copy() for a in cs.state), cs.feedforward)
+        kernel(run.plant.x0.copy(), P, settings, meas, Tables(*(a[:1] for a in tables)),
+               Record(*(a[:1].copy() for a in rec)), cs.params, type(cs.state)(*(a.copy() for a in cs.state)),
+               cs.feedforward)
         run.compile_time = _time.perf_counter() - t0
     x = run.plant.x0.copy()
-    last, calls = kernel(x, P, args, meas, (run.r, run.d, run.noise), (run.X, run.U, run.HIT, run.DLAM),
-                         cs.params, cs.state, cs.feedforward)
+    last, calls = kernel(x, P, settings, meas, tables, rec, cs.params, cs.state, cs.feedforward)
     run.last, run.rhs_calls = int(last), int(calls)
     hit = run.HIT[: run.last]
     finish_compiled_step(controller, cs, run.last, int(hit.any(axis=1).sum()),

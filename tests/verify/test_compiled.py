@@ -248,5 +248,8 @@ def test_kernel_arrays_share_one_layout(path, name):
     cs = compiled_step(design_controller(design.controller(name), design.line))
     plant = NonlinearPlant(design.line)
     for group in (cs.params, cs.state, cs.feedforward, plant.kernel_arrays()):
-        for a in group:
-            assert a.flags.c_contiguous and a.dtype in (np.float64, np.int64, np.bool_), (a.dtype, a.flags)
+        for field, a in zip(group._fields, group):  # named tuples: the kernels read them by name
+            if isinstance(a, np.ndarray):
+                assert a.flags.c_contiguous and a.dtype in (np.float64, np.int64, np.bool_), (field, a.dtype, a.flags)
+            else:  # a scalar the kernels type as float64: a Python float, never an int or a numpy scalar
+                assert type(a) is float, (field, type(a))

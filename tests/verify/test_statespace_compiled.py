@@ -77,7 +77,7 @@ def test_the_compiled_step_equals_the_controllers_own(kind, web):
         assert tuple(n for n, h in zip(ctrl.input_names, hit) if h) == ctrl.info.saturated
         saturated += bool(hit.any())
     assert 0 < saturated < 400
-    np.testing.assert_allclose(cs.state[0], ctrl.x, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(ctrl.x).max()))
+    np.testing.assert_allclose(cs.state.x, ctrl.x, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(ctrl.x).max()))
 
 
 @pytest.mark.parametrize("kind", ["lqr", "pi-tustin", "pi-continuous"])
@@ -125,7 +125,10 @@ def test_kernel_arrays_share_the_plants_layout():
     for kind in ("lqr", "pi-continuous"):
         cs = compiled_step(_controllers(kind, line))
         for a in cs.params + cs.state + cs.feedforward + NonlinearPlant(line).kernel_arrays():
-            assert a.flags.c_contiguous and a.dtype in (np.float64, np.int64, np.bool_), (a.dtype, a.flags)
+            if isinstance(a, np.ndarray):
+                assert a.flags.c_contiguous and a.dtype in (np.float64, np.int64, np.bool_), (a.dtype, a.flags)
+            else:
+                assert type(a) is float, type(a)
 
 
 def test_a_discrete_system_at_another_sample_time_is_refused_by_both_engines():
