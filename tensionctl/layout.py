@@ -89,10 +89,17 @@ class PlantLayout:
         """Position of the radius of roll ``roll``."""
         return self.index(Signal(SignalKind.RADIUS, roll))
 
+    @functools.cached_property
+    def _blocks(self) -> dict[SignalKind, slice]:
+        out = {}
+        for kind in STATE_KINDS:
+            at = [k for k, s in enumerate(self.signals) if s.kind is kind]
+            out[kind] = slice(at[0], at[-1] + 1) if at else slice(0, 0)
+        return out
+
     def block(self, kind: SignalKind) -> slice:
         """The contiguous block of the states of ``kind`` (empty slice if none)."""
-        at = [k for k, s in enumerate(self.signals) if s.kind is kind]
-        return slice(at[0], at[-1] + 1) if at else slice(0, 0)
+        return self._blocks[kind]
 
     def elements(self, kind: SignalKind) -> tuple[str, ...]:
         """The elements with a state of ``kind``, in order (for RADIUS: the rolls)."""

@@ -22,6 +22,7 @@ from typing import Callable, Iterator, Mapping, Sequence
 import control
 import numpy as np
 
+from .. import signals as sig
 from .. import equations as eq
 from .._kernel_types import FeedforwardArrays, contiguous
 from .._physics import LineArrays
@@ -280,14 +281,14 @@ class Controller(ABC):
             raise DesignError(f"the line has no operating point on the {MaterialKind(material).value} law the "
                               f"design uses: {exc}", "material") from None
         self.ff = Feedforward(line, self.op)
-        self.input_names = tuple(f"u_{line.rollers[i].name}" for i in line.driven)
+        self.input_names = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
         self.reference_names = tuple(
-            f"r_t_{line.spans[z.setpoint_span].name}" for z in line.zones if z.setpoint_span is not None
-        ) + ("r_v",)
+            sig.tension_reference(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None
+        ) + (sig.SPEED_REFERENCE,)
         self.u0 = np.array([self.op.torque[line.rollers[i].name] for i in line.driven])
         for name, lim, u in zip(self.input_names, self.limits, self.u0):
             if not lim > abs(u):
-                roller = name[2:]
+                roller = sig.signal(name).element
                 given = roller in settings.torque_limits
                 raise DesignError(
                     f"torque limit {lim:g} of {name} is not above its steady input {u:.4g}: the line cannot "
@@ -336,20 +337,17 @@ class Controller(ABC):
     def references_at_operating_point(self) -> np.ndarray:
         """The reference vector of the design's operating point."""
         return np.array(
-            [self.op.tension[n[4:]] for n in self.reference_names[:-1]] + [self.line.speed], float
+            [self.op.tension[sig.signal(n).element] for n in self.reference_names[:-1]] + [self.line.speed], float
         )
 
     def measurements_at_operating_point(self) -> np.ndarray:
         """The measurement vector at the operating point (current radii)."""
         vals = []
+        steady = {sig.SignalKind.TENSION: self.op.tension, sig.SignalKind.SPEED: self.op.speed,
+                  sig.SignalKind.RADIUS: self.op.radius}
         for n in self.measurement_names:
-            kind, _, element = n.partition("_")
-            if kind == "t":
-                vals.append(self.op.tension[element])
-            elif kind == "v":
-                vals.append(self.op.speed[element])
-            else:
-                vals.append(self.op.radius[element])
+            s = sig.signal(n)
+            vals.append(steady[s.kind][s.element])
         return np.array(vals, float)
 
     def _vector(self, values: Mapping[str, float] | Sequence[float] | np.ndarray, names: tuple[str, ...]) -> np.ndarray:

@@ -41,6 +41,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
+from .. import signals as sig
 from .._version import __version__
 from ..errors import LineError, LineFileError, clip, shorten
 from ..line import Line
@@ -154,8 +155,8 @@ def _pi_document(c: PIController) -> dict[str, Any]:
 
         entry: dict[str, Any] = {
             "zone": z.zone,
-            "actuated": f"u_{z.roller}",
-            "measured": ([f"t_{z.load_cell}"] if z.load_cell else []) + [f"v_{z.roller}"],
+            "actuated": sig.motor_input(z.roller),
+            "measured": ([sig.tension(z.load_cell)] if z.load_cell else []) + [sig.speed(z.roller)],
             "roll": z.roll,
             "radius_schedule_m": _f(z.radii),
             "speed_loop": gains(z.speed, "input per m/s", "input per m (per (m/s) s)"),
@@ -515,8 +516,8 @@ def _rebuild_pi(entry: _Controller, settings: PISettings, line: Line, material: 
         p = f"{path}.pi.loops[{i}]"
         roller = line.rollers[z.roller]
         span = line.spans[z.setpoint_span].name if z.setpoint_span is not None else None
-        want = {"zone": z.name, "actuated": f"u_{roller.name}",
-                "measured": ([f"t_{span}"] if span else []) + [f"v_{roller.name}"],
+        want = {"zone": z.name, "actuated": sig.motor_input(roller.name),
+                "measured": ([sig.tension(span)] if span else []) + [sig.speed(roller.name)],
                 "roll": roller.name if roller.is_roll else None}
         for key, value in want.items():
             if getattr(lp, key) != value:
@@ -590,8 +591,8 @@ def _rebuild_lqr(entry: _Controller, settings: LQRSettings, line: Line, material
         raise LineError(f"{path}.lqr.structure", f"is {entry.lqr.structure!r} but the settings give "
                         f"{settings.structure.value!r}")
     states = linearize_layout(line)
-    inputs = tuple(f"u_{line.rollers[i].name}" for i in line.driven)
-    rolls = (None, line.rollers[0].name, line.rollers[-1].name)
+    inputs = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
+    rolls = (None, line.unwind.name, line.rewind.name)
     blocks, driven = [], []
     for i, b in enumerate(entry.lqr.blocks):
         p = f"{path}.lqr.blocks[{i}]"

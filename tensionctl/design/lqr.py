@@ -23,6 +23,7 @@ import control
 import numpy as np
 import scipy.linalg
 
+from .. import signals as sig
 from .._kernel_types import LQRMemory, LQRParams, contiguous, ints, padded
 from ..signals import SignalKind, signal
 from ..line import Line
@@ -107,12 +108,13 @@ def _weights(line: Line, states, integrals, op, settings: LQRSettings, limits: n
         for j in z.spans:
             span_zone[line.spans[j].name] = line.spans[z.setpoint_span].tension
     for s in states:
-        if s.startswith("t_"):
-            dev.append(settings.tension_deviation * span_zone[s[2:]])
+        if sig.signal(s).kind is sig.SignalKind.TENSION:
+            dev.append(settings.tension_deviation * span_zone[sig.signal(s).element])
         else:
             dev.append(settings.speed_deviation * line.speed)
     for name in integrals:
-        base = settings.tension_deviation * integral_ref[name] if name.startswith("t_") else settings.speed_deviation * line.speed
+        base = (settings.tension_deviation * integral_ref[name] if sig.signal(name).kind is sig.SignalKind.TENSION
+                else settings.speed_deviation * line.speed)
         dev.append(base * settings.integral_time)
     Q = np.diag(1.0 / np.square(dev))
     R = np.diag(1.0 / np.square(settings.input_fraction * limits))
@@ -177,13 +179,13 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
     material = check_material(line, settings.material)
     Ts = settings.sample_time
     op = operating_point(line, material)
-    inputs = tuple(f"u_{line.rollers[i].name}" for i in line.driven)
+    inputs = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
     limits = dict(zip(inputs, torque_limits(line, op, settings.torque_limits)))
-    setpoint = {f"t_{line.spans[z.setpoint_span].name}": line.spans[z.setpoint_span].tension
+    setpoint = {sig.tension(line.spans[z.setpoint_span].name): line.spans[z.setpoint_span].tension
                 for z in line.zones if z.setpoint_span is not None}
     blocks, designs = [], []
     models = ModelCache(line, material)
-    master = f"v_{line.master}"
+    master = sig.speed(line.master)
     if settings.structure is Structure.CENTRALISED:
         with numerics("centralised LQR: linear model of the line"):
             model = linearize(line, "exact", material=material)
@@ -214,7 +216,7 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
                     blk = model.zones[z.name]
                     A = np.linalg.solve(blk.M, blk.C)
                     B = np.linalg.solve(blk.M, blk.B)
-                    integ = (f"t_{line.spans[z.setpoint_span].name}",) if z.setpoint_span is not None else (master,)
+                    integ = (sig.tension(line.spans[z.setpoint_span].name),) if z.setpoint_span is not None else (master,)
                     Ci = np.zeros((1, len(blk.states)))
                     Ci[0, blk.states.index(integ[0])] = 1.0
                     Aa, Ba = _augment(A, B, Ci, Ts)
@@ -273,7 +275,7 @@ class LQRController(Controller):
         self._layout = linearize_layout(line)
         names = self._layout
         self._state_index = {n: i for i, n in enumerate(names)}
-        roll_names = (line.rollers[0].name, line.rollers[-1].name)
+        roll_names = (line.unwind.name, line.rewind.name)
         self._roll_col = [None if b.roll is None else roll_names.index(b.roll) for b in blocks]
         self._x_rows = [np.array([self._state_index[s] for s in b.states], int) for b in blocks]
         self._u_rows = [np.array([self.input_names.index(u) for u in b.inputs], int) for b in blocks]
@@ -285,7 +287,7 @@ class LQRController(Controller):
 
     @property
     def measurement_names(self) -> tuple[str, ...]:
-        return self._layout + (f"R_{self.line.rollers[0].name}", f"R_{self.line.rollers[-1].name}")
+        return self._layout + (sig.radius(self.line.unwind.name), sig.radius(self.line.rewind.name))
 
     def _reset_state(self) -> None:
         self._z = np.zeros(len(getattr(self, "_integrals", ())))
@@ -304,8 +306,9 @@ class LQRController(Controller):
         v_ref = self.ff.speed_ratio * v_line
         x_ref = np.empty(len(self._layout))
         for i, name in enumerate(self._layout):
-            kind, element = name[0], name[2:]
-            x_ref[i] = t_ref[self.line.span_index(element)] if kind == "t" else v_ref[self.line.roller_index(element)]
+            s = sig.signal(name)
+            x_ref[i] = (t_ref[self.line.span_index(s.element)] if s.kind is sig.SignalKind.TENSION
+                        else v_ref[self.line.roller_index(s.element)])
         return x_ref, np.array([x_ref[self._state_index[n]] for n in self._integrals])
 
     # ------------------------------------------------------ compiled step
@@ -393,7 +396,7 @@ class LQRController(Controller):
         discrete = self.sample_time is not None if discrete is None else discrete
         if discrete and self.sample_time is None:
             raise ValueError(f"controller {self.name!r} is continuous; give discrete=False")
-        R0, Rn = (self.line.rollers[0].radius, self.line.rollers[-1].radius) if radii is None else radii
+        R0, Rn = (self.line.unwind.radius, self.line.rewind.radius) if radii is None else radii
         nx, nz, nu = len(self._layout), len(self._z), len(self.input_names)
         nr = len(self.reference_names)
         G = self._reference_map(nx, nr)
@@ -434,13 +437,14 @@ class LQRController(Controller):
         span_at = {s.name: j for j, s in enumerate(line.spans)}
         roller_at = {r.name: i for i, r in enumerate(line.rollers)}
         ref_at = {name: k for k, name in enumerate(self.reference_names)}
-        setpoint_ref = {j: ref_at[f"r_t_{line.spans[z.setpoint_span].name}"] for z in line.zones for j in z.spans}
+        setpoint_ref = {j: ref_at[sig.tension_reference(line.spans[z.setpoint_span].name)] for z in line.zones for j in z.spans}
         G = np.zeros((nx, nr))
         for i, name in enumerate(self._layout):
-            if name[0] == "t":
-                G[i, setpoint_ref[span_at[name[2:]]]] = 1.0
+            s = sig.signal(name)
+            if s.kind is sig.SignalKind.TENSION:
+                G[i, setpoint_ref[span_at[s.element]]] = 1.0
             else:
-                G[i, -1] = self.ff.speed_ratio[roller_at[name[2:]]]
+                G[i, -1] = self.ff.speed_ratio[roller_at[s.element]]
         return G
 
 
@@ -486,6 +490,6 @@ def _block_abscissa(controller: LQRController, k: int, model) -> float:
     for i, name in enumerate(b.integrals):
         Ci[i, b.states.index(name)] = 1.0
     Aa, Ba = _augment(A, B, Ci, Ts)
-    K = controller.gain_at(k, line.rollers[0].radius, line.rollers[-1].radius)
+    K = controller.gain_at(k, line.unwind.radius, line.rewind.radius)
     ev = np.linalg.eigvals(Aa - Ba @ K)
     return float(np.log(np.abs(ev).max()) / Ts) if Ts else float(ev.real.max())

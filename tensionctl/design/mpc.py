@@ -41,6 +41,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from .. import signals as sig
 from ..line import Line
 from ..linear import linearize
 from .base import Controller, DesignError, check_material, designs, numerics
@@ -127,13 +128,13 @@ class MPCController(Controller):
                 f"and Bode plots need) larger than {_DENSE_LIMIT:.0e}; shorten the horizon to at most "
                 f"{int(math.sqrt(_DENSE_LIMIT / (n * m)))}", "horizon")
         self.Ad, self.Bd = dm.Ad, dm.Bd[:, :m]
-        self._built_radii = (line.rollers[0].radius, line.rollers[-1].radius)
+        self._built_radii = (line.unwind.radius, line.rewind.radius)
         self.n, self.m = n, m
         self.x_op = np.array([model.x_op[s] for s in model.states])
         self._layout = model.states
         # tracked outputs: each zone's load cell, the master's speed
-        tracked = [f"t_{line.spans[z.setpoint_span].name}" for z in line.zones if z.setpoint_span is not None]
-        tracked.append(f"v_{line.master}")
+        tracked = [sig.tension(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None]
+        tracked.append(sig.speed(line.master))
         self.tracked = tuple(tracked)
         self.Cy = model.measurement_matrix(tracked)  # a selection of states on an elastic web
         self._y_op_tracked = np.array([self.x_op[model.states.index(name)] for name in tracked])
@@ -144,13 +145,16 @@ class MPCController(Controller):
         for z in line.zones:
             for j in z.spans:
                 zone_setpoint[line.spans[j].name] = line.spans[z.setpoint_span].tension
-        self.scale = np.array([zone_setpoint[s[2:]] if s[0] == "t" else line.speed for s in model.states])
-        ratio = np.array([self.ff.speed_ratio[line.roller_index(s[2:])] if s[0] == "v" else 1.0 for s in model.states])
-        lo = np.where([s[0] == "t" for s in model.states], settings.tension_band[0], settings.speed_band[0] * ratio)
-        hi = np.where([s[0] == "t" for s in model.states], settings.tension_band[1], settings.speed_band[1] * ratio)
+        states = [sig.signal(s) for s in model.states]
+        is_t = [s.kind is sig.SignalKind.TENSION for s in states]
+        self.scale = np.array([zone_setpoint[s.element] if t else line.speed for s, t in zip(states, is_t)])
+        ratio = np.array([self.ff.speed_ratio[line.roller_index(s.element)] if s.kind is sig.SignalKind.SPEED else 1.0
+                          for s in states])
+        lo = np.where(is_t, settings.tension_band[0], settings.speed_band[0] * ratio)
+        hi = np.where(is_t, settings.tension_band[1], settings.speed_band[1] * ratio)
         self.band = (lo, hi)  # in units of scale (absolute x / scale)
         self.Qy = np.diag(
-            [settings.tension_weight / self.scale[model.states.index(t)] ** 2 if t[0] == "t"
+            [settings.tension_weight / self.scale[model.states.index(t)] ** 2 if sig.signal(t).kind is sig.SignalKind.TENSION
              else settings.speed_weight / line.speed**2 for t in tracked]
         )
         self.Rd = np.diag(settings.input_rate_weight / self.limits**2)
@@ -270,7 +274,7 @@ class MPCController(Controller):
     # ------------------------------------------------------------ control
     @property
     def measurement_names(self) -> tuple[str, ...]:
-        return self._layout + (f"R_{self.line.rollers[0].name}", f"R_{self.line.rollers[-1].name}")
+        return self._layout + (sig.radius(self.line.unwind.name), sig.radius(self.line.rewind.name))
 
     def _reset_state(self) -> None:
         self._x_prev: np.ndarray | None = None  # last measured x̃, scaled
@@ -317,8 +321,8 @@ class MPCController(Controller):
         tol = self.settings.relinearise
         if tol is None:
             return False
-        for roll, R, built in ((self.line.rollers[0], R0, self._built_radii[0]),
-                               (self.line.rollers[-1], Rn, self._built_radii[1])):
+        for roll, R, built in ((self.line.unwind, R0, self._built_radii[0]),
+                               (self.line.rewind, Rn, self._built_radii[1])):
             if abs(R - built) > tol * (roll.full_radius - roll.core_radius):
                 return True
         return False
@@ -326,7 +330,7 @@ class MPCController(Controller):
     def _at_radii(self, R0: float, Rn: float) -> "MPCController":
         """A fresh MPC of the same settings with its model at roll radii ``(R0, Rn)`` (clamped to
         [core, full]); its ``line`` is that line."""
-        u, r = self.line.rollers[0], self.line.rollers[-1]
+        u, r = self.line.unwind, self.line.rewind
         R0 = min(max(float(R0), u.core_radius), u.full_radius)
         Rn = min(max(float(Rn), r.core_radius), r.full_radius)
         return MPCController(self.settings, self.line.with_radii({u.name: R0, r.name: Rn}), self.material)

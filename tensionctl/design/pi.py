@@ -23,6 +23,7 @@ from typing import Mapping
 import control
 import numpy as np
 
+from .. import signals as sig
 from .._kernel_types import PIMemory, PIParams, contiguous, ints, padded
 from ..line import Line
 from ..linear.build import ModelCache
@@ -114,8 +115,8 @@ class _ZoneModel:
         Minv = np.linalg.inv(blk.M)
         self.A, self.B = Minv @ blk.C, Minv @ blk.B
         self.states = blk.states
-        self.iv = blk.states.index(f"v_{line.rollers[zone.roller].name}")
-        self.it = blk.states.index(f"t_{line.spans[zone.setpoint_span].name}") if zone.setpoint_span is not None else None
+        self.iv = blk.states.index(sig.speed(line.rollers[zone.roller].name))
+        self.it = blk.states.index(sig.tension(line.spans[zone.setpoint_span].name)) if zone.setpoint_span is not None else None
 
 
 def _ss(A, B, C, Ts):
@@ -365,7 +366,7 @@ class PIController(Controller):
             raise ValueError("PI zones must be given in the line's driven-roller order")
         self._tz = [k for k, z in enumerate(zones) if z.load_cell is not None]  # tension zones, driven index
         self._ratio = self.ff.speed_ratio[list(line.driven)]
-        roll_names = (line.rollers[0].name, line.rollers[-1].name)
+        roll_names = (line.unwind.name, line.rewind.name)
         self._roll_col = [None if z.roll is None else roll_names.index(z.roll) for z in zones]
         self._tables: list | None = None  # gain schedules as arrays, built on first use
         self._reset_state()
@@ -373,9 +374,9 @@ class PIController(Controller):
     @property
     def measurement_names(self) -> tuple[str, ...]:
         return (
-            tuple(f"t_{self.zones[k].load_cell}" for k in self._tz)
-            + tuple(f"v_{z.roller}" for z in self.zones)
-            + (f"R_{self.line.rollers[0].name}", f"R_{self.line.rollers[-1].name}")
+            tuple(sig.tension(self.zones[k].load_cell) for k in self._tz)
+            + tuple(sig.speed(z.roller) for z in self.zones)
+            + (sig.radius(self.line.unwind.name), sig.radius(self.line.rewind.name))
         )
 
     def _reset_state(self) -> None:
@@ -493,7 +494,7 @@ class PIController(Controller):
         discrete = self.sample_time is not None if discrete is None else discrete
         if discrete and self.sample_time is None:
             raise ValueError(f"controller {self.name!r} is continuous; give discrete=False")
-        R0, Rn = (self.line.rollers[0].radius, self.line.rollers[-1].radius) if radii is None else radii
+        R0, Rn = (self.line.unwind.radius, self.line.rewind.radius) if radii is None else radii
         kpv, kiv, kpt, kit = self.gains_at(R0, Rn)
         T = self.sample_time if discrete else None
         nt, nd = len(self._tz), len(self.zones)

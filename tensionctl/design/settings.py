@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal, Optional, Union
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
+from .. import signals as sig
 from ..errors import LineError, LineFileError, shorten
 from ..line import Line, RollEquation, Transport
 from ..linefile import line_from_mapping, read_yaml, schema_error
@@ -401,9 +402,17 @@ def line_signals(line: Line) -> tuple[tuple[str, ...], tuple[str, ...], tuple[st
     """``(measurements, references, inputs)`` of ``line`` in the controllers' convention: every
     ``t_<span>`` and ``v_<roller>``; ``r_t_<span>`` of every tension zone and ``r_v``; ``u_<roller>``
     of every driven roller (:class:`~tensionctl.design.base.Controller`)."""
-    meas = tuple(f"t_{sp.name}" for sp in line.spans) + tuple(f"v_{r.name}" for r in line.rollers)
-    refs = tuple(f"r_t_{line.spans[z.setpoint_span].name}" for z in line.zones if z.setpoint_span is not None)
-    return meas, refs + ("r_v",), tuple(f"u_{line.rollers[i].name}" for i in line.driven)
+    meas = tuple(sig.tension(sp.name) for sp in line.spans) + tuple(sig.speed(r.name) for r in line.rollers)
+    refs = tuple(sig.tension_reference(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None)
+    return meas, refs + (sig.SPEED_REFERENCE,), tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
+
+
+def _kind(name: str) -> sig.SignalKind | None:
+    """The kind of a signal name, None for a name outside the convention (a user's typo)."""
+    try:
+        return sig.signal(name).kind
+    except ValueError:
+        return None
 
 
 def statespace_signal_problem(s: StateSpaceSettings, line: Line) -> tuple[str, str] | None:
@@ -413,10 +422,10 @@ def statespace_signal_problem(s: StateSpaceSettings, line: Line) -> tuple[str, s
     meas, refs, outs = line_signals(line)
     for j, name in enumerate(s.inputs):
         if name not in meas and name not in refs:
-            hint = " (the roll radii feed the feed-forward only)" if name.startswith("R_") else ""
+            hint = " (the roll radii feed the feed-forward only)" if _kind(name) is sig.SignalKind.RADIUS else ""
             return f"inputs[{j}]", (f"no signal {name!r} on this line{hint}; inputs are measurements t_<span> "
-                                    f"({', '.join(m for m in meas if m[0] == 't')}), v_<roller> "
-                                    f"({', '.join(m for m in meas if m[0] == 'v')}) and the references "
+                                    f"({', '.join(m for m in meas if _kind(m) is sig.SignalKind.TENSION)}), v_<roller> "
+                                    f"({', '.join(m for m in meas if _kind(m) is sig.SignalKind.SPEED)}) and the references "
                                     f"{', '.join(refs)}")
     missing = [r for r in refs if r not in s.inputs]
     if missing:

@@ -38,6 +38,7 @@ import numpy as np
 import scipy.signal
 from pydantic import ValidationError
 
+from .. import signals as sig
 from .._kernel_types import StateSpaceMemory, StateSpaceParams, contiguous
 from ..line import Line
 from .base import Controller, DesignError, check_material, designs, numerics
@@ -163,7 +164,7 @@ class StateSpaceController(Controller):
     # ------------------------------------------------------------------ the law
     @property
     def measurement_names(self) -> tuple[str, ...]:
-        return self._meas + (f"R_{self.line.rollers[0].name}", f"R_{self.line.rollers[-1].name}")
+        return self._meas + (sig.radius(self.line.unwind.name), sig.radius(self.line.rewind.name))
 
     def _reset_state(self) -> None:
         self.x = np.zeros(self.A.shape[0])

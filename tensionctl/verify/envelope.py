@@ -128,7 +128,7 @@ def roll_radii(line: Line, points: int) -> list[tuple[float, float]]:
     """``points`` (unwind, rewind) radius pairs over a roll: the unwind from as full to as empty
     as the web on both rolls allows, the rewind holding the rest (conserved wound area,
     ``R_u² - r_u² + R_r² - r_r²`` constant); the file's radii alone if ``points`` is 1."""
-    u, r = line.rollers[0], line.rollers[-1]
+    u, r = line.unwind, line.rewind
     if points <= 1:
         return [(u.radius, r.radius)]
     area = u.radius**2 - u.core_radius**2 + r.radius**2 - r.core_radius**2  # / pi
@@ -171,7 +171,7 @@ def _perturbed(line: Line, factors: dict[str, float]) -> Line:
 
 def envelope_points(line: Line, env: EnvelopeSettings) -> list[EnvelopePoint]:
     """Every point of the envelope (radii × speeds × parameter points), the line as written first."""
-    nominal_radii = (line.rollers[0].radius, line.rollers[-1].radius)
+    nominal_radii = (line.unwind.radius, line.rewind.radius)
     radii = roll_radii(line, env.radii)
     if env.radii > 1:
         radii = [nominal_radii] + [p for p in radii if not np.allclose(p, nominal_radii, rtol=1e-12, atol=0)]
@@ -180,7 +180,7 @@ def envelope_points(line: Line, env: EnvelopeSettings) -> list[EnvelopePoint]:
         params = [{}] + params  # the nominal parameters too, not only the corners
     speeds = sorted(env.speeds, key=lambda s: s != 1.0)
     out = []
-    names = (line.rollers[0].name, line.rollers[-1].name)
+    names = (line.unwind.name, line.rewind.name)
     for (Ru, Rr), s, factors in itertools.product(radii, speeds, params):
         ln = line.with_radii({names[0]: Ru, names[1]: Rr}) if (Ru, Rr) != nominal_radii else line
         ln = _perturbed(ln, factors)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import signals as sig
 from .. import _json
 from ..design.base import Controller
 from ..line import Line
@@ -118,7 +119,7 @@ def zone_metrics(res: SimulationResult, line: Line, controller: Controller) -> d
         if z.setpoint_span is None:
             continue
         s = line.spans[z.setpoint_span].name
-        y, r = res.signals[f"t_{s}"], res.signals[f"r_t_{s}"]
+        y, r = res.signals[sig.tension(s)], res.signals[sig.tension_reference(s)]
         err = y - r
         m = {
             "iae": float(np.sum(np.abs(err)) * dt),
@@ -142,11 +143,11 @@ def zone_metrics(res: SimulationResult, line: Line, controller: Controller) -> d
                 m["settling_time"] = float((outside[-1] + 1) * dt if outside.size else 0.0)
                 if outside.size and outside[-1] == len(seg) - 1:
                     m["settling_time"] = math.inf
-        u = res.signals[f"u_{line.rollers[z.roller].name}"]
+        u = res.signals[sig.motor_input(line.rollers[z.roller].name)]
         m["peak_torque"] = float(np.max(np.abs(u)))
         if all(f"e_{line.spans[j].name}" in res.signals for j in z.spans):
             ratios = [np.max(np.abs(res.signals[f"e_{line.spans[j].name}"])
-                             / np.maximum(res.signals[f"t_{line.spans[j].name}"], 1e-12)) for j in z.spans]
+                             / np.maximum(res.signals[sig.tension(line.spans[j].name)], 1e-12)) for j in z.spans]
             m["elastodynamic_ratio"] = float(max(ratios))
         else:  # linear-model runs carry no elastodynamic term
             m["elastodynamic_ratio"] = math.nan

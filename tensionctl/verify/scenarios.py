@@ -181,10 +181,10 @@ def builtin_scenario(kind: ScenarioKind | str, line: Line, duration: float | Non
         return Scenario("speed-ramp", _length(10.0), speed_changes=(Ramp(1.0, 3.0, dv), Ramp(5.0, 7.0, -dv)))
     if kind is ScenarioKind.TORQUE_DISTURBANCE:
         m = line.master_index
-        target = next((r.name for r in line.rollers[m + 1 :] if r.is_driven), line.rollers[0].name)
+        target = next((r.name for r in line.rollers[m + 1 :] if r.is_driven), line.unwind.name)
         return Scenario("torque-disturbance", _length(6.0), torque_disturbances={target: (Step(1.0, 0.1),)})
     if kind is ScenarioKind.RUN_DOWN:
-        u = line.rollers[0]
+        u = line.unwind
         start = u.core_radius + 0.1 * (u.full_radius - u.core_radius)
         return Scenario("run-down", _length(20.0), radii={u.name: start})
     if kind is ScenarioKind.LARGE_STRAIN:

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import signals as sig
 from ..design.base import Controller
 from .._kernel_types import Measurements, Record, RunSettings, Tables
 from ..design.registry import method_entry
@@ -350,13 +351,14 @@ def simulate(
     rollers = tuple(r.name for r in line.rollers)
     meas_names = controller.measurement_names
     kind, index = _measurement_index(plant, meas_names)
-    noise_std = np.array([scenario.noise.get(m[0], 0.0) if m[0] in "tv" else 0.0 for m in meas_names])
+    noise_std = np.array([scenario.noise.get(k.value, 0.0) if k in (sig.SignalKind.TENSION, sig.SignalKind.SPEED)
+                          else 0.0 for k in (sig.signal(m).kind for m in meas_names)])
     times = np.arange(n) * Ts
     r_t, r_v, d = scenario.tables(times, tuple(tracked), base_t, line.speed, rollers)
     noise = (noise_std * np.random.default_rng(scenario.seed).standard_normal((n, len(meas_names)))
              if np.any(noise_std) else np.zeros((0, len(meas_names))))
     run = _Run(line, plant, Ts, int(substeps), n, tracked, kind, index,
-               np.array([m[0] == "t" for m in meas_names]),
+               np.array([sig.signal(m).kind is sig.SignalKind.TENSION for m in meas_names]),
                math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0,
                np.column_stack([r_t, r_v]), d, noise, 10 * line.speed + 10,
                float(plant.law.stretch(100 * (max(base_t.values()) if base_t else 1.0))))
@@ -436,18 +438,18 @@ def _run_python(run: _Run, controller: Controller) -> None:
         if controller.info.status not in ("ok", "solved", "solved inaccurate"):
             run.controller_events.append((k, f"{controller.name}: {controller.info.status}"))
         if k == run.n - 1:
-            run.DLAM[k] = plant.rhs(t, x, u, run.d[k])[plant._lam]
+            run.DLAM[k] = plant.rhs(t, x, u, run.d[k])[plant.layout.block(sig.SignalKind.STRETCH)]
             run.rhs_calls += 1
             break
         x, k1 = _rk4(lambda z: plant.rhs(t, z, u, run.d[k]), x, h, run.substeps)
-        run.DLAM[k] = k1[plant._lam]
+        run.DLAM[k] = k1[plant.layout.block(sig.SignalKind.STRETCH)]
         run.rhs_calls += 4 * run.substeps
 
 
 def _events(run: _Run, controller: Controller) -> tuple[list[Event], str]:
     """Events and status from the record, in the order a step-by-step loop meets them."""
     line, Ts, last = run.line, run.Ts, run.last
-    lam = run.X[:last, run.plant._lam]
+    lam = run.X[:last, run.plant.layout.block(sig.SignalKind.STRETCH)]
     slack = lam < 1.0
     prev = np.vstack([np.zeros((1, line.n_spans), bool), slack[:-1]]) if last else slack
     found: list[tuple[int, int, int, Event]] = []
@@ -474,18 +476,17 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
             wall: float) -> SimulationResult:
     line, plant, last = run.line, run.plant, run.last
     X = run.X[:last].T.copy()  # one row per state: every signal below is a contiguous row
-    lam = X[plant._lam]
+    lam = X[plant.layout.block(sig.SignalKind.STRETCH)]
     # what acts on the rollers and what the load cells read (on a damped web law(λ) + c λ̇/λ)
     tens = np.asarray(plant.tensions(run.X[:last]), float).T.reshape(lam.shape)
     U, r = run.U[:last].T.copy(), run.r[:last].T.copy()
     ed = elastodynamic_term(line, lam, run.DLAM[:last].T, run.Ts)
-    out: dict[str, np.ndarray] = {f"t_{s.name}": tens[j] for j, s in enumerate(line.spans)}
-    out.update({f"v_{name}": X[i] for i, name in enumerate(rollers)})
+    out: dict[str, np.ndarray] = {sig.tension(s.name): tens[j] for j, s in enumerate(line.spans)}
+    out.update({sig.speed(name): X[i] for i, name in enumerate(rollers)})
     out.update({nm: U[a] for a, nm in enumerate(controller.input_names)})
-    out[f"R_{line.rollers[0].name}"] = X[-2]
-    out[f"R_{line.rollers[-1].name}"] = X[-1]
-    out.update({f"r_t_{s}": r[k] for k, s in enumerate(run.tracked)})
-    out["r_v"] = r[-1]
+    out.update({sig.radius(r.name): X[plant.layout.radius(r.name)] for r in line.rolls})
+    out.update({sig.tension_reference(s): r[k] for k, s in enumerate(run.tracked)})
+    out[sig.SPEED_REFERENCE] = r[-1]
     out.update({f"e_{s.name}": ed[j] for j, s in enumerate(line.spans)})
     events, status = _events(run, controller)
     res = SimulationResult(
@@ -523,17 +524,20 @@ def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[n
     """``(kind, index)`` of each measurement: kind 0 span tension, 1 roller speed, 2 roll radius
     (index 0 unwind, 1 rewind)."""
     kind, index = [], []
+    rolls = [r.name for r in plant.line.rolls]
     for nm in names:
-        k, _, element = nm.partition("_")
-        if k == "t":
+        s = sig.signal(nm)
+        if s.kind is sig.SignalKind.TENSION:
             kind.append(0)
-            index.append(plant.line.span_index(element))
-        elif k == "v":
+            index.append(plant.line.span_index(s.element))
+        elif s.kind is sig.SignalKind.SPEED:
             kind.append(1)
-            index.append(plant.line.roller_index(element))
-        else:
+            index.append(plant.line.roller_index(s.element))
+        elif s.kind is sig.SignalKind.RADIUS:
             kind.append(2)
-            index.append(0 if element == plant.line.rollers[0].name else 1)
+            index.append(rolls.index(s.element))
+        else:
+            raise ValueError(f"{nm!r} is not a measurement (t_<span>, v_<roller>, R_<roll>)")
     return np.array(kind, np.int64), np.array(index, np.int64)
 
 
@@ -561,21 +565,24 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
     rollers = tuple(r.name for r in line.rollers)
     names = controller.measurement_names
     col = {s: k for k, s in enumerate(model.states)}
-    R = np.array([line.rollers[0].radius, line.rollers[-1].radius])
-    pick = [col[nm] if nm[0] in "tv" else None for nm in names]
-    radius_of = [0 if nm[2:] == line.rollers[0].name else 1 for nm in names]
+    R = np.array([line.unwind.radius, line.rewind.radius])
+    meas = [sig.signal(nm) for nm in names]
+    in_model = [s.kind in (sig.SignalKind.TENSION, sig.SignalKind.SPEED) for s in meas]
+    pick = [col[nm] if m else None for nm, m in zip(names, in_model)]
+    rolls = [r.name for r in line.rolls]
+    radius_of = [rolls.index(s.element) if s.kind is sig.SignalKind.RADIUS else 0 for s in meas]
     rng = np.random.default_rng(scenario.seed)
-    noise = np.array([scenario.noise.get(nm[0], 0.0) if nm[0] in "tv" else 0.0 for nm in names])
-    is_t = np.array([nm[0] == "t" for nm in names])
+    noise = np.array([scenario.noise.get(s.kind.value, 0.0) if m else 0.0 for s, m in zip(meas, in_model)])
+    is_t = np.array([s.kind is sig.SignalKind.TENSION for s in meas])
     lc_pole = math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0
     y_filt = None
     x = np.zeros(model.n_states)
-    out = {f"t_{s.name}": np.zeros(n) for s in line.spans}
-    out.update({f"v_{r}": np.zeros(n) for r in rollers})
+    out = {sig.tension(s.name): np.zeros(n) for s in line.spans}
+    out.update({sig.speed(r): np.zeros(n) for r in rollers})
     out.update({nm: np.zeros(n) for nm in controller.input_names})
-    out.update({f"R_{line.rollers[i].name}": np.full(n, R[k]) for k, i in enumerate(line.iter_rolls())})
-    out.update({f"r_t_{s}": np.zeros(n) for s in tracked})
-    out["r_v"] = np.zeros(n)
+    out.update({sig.radius(r.name): np.full(n, R[k]) for k, r in enumerate(line.rolls)})
+    out.update({sig.tension_reference(s): np.zeros(n) for s in tracked})
+    out[sig.SPEED_REFERENCE] = np.zeros(n)
     events: list[Event] = []
     slack_now = np.zeros(line.n_spans, bool)
     controller.reset()
@@ -592,20 +599,20 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
         r = np.array([ref_t[s] for s in tracked] + [ref_v])
         u = controller.step(y, r, dt=Ts)
         d = scenario.disturbance(t, rollers)
-        tens = np.array([xa[col[f"t_{s.name}"]] for s in line.spans])
+        tens = np.array([xa[col[sig.tension(s.name)]] for s in line.spans])
         slack = tens <= 0
         for j in np.nonzero(slack & ~slack_now)[0]:
             events.append(Event(t, "slack", f"span {line.spans[j].name}: linear-model tension <= 0"))
         slack_now = slack
         for s in line.spans:
-            out[f"t_{s.name}"][k] = xa[col[f"t_{s.name}"]]
+            out[sig.tension(s.name)][k] = xa[col[sig.tension(s.name)]]
         for rname in rollers:
-            out[f"v_{rname}"][k] = xa[col[f"v_{rname}"]]
+            out[sig.speed(rname)][k] = xa[col[sig.speed(rname)]]
         for j, nm in enumerate(controller.input_names):
             out[nm][k] = u[j]
         for s in tracked:
-            out[f"r_t_{s}"][k] = ref_t[s]
-        out["r_v"][k] = ref_v
+            out[sig.tension_reference(s)][k] = ref_t[s]
+        out[sig.SPEED_REFERENCE][k] = ref_v
         x = dm.Ad @ x + dm.Bd[:, :m] @ (u - u_op) + dm.Bd[:, m:] @ d
     res = SimulationResult(
         np.arange(n) * Ts, out, "slack" if events else "ok", events,
