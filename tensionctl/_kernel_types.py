@@ -114,9 +114,16 @@ class PIMemory(NamedTuple):
     tf: np.ndarray       #: (nt,) load-cell filter states
     rf: np.ndarray       #: (nt,) prefilter states
     mem: np.ndarray      #: (2,) last speed reference (nan at start), 1 before the first step
-    work: np.ndarray     #: (8, max(nt, nd, 1)) scratch
-    t_work: np.ndarray   #: (n_spans,) scratch
     poles: np.ndarray    #: (nt, 6) the filter poles of the last cut-offs and step (nan at start)
+    t_work: np.ndarray   #: (n_spans,) scratch
+    dv: np.ndarray       #: (nd,) scratch: each zone's speed trim from its tension loop
+    kpv: np.ndarray      #: (nd,) scratch: scheduled speed-loop gains
+    kiv: np.ndarray      #: (nd,)
+    e_v: np.ndarray      #: (nd,) scratch: speed errors
+    push: np.ndarray     #: (nd,) scratch: sign of each clipped input's excess
+    e_t: np.ndarray      #: (nt,) scratch: tension errors
+    kpt: np.ndarray      #: (nt,) scratch: scheduled tension-loop gains
+    kit: np.ndarray      #: (nt,)
 
 
 class LQRParams(NamedTuple):

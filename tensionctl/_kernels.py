@@ -174,18 +174,19 @@ def _sign(a: float) -> float:
 
 
 @njit(inline=True)
-def _where(radii: np.ndarray, npts: int, R: float) -> tuple:
-    """``(k, w, exact)`` of :func:`tensionctl.design.base.interpolate` on ``radii[:npts]``:
-    the value is ``v[k]`` if ``exact`` else ``v[k] + w (v[k+1] - v[k])``."""
-    if npts == 1 or R <= radii[0]:
+def _where(radii: np.ndarray, row: int, npts: int, R: float) -> tuple:
+    """``(k, w, exact)`` of :func:`tensionctl.design.base.interpolate` on ``radii[row, :npts]``:
+    the value is ``v[k]`` if ``exact`` else ``v[k] + w (v[k+1] - v[k])``.  The table and its row,
+    not a view of the row."""
+    if npts == 1 or R <= radii[row, 0]:
         return 0, 0.0, True
-    if R >= radii[npts - 1]:
+    if R >= radii[row, npts - 1]:
         return npts - 1, 0.0, True
     k = 0
-    while radii[k] < R:  # searchsorted (left)
+    while radii[row, k] < R:  # searchsorted (left)
         k += 1
     k = min(k - 1, npts - 2)
-    return k, (R - radii[k]) / (radii[k + 1] - radii[k]), False
+    return k, (R - radii[row, k]) / (radii[row, k + 1] - radii[row, k]), False
 
 
 @njit(inline=True)
@@ -281,11 +282,12 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
     (updated in place), ``FF`` the feed-forward; writes ``u`` and ``hit``."""
     tz, ratio, col, npts, radii, kv, kt = C.tz, C.ratio, C.col, C.npts, C.radii, C.kv, C.kt
     tcut, rcut, limits = C.tcut, C.rcut, C.limits
-    It, Iv, tf, rf, mem, work, poles = S.It, S.Iv, S.tf, S.rf, S.mem, S.work, S.poles
+    It, Iv, tf, rf, mem, poles = S.It, S.Iv, S.tf, S.rf, S.mem, S.poles
     nt, nd = tz.shape[0], ratio.shape[0]
     R0, Rn = y[nt + nd], y[nt + nd + 1]
     v_line = r[nt]
-    dv, kpv, push, e_t, kpt, kit, kiv, e_v = work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7]
+    dv, kpv, kiv, e_v, push = S.dv, S.kpv, S.kiv, S.e_v, S.push  # scratch
+    e_t, kpt, kit = S.e_t, S.kpt, S.kit
     for a in range(nd):
         dv[a] = 0.0
     first = mem[1] != 0.0
@@ -293,7 +295,7 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
         zi = tz[k]
         n = npts[zi]
         R = _radius(col[zi], radii[zi, 0], R0, Rn)
-        j, w, exact = _where(radii[zi], n, R)
+        j, w, exact = _where(radii, zi, n, R)
         j1 = min(j + 1, n - 1)
         kpt[k] = _at(kt[k, j, 0], kt[k, j1, 0], w, exact)
         kit[k] = _at(kt[k, j, 1], kt[k, j1, 1], w, exact)
@@ -314,7 +316,7 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
     for a in range(nd):
         n = npts[a]
         R = _radius(col[a], radii[a, 0], R0, Rn)
-        j, w, exact = _where(radii[a], n, R)
+        j, w, exact = _where(radii, a, n, R)
         j1 = min(j + 1, n - 1)
         kpv[a] = _at(kv[a, j, 0], kv[a, j1, 0], w, exact)
         kiv[a] = _at(kv[a, j, 1], kv[a, j1, 1], w, exact)
@@ -368,7 +370,7 @@ def lqr_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tu
         e_int[q] = dev[int_state[q]]
     for b in range(bns.shape[0]):
         n = npts[b]
-        j, w, exact = _where(radii[b], n, _radius(col[b], radii[b, 0], R0, Rn))
+        j, w, exact = _where(radii, b, n, _radius(col[b], radii[b, 0], R0, Rn))
         j1 = min(j + 1, n - 1)
         ns, ni = bns[b], bni[b]
         for a in range(bnu[b]):
@@ -383,7 +385,7 @@ def lqr_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tu
     _saturate(u, limits, hit, push)
     for b in range(bns.shape[0]):  # anti-windup: hold an integral that would push a clipped input further
         n = npts[b]
-        j, w, exact = _where(radii[b], n, _radius(col[b], radii[b, 0], R0, Rn))
+        j, w, exact = _where(radii, b, n, _radius(col[b], radii[b, 0], R0, Rn))
         j1 = min(j + 1, n - 1)
         ns = bns[b]
         for c in range(bni[b]):

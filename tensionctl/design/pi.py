@@ -447,8 +447,9 @@ class PIController(Controller):
                          tf=np.zeros(nt) if first else self._tf.copy(), rf=np.zeros(nt) if first else self._rf.copy(),
                          mem=np.array([math.nan if self._last_v_ref is None else self._last_v_ref,
                                        1.0 if first else 0.0]),
-                         work=np.zeros((8, max(nt, nd, 1))), t_work=np.zeros(self.line.n_spans),
-                         poles=np.full((nt, 6), math.nan))
+                         poles=np.full((nt, 6), math.nan), t_work=np.zeros(self.line.n_spans),
+                         dv=np.zeros(nd), kpv=np.zeros(nd), kiv=np.zeros(nd), e_v=np.zeros(nd), push=np.zeros(nd),
+                         e_t=np.zeros(nt), kpt=np.zeros(nt), kit=np.zeros(nt))
         return contiguous(params), contiguous(state)
 
     def restore_kernel_memory(self, S: PIMemory) -> np.ndarray:
