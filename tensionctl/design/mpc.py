@@ -23,15 +23,31 @@ QP over the horizon N (decision vector ``[x̃_1..x̃_N, ũ_0..ũ_{N-1}, ε]``)::
          band_lo - ε ≤ x / scale ≤ band_hi + ε   (soft: every span tension and roller speed)
          ε ≥ 0
 
-The constraint matrix and Hessian are built once; each step writes only the vectors that change
-into preallocated buffers (the equality right-hand side from x̃_0 and d̂, the linear cost from the
-reference and the last input), passes them to OSQP in one update and warm-starts: from the previous
-solution shifted one step along the horizon (primal and dual) when the state moved as that plan
-predicted, else from the previous solution as it is (see :meth:`MPCController._warm_start`).
+There are no bounds on the input's rate of change (it is weighed in the cost only).
+
+Two solvers (``solver``), the same QP:
+
+* ``daqp`` (default): the states are eliminated with the prediction matrices
+  (``X = F_x x̃_0 + F_d d̂ + H U``, :func:`prediction_matrices`), leaving the inputs and the slacks
+  as variables (:class:`CondensedQP`). Each step first tests whether the last step's active set
+  is still optimal (its KKT system, affine in the step's data, solved with precomputed matrices:
+  every inactive constraint holds and every active one's multiplier has the right sign; without
+  an active band or torque limit this is the unconstrained law's region); if not, DAQP (a dual
+  active-set solver) solves the condensed QP hot-started from its last active set. Either way
+  the answer is a KKT point of the QP, exact to rounding.
+* ``osqp``: the sparse QP above, solved by OSQP (ADMM) to its tolerance ``eps``. The constraint
+  matrix and Hessian are built once; each step writes only the vectors that change into
+  preallocated buffers (the equality right-hand side from x̃_0 and d̂, the linear cost from the
+  reference and the last input), passes them to OSQP in one update and warm-starts: from the
+  previous solution shifted one step along the horizon (primal and dual) when the state moved
+  as that plan predicted, else from the previous solution as it is (see
+  :meth:`MPCController._warm_start`).
 """
 
 from __future__ import annotations
 
+import functools
+import importlib.util
 import math
 import time
 from dataclasses import dataclass
@@ -46,9 +62,9 @@ from ..line import Line
 from ..linear import linearize
 from .base import Controller, DesignError, check_material, designs, numerics
 from .lqr import measurement_map
-from .settings import MPCSettings
+from .settings import MPCSettings, MPCSolver
 
-__all__ = ["MPCController", "design_mpc", "MPCPrediction", "cvxpy_problem"]
+__all__ = ["MPCController", "design_mpc", "MPCPrediction", "cvxpy_problem", "CondensedQP", "prediction_matrices"]
 
 _CHECK_TERMINATION = 5
 """OSQP evaluates its termination criteria (same ``eps_abs``/``eps_rel``) every this many
@@ -73,6 +89,330 @@ def _shift_index(blocks: int, width: int) -> np.ndarray:
     return np.concatenate([idx[1:], idx[-1:]]).ravel()
 
 
+_CONDENSED_LIMIT = 2e7
+"""Most entries of the condensed QP's dense constraint matrix (rows × variables, 160 MB) for
+``solver: daqp``; a larger problem is refused at design time, naming ``solver`` (``osqp`` keeps
+the states and stays sparse) and the horizon that fits."""
+
+_REGION_LIMIT = 2e9
+"""Most multiply-adds (rows² × variables) spent forming the matrix ``W = A H⁻¹ A'`` of the
+active-set test (:class:`CondensedQP`); above it DAQP solves every step (still exact)."""
+
+_PRIMAL_TOL = 1e-9
+"""Largest violation of a constraint that the active-set test and DAQP accept (scaled units:
+fractions of a torque limit, of a tension setpoint or of the line speed)."""
+
+_DUAL_TOL = 1e-10
+"""Largest multiplier of the wrong sign the active-set test accepts (DAQP's own is 1e-12)."""
+
+_REGIONS = 16
+"""Active sets whose KKT matrices :class:`CondensedQP` keeps (the most recently used)."""
+
+_DAQP_STATUS = {1: "solved", 2: "solved", -1: "primal infeasible", -2: "cycling", -3: "unbounded",
+                -4: "maximum iterations reached", -5: "non-convex", -6: "overdetermined initial active set"}
+"""DAQP's exit flags in OSQP's words (``solved`` is what the simulator counts as success)."""
+
+
+def prediction_matrices(A: np.ndarray, B: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stacked predictions of ``x_{k+1} = A x_k + B u_k + d`` over ``horizon`` steps.
+
+    Returns ``(Fx, Fd, H)`` with ``[x_1; ..; x_N] = Fx x_0 + Fd d + H [u_0; ..; u_{N-1}]``:
+    block ``k`` of ``Fx`` is ``A^{k+1}``, of ``Fd`` is ``Σ_{j≤k} A^j``, and block ``(k, j)`` of
+    ``H`` is ``A^{k-j} B`` for ``j ≤ k`` (zero above the diagonal).
+    """
+    n, m = B.shape
+    N = horizon
+    Fx, Fd = np.empty((N * n, n)), np.empty((N * n, n))
+    col = np.empty((N * n, m))  # A^k B, k = 0..N-1
+    power, total, AkB = np.eye(n), np.zeros((n, n)), B
+    for k in range(N):
+        total = total + power
+        col[k * n : (k + 1) * n] = AkB
+        power = A @ power
+        Fx[k * n : (k + 1) * n] = power
+        Fd[k * n : (k + 1) * n] = total
+        AkB = A @ AkB
+    H = np.zeros((N * n, N * m))
+    for j in range(N):
+        H[j * n :, j * m : (j + 1) * m] = col[: (N - j) * n]
+    return Fx, Fd, H
+
+
+def _region_test(MaT, ma, p, rows, bound, side, inv, WT, rlo, rhi, ZuT, zu, HAT, ptol, dtol, a, r, lam, z):  # pragma: no cover
+    """Whether the active set of a :class:`_Region` is optimal for data ``p``; the solution in
+    ``z`` if so (``a``, ``r``, ``lam`` are work arrays). The matrices come transposed (``MaT`` is
+    ``Ma'``), so that every product is a sum of contiguous rows (vectorised without reordering
+    any sum). Plain Python, compiled with numba by :func:`_region_kernel`; the same arithmetic as
+    :meth:`CondensedQP._test_numpy`."""
+    n_p, nr = MaT.shape
+    a[:] = ma
+    for j in range(n_p):
+        pj = p[j]
+        for i in range(nr):
+            a[i] += MaT[j, i] * pj
+    nS = rows.shape[0]
+    for k in range(nS):
+        r[k] = a[rows[k]] - bound[k]
+    for k in range(nS):
+        acc = 0.0
+        for j in range(nS):
+            acc += inv[k, j] * r[j]
+        lam[k] = acc
+        if side[k] * acc < -dtol:
+            return False
+    for k in range(nS):
+        lk = lam[k]
+        for i in range(nr):
+            a[i] -= WT[k, i] * lk
+    for i in range(nr):
+        if not (a[i] >= rlo[i] - ptol and a[i] <= rhi[i] + ptol):
+            return False
+    nz = z.shape[0]
+    z[:] = zu
+    for j in range(n_p):
+        pj = p[j]
+        for i in range(nz):
+            z[i] += ZuT[j, i] * pj
+    for k in range(nS):
+        lk = lam[k]
+        for i in range(nz):
+            z[i] -= HAT[k, i] * lk
+    return True
+
+
+@functools.cache
+def _region_kernel():
+    """:func:`_region_test` compiled (numba, cached on disk), or None without numba."""
+    from .. import _jit
+
+    return _jit.njit(_region_test) if _jit.available() else None
+
+
+@dataclass(frozen=True)
+class _Region:
+    """An active set's KKT system in the step's data ``p`` (see :class:`CondensedQP`)."""
+
+    rows: np.ndarray  # active constraints (indices into the rows of A_all)
+    bound: np.ndarray  # the bound each holds at (constant: rlo or rhi)
+    side: np.ndarray  # +1 upper bound active (multiplier ≥ 0), -1 lower (≤ 0)
+    inv: np.ndarray  # (W_SS)⁻¹
+    WT: np.ndarray  # W[S, :] = W[:, S]': every row's response to the multipliers
+    HAT: np.ndarray  # (A_all H⁻¹)[S, :]: the solution's response to them
+
+
+class CondensedQP:
+    """The MPC's QP with the states eliminated, solved exactly (``solver: daqp``).
+
+    Variables ``z = [ũ_0..ũ_{N-1}, ε]`` (scaled); the step's data ``p = [x̃_0, d̂, ũ_{-1}, ỹ_ref]``.
+    The predicted states are ``X = C p + H U`` (:func:`prediction_matrices`; ``C = [Fx Fd 0 0]``),
+    so the QP of :class:`MPCController` becomes::
+
+        min ½ z' Hc z + (G p + g)' z
+        s.t. z_lo ≤ z ≤ z_hi                       (torque limits; ε ≥ 0)
+             band_lo ≤ C p + H U + E ε              (for every state and step; E stacks identities)
+                       C p + H U - E ε ≤ band_hi
+
+    with ``Hc = blockdiag(H' P_X H + P_U, P_ε)`` and ``G p + g`` the linear cost with the
+    prediction substituted: the same minimiser as the sparse QP (the cost differs by a constant).
+    All constraints together are ``rlo ≤ A_all z + C_all p ≤ rhi`` (``A_all = [I; H E; H -E]``).
+
+    Each step first tests the last active set ``S`` (at start, ``ε ≥ 0`` alone: the unconstrained
+    law): its KKT system gives ``λ = W_SS⁻¹ (a_S(p) - b_S)`` and ``z = z_u(p) - (H⁻¹ A')_S λ``
+    with ``W = A_all Hc⁻¹ A_all'`` and ``a(p) = A_all z_u(p) + C_all p`` (``z_u`` the
+    unconstrained minimiser), all precomputed; when every constraint holds (to
+    :data:`_PRIMAL_TOL`) and every multiplier has its sign (to :data:`_DUAL_TOL`), ``z`` is the
+    QP's solution (the KKT conditions of a strictly convex QP). Otherwise DAQP solves the QP
+    hot-started from its last working set, and its active set becomes the next one tested (its
+    KKT matrices kept for the :data:`_REGIONS` most recent sets).
+    """
+
+    def __init__(self, ctrl: "MPCController") -> None:
+        import daqp
+
+        n, m, N = ctrl.n, ctrl.m, ctrl.horizon
+        nX, nU, nE = ctrl._sizes
+        ny = len(ctrl.tracked)
+        self.n, self.m, self.N, self.nz = n, m, N, nU + nE
+        Fx, Fd, H = prediction_matrices(ctrl.As, ctrl.Bs, N)
+        self.H = H
+        n_p = 2 * n + m + ny
+        self.C = np.zeros((nX, n_p))  # predicted states' dependence on p
+        self.C[:, :n], self.C[:, n : 2 * n] = Fx, Fd
+        # cost of the sparse QP: ½ X' PX X + ½ U' PU U + ½ ε' Pε ε + qX' X + qU' U + ρ Σ ε
+        Px = ctrl.Cy_s.T @ ctrl.Qy @ ctrl.Cy_s  # one stage's block of P_X is 2 Px
+        PXH = np.einsum("ij,kjl->kil", 2.0 * Px, H.reshape(N, n, nU)).reshape(nX, nU)
+        PU = ctrl.P_qp[nX : nX + nU, nX : nX + nU].toarray()
+        PE = ctrl.P_qp[nX + nU :, nX + nU :].toarray()
+        Huu = H.T @ PXH + PU
+        Hc = np.zeros((self.nz, self.nz))
+        Hc[:nU, :nU] = 0.5 * (Huu + Huu.T)
+        Hc[nU:, nU:] = PE
+        self.Hc = Hc
+        QX = np.zeros((nX, n_p))  # q_X = tile(ref_gain @ y_ref)
+        QX[:, 2 * n + m :] = np.tile(ctrl._ref_gain, (N, 1))
+        QU = np.zeros((nU, n_p))  # q of ũ_0 = rate_gain @ ũ_{-1}
+        QU[:m, 2 * n : 2 * n + m] = ctrl._rate_gain
+        PX_C = np.einsum("ij,kjl->kil", 2.0 * Px, self.C.reshape(N, n, n_p)).reshape(nX, n_p)
+        self.G = np.zeros((self.nz, n_p))
+        self.G[:nU] = H.T @ (PX_C + QX) + QU
+        self.g = np.concatenate([np.zeros(nU), ctrl._q_eps])
+        # constraints
+        E = np.tile(np.eye(n), (N, 1))
+        self.A_band = np.vstack([np.hstack([H, E]), np.hstack([H, -E])])
+        lo, hi = ctrl.band
+        off = ctrl.x_op / ctrl.scale
+        self.z_lo = np.concatenate([ctrl._l_fixed[nX : nX + nU], np.zeros(nE)])
+        self.z_hi = np.concatenate([ctrl._u_fixed[nX : nX + nU], np.full(nE, np.inf)])
+        self.band_lo, self.band_hi = np.tile(lo - off, N), np.tile(hi - off, N)
+        self.rlo = np.concatenate([self.z_lo, self.band_lo, np.full(nX, -np.inf)])
+        self.rhi = np.concatenate([self.z_hi, np.full(nX, np.inf), self.band_hi])
+        # DAQP's vectors (preallocated): f = G p + g; the bands' bounds move with C p
+        self._f = self.g.copy()
+        self._bl, self._bu = self.rlo.copy(), self.rhi.copy()
+        self.model = daqp.Model()
+        self.model.settings = {"primal_tol": _PRIMAL_TOL, "iter_limit": int(ctrl.settings.max_iter)}
+        self._fill(np.zeros(n_p))
+        flag, _ = self.model.setup(Hc, self._f, self.A_band, self._bu, self._bl)
+        if flag < 0:
+            raise DesignError(f"MPC: DAQP refused the condensed QP (exit flag {flag}); the line's model or the "
+                              "weights are too ill-conditioned", "solver")
+        # the active-set test's matrices
+        L = np.linalg.cholesky(Hc)
+        Linv = np.linalg.solve(L, np.eye(self.nz))
+        self.Hinv = Linv.T @ Linv
+        self.Zu = -self.Hinv @ self.G  # z_u(p) = Zu p + zu
+        self.zu = -self.Hinv @ self.g
+        nr = self.nz + 2 * nX
+        self.regions_enabled = float(nr) ** 2 * self.nz <= _REGION_LIMIT
+        self._regions: dict[bytes, _Region] = {}
+        self._region: _Region | None = None
+        if self.regions_enabled:
+            A_all = np.vstack([np.eye(self.nz), self.A_band])
+            self.AH = A_all @ self.Hinv  # (H⁻¹ A_all')'
+            self.W = self.AH @ A_all.T
+            C_all = np.vstack([np.zeros((self.nz, n_p)), self.C, self.C])
+            self.Ma = A_all @ self.Zu + C_all  # a(p) = Ma p + ma
+            self.ma = A_all @ self.zu
+            self.MaT, self.ZuT = np.ascontiguousarray(self.Ma.T), np.ascontiguousarray(self.Zu.T)
+            # the unconstrained law: ε ≥ 0 active, nothing else
+            rows = np.arange(nU, self.nz)
+            self._region = self._make_region(rows, -np.ones(nE))
+            self._regions[self._key(rows, -np.ones(nE))] = self._region
+        self._last_key = b""  # the active set of DAQP's last solve
+        self._kernel = _region_kernel()
+        self._a = np.empty(nr)
+        self._r, self._lam = np.empty(nr), np.empty(nr)
+        self.last_source = ""  # "region" or "daqp": how the last solve was found
+        self.iterations = 0  # DAQP's iterations in the last solve (0: the active-set test held)
+
+    def _fill(self, p: np.ndarray) -> None:
+        """DAQP's linear cost and bounds for data ``p``."""
+        np.dot(self.G, p, out=self._f)
+        self._f += self.g
+        c = self.C @ p
+        nz, nX = self.nz, len(c)
+        np.subtract(self.band_lo, c, out=self._bl[nz : nz + nX])
+        np.subtract(self.band_hi, c, out=self._bu[nz + nX :])
+
+    def _make_region(self, rows: np.ndarray, side: np.ndarray) -> _Region | None:
+        """The KKT matrices of active set ``rows`` (None when its constraints are dependent)."""
+        rows = np.asarray(rows, dtype=np.intp)
+        Wss = self.W[np.ix_(rows, rows)]
+        try:
+            L = np.linalg.cholesky(Wss)
+        except np.linalg.LinAlgError:
+            return None
+        d = np.diag(L)
+        if len(d) and d.min() < 1e-7 * d.max():  # nearly dependent: leave it to DAQP
+            return None
+        bound = np.where(side > 0, self.rhi[rows], self.rlo[rows])
+        return _Region(rows, bound, side, np.linalg.inv(Wss), self.W[rows], self.AH[rows])
+
+    def _test(self, region: _Region, p: np.ndarray) -> np.ndarray | None:
+        """The solution if ``region``'s active set is optimal for data ``p``, else None."""
+        if self._kernel is None:
+            return self._test_numpy(region, p)
+        z = np.empty(self.nz)
+        ok = self._kernel(self.MaT, self.ma, p, region.rows, region.bound, region.side, region.inv, region.WT,
+                          self.rlo, self.rhi, self.ZuT, self.zu, region.HAT, _PRIMAL_TOL, _DUAL_TOL, self._a, self._r,
+                          self._lam, z)
+        return z if ok else None
+
+    def _test_numpy(self, region: _Region, p: np.ndarray) -> np.ndarray | None:
+        """:meth:`_test` in numpy (without numba)."""
+        a = self.Ma @ p
+        a += self.ma
+        lam = region.inv @ (a[region.rows] - region.bound)
+        if not np.all(region.side * lam >= -_DUAL_TOL):  # (NaN fails)
+            return None
+        a -= lam @ region.WT
+        if not np.all((a >= self.rlo - _PRIMAL_TOL) & (a <= self.rhi + _PRIMAL_TOL)):
+            return None
+        z = self.Zu @ p
+        z += self.zu
+        z -= lam @ region.HAT
+        return z
+
+    def solve(self, p: np.ndarray, hot: bool = True) -> tuple[np.ndarray | None, str]:
+        """The QP's solution ``z`` for data ``p`` (None if the solve failed) and the status.
+
+        ``hot=False``: a cold start (no active-set test; DAQP from an empty working set).
+        """
+        self.iterations = 0
+        if hot and self._region is not None:
+            z = self._test(self._region, p)  # fails on non-finite data
+            if z is not None:
+                self.last_source = "region"
+                return z, "solved"
+        if not np.all(np.isfinite(p)):
+            self.last_source = ""
+            return None, "non-finite data"
+        self._fill(p)
+        if hot:
+            self.model.update(f=self._f, bupper=self._bu, blower=self._bl)
+        else:
+            self.model.update(f=self._f, bupper=self._bu, blower=self._bl, sense=np.zeros(len(self._bu), np.int32))
+        x, _, flag, info = self.model.solve()
+        self.last_source = "daqp"
+        self.iterations = int(info["iterations"])
+        if flag < 1 or not np.all(np.isfinite(x)):
+            return None, _DAQP_STATUS.get(flag, f"daqp exit flag {flag}")
+        if self.regions_enabled:
+            self._next_region(info["lam"], p, x)
+        return np.array(x), "solved"
+
+    @staticmethod
+    def _key(rows: np.ndarray, side: np.ndarray) -> bytes:
+        return np.asarray(rows, np.intp).tobytes() + np.signbit(side).tobytes()
+
+    def _next_region(self, lam: np.ndarray, p: np.ndarray, x: np.ndarray) -> None:
+        """The region the next step tests: that of DAQP's active set (multipliers ``lam``) if
+        its KKT matrices are kept, or built now when DAQP found the same set twice running (a
+        set that changes every step, as the bounds' stage moves along the horizon in a
+        transient, would cost a factorisation per step and never be tested again); else none."""
+        rows = np.flatnonzero(lam)
+        side = np.where(lam[rows] > 0, 1.0, -1.0)
+        key = self._key(rows, side)
+        region = self._regions.pop(key, None)
+        if region is None and key == self._last_key:
+            region = self._make_region(rows, side)
+            # kept only if it reproduces DAQP's solution here (well-conditioned)
+            if region is not None:
+                z = self._test(region, p)
+                if z is None or np.abs(z - x).max() > 1e3 * _PRIMAL_TOL:
+                    region = None
+        self._last_key = key
+        self._region = region
+        if region is not None:
+            self._regions[key] = region  # the most recently used last
+            while len(self._regions) > _REGIONS:
+                self._regions.pop(next(iter(self._regions)))
+
+    def states(self, p: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Predicted states ``X = C p + H U`` (scaled deviations, stacked) of solution ``z``."""
+        return self.C @ p + self.H @ z[: self.H.shape[1]]
+
+
 @dataclass(frozen=True)
 class MPCPrediction:
     """The last solve's predicted trajectory (physical units, absolute).
@@ -86,7 +426,7 @@ class MPCPrediction:
     slack : ndarray (n_states,)
         Largest band violation of each state over the horizon (scaled units; 0 if none).
     status : str
-        OSQP status.
+        The solver's status (``solved`` on success, OSQP's words for the others).
     """
 
     x: np.ndarray
@@ -95,14 +435,17 @@ class MPCPrediction:
     status: str
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _Solution:
-    """The last successful QP solve (scaled): its initial state ``x0``, primal ``z``, dual ``y``."""
+    """The last successful QP solve (scaled): its initial state ``x0``, primal ``z``, dual ``y``
+    (OSQP's; None for the condensed QP, whose ``z`` holds the inputs and slacks only and ``p`` its
+    data, see :class:`CondensedQP`)."""
 
     x0: np.ndarray
     z: np.ndarray
-    y: np.ndarray
+    y: np.ndarray | None
     status: str
+    p: np.ndarray | None = None
 
 
 class MPCController(Controller):
@@ -132,6 +475,10 @@ class MPCController(Controller):
         self.n, self.m = n, m
         self.x_op = np.array([model.x_op[s] for s in model.states])
         self._layout = model.states
+        self._measurement_names = self._layout + (sig.radius(line.unwind.name), sig.radius(line.rewind.name))
+        tol = settings.relinearise  # how far each roll's radius may move before the model is rebuilt
+        self._radius_tol = None if tol is None else tuple(
+            tol * (roll.full_radius - roll.core_radius) for roll in (line.unwind, line.rewind))
         # tracked outputs: each zone's load cell, the master's speed
         tracked = [sig.tension(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None]
         tracked.append(sig.speed(line.master))
@@ -158,6 +505,8 @@ class MPCController(Controller):
              else settings.speed_weight / line.speed**2 for t in tracked]
         )
         self.Rd = np.diag(settings.input_rate_weight / self.limits**2)
+        if settings.solver is MPCSolver.DAQP:
+            _check_condensed(settings, n, m)
         try:
             with numerics("MPC: QP set-up"):
                 self._build()
@@ -229,6 +578,11 @@ class MPCController(Controller):
         if not all(np.all(np.isfinite(a.data)) for a in (self.P_qp, self.A_qp)):
             raise DesignError("MPC: the QP's matrices are not finite (the line's model or the weights are too "
                               "ill-conditioned)")
+        self._qp: CondensedQP | None = None  # built on the first step (designs that only analyse skip it)
+        self._p = np.zeros(2 * n + m + len(self.tracked))  # the condensed QP's data, preallocated
+        if self.settings.solver is not MPCSolver.OSQP:
+            self.solver = None
+            return
         self.solver = osqp.OSQP()
         self.solver.setup(
             self.P_qp, self._q.copy(), self.A_qp, self._l_fixed.copy(), self._u_fixed.copy(),
@@ -274,7 +628,7 @@ class MPCController(Controller):
     # ------------------------------------------------------------ control
     @property
     def measurement_names(self) -> tuple[str, ...]:
-        return self._layout + (sig.radius(self.line.unwind.name), sig.radius(self.line.rewind.name))
+        return self._measurement_names
 
     def _reset_state(self) -> None:
         self._x_prev: np.ndarray | None = None  # last measured x̃, scaled
@@ -289,6 +643,8 @@ class MPCController(Controller):
         if self._prediction is None and self._solution is not None:
             z, status = self._solution.z, self._solution.status
             nX, nU, _ = self._sizes
+            if self._solution.p is not None:  # the condensed QP: z = [U, ε], states predicted
+                z = np.concatenate([self.qp.states(self._solution.p, z), z])
             self._prediction = MPCPrediction(
                 x=z[:nX].reshape(self.horizon, self.n) * self.scale + self.x_op,
                 u=z[nX : nX + nU].reshape(self.horizon, self.m) * self.limits + self.u0,
@@ -296,6 +652,16 @@ class MPCController(Controller):
                 status=status,
             )
         return self._prediction
+
+    @property
+    def qp(self) -> CondensedQP:
+        """The condensed QP (``solver: daqp``), set up on first use."""
+        if self._qp is None:
+            if self.settings.solver is not MPCSolver.DAQP:
+                raise AttributeError(f"controller {self.name!r} solves the sparse QP with {self.settings.solver.value}")
+            with numerics("MPC: condensed QP set-up"):
+                self._qp = CondensedQP(self)
+        return self._qp
 
     def _y_ref(self, r: np.ndarray) -> np.ndarray:
         """Tracked-output reference deviation ỹ_ref (N, m/s) from a reference vector ``r``."""
@@ -318,14 +684,10 @@ class MPCController(Controller):
     def _radii_moved(self, R0: float, Rn: float) -> bool:
         """Whether a roll radius moved by more than ``relinearise`` of its core-to-full range
         since the model was built."""
-        tol = self.settings.relinearise
+        tol = self._radius_tol
         if tol is None:
             return False
-        for roll, R, built in ((self.line.unwind, R0, self._built_radii[0]),
-                               (self.line.rewind, Rn, self._built_radii[1])):
-            if abs(R - built) > tol * (roll.full_radius - roll.core_radius):
-                return True
-        return False
+        return abs(R0 - self._built_radii[0]) > tol[0] or abs(Rn - self._built_radii[1]) > tol[1]
 
     def _at_radii(self, R0: float, Rn: float) -> "MPCController":
         """A fresh MPC of the same settings with its model at roll radii ``(R0, Rn)`` (clamped to
@@ -344,23 +706,33 @@ class MPCController(Controller):
         fresh = self._at_radii(R0, Rn)
         u_last = self.u0 + self._u_prev * self.limits
         for key in ("Ad", "Bd", "As", "Bs", "model", "u0", "op", "ff", "A_qp", "P_qp", "_l_fixed", "_u_fixed", "_l",
-                    "_u", "_q", "solver", "_cold_y", "_built_radii"):
+                    "_u", "_q", "solver", "_qp", "_cold_y", "_built_radii"):
             setattr(self, key, getattr(fresh, key))
         # no step since the last reset: no input applied yet, start from the steady one here
         self._u_prev = np.zeros(self.m) if self._x_prev is None else (u_last - self.u0) / self.limits
         self._solution, self._prediction = None, None  # the new QP starts cold
         self.info.relinearised += 1
 
+    def _values(self, values, names: tuple[str, ...]) -> np.ndarray:
+        """:meth:`_vector`, without its checks for a float array of the right length (the fast
+        path of a closed loop)."""
+        if type(values) is np.ndarray and values.dtype == np.float64 and values.shape == (len(names),):
+            return values
+        return self._vector(values, names)
+
     def step(self, measurements, references, dt: float | None = None) -> np.ndarray:
-        self._dt(dt)
-        y = self._vector(measurements, self.measurement_names)
-        r = self._vector(references, self.reference_names)
+        if dt is not None:
+            self._dt(dt)
+        y = self._values(measurements, self.measurement_names)
+        r = self._values(references, self.reference_names)
         if self._radii_moved(y[-2], y[-1]):
             self._relinearise(y[-2], y[-1])
         x = y[:-2]
         if self._meas_map is not None:  # a damped web: the state from the load cells' t_e + c λ̇/λ
             x = self.x_op + self._meas_map @ (x - self.x_op)
         xs, d = self.estimate(x)
+        if self.solver is None:
+            return self._step_condensed(xs, d, r)
         self._fill_vectors(xs, d, self._u_prev, self._y_ref(r))
         solver = self.solver
         solver.update(q=self._q, l=self._l, u=self._u)
@@ -381,6 +753,38 @@ class MPCController(Controller):
             u0s = self._u_prev  # hold the last input
             self._solution = None  # the next solve starts cold
         u_sat, _ = self._saturate(self.u0 + u0s * self.limits)
+        self._u_prev = (u_sat - self.u0) / self.limits
+        return u_sat
+
+    def _step_condensed(self, xs: np.ndarray, d: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """The rest of :meth:`step` with the condensed QP (``solver: daqp``)."""
+        n, m = self.n, self.m
+        p = self._p
+        p[:n], p[n : 2 * n], p[2 * n : 2 * n + m] = xs, d, self._u_prev
+        p[2 * n + m :] = self._y_ref(r)
+        qp = self.qp
+        t0 = time.perf_counter()
+        z, status = qp.solve(p)
+        self.info.solve_time = time.perf_counter() - t0
+        self.info.status = status
+        if z is not None:
+            u0s = z[:m]
+            self._solution = _Solution(x0=xs, z=z, y=None, status=status, p=p.copy())
+            self._prediction = None
+        else:
+            self.info.failed_steps += 1
+            u0s = self._u_prev  # hold the last input
+            self._solution = None
+        u = self.u0 + u0s * self.limits
+        u_sat = np.minimum(np.maximum(u, -self.limits), self.limits)
+        info = self.info
+        info.steps += 1
+        if np.array_equal(u_sat, u):
+            info.saturated = ()
+        else:
+            hit = u_sat != u
+            info.saturated = tuple(n for n, h in zip(self.input_names, hit) if h)
+            info.saturated_steps += 1
         self._u_prev = (u_sat - self.u0) / self.limits
         return u_sat
 
@@ -426,17 +830,7 @@ class MPCController(Controller):
         n, m, N = self.n, self.m, self.horizon
         nX, nU, nE = self._sizes
         # eliminate the dynamics: X = Fx x0 + Fd d + H U
-        Fx, Fd, H = np.zeros((nX, n)), np.zeros((nX, n)), np.zeros((nX, nU))
-        Sk = np.zeros((n, n))
-        powers = [np.eye(n)]
-        for k in range(1, N + 1):
-            powers.append(self.As @ powers[-1])
-        for k in range(N):
-            Sk = Sk + powers[k]
-            Fx[k * n : (k + 1) * n] = powers[k + 1]
-            Fd[k * n : (k + 1) * n] = Sk
-            for j in range(k + 1):
-                H[k * n : (k + 1) * n, j * m : (j + 1) * m] = powers[k - j] @ self.Bs
+        Fx, Fd, H = prediction_matrices(self.As, self.Bs, N)
         PX = self.P_qp[:nX, :nX].toarray()
         PU = self.P_qp[nX : nX + nU, nX : nX + nU].toarray()
         Hess = H.T @ PX @ H + PU
@@ -476,6 +870,20 @@ class MPCController(Controller):
             outputs=list(self.input_names),
             name=self.name,
         )
+
+
+def _check_condensed(settings: MPCSettings, n: int, m: int) -> None:
+    """Refuse ``solver: daqp`` when DAQP is not installed or the condensed QP is too large."""
+    if importlib.util.find_spec("daqp") is None:
+        raise DesignError("MPC: solver 'daqp' is not installed (pip install daqp); or choose solver: osqp", "solver")
+    N = settings.horizon
+    entries = 2.0 * N * n * (N * m + n)
+    if entries > _CONDENSED_LIMIT:
+        fits = int(math.sqrt(_CONDENSED_LIMIT / (2.0 * n * m)))
+        raise DesignError(
+            f"MPC: horizon {N} on a line of {n} states and {m} inputs makes the condensed QP's constraint matrix "
+            f"{entries:.3g} entries (more than {_CONDENSED_LIMIT:.0e}); choose solver: osqp (sparse) or a horizon "
+            f"of at most about {fits}", "solver")
 
 
 @designs

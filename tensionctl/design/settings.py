@@ -29,6 +29,7 @@ __all__ = [
     "PISettings",
     "LQRSettings",
     "MPCSettings",
+    "MPCSolver",
     "StateSpaceSettings",
     "Discretize",
     "AntiWindup",
@@ -90,6 +91,29 @@ class Method(str, enum.Enum):
     LQR = "lqr"
     MPC = "mpc"
     STATESPACE = "statespace"
+
+
+class MPCSolver(str, enum.Enum):
+    """The QP solver of an MPC step."""
+
+    DAQP = "daqp"
+    """DAQP, a dual active-set solver, on the condensed QP (states eliminated): the exact
+    solution of the QP (an active set and its KKT system), hot-started from the last step's
+    active set, with the last active set's region tested first (see
+    :class:`~tensionctl.design.mpc.CondensedQP`)."""
+    OSQP = "osqp"
+    """OSQP (ADMM) on the sparse QP (states kept as variables), warm-started: approximate to its
+    tolerance ``eps``."""
+
+
+def _installed(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
+DEFAULT_MPC_SOLVER = MPCSolver.DAQP if _installed("daqp") else MPCSolver.OSQP
+"""``daqp`` when it is installed (a dependency of tensionctl), else ``osqp``."""
 
 
 class Structure(str, enum.Enum):
@@ -219,8 +243,8 @@ class LQRSettings(_Settings):
 
 
 class MPCSettings(_Settings):
-    """Linear MPC on the zero-order-hold model of the whole line, velocity form (offset-free),
-    solved with OSQP: the QP is built once, each step updates vectors and warm-starts."""
+    """Linear MPC on the zero-order-hold model of the whole line, velocity form (offset-free):
+    the QP is built once, each step updates vectors and warm- or hot-starts the solver."""
 
     method: Literal[Method.MPC] = Method.MPC
     sample_time: SampleTime = 0.01
@@ -242,10 +266,14 @@ class MPCSettings(_Settings):
     larger values enforce the bands harder but slow OSQP down (conditioning)."""
     disturbance_gain: Annotated[float, Strict(), Field(gt=0, le=1)] = 0.5
     """Gain β of the constant-disturbance estimator (1: dead-beat, smaller: filters noise)."""
+    solver: MPCSolver = DEFAULT_MPC_SOLVER
+    """``daqp`` (default when installed): the exact solution of the condensed QP by a dual
+    active-set method; ``osqp``: the sparse QP by ADMM to the tolerance ``eps``."""
     eps: Positive = 1e-4
-    """OSQP absolute and relative tolerance."""
+    """OSQP absolute and relative tolerance (``solver: osqp``; DAQP solves exactly)."""
     max_iter: Annotated[int, Strict(), Field(ge=10, le=MAX_ITER_LIMIT)] = 4000
-    """OSQP iteration limit per step, at most :data:`MAX_ITER_LIMIT` (1e6)."""
+    """Solver iteration limit per step (OSQP's ADMM iterations, DAQP's active-set changes), at
+    most :data:`MAX_ITER_LIMIT` (1e6)."""
     relinearise: Optional[Annotated[float, Strict(), Field(gt=0, le=1)]] = 0.05
     """Re-linearise the model at the measured roll radii (and rebuild the QP) when a roll's
     radius has moved by more than this fraction of its core-to-full range since the model was

@@ -66,7 +66,8 @@ def test_osqp_and_cvxpy_give_the_same_solution(line4):
 
     # OSQP's answer converges on the interior-point one as its tolerance shrinks (measured:
     # 8e-2 at eps 1e-5, 1e-2 at 1e-7, 4e-5 at 1e-9, 4e-6 at 1e-10, scaled inputs)
-    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, eps=1e-10, max_iter=400000), line4)
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, eps=1e-10, max_iter=400000,
+                                  solver="osqp"), line4)
     rng = np.random.default_rng(7)
     x0 = 0.02 * rng.standard_normal(ctrl.n)
     d = 1e-3 * rng.standard_normal(ctrl.n)
@@ -94,7 +95,8 @@ def test_closed_loop_first_move_agrees_with_cvxpy(line4):
     import cvxpy as cp
 
     eps = 1e-6
-    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, eps=eps, max_iter=200000), line4)
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, eps=eps, max_iter=200000, solver="osqp"),
+                      line4)
     prob, par, (X, U, _) = cvxpy_problem(ctrl)
     y_op, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
     # OSQP stops on residuals relative to the largest cost terms: the soft-band penalty (100)
