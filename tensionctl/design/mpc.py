@@ -505,7 +505,8 @@ class MPCController(Controller):
              else settings.speed_weight / line.speed**2 for t in tracked]
         )
         self.Rd = np.diag(settings.input_rate_weight / self.limits**2)
-        if settings.solver is MPCSolver.DAQP:
+        self.solver_kind = MPCSolver(settings.solver)
+        if self.solver_kind is MPCSolver.DAQP:
             _check_condensed(settings, n, m)
         try:
             with numerics("MPC: QP set-up"):
@@ -580,7 +581,7 @@ class MPCController(Controller):
                               "ill-conditioned)")
         self._qp: CondensedQP | None = None  # built on the first step (designs that only analyse skip it)
         self._p = np.zeros(2 * n + m + len(self.tracked))  # the condensed QP's data, preallocated
-        if self.settings.solver is not MPCSolver.OSQP:
+        if self.solver_kind is not MPCSolver.OSQP:
             self.solver = None
             return
         self.solver = osqp.OSQP()
@@ -657,8 +658,8 @@ class MPCController(Controller):
     def qp(self) -> CondensedQP:
         """The condensed QP (``solver: daqp``), set up on first use."""
         if self._qp is None:
-            if self.settings.solver is not MPCSolver.DAQP:
-                raise AttributeError(f"controller {self.name!r} solves the sparse QP with {self.settings.solver.value}")
+            if self.solver_kind is not MPCSolver.DAQP:
+                raise AttributeError(f"controller {self.name!r} solves the sparse QP with {self.solver_kind.value}")
             with numerics("MPC: condensed QP set-up"):
                 self._qp = CondensedQP(self)
         return self._qp

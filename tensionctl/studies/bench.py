@@ -5,7 +5,8 @@ one process (ratios, not absolute times, are what transfer between machines).
    same closed loop as one python-control ``nlsys`` run with ``input_output_response``; the
    two trajectories are compared first (agreement is reported with the timing).
 2. ``scaling``: cost per simulated second for lines of 5 to 200 spans.
-3. ``mpc-step``: an MPC step with the prebuilt OSQP problem against the same QP through cvxpy.
+3. ``mpc-step``: MPC steps on three sequences (no constraint binding, torque limits binding, the
+   nonwoven design): the condensed QP with DAQP, the sparse one with OSQP and cvxpy side by side.
 4. ``design-at-scale``: linearise, design decentralised LQR and compute margins for 100 zones.
 5. ``tuning``: tune the recipe PI of the stiff foil line (``designs/foil-5span.yaml`` without its
    ``gain_scale``) over 5 roll radii × both laws on the mass balance, against the time of one
@@ -30,6 +31,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .. import signals as sig
 from ..design.settings import LQRSettings, MPCSettings, PISettings
 from ..line import Line
 from ..linefile import line_from_mapping
@@ -123,9 +125,11 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
     y_op = ctrl.measurements_at_operating_point()[:-2]
     r_op = ctrl.references_at_operating_point()
     meas = ctrl.measurement_names[:-2]
-    idx = [("t", line.span_index(m[2:])) if m[0] == "t" else ("v", line.roller_index(m[2:])) for m in meas]
+    sigs = [sig.signal(m) for m in meas]
+    idx = [("t", line.span_index(s.element)) if s.kind is sig.SignalKind.TENSION else ("v", line.roller_index(s.element))
+           for s in sigs]
     n = plant.n_states
-    k_ref = ctrl.reference_names.index(f"r_t_{span}")
+    k_ref = ctrl.reference_names.index(sig.tension_reference(span))
 
     def update(t, X, u, params):
         x, xi = X[:n], X[n:]
@@ -145,7 +149,7 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
         sys, T, 0.0, X0, solve_ivp_kwargs={"rtol": 1e-7, "atol": 1e-10, "method": "RK45"}), repeat=2)
     j = line.span_index(span)
     t_nl = plant.tensions(resp.states[: plant.n_states].T)[:, j]
-    agree = float(np.max(np.abs(t_nl - res[f"t_{span}"])))
+    agree = float(np.max(np.abs(t_nl - res[sig.tension(span)])))
     ratio = t_pc / t_ours
     rtf = duration / t_ours
     return BenchResult(
@@ -178,33 +182,128 @@ def bench_scaling(duration: float, sizes=(5, 20, 50, 100, 200)) -> BenchResult:
     )
 
 
+def _mpc_sequences() -> list[tuple[str, Any, Line, Callable[[int, np.ndarray], np.ndarray]]]:
+    """The MPC benchmark's closed-loop sequences: ``(name, settings, line, reference(k, r_op))``.
+
+    * ``inactive``: 4 tension zones and the master, horizon 20, +5 % on the first zone: no
+      constraint binds.
+    * ``bound-active``: the same line with torque limits 1.3 × each steady input (at least
+      0.05 N m) and a ±10 % square wave on two zones (periods 1 s and 0.7 s): the limits bind on
+      the plan in most steps, the active set changes with the tensions.
+    * ``nonwoven``: the MPC of ``designs/nonwoven-large-strain.yaml`` (horizon 40), +30 % on the
+      unwind zone from step 3.
+    """
+    from ..design.mpc import design_mpc
+
+    line = generated_line(6)  # unwind, 3 driven, rewind: 4 tension zones with the master
+    plain = MPCSettings(name="mpc", sample_time=0.01, horizon=20)
+    base = design_mpc(plain, line)
+    tight = {n[2:]: float(max(1.3 * abs(u), 0.05)) for n, u in zip(base.input_names, base.u0)}
+
+    def step_up(k, r0):
+        r = r0.copy()
+        r[0] *= 1.05
+        return r
+
+    def square(k, r0):
+        r = r0.copy()
+        r[0] *= 1 + 0.1 * np.sign(np.sin(2 * np.pi * k / 100))
+        r[1] *= 1 - 0.1 * np.sign(np.sin(2 * np.pi * k / 70))
+        return r
+
+    bound = MPCSettings.model_validate({**plain.model_dump(), "torque_limits": tight})
+    out = [("inactive", plain, line, step_up), ("bound-active", bound, line, square)]
+    nonwoven = Path(__file__).resolve().parents[2] / "designs" / "nonwoven-large-strain.yaml"
+    if nonwoven.is_file():
+        from ..design.base import design_line
+        from ..design.settings import load_design
+
+        design = load_design(nonwoven)
+        settings = design.controller("mpc")
+
+        def unwind_step(k, r0):
+            r = r0.copy()
+            if k >= 3:
+                r[0] *= 1.3
+            return r
+
+        out.append(("nonwoven", settings, design_line(settings, design.line), unwind_step))
+    return out
+
+
 def bench_mpc(steps: int) -> BenchResult:
+    """MPC steps on three sequences (:func:`_mpc_sequences`): the condensed QP with DAQP (the
+    default), the sparse QP with OSQP, and the same QP through cvxpy (OSQP, warm-started) with the
+    data of the DAQP controller's steps, side by side; the first moves of DAQP and OSQP against
+    Clarabel at tolerance 1e-14 (every 10th step). The figure: the worst median over the
+    sequences of the DAQP step."""
     import cvxpy as cp
 
     from ..design.mpc import cvxpy_problem, design_mpc
 
-    line = generated_line(6)  # unwind, 3 driven, rewind: 4 tension zones with the master
-    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=20), line)
-    prob, par, (X, U, eps) = cvxpy_problem(ctrl)
-    y_op, r = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
-    r[0] *= 1.05
-    x = np.zeros(ctrl.n)
-    a, b = [], []
-    for _ in range(steps):
-        u_last = ctrl._u_prev.copy()
-        t, u = _timed(lambda: ctrl.step(np.concatenate([y_op[:-2] + x, y_op[-2:]]), r))
-        a.append(t)
-        par["x0"].value, par["d"].value, par["u_last"].value, par["y_ref"].value = ctrl._x_prev, ctrl._d, u_last, ctrl._y_ref(r)
-        t, _ = _timed(lambda: prob.solve(solver=cp.OSQP, eps_abs=ctrl.settings.eps, eps_rel=ctrl.settings.eps,
-                                         warm_start=True, max_iter=ctrl.settings.max_iter))
-        b.append(t)
-        x = ctrl.Ad @ x + ctrl.Bd @ (u - ctrl.u0)
-    med, p95, base = float(np.median(a[5:])), float(np.percentile(a[5:], 95)), float(np.median(b[5:]))
-    zones = len(line.zones)
+    clarabel = {"solver": cp.CLARABEL, "tol_gap_abs": 1e-14, "tol_gap_rel": 1e-14, "tol_feas": 1e-14, "max_iter": 500}
+    rows, worst_med, worst_p95, worst_ratio, worst_err = [], 0.0, 0.0, math.inf, 0.0
+    for name, settings, line, refs in _mpc_sequences():
+        ctrls = {s: design_mpc(MPCSettings.model_validate({**settings.model_dump(), "solver": s}), line)
+                 for s in ("daqp", "osqp")}
+        ctrl = ctrls["daqp"]
+        prob, par, (X, U, eps) = cvxpy_problem(ctrl)
+        y_op, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
+        times: dict[str, list[float]] = {"daqp": [], "osqp": [], "cvxpy": []}
+        errors: dict[str, float] = {"daqp": 0.0, "osqp": 0.0}
+        data: dict[str, list] = {"daqp": [], "osqp": []}
+        binding, regions = 0, 0
+        # each closed loop runs on its own (nothing else between its steps to evict its matrices)
+        for s, c in ctrls.items():
+            x = np.zeros(ctrl.n)
+            for k in range(steps):
+                r = refs(k, r0)
+                u_last = c._u_prev.copy()
+                t, u = _timed(lambda: c.step(np.concatenate([y_op[:-2] + x, y_op[-2:]]), r))
+                times[s].append(t)
+                first = None if c.prediction is None else c.prediction.u[0]
+                data[s].append((c._x_prev.copy(), c._d.copy(), u_last, c._y_ref(r), first))
+                if s == "daqp":
+                    regions += c.qp.last_source == "region"
+                    binding += bool(np.any(np.abs(np.abs(c.prediction.u) - c.limits) <= 1e-9 * c.limits))
+                x = c.Ad @ x + c.Bd @ (u - c.u0)
+        # cvxpy on the DAQP loop's data, then Clarabel's reference every 10th step
+        for k, (x0, d, u_last, y_ref, _) in enumerate(data["daqp"]):
+            par["x0"].value, par["d"].value, par["u_last"].value, par["y_ref"].value = x0, d, u_last, y_ref
+            t, _ = _timed(lambda: prob.solve(solver=cp.OSQP, eps_abs=ctrl.settings.eps, eps_rel=ctrl.settings.eps,
+                                             warm_start=True, max_iter=ctrl.settings.max_iter))
+            times["cvxpy"].append(t)
+        for s, c in ctrls.items():
+            for k in range(0, steps, 10):
+                x0, d, u_last, y_ref, first = data[s][k]
+                if first is None:
+                    continue
+                par["x0"].value, par["d"].value, par["u_last"].value, par["y_ref"].value = x0, d, u_last, y_ref
+                prob.solve(**clarabel)
+                ref = U.value[0] * c.limits + c.u0
+                errors[s] = max(errors[s], float(np.max(np.abs(first - ref)) / c.limits.max()))
+        med = {s: float(np.median(v[5:])) for s, v in times.items()}
+        p95 = {s: float(np.percentile(v[5:], 95)) for s, v in times.items()}
+        failed = {s: c.info.failed_steps for s, c in ctrls.items()}
+        worst_med, worst_p95 = max(worst_med, med["daqp"]), max(worst_p95, p95["daqp"])
+        worst_ratio = min(worst_ratio, med["cvxpy"] / med["daqp"])
+        worst_err = max(worst_err, errors["daqp"])
+        qp = ctrl.qp
+        rows.append(
+            f"\n    {name} ({ctrl.n} states, {ctrl.m} inputs, horizon {ctrl.horizon}: condensed {qp.nz} variables, "
+            f"{qp.A_band.shape[0]} rows; limits bind on the plan in {binding}/{steps} steps, active-set test held in "
+            f"{regions}): daqp median {med['daqp'] * 1e6:.1f} us, p95 {p95['daqp'] * 1e6:.1f} us; osqp "
+            f"{med['osqp'] * 1e6:.0f} / {p95['osqp'] * 1e6:.0f} us; cvxpy {med['cvxpy'] * 1e6:.0f} / "
+            f"{p95['cvxpy'] * 1e6:.0f} us; ratios osqp/daqp {med['osqp'] / med['daqp']:.1f}, cvxpy/daqp "
+            f"{med['cvxpy'] / med['daqp']:.1f}; first move off Clarabel (1e-14) by {errors['daqp']:.1e} (daqp), "
+            f"{errors['osqp']:.1e} (osqp) of the largest limit; failed steps {failed['daqp']} / {failed['osqp']}")
+    ok = worst_med <= 60e-6 and worst_p95 <= 150e-6 and worst_ratio >= 50 and worst_err <= 1e-8
     return BenchResult(
-        f"MPC step, {zones} zones, horizon 20 (median)", med, "s", base, base / med,
-        "median <= 1 ms and >= 5x faster than cvxpy", bool(med <= 1e-3 and base / med >= 5),
-        f"p95 {p95 * 1e3:.2f} ms; cvxpy median {base * 1e3:.2f} ms",
+        "MPC step, condensed QP with DAQP, worst median over the sequences", worst_med, "s", None, worst_ratio,
+        "first move within 1e-8 of the limit of Clarabel, median <= 60 us and p95 <= 150 us on every sequence, "
+        ">= 50x faster than cvxpy", bool(ok),
+        f"worst p95 {worst_p95 * 1e6:.1f} us; worst cvxpy/daqp ratio {worst_ratio:.1f}; worst first-move error "
+        f"{worst_err:.1e}; one process, timed per step" + "".join(rows),
     )
 
 
