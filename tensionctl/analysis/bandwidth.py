@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from .. import signals as sig
 from ..design.base import Controller
 from ..line import Line
 from ..linear import LinearModel
@@ -33,18 +34,19 @@ def closed_loop_reference(controller: Controller, line: Line | None = None, mate
     """
     lm = loop_model(controller, line, material, disturbances=False, plant=plant)
     line = controller.line if line is None else line
-    K = controller.as_statespace(discrete=lm.dt is not None,
-                                 radii=(line.rollers[0].radius, line.rollers[-1].radius))
+    K = controller.as_statespace(discrete=lm.dt is not None, radii=(line.unwind.radius, line.rewind.radius))
     names = list(K.input_labels)
-    refs = [n for n in names if n.startswith("r_t_")]
-    meas = [n for n in names if not n.startswith("r_")]
+    kinds = {n: sig.signal(n).kind for n in names}
+    refs = [n for n in names if kinds[n] is sig.SignalKind.TENSION_REFERENCE]
+    meas = [n for n in names if kinds[n] not in (sig.SignalKind.TENSION_REFERENCE, sig.SignalKind.SPEED_REFERENCE)]
+    spans = [sig.signal(r).element for r in refs]
     Bk_r = np.asarray(K.B, float)[:, [names.index(r) for r in refs]]
     Dk_r = np.asarray(K.D, float)[:, [names.index(r) for r in refs]]
     nk = lm.Ak.shape[0]
     A = np.block([[lm.A + lm.B @ lm.Dk @ lm.Cm, lm.B @ lm.Ck], [lm.Bk @ lm.Cm, lm.Ak]])
     B = np.vstack([lm.B @ Dk_r, Bk_r])
-    C = np.hstack([lm.Cm[[meas.index("t_" + r[4:]) for r in refs]], np.zeros((len(refs), nk))])
-    return A, B, C, lm.dt, tuple(r[4:] for r in refs)
+    C = np.hstack([lm.Cm[[meas.index(sig.tension(s)) for s in spans]], np.zeros((len(refs), nk))])
+    return A, B, C, lm.dt, tuple(spans)
 
 
 def _gain(A, B, C, dt, k, s) -> float:

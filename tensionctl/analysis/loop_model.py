@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import signals as sig
 from ..design.base import Controller
 from ..line import Line
 from ..linear import LinearModel, linearize
@@ -110,7 +111,7 @@ def loop_model(controller: Controller, line: Line | None = None, material: Mater
     """
     line = controller.line if line is None else line
     # the gains the controller schedules at this line's roll radii (it measures them)
-    K = controller.as_statespace(discrete=discrete, radii=(line.rollers[0].radius, line.rollers[-1].radius))
+    K = controller.as_statespace(discrete=discrete, radii=(line.unwind.radius, line.rewind.radius))
     dt = K.dt if K.isdtime(strict=True) else None
     if plant is None:
         model = plant_model(line, material)
@@ -119,7 +120,8 @@ def loop_model(controller: Controller, line: Line | None = None, material: Mater
         model = plant
     A = model.A.toarray()
     B = model.B_u.toarray() / model.M[:, None]
-    meas = [n for n in K.input_labels if not n.startswith("r_")]
+    refs = (sig.SignalKind.TENSION_REFERENCE, sig.SignalKind.SPEED_REFERENCE)
+    meas = [n for n in K.input_labels if sig.signal(n).kind not in refs]
     # the plant's measured signals: a tension is the load cell's reading (on a damped web
     # t_e + c λ̇/λ, with speed entries), a speed its state
     Cm = model.measurement_matrix(meas)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from .. import signals as sig
 from ..design.base import Controller
 from ..line import Line
 from ..linear import LinearModel
@@ -76,12 +77,12 @@ def disturbance_to_tension(lm: LoopModel, roller: str, span: str) -> control.Sta
         raise ValueError("loop model built without disturbance inputs (loop_model(..., disturbances=True))")
     A, *_ = _closed(lm, np.zeros(len(lm.inputs), bool))
     nk = lm.Ak.shape[0]
-    Bw = np.vstack([lm.Bd[:, [lm.disturbances.index(f"d_{roller}")]], np.zeros((nk, 1))])
+    Bw = np.vstack([lm.Bd[:, [lm.disturbances.index(sig.disturbance(roller))]], np.zeros((nk, 1))])
     C = np.zeros((1, A.shape[0]))
     if lm.Ct is not None and span in lm.spans:  # the measured tension (damping included)
         C[0, : lm.Ct.shape[1]] = lm.Ct[lm.spans.index(span)]
     else:
-        C[0, lm.states.index(f"t_{span}")] = 1.0
+        C[0, lm.states.index(sig.tension(span))] = 1.0
     return _ss(A, Bw, C, np.zeros((1, 1)), lm.dt)
 
 

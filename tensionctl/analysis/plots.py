@@ -20,6 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .. import signals as sig
 from ..design.base import Controller
 from ..line import Line
 from ..materials import MaterialKind
@@ -92,7 +93,7 @@ def bode_figure(controllers: Sequence[Controller], line: Line, path: str | Path,
             for zi, z in enumerate(zones):
                 roller = line.rollers[z.roller].name
                 span = line.spans[z.setpoint_span].name
-                L = response(actuator_loop(lm, lm.inputs.index(f"u_{roller}")), ww)
+                L = response(actuator_loop(lm, lm.inputs.index(sig.motor_input(roller))), ww)
                 S, T = 1 / (1 + L), L / (1 + L)
                 D = response(disturbance_to_tension(lm, roller, span), ww)
                 label = f"{ctrl.name} ({ctrl.material.value} design) on {law.value} plant"
@@ -138,15 +139,15 @@ def step_figure(runs: dict[str, tuple[object, object]], line: Line, path: str | 
         for zi, z in enumerate(zones):
             span = line.spans[z.setpoint_span].name
             ax = axes[zi, 0]
-            ax.plot(nl.time, nl.signals[f"t_{span}"], "-", color=f"C{ci}", lw=1.2, label=f"{name}: nonlinear plant")
+            ax.plot(nl.time, nl.signals[sig.tension(span)], "-", color=f"C{ci}", lw=1.2, label=f"{name}: nonlinear plant")
             if lin is not None:
-                ax.plot(lin.time, lin.signals[f"t_{span}"], "--", color=f"C{ci}", lw=1.0, label=f"{name}: linear model")
+                ax.plot(lin.time, lin.signals[sig.tension(span)], "--", color=f"C{ci}", lw=1.0, label=f"{name}: linear model")
             if ci == 0:
-                ax.plot(nl.time, nl.signals[f"r_t_{span}"], ":", color="k", lw=1.0, label="setpoint")
+                ax.plot(nl.time, nl.signals[sig.tension_reference(span)], ":", color="k", lw=1.0, label="setpoint")
     for zi, z in enumerate(zones):
         ax = axes[zi, 0]
         ax.set_xlabel("time (s)")
-        ax.set_ylabel(f"t_{line.spans[z.setpoint_span].name} (N)")
+        ax.set_ylabel(f"{sig.tension(line.spans[z.setpoint_span].name)} (N)")
         ax.set_title(f"zone {z.name}", fontsize=9)
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(fontsize=7)

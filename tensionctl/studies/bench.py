@@ -49,7 +49,7 @@ TUNING_REQUIREMENTS: dict[str, Any] = {"gain_margin_db": 6.0, "phase_margin_deg"
 """The goals of the tuning benchmarks (issue 14): GM 6 dB, PM 35 deg, disk margin 0.1, on both
 laws and the mass-balance span model (no step requirement)."""
 
-_FOIL = Path(__file__).resolve().parent.parent / "designs" / "foil-5span.yaml"
+_FOIL = Path(__file__).resolve().parents[2] / "designs" / "foil-5span.yaml"  # the repository's designs/
 
 
 @dataclass(frozen=True)

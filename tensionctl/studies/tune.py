@@ -31,13 +31,14 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .. import signals as sig
 from ..analysis.bandwidth import tension_bandwidths
 from ..analysis.loop_model import PlantModels
 from ..analysis.loops import LoopReport, loop_report
 from ..design.base import Controller, DesignError, design_error_in_file, design_from_file
 from ..design.gains import design_controller
 from ..design.pi import PIController, scale_gains
-from ..design.settings import ControllerSettings, Design, LQRSettings, PISettings
+from ..design.settings import ControllerSettings, Design, Method, PISettings
 from ..forms import ModelForm
 from ..verify.requirements import Requirements, requirements_from
 from ..verify.envelope import EnvelopePoint, envelope_from, envelope_points
@@ -219,18 +220,23 @@ def tuned_settings(settings: ControllerSettings, multipliers: dict[str, float]) 
 
 
 _SETTINGS_KNOBS = {
-    "lqr": ("tension_deviation", "speed_deviation", "integral_time", "input_fraction"),
-    "mpc": ("tension_weight", "speed_weight", "input_rate_weight", "disturbance_gain"),
+    Method.LQR: ("tension_deviation", "speed_deviation", "integral_time", "input_fraction"),
+    Method.MPC: ("tension_weight", "speed_weight", "input_rate_weight", "disturbance_gain"),
 }
+"""The settings the tuner scales, per method with settings weights (PI: its loops' gains)."""
 _UPPER = {"tension_deviation": 0.99, "speed_deviation": 0.99, "disturbance_gain": 1.0}
 
 
 def _builder(settings: ControllerSettings, line) -> tuple[list[str], Callable[[dict[str, float]], Controller], Controller]:
     """The tunable parameters, a function from multipliers to a controller, and the recipe."""
+    method = Method(settings.method)
+    if method is not Method.PI and method not in _SETTINGS_KNOBS:  # never tune it as another method
+        raise DesignError(f"the tuner has no knobs for the {method.value} method (it tunes "
+                          f"{', '.join(m.value for m in (Method.PI, *_SETTINGS_KNOBS))})", "tune", settings.name)
     recipe = design_controller(settings, line)
-    if isinstance(settings, PISettings):
+    if method is Method.PI:
         return _pi_knobs(recipe), lambda m: _scaled_pi(recipe, m), recipe
-    keys = _SETTINGS_KNOBS["lqr" if isinstance(settings, LQRSettings) else "mpc"]
+    keys = _SETTINGS_KNOBS[method]
 
     def build(m: dict[str, float]) -> Controller:
         return design_controller(tuned_settings(settings, m), line)
@@ -316,7 +322,7 @@ def tune_controller(settings: ControllerSettings, line, req: Requirements, point
 
     def binding_order(worst: Goal) -> list[str]:
         # the multipliers of the loop named in the binding goal first (PI: its zone)
-        first = [k for k in knobs if "." in k and f"u_{_roller_of(recipe, k)}," in worst.detail]
+        first = [k for k in knobs if "." in k and f"{sig.motor_input(_roller_of(recipe, k))}," in worst.detail]
         return first + [k for k in knobs if k not in first]
 
     step, binding = 2.0, worst0

@@ -480,3 +480,19 @@ def test_the_readmes_example_loads_and_holds_the_loop():
     for zone in ("s1", "s3"):
         final = res[f"t_{zone}"][-100:].mean()
         assert final == pytest.approx(res[f"r_t_{zone}"][-1], rel=1e-3)
+
+
+def test_the_tuner_refuses_a_statespace_entry_by_name(tmp_path, film_lqr):
+    """The tuner has knobs for pi, lqr and mpc only: a statespace entry is an input error (exit 2)
+    naming the method, never tuned as if it were another method."""
+    from click.testing import CliRunner
+
+    from tensionctl.cli import cli
+    from tensionctl.studies.tune import tune_design_controller
+
+    path = _write(tmp_path, _entry_from(film_lqr))
+    with pytest.raises(DesignError, match="no knobs for the statespace method"):
+        tune_design_controller(load_design(path), "ss", max_evaluations=2)
+    res = CliRunner().invoke(cli, ["tune", str(path), "--controller", "ss", "--max-evaluations", "2"])
+    assert res.exit_code == 2, res.output
+    assert "statespace" in res.output and "Traceback" not in res.output
