@@ -751,7 +751,7 @@ def _prefix_option(ctx: click.Context, param: click.Parameter, value: str | None
 @cli.command("export")
 @FILE
 @click.option("--controller", "name", default=None,
-              help="Controller to export (PI or LQR); required for --format c and st.")
+              help="Controller to export (PI, LQR or state-space); required for --format c and st.")
 @click.option("--format", "fmt", type=click.Choice(["c", "st", "fmu"]), required=True,
               help="c: C99 header and source (<prefix>.h, <prefix>.c); st: IEC 61131-3 Structured Text, "
                    "one FUNCTION_BLOCK (<prefix>.st); fmu: the line's nonlinear plant as an FMI 2.0 FMU, "
@@ -771,7 +771,7 @@ def export_cmd(file: str, name: str | None, fmt: str, gains: str | None, prefix:
                real_type: str | None, output: str) -> None:
     """Write a controller of FILE as code for the drive (C99 or Structured Text) with the same
     arithmetic as its step, and its parameters in drive units (Kp, Tn, the feed-forward's
-    torques) next to it; or FILE's line as an FMU.  PI and LQR controllers export; an MPC,
+    torques) next to it; or FILE's line as an FMU.  PI, LQR and state-space controllers export; an MPC,
     whose step solves a QP online, is refused."""
     from .export import export_controller, refusal
 

@@ -59,7 +59,7 @@ METHODS: Mapping[Method, MethodEntry] = MappingProxyType({
     Method.LQR: MethodEntry(Method.LQR, LQRSettings, LQRController, design_lqr, compiled=True, exportable=True),
     Method.MPC: MethodEntry(Method.MPC, MPCSettings, MPCController, design_mpc, compiled=False, exportable=False),
     Method.STATESPACE: MethodEntry(Method.STATESPACE, StateSpaceSettings, StateSpaceController, design_statespace,
-                                   compiled=True, exportable=False),
+                                   compiled=True, exportable=True),
 })
 """Every design method, by :class:`Method`."""
 

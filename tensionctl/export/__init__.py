@@ -5,7 +5,7 @@ that a drive or PLC runs, with the same arithmetic as :meth:`Controller.step` (c
 schedule interpolation over the roll radii, anti-windup, filters, feed-forward), and a
 parameter list in drive units next to it.  Both formats are printed from one intermediate form
 (:mod:`tensionctl.export.ir`), built from the controller's arrays at export time
-(:mod:`tensionctl.export.build`).  PI and LQR controllers export; an MPC is refused
+(:mod:`tensionctl.export.build`).  PI, LQR and state-space controllers export; an MPC is refused
 (:class:`ExportError`): its step solves a quadratic program online.
 
 ``export_fmu(line, "line.fmu")`` writes the line's nonlinear plant as an FMI 2.0
@@ -109,7 +109,7 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
     Parameters
     ----------
     controller : Controller
-        A designed (or loaded) PI or LQR controller with a sample time.
+        A designed (or loaded) PI, LQR or state-space controller with a sample time.
     format : {"c", "st"}
         ``c``: ``<prefix>.h`` and ``<prefix>.c``; ``st``: ``<prefix>.st`` (one FUNCTION_BLOCK).
     directory : path-like
@@ -149,7 +149,8 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
     doc = drive_parameters(controller, list(texts))
     header = (f"# Drive parameters of controller '{controller.name}' (tensionctl {__version__}), next to "
               f"{', '.join(texts)}.\n"
-              "# PI gains also as Tn = kp/ki (s); feed-forward split into named torques (N m). SI units.\n")
+              "# PI gains also as Tn = kp/ki (s); feed-forward split into named torques (N m). SI units; per-unit "
+              "where the line file rates the drives (rated_torque, rated_speed, gear_ratio).\n")
     texts[params_name] = header + yaml.safe_dump(doc, sort_keys=False, width=110, default_flow_style=None)
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)

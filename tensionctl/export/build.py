@@ -1,8 +1,9 @@
-"""Controllers to the intermediate form: the PI and LQR steps written out for one controller.
+"""Controllers to the intermediate form: the PI, LQR and state-space steps written out for one controller.
 
 Every number comes from the controller's own arrays at export time: its compiled-step tables
 (:func:`tensionctl.design._kernel_arrays.compiled_step`, the arrays :mod:`tensionctl._kernels`
-runs), which :meth:`PIController.step` and :meth:`LQRController.step` also agree with.  The
+runs), which :meth:`PIController.step`, :meth:`LQRController.step` and
+:meth:`StateSpaceController.step` also agree with.  The
 statements follow those steps operation by operation, in their order of evaluation:
 
 * schedules: per scheduled zone or block the segment ``k`` of the measured roll radius among
@@ -15,6 +16,11 @@ statements follow those steps operation by operation, in their order of evaluati
 * LQR: ``u = u_ff - K_x (x - x_ref) - K_z z``, saturation, and each integral held when its
   growth would push a clipped input further; ``x - x_ref`` is ``y - x_ref``, or on a damped web
   (when the controller carries a measurement map) ``C_y⁻¹ (y - y_op) + (x_op - x_ref)``;
+* state space (:mod:`tensionctl.design.statespace`, :func:`tensionctl._kernels_ss.ss_step`):
+  ``w = [y - y_op; r - r_op]``, ``u = u_ff + C x + D w`` (sums left to right over the columns),
+  saturation, ``x_next = A x + B w``, and each state that anti-windup may hold (``hold``) is held
+  when ``C_ij (x_next_j - x_j)`` pushes a clipped input ``i`` further; a continuous system is
+  written at its discretisation at the sample time (the matrices the compiled step runs);
 * feed-forward: the steady torque at the reference tensions and speed at the measured radii
   plus ``J(R)/(η R) · a`` of the speed reference's change (:class:`~tensionctl.design.base.Feedforward`).
 """
@@ -31,13 +37,14 @@ from .._kernel_types import FeedforwardArrays
 from ..design.base import Controller, DesignError
 from ..design.lqr import LQRController
 from ..design.pi import PIController
+from ..design.statespace import StateSpaceController
 from ..design._kernel_arrays import compiled_step
 from ..design.registry import method_entry
 from ..signals import SPEED_REFERENCE, signal
 from . import ir
 from .ir import Assign, Comment, Expr, If, Int, Num, Ref, Signal, Storage, StepProgram, Type, Var
 
-__all__ = ["ExportError", "build_program", "refusal"]
+__all__ = ["EXPORTS", "ExportError", "build_program", "refusal"]
 
 
 class ExportError(DesignError):
@@ -392,6 +399,79 @@ def _pi(ctrl: PIController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
     return b, desc, _radii_use(any(s is not None for s in segs), ff.enabled)
 
 
+def _statespace(ctrl: StateSpaceController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
+    cs = compiled_step(ctrl)  # the matrices at the sample time: a continuous system discretised as its step does
+    C = cs.params
+    A, Bm, Cm, D, y_op, r_op, hold, limits = C.A, C.B, C.Cm, C.D, C.y_op, C.r_op, C.hold, C.limits
+    ff = _Feedforward(ctrl, cs.feedforward)
+    b = _Builder()
+    meas, ref, radii, u_out, sat = _io(b, ctrl)
+    n, ny, nr, nu = A.shape[0], len(y_op), len(r_op), len(limits)
+    nw = ny + nr
+    names = ctrl.input_names
+    wnames = list(ctrl.measurement_names[:-2]) + list(ctrl.reference_names)
+    started, last_v = _common_state(b)
+    x = [b.var(f"x_{j}", Storage.STATE, value=0.0, comment=f"controller state {ctrl.state_names[j]}")
+         for j in range(n)]
+    R0, Rn = radii[0], radii[1]
+    v_line = ref[nr - 1]
+    YOP = b.const("YOP", y_op, "operating point of the measurements (meas order), N and m/s")
+    ROP = b.const("ROP", r_op, "operating point of the references (ref order), N and m/s")
+    cols = "columns: " + ", ".join(wnames)
+    MA = b.const("SS_A", A.ravel(), f"A, {n} x {n}, row by row") if n else None
+    MB = b.const("SS_B", Bm.ravel(), f"B, {n} x {nw}, row by row; {cols}") if n else None
+    MC = b.const("SS_C", Cm.ravel(), f"C, {nu} x {n}, row by row; rows: " + ", ".join(names)) if n else None
+    MD = b.const("SS_D", D.ravel(), f"D, {nu} x {nw}, row by row; {cols}")
+    b.comment("w = [y - y_op; r - r_op]: deviations from the operating point")
+    w = [b.let(f"w_{i}", meas[i] - YOP[i], f"deviation of {wnames[i]}") for i in range(ny)]
+    w += [b.let(f"w_{ny + i}", ref[i] - ROP[i], f"deviation of {wnames[ny + i]}") for i in range(nr)]
+    accel = _acceleration(b, started, last_v, v_line, Ts, ff.enabled)
+    b.comment("feed-forward at the setpoints")
+    tff = ff.tensions(b, [ref[k] for k in range(nr - 1)], ff.needed_spans()) if ff.enabled else {}
+    u_ff = ff.inputs(b, tff, v_line, accel, R0, Rn)
+
+    def dot(M: ir.Var, row: int, stride: int, terms: Sequence[Expr]) -> Expr | None:
+        acc: Expr | None = None
+        for c, t in enumerate(terms):
+            term = M[row * stride + c] * t
+            acc = term if acc is None else acc + term
+        return acc
+
+    b.comment("u = u_ff + C x + D w")
+    u: list[Expr] = []
+    for a in range(nu):
+        e: Expr = u_ff[a]
+        if n:
+            e = e + dot(MC, a, n, [xj.ref for xj in x])
+        e = e + dot(MD, a, nw, w)
+        u.append(b.let(f"uc_{a}", e, f"unclipped input {names[a]}"))
+    flags = _saturate(b, u_out, sat, u, limits, names)
+    if n:
+        b.comment("x_next = A x + B w")
+        xn = [b.let(f"xn_{j}", dot(MA, j, n, [xc.ref for xc in x]) + dot(MB, j, nw, w),
+                    f"next value of {ctrl.state_names[j]}") for j in range(n)]
+        if hold.any():
+            b.comment("anti-windup: a state whose update pushes a clipped input further is held")
+        for j in range(n):
+            if not hold[j]:
+                b.set(x[j], xn[j])
+                continue
+            dx = b.let(f"dx_{j}", xn[j] - x[j].ref, f"update of {ctrl.state_names[j]} this step")
+            worse = [_pushes(flags[a], MC[a * n + j] * dx) for a in range(nu)]
+            b.body.append(If(((ir.not_(ir.or_(*worse)), (Assign(x[j].ref, xn[j]),)),)))
+    held = [ctrl.state_names[j] for j in range(n) if hold[j]]
+    desc = (
+        f"Linear state-space controller ({n} states" + (", continuous, discretised at the sample time by "
+                                                        f"{ctrl.method.value})" if ctrl.continuous else ")") + ":",
+        "x[k+1] = A x[k] + B w[k], u[k] = u_ff[k] + C x[k] + D w[k], w = [y - y_op; r - r_op].",
+        ("Anti-windup: a state whose update would push a clipped input further is held (states "
+         + ", ".join(held) + ")." if held else "Anti-windup: none (no state may be held)."),
+        "Feed-forward " + ("on: steady torque at the setpoints and measured radii plus J(R) a / (eta R)."
+                           if ff.enabled else "off: the steady inputs of the operating point."),
+    )
+    return b, desc, _radii_use(False, ff.enabled)
+
+
 def _radii_use(scheduled: bool, feedforward: bool) -> str:
     parts = (["gain schedules"] if scheduled else []) + (["feed-forward"] if feedforward else [])
     return " and ".join(parts) if parts else "unused (no schedule, feed-forward off)"
@@ -504,6 +584,10 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
     return b, desc, _radii_use(scheduled, ff.enabled)
 
 
+EXPORTS = "PI, LQR and state-space controllers export (methods pi, lqr, statespace)"
+"""What can be exported, for the refusals' messages."""
+
+
 def refusal(method: str, sample_time: float | None, name: str) -> ExportError | None:
     """Why a controller with this method and sample time cannot be exported: known from its
     settings, before it is designed.
@@ -511,7 +595,7 @@ def refusal(method: str, sample_time: float | None, name: str) -> ExportError | 
     Parameters
     ----------
     method : str
-        ``pi``, ``lqr`` or ``mpc``.
+        ``pi``, ``lqr``, ``mpc`` or ``statespace``.
     sample_time : float or None
         s; None for a continuous design.
     name : str
@@ -525,18 +609,25 @@ def refusal(method: str, sample_time: float | None, name: str) -> ExportError | 
     try:
         entry = method_entry(method)
     except KeyError as exc:
-        return ExportError(f"{exc.args[0]}; PI and LQR controllers export", "method", name)
+        return ExportError(f"{exc.args[0]}; {EXPORTS}", "method", name)
     if entry.method.value == "mpc":
         return ExportError(
             "an MPC cannot be exported to C or Structured Text: its step solves a quadratic program online "
             "(OSQP, warm-started, with soft constraints), and the generated code would need a QP solver on the "
-            "drive; PI and LQR controllers export (methods pi, lqr)", "method", name)
+            f"drive; {EXPORTS}", "method", name)
     if not entry.exportable:
-        return ExportError(f"method {method!r} cannot be exported; PI and LQR controllers export", "method", name)
+        return ExportError(f"method {method!r} cannot be exported; {EXPORTS}", "method", name)
     if sample_time is None:
+        if entry.method.value == "statespace":
+            return ExportError("a continuous state-space controller (sample_time: null) cannot be exported: the "
+                               "generated step runs once per sample; give it a sample_time (s), at which its "
+                               "continuous matrices are discretised (discretize: zoh or tustin)", "sample_time", name)
         return ExportError("a continuous design cannot be exported: the generated step runs once per sample; "
                            "give the controller a sample_time (s) and design it again", "sample_time", name)
     return None
+
+
+_MAKERS = ((PIController, _pi), (LQRController, _lqr), (StateSpaceController, _statespace))
 
 
 def build_program(ctrl: Controller) -> StepProgram:
@@ -545,7 +636,7 @@ def build_program(ctrl: Controller) -> StepProgram:
     Parameters
     ----------
     ctrl : Controller
-        A designed PI or LQR controller with a sample time.
+        A designed PI, LQR or state-space controller with a sample time.
 
     Returns
     -------
@@ -561,13 +652,9 @@ def build_program(ctrl: Controller) -> StepProgram:
     why = refusal(method, ctrl.sample_time, ctrl.name)
     if why is not None:
         raise why
-    if isinstance(ctrl, PIController):
-        maker = _pi
-    elif isinstance(ctrl, LQRController):
-        maker = _lqr
-    else:
-        raise ExportError(f"a {type(ctrl).__name__} cannot be exported; PI and LQR controllers export",
-                          "method", ctrl.name)
+    maker = next((fn for cls, fn in _MAKERS if isinstance(ctrl, cls)), None)
+    if maker is None:
+        raise ExportError(f"a {type(ctrl).__name__} cannot be exported; {EXPORTS}", "method", ctrl.name)
     Ts = ctrl.sample_time
     b, desc, radii_use = maker(ctrl, float(Ts))
     meas, ref, radii, out = _signals(ctrl)

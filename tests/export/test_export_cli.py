@@ -54,7 +54,7 @@ def test_mpc_is_refused_cleanly(tmp_path):
     assert res.exit_code == 2
     err = stderr_of(res)
     assert err.startswith(f"error: {OPP}: controllers[3].method: controller 'mpc': an MPC cannot be exported")
-    assert "quadratic program online" in err and "PI and LQR controllers export" in err
+    assert "quadratic program online" in err and "PI, LQR and state-space controllers export" in err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
 
