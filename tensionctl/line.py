@@ -88,6 +88,12 @@ RANGES: dict[str, Range] = {
                       "0) and makes the scaling, which divides by it, overflow", zero=True),
     "torque_gain": Range(1e-6, 1e7, "N m per unit input", "torque per unit input: micro drives commanded in N m "
                          "(1e-6) to the largest reel drives at a normalised input (about 1e6 N m)"),
+    "rated_torque": Range(1e-6, 1e7, "N m", "rated torque of the motor (motor side): micro drives (1e-6 N m) to the "
+                          "largest reel and mill drives (about 1e6 N m)"),
+    "rated_speed": Range(1e-3, 1e5, "rad/s", "rated speed of the motor (motor side, rad/s: 1 rpm = 2 pi/60 rad/s): "
+                         "direct-drive torque motors at a few rpm to spindles at about 100 000 rpm (1e4 rad/s)"),
+    "gear_ratio": Range(1e-3, 1e4, "", "motor revolutions per roller revolution: step-up gears (below 1) to worm and "
+                        "multi-stage gearboxes (about 1000:1)"),
     "length": Range(1e-3, 1e3, "m", "1 mm between nip rollers to 1 km (festoons and ovens are at most a few 100 m)"),
     "tension": Range(1e-6, 1e7, "N", "0.1 mg of force (below any load cell; fine fibres run at 1e-2) to 10 MN "
                      "(steel strip lines: about 1 MN); the strain check bounds it against the web"),
@@ -282,6 +288,17 @@ class Roller:
     full_radius : float or None
         Radius of a full roll, m (unwind and rewind only).  Default: the unwind's current
         radius; for the rewind the radius that holds all the web of the full unwind roll.
+    rated_torque : float or None
+        Rated torque of the roller's motor, N m, motor side (driven rollers and rolls only,
+        optional; given together with ``rated_speed``): the torque base of the drive's per-unit
+        parameters (:mod:`tensionctl.export.units`).  Not used by the model.
+    rated_speed : float or None
+        Rated speed of the motor, rad/s, motor side (with ``rated_torque``): the speed base.
+    gear_ratio : float or None
+        Motor revolutions per roller revolution (an ideal gearbox: roller torque = gear_ratio ×
+        motor torque, motor speed = gear_ratio × roller angular speed); 1 by default for driven
+        rollers and rolls, none on idle rollers.  ``torque_gain`` stays the roller-side torque
+        per unit input: the model does not use the gear ratio.
     """
 
     name: str
@@ -292,6 +309,9 @@ class Roller:
     torque_gain: float | None = None
     core_radius: float | None = None
     full_radius: float | None = None
+    rated_torque: float | None = None
+    rated_speed: float | None = None
+    gear_ratio: float | None = None
 
     def __post_init__(self) -> None:
         _check_name("name", self.name)
@@ -310,6 +330,7 @@ class Roller:
             object.__setattr__(self, "torque_gain", 1.0)
         else:
             _check_number("torque_gain", self.torque_gain, key="torque_gain")
+        self._check_drive()
         if self.is_roll:
             if self.core_radius is None:
                 raise LineError("core_radius", f"required for the {self.kind.value} roll")
@@ -324,6 +345,28 @@ class Roller:
             for key in ("core_radius", "full_radius"):
                 if getattr(self, key) is not None:
                     raise LineError(key, f"only the unwind and rewind rolls have a {key} (this roller is {self.kind.value})")
+
+    def _check_drive(self) -> None:
+        """The drive's ratings and gearbox: none on an idle roller; rated torque and speed together."""
+        keys = ("rated_torque", "rated_speed", "gear_ratio")
+        if self.kind is RollerKind.IDLE:
+            for key in keys:
+                if getattr(self, key) is not None:
+                    raise LineError(key, f"an idle roller has no motor; remove {key} or make it driven")
+            return
+        if self.gear_ratio is None:
+            object.__setattr__(self, "gear_ratio", 1.0)
+        for key in keys:
+            if getattr(self, key) is not None:
+                _check_number(key, getattr(self, key), key=key)
+        for key, other in (("rated_torque", "rated_speed"), ("rated_speed", "rated_torque")):
+            if getattr(self, key) is not None and getattr(self, other) is None:
+                raise LineError(other, f"required with {key}: the drive's per-unit parameters need both bases")
+
+    @property
+    def rated(self) -> bool:
+        """The drive has rated torque and speed (its per-unit parameters can be given)."""
+        return self.rated_torque is not None and self.rated_speed is not None
 
     @property
     def is_roll(self) -> bool:

@@ -61,6 +61,9 @@ class RollerSchema(_Schema):
     torque_gain: Optional[Number] = None
     core_radius: Optional[Number] = None
     full_radius: Optional[Number] = None
+    rated_torque: Optional[Number] = None
+    rated_speed: Optional[Number] = None
+    gear_ratio: Optional[Number] = None
 
 
 class SpanSchema(_Schema):

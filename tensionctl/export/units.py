@@ -11,10 +11,30 @@ controller this module lists
   inertia compensation ``J(R) a / R`` (``a`` the roller's surface acceleration), friction
   compensation ``b_f v / R``, tension torque ``(t_in - t_out) R`` and, on the rolls, the
   winding term of the roll equation, with the constants each needs and their values at the
-  operating point.
+  operating point;
+* state space: the matrices the step runs (discretised at the sample time), their signal
+  names, the operating point ``w`` is measured from and the states anti-windup may hold.
 
-Per-unit values (rated torque and speed per drive) are not given: the line file has no rated
-torque, rated speed or gear ratio yet.
+Motor side and per-unit.  A driven roller's ``gear_ratio`` ``N`` (motor revolutions per roller
+revolution, default 1) is an ideal gearbox: roller torque = ``N`` × motor torque, motor speed =
+``N`` × roller angular speed ``v / R``.  The controller's input ``u`` is the roller torque
+over ``torque_gain`` ``η`` (torque = ``η u``).  So the speed loop's gain on the motor side is
+``η kp R / N²`` N m per rad/s of motor speed error.  Where the line file gives the drive's
+``rated_torque`` ``T_b`` (N m, motor side) and ``rated_speed`` ``ω_b`` (rad/s, motor side),
+these are the per-unit bases:
+
+* speed loop: ``Kp_pu = η kp R ω_b / (N² T_b)`` per-unit motor torque per per-unit motor speed
+  error, ``Tn = kp/ki`` s (unchanged), ``Ki_pu = Kp_pu / Tn`` per s;
+* tension loop: its output, a correction of the roller's surface speed, over the roller's
+  surface speed at rated motor speed ``v_b = ω_b R / N``, its input over the tension whose torque
+  on the roller is the rated motor torque ``F_b = N T_b / R``: ``Kp_pu = kp_t F_b / v_b``
+  (``R`` the schedule radius: on a roll the bases change as it winds);
+* torques (feed-forward parts, limits): roller torque over ``N T_b``; inputs ``u`` over
+  ``u_b = N T_b / η``, the input that gives rated motor torque.
+
+Without rated torque and speed the per-unit values are left out, with a note naming the keys
+that would give them.  The LQR and state-space matrices are not scaled to per-unit (their
+columns mix tensions, speeds and integrals of each); their limits and feed-forward are.
 """
 
 from __future__ import annotations
@@ -28,6 +48,9 @@ from .._version import __version__
 from ..design.base import Controller
 from ..design.gains import fingerprint
 from ..design.pi import PIController
+from ..design.statespace import StateSpaceController
+from ..line import Roller
+from ..signals import motor_input
 from ..design._kernel_arrays import compiled_step
 
 __all__ = ["drive_parameters"]
@@ -62,9 +85,21 @@ def _pi_loops(ctrl: PIController) -> list[dict[str, Any]]:
                 "Tn_s": _fl(kp / ki),
                 "Kp_drive_Nm_per_rad_s": _fl(roller.torque_gain * kp * radii),
                 "Kp_drive_note": "torque per roller angular-speed error: torque_gain * kp * R",
+                "Kp_motor_Nm_per_rad_s": _fl(roller.torque_gain * kp * radii / roller.gear_ratio**2),
+                "Kp_motor_note": "motor torque per motor-speed error: torque_gain * kp * R / gear_ratio^2 "
+                                 f"(gear_ratio {roller.gear_ratio:g})",
                 **({"ki_per_sample": _fl(ki * Ts)} if Ts else {}),
             },
         }
+        if roller.rated:
+            kp_pu = roller.torque_gain * kp * radii * roller.rated_speed / (roller.gear_ratio**2 * roller.rated_torque)
+            entry["speed_loop"]["per_unit"] = {
+                "Kp_pu": _fl(kp_pu),
+                "Tn_s": _fl(kp / ki),
+                "Ki_pu_per_s": _fl(kp_pu * ki / kp),
+                "unit": "per-unit motor torque per per-unit motor speed error",
+                "formula": "torque_gain * kp * R * rated_speed / (gear_ratio^2 * rated_torque)",
+            }
         if z.tension is not None:
             kpt = np.array([g.kp for g in z.tension])
             kit = np.array([g.ki for g in z.tension])
@@ -76,6 +111,20 @@ def _pi_loops(ctrl: PIController) -> list[dict[str, Any]]:
                 "output": "correction of the speed reference of the speed loop, m/s",
                 **({"ki_per_sample": _fl(kit * Ts)} if Ts else {}),
             }
+            if roller.rated:
+                F_b = roller.gear_ratio * roller.rated_torque / radii
+                v_b = roller.rated_speed * radii / roller.gear_ratio
+                entry["tension_loop"]["per_unit"] = {
+                    "Kp_pu": _fl(kpt * F_b / v_b),
+                    "Tn_s": _fl(kpt / kit),
+                    "Ki_pu_per_s": _fl(kit * F_b / v_b),
+                    "unit": "per-unit surface-speed correction per per-unit tension error",
+                    "tension_base_N": _fl(F_b),
+                    "speed_base_m_s": _fl(v_b),
+                    "bases": "tension: gear_ratio * rated_torque / R (its torque on the roller is the rated motor "
+                             "torque); speed: rated_speed * R / gear_ratio (surface speed at rated motor speed); "
+                             "R the schedule radius",
+                }
             for key, cut in (("load_cell_filter", z.tension_filter), ("setpoint_filter", z.reference_filter)):
                 entry[key] = None if cut is None else {"cutoff_rad_s": _fl(cut),
                                                        "time_constant_s": _fl([1.0 / c for c in cut])}
@@ -145,7 +194,21 @@ def _feedforward(ctrl: Controller) -> dict[str, Any]:
             **parts,
             "total_at_operating_point_Nm": total,
             "input_at_operating_point": total / float(gain[i]),
+
+            "gear_ratio": float(r.gear_ratio),
         })
+        if r.rated:
+            base = r.gear_ratio * r.rated_torque  # roller torque at rated motor torque, N m
+            rollers[-1]["per_unit"] = {
+                "base": "roller torque over gear_ratio * rated_torque (motor torque over rated torque)",
+                "torque_base_roller_Nm": base,
+                "inertia_compensation_pu_per_m_s2": J * float(ratio[i]) / R / base,
+                "inertia_compensation_note": "per m/s^2 of line acceleration, at the operating point's radius",
+                "friction_compensation_pu": parts["friction_compensation_Nm"]["at_operating_point"] / base,
+                "tension_torque_pu": parts["tension_torque_Nm"]["at_operating_point"] / base,
+                **({"winding_term_pu": wind / base} if "winding_term_Nm" in parts else {}),
+                "total_at_operating_point_pu": total / base,
+            }
     return {
         "enabled": bool(enabled),
         "note": ("input u_ff = (inertia + friction + tension + winding torques) / torque_gain; "
@@ -156,22 +219,78 @@ def _feedforward(ctrl: Controller) -> dict[str, Any]:
     }
 
 
+def _bases(ctrl: Controller) -> tuple[dict[str, Any], str]:
+    """The per-unit bases of the driven rollers that have them, and the note on the others."""
+    line = ctrl.line
+    bases: dict[str, Any] = {}
+    missing = []
+    for k in line.driven:
+        r: Roller = line.rollers[k]
+        if not r.rated:
+            missing.append(f"rollers[{k}] ({r.name})")
+            continue
+        bases[r.name] = {
+            "rated_torque_Nm_motor": float(r.rated_torque),
+            "rated_speed_rad_s_motor": float(r.rated_speed),
+            "rated_speed_rpm": float(r.rated_speed) * 60.0 / (2.0 * np.pi),
+            "gear_ratio": float(r.gear_ratio),
+            "torque_base_roller_Nm": float(r.gear_ratio * r.rated_torque),
+            "input_base": float(r.gear_ratio * r.rated_torque / r.torque_gain),
+            "input_base_note": "the input u that gives rated motor torque: gear_ratio * rated_torque / torque_gain",
+        }
+    keys = "rated_torque (N m, motor side) and rated_speed (rad/s, motor side), and gear_ratio if geared"
+    if not bases:
+        note = (f"not given: no driven roller has a rated torque and speed; give {keys}, on the line file's "
+                "driven rollers and rolls for per-unit values")
+    elif missing:
+        note = (f"given for {', '.join(bases)}; not for {', '.join(missing)}: give {keys} on those for theirs. "
+                "Bases: motor rated torque and speed through the gear ratio")
+    else:
+        note = "given for every drive. Bases: motor rated torque and speed through the gear ratio"
+    return bases, note
+
+
+def _statespace(ctrl: StateSpaceController) -> dict[str, Any]:
+    A, B, C, D = ctrl.discrete_matrices(ctrl.sample_time)
+    doc: dict[str, Any] = {
+        "law": "x[k+1] = A x[k] + B w[k]; u[k] = u_ff[k] + C x[k] + D w[k], clipped; w = [y - y_op; r - r_op]",
+        "states": list(ctrl.state_names),
+        "w": list(ctrl.measurement_names[:-2]) + list(ctrl.reference_names),
+        "w_units": "N for t_ and r_t_, m/s for v_ and r_v",
+        "u": list(ctrl.input_names),
+        "u_units": "input (torque = torque_gain * u)",
+        "continuous": bool(ctrl.continuous),
+        **({"discretized": ctrl.method.value} if ctrl.continuous else {}),
+        "A": _fl(A), "B": _fl(B), "C": _fl(C), "D": _fl(D),
+        "matrices_note": "as the generated step runs them (SS_A .. SS_D, row by row), at the sample time",
+    }
+    if ctrl.continuous:
+        doc["continuous_matrices"] = {"A": _fl(ctrl.A), "B": _fl(ctrl.B), "C": _fl(ctrl.C), "D": _fl(ctrl.D)}
+    doc["operating_point"] = {"y_op": {n: float(v) for n, v in zip(ctrl.measurement_names[:-2], ctrl.y_op)},
+                              "r_op": {n: float(v) for n, v in zip(ctrl.reference_names, ctrl.r_op)}}
+    doc["anti_windup"] = {"holds": [n for n, h in zip(ctrl.state_names, ctrl.hold) if h],
+                          "rule": "a state whose update would push a clipped input further is held"}
+    return doc
+
+
 def drive_parameters(ctrl: Controller, files: list[str]) -> dict[str, Any]:
     """The drive parameter list of ``ctrl`` as a mapping (written as YAML).
 
     Parameters
     ----------
     ctrl : Controller
-        A PI or LQR controller.
+        A PI, LQR or state-space controller.
     files : list of str
         The generated code files this list belongs to.
 
     Returns
     -------
     dict
-        The controller, its line and fingerprint, the torque limits, the PI loops in drive
-        units (PI only) and the feed-forward's named torques per driven roller.
+        The controller, its line and fingerprint, the torque limits, the per-unit bases (where
+        the line file rates the drives), the PI loops in drive units (PI), the matrices (state
+        space) and the feed-forward's named torques per driven roller.
     """
+    bases, note = _bases(ctrl)
     doc: dict[str, Any] = {
         "controller": ctrl.name,
         "method": ctrl.settings.method.value,
@@ -181,10 +300,17 @@ def drive_parameters(ctrl: Controller, files: list[str]) -> dict[str, Any]:
         "generated_code": files,
         "sample_time_s": ctrl.sample_time,
         "torque_limits_input_units": {n: float(x) for n, x in zip(ctrl.input_names, ctrl.limits)},
-        "per_unit": "not given: the line file has no rated torque, rated speed or gear ratio per drive yet",
+        "per_unit": note,
     }
+    if bases:
+        doc["per_unit_bases"] = bases
+        by_input = {motor_input(name): b["input_base"] for name, b in bases.items()}
+        doc["torque_limits_pu"] = {n: float(x) / by_input[n] for n, x in zip(ctrl.input_names, ctrl.limits)
+                                   if n in by_input}
     if isinstance(ctrl, PIController):
         doc["pi_loops"] = _pi_loops(ctrl)
+    elif isinstance(ctrl, StateSpaceController):
+        doc["statespace"] = _statespace(ctrl)
     else:
         doc["lqr"] = {"note": "the gain matrices are in the generated code (K_<block>) and in the gain file",
                       "structure": ctrl.settings.structure.value,
