@@ -67,6 +67,7 @@ class PlantArrays(NamedTuple):
     lam_wound: float        #: stretch of the web wound off the unwind
     jdot: float             #: 1 paper's roll equation, 0 momentum balance
     damping: float          #: Kelvin-Voigt c, N s (0 elastic)
+    roll_state: np.ndarray  #: int (n_rollers,) where the plant's layout holds the roller's radius (-1: a fixed radius)
 
 
 class FeedforwardArrays(NamedTuple):
@@ -203,7 +204,7 @@ class Measurements(NamedTuple):
     """What the controller measures, in its measurement order."""
 
     kind: np.ndarray        #: int (n_meas,) 0 span tension, 1 roller speed, 2 roll radius
-    index: np.ndarray       #: int (n_meas,) the span, roller or roll (0 unwind, 1 rewind)
+    index: np.ndarray       #: int (n_meas,) the span (tensions), else the state in the plant's layout
     is_tension: np.ndarray  #: bool (n_meas,)
 
 

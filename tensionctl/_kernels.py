@@ -107,16 +107,12 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     if P.damping != 0.0:  # a damped web: c λ̇/λ
         for j in range(ns):
             tens[j] = damped(tens[j], x, j, nr, length, transport, lam_wound, P.damping)
-    R0 = x[nr + ns]
-    Rn = x[nr + ns + 1]
+    roll_state = P.roll_state
     for i in range(nr):  # roller speeds, Eqs. 1, 3, 4 times R/J
         R = radius[i]
         J = inertia[i]
-        if i == 0:
-            R = R0
-            J = _roll_inertia(J, k_rho, R, core[i])
-        elif i == nr - 1:
-            R = Rn
+        if roll_state[i] >= 0:  # a roll: its radius is a state and its inertia grows with it
+            R = x[roll_state[i]]
             J = _roll_inertia(J, k_rho, R, core[i])
         t_down = tens[i] if i < ns else 0.0
         t_up = tens[i - 1] if i >= 1 else 0.0
@@ -129,8 +125,9 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
         else:
             lam_in = lam_wound if j == 0 else x[nr + j - 1]
             out[nr + j] = lam * _mass_balance(lam, lam_in, x[j], x[j + 1], length[j])
-    out[nr + ns] = _radius_rate(-1.0, c_h, x[0], R0)  # roll radii, Eqs. 2, 5
-    out[nr + ns + 1] = _radius_rate(1.0, c_h, x[nr - 1], Rn)
+    for i in range(nr):  # roll radii, Eqs. 2, 5
+        if roll_state[i] >= 0:
+            out[roll_state[i]] = _radius_rate(roll_sign[i], c_h, x[i], x[roll_state[i]])
 
 
 @njit(inline=True)
@@ -226,18 +223,14 @@ def feedforward_into(FF: tuple, r_t: np.ndarray, v_line: float, accel: float, R0
         FF.core
     ratio, driven = FF.ratio, FF.driven
     c_h, k_rho, jdot = FF.c_h, FF.k_rho, FF.jdot
-    nr = radius.shape[0]
     ns = t_work.shape[0]
     _ff_tensions(FF, r_t, t_work)
     for a in range(driven.shape[0]):
         i = driven[a]
         R = radius[i]
         J = inertia[i]
-        if i == 0:
-            R = R0
-            J = _roll_inertia(J, k_rho, R, core[i])
-        elif i == nr - 1:
-            R = Rn
+        if roll_sign[i] != 0.0:  # a roll (by its kind): at its measured radius
+            R = R0 if roll_sign[i] < 0.0 else Rn
             J = _roll_inertia(J, k_rho, R, core[i])
         v = ratio[i] * v_line
         t_down = t_work[i] if i < ns else 0.0
@@ -430,8 +423,8 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
             y[m] = tension(x[nr + index[m]], P.law, P.stiffness)
         elif kind[m] == 1:
             y[m] = x[index[m]]
-        else:
-            y[m] = x[nr + ns + index[m]]
+        else:  # a roll's radius: the state the layout holds it in
+            y[m] = x[index[m]]
     if damped_web:  # the load cells read c λ̇/λ too
         for m in range(y.shape[0]):
             if kind[m] == 0:

@@ -319,7 +319,9 @@ class NonlinearPlant:
             core=a.core, length=a.length, c_h=float(a.c_h), k_rho=float(a.k_rho), law=law,
             stiffness=float(getattr(self.law, attr)),
             transport=0.0 if self.transport is Transport.KINEMATIC else 1.0, lam_wound=self._lam_wound,
-            jdot=float(a.jdot), damping=float(a.damping)))
+            jdot=float(a.jdot), damping=float(a.damping),
+            roll_state=np.array([self.layout.radius(r.name) if r.is_roll else -1 for r in self.line.rollers],
+                                np.int64)))
 
     def signals(self, x: ArrayLike) -> dict[str, float]:
         """Named values at state ``x``: the states plus the tensions ``t_<span>`` (N, damping

@@ -775,10 +775,15 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
     plant = NonlinearPlant(line, material=material, transport=transport)
     P = plant.kernel_arrays()
     known = ("radius", "inertia", "friction", "gain", "roll_sign", "core", "length", "c_h", "k_rho", "law",
-             "stiffness", "transport", "lam_wound", "jdot", "damping")
+             "stiffness", "transport", "lam_wound", "jdot", "damping", "roll_state")
     if P._fields != known:  # a plant parameter the C source below would not carry
         raise ExportError(f"the plant's kernel arrays are {P._fields}, the FMU writer knows {known}; "
                           "update tensionctl/export/fmu.py")
+    nr, ns = len(P.radius), len(P.length)
+    if [plant.layout.radius(r.name) for r in line.rolls] != [nr + ns, nr + ns + 1]:
+        # the C source below holds the two roll radii after the speeds and stretches
+        raise ExportError("the FMU writer knows plants whose last two states are the unwind and rewind radii; "
+                          "update tensionctl/export/fmu.py for this layout")
     ident = _identifier(line.name)
     numbers = repr(tuple(np.concatenate([np.ravel(a) for a in P]).tolist()))
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"tensionctl:{line.name}:{numbers}")) + "}"

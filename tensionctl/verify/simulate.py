@@ -163,7 +163,7 @@ class _Run:
     n: int
     tracked: list[str]
     meas_kind: np.ndarray  # 0 span tension, 1 roller speed, 2 roll radius
-    meas_index: np.ndarray
+    meas_index: np.ndarray  # the span (tensions), else the state in the plant's layout
     is_t: np.ndarray
     lc_pole: float
     r: np.ndarray  # (n, n_refs): tension setpoints of the tracked zones, then the line speed
@@ -423,9 +423,7 @@ def _run_python(run: _Run, controller: Controller) -> None:
             run.last = k
             break
         run.X[k] = x
-        y = np.where(run.meas_kind == 0, tens[np.minimum(run.meas_index, ns - 1)],
-                     np.where(run.meas_kind == 1, x[np.minimum(run.meas_index, nr - 1)],
-                              x[nr + ns + np.minimum(run.meas_index, 1)]))
+        y = np.where(run.meas_kind == 0, tens[np.minimum(run.meas_index, ns - 1)], x[run.meas_index])
         if len(run.noise):
             y = y + run.noise[k]
         if run.lc_pole:  # first-order load-cell filter on the measured tensions
@@ -521,10 +519,9 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
 
 
 def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """``(kind, index)`` of each measurement: kind 0 span tension, 1 roller speed, 2 roll radius
-    (index 0 unwind, 1 rewind)."""
+    """``(kind, index)`` of each measurement: kind 0 span tension (index the span), 1 roller speed,
+    2 roll radius (index the state in the plant's layout)."""
     kind, index = [], []
-    rolls = [r.name for r in plant.line.rolls]
     for nm in names:
         s = sig.signal(nm)
         if s.kind is sig.SignalKind.TENSION:
@@ -532,10 +529,10 @@ def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[n
             index.append(plant.line.span_index(s.element))
         elif s.kind is sig.SignalKind.SPEED:
             kind.append(1)
-            index.append(plant.line.roller_index(s.element))
+            index.append(plant.layout.speed(s.element))
         elif s.kind is sig.SignalKind.RADIUS:
             kind.append(2)
-            index.append(rolls.index(s.element))
+            index.append(plant.layout.radius(s.element))
         else:
             raise ValueError(f"{nm!r} is not a measurement (t_<span>, v_<roller>, R_<roll>)")
     return np.array(kind, np.int64), np.array(index, np.int64)
