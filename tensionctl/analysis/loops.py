@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .. import signals as sig
 from ..design.base import Controller
@@ -32,6 +33,7 @@ from ..linear import LinearModel
 from ..materials import MaterialKind
 from .loop_model import LoopModel, closed_matrices as _closed, loop_model, plant_model
 from .margins import Margins, frequency_range, grid_margins, loop_margins, response
+from .banded import BandedSensitivity
 from .sensitivity import InputSensitivity, PlantModalSensitivity
 from .ssv import mu_max
 
@@ -423,7 +425,7 @@ def _axis_ends(ev: InputSensitivity | PlantModalSensitivity, lm: LoopModel) -> l
 
 
 def loop_report(controller: Controller, line: Line | None = None, material: MaterialKind | str | None = None, *,
-                plant: LinearModel | None = None) -> LoopReport:
+                plant: LinearModel | None = None, banded: bool = True) -> LoopReport:
     """Closed-loop poles, loop-at-a-time margins at every actuator and the MIMO disk margin.
 
     The input sensitivity ``S`` (every loop closed) gives every loop-at-a-time transfer
@@ -431,8 +433,11 @@ def loop_report(controller: Controller, line: Line | None = None, material: Mate
     refinement points (:func:`margins.grid_margins`), each input's SISO disk margin
     ``1 / max |S_ii - 1/2|`` and the MIMO disk margin (:func:`_disk_margins`, μ by :mod:`.ssv`).
     ``S`` comes from the closed loop diagonalised
-    (:class:`InputSensitivity`) when that passes its checks, else from the open-loop modal plant
-    (:class:`PlantModalSensitivity`, long lines), else from dense solves.  The dense
+    (:class:`InputSensitivity`) when that passes its checks, else from the banded loop matrix
+    (:class:`.banded.BandedSensitivity`, long lines: block-tridiagonal sweeps; ``banded=False``
+    skips it, the previous path, kept as the benchmark's baseline), else from the open-loop modal
+    plant (:class:`PlantModalSensitivity`), else from dense solves; the grids are the same for
+    the last three (:meth:`.banded.BandedSensitivity.flops_per_frequency`).  The dense
     :func:`actuator_loop` + :func:`loop_margins` give the same margins one input at a time, at
     O(n³) per input.
 
@@ -443,17 +448,29 @@ def loop_report(controller: Controller, line: Line | None = None, material: Mate
     the stability boundary is not resolved.
 
     ``plant``: :func:`plant_model` of ``line`` and ``material``, built once for several
-    controllers (:func:`loop_model`).
+    controllers (:func:`loop_model`).  BLAS runs on one thread here (threadpoolctl).
     """
+    # small dense kernels (blocks of ~18, 101 x 101 mu, one eigenvalue problem of the closed loop):
+    # a second BLAS thread gains little and, when the other core is busy, spins (measured at 101
+    # zones on 2 cores: 36 s against 2 s with one thread)
+    with threadpool_limits(1, user_api="blas"):
+        return _loop_report(controller, line, material, plant, banded)
+
+
+def _loop_report(controller, line, material, plant, banded) -> LoopReport:
     lm = loop_model(controller, line, material, disturbances=False, plant=plant)
     sens = InputSensitivity(lm, try_modal=lm.A.shape[0] + lm.Ak.shape[0] <= _CLOSED_MODAL_MAX_STATES)
     poles = sens.poles
     spectral = float(np.abs(poles).max()) if lm.dt else float(poles.real.max())
     stable = bool(spectral < 1.0 if lm.dt else spectral < 0.0)
-    ev: InputSensitivity | PlantModalSensitivity = sens
+    ev: InputSensitivity | PlantModalSensitivity | BandedSensitivity = sens
     if not sens.modal:
-        plant = PlantModalSensitivity(lm)
-        ev = plant if plant.usable else sens
+        band = BandedSensitivity(lm, sens.poles) if banded else None
+        if band is not None and band.usable:
+            ev = band
+        else:
+            plant = PlantModalSensitivity(lm)
+            ev = plant if plant.usable else sens
     wm, H = _sampled_loops(ev, _margin_grid(lm, sens.poles, ev))
     # L_i = 1 / S_ii - 1 has a relative error of about eps |L_i| (S_ii is small where |L_i| is
     # large): no phase crossing is looked for where that error exceeds 1e-6 rad
