@@ -307,23 +307,64 @@ def bench_mpc(steps: int) -> BenchResult:
     )
 
 
-def bench_design(zones: int) -> BenchResult:
+class _BusyCore:
+    """A busy loop in a subprocess, for timing with the other core taken (context manager)."""
+
+    def __enter__(self):
+        import subprocess
+        import sys
+
+        self._proc = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        time.sleep(0.3)  # let it start spinning
+        return self
+
+    def __exit__(self, *exc):
+        self._proc.kill()
+        self._proc.wait()
+
+
+def bench_design(zones: int, repeat: int = 2) -> BenchResult:
+    """Linearise, design decentralised LQR and compute every margin, on the banded path
+    (:class:`..analysis.banded.BandedSensitivity`) against the previous open-loop modal path
+    (``loop_report(..., banded=False)``) as the baseline, each with the machine's other core idle
+    and with a busy loop on it; the margins of the two paths are compared first."""
+    import os
+
     from ..analysis.loops import loop_report
     from ..design.gains import design_controller
     from ..linear import linearize
 
     line = generated_line(2 * zones - 1 if zones > 1 else 1)
 
-    def job():
+    def job(banded: bool):
         linearize(line)
         ctrl = design_controller(LQRSettings(name="lqr", schedule_points=1), line)
-        return loop_report(ctrl)
+        return loop_report(ctrl, banded=banded)
 
-    t, rep = _timed(job, repeat=2)
+    job(True)  # imports and first-call costs, not counted
+    t_new, rep = _timed(lambda: job(True), repeat=repeat)
+    t_old, ref = _timed(lambda: job(False), repeat=repeat)
+    with _BusyCore():
+        t_new_busy, _ = _timed(lambda: job(True), repeat=repeat)
+        t_old_busy, _ = _timed(lambda: job(False), repeat=repeat)
+    worst = 0.0
+    for a, b in zip(rep.actuators, ref.actuators):
+        pairs = [(getattr(a.margins, f), getattr(b.margins, f))
+                 for f in ("gain_margin_db", "phase_margin_deg", "delay_margin", "crossover")]
+        pairs.append((a.disk_margin, b.disk_margin))
+        for x, y in pairs:
+            if math.isfinite(x) or math.isfinite(y):
+                worst = max(worst, abs(x - y) / abs(y) if y else abs(x))
+    worst = max(worst, abs(rep.disk_margin - ref.disk_margin) / ref.disk_margin)
     nz = len(line.zones)
+    slow = t_new_busy / t_new
     return BenchResult(
-        f"linearise + decentralised LQR + margins, {nz} zones", t, "s", None, None, "<= 2 s", bool(t <= 2.0),
-        f"closed loop stable: {rep.stable}",
+        f"linearise + decentralised LQR + margins, {nz} zones", t_new, "s", t_old, t_old / t_new,
+        "<= 1.0 s, and <= 1.5x slower with the other core busy", bool(t_new <= 1.0 and slow <= 1.5),
+        f"closed loop stable: {rep.stable}; banded path {t_new:.2f} s idle, {t_new_busy:.2f} s with the other "
+        f"core busy ({slow:.2f}x); baseline (open-loop modal path) {t_old:.2f} s idle, {t_old_busy:.2f} s busy "
+        f"({t_old_busy / t_old:.2f}x); margins of the two paths agree to {worst:.1e} relative; "
+        f"load average before {os.getloadavg()[0]:.2f} (other work on the machine shows in these times)",
     )
 
 
