@@ -18,7 +18,7 @@ For a loop ``L`` (continuous, or discrete with sample time ``dt``), as MATLAB's 
 
 The margins are checked against closed forms and, independently, against bisection on the
 closed-loop eigenvalues of the loop scaled by a real gain or rotated by ``e^{∓jφ}``
-(``tests/design/test_margins_eigen.py``).
+(``tests/analysis/test_margins_eigen.py``).
 """
 
 from __future__ import annotations
