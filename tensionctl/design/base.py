@@ -17,7 +17,7 @@ import math
 from abc import ABC, abstractmethod
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Callable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Callable, Iterator, Mapping, Sequence
 
 import control
 import numpy as np
@@ -31,7 +31,9 @@ from ..forms import ModelForm
 from ..line import Line
 from ..materials import MaterialKind
 from ..operating import OperatingPoint, operating_point
-from .settings import ControllerSettings
+
+if TYPE_CHECKING:  # settings gather the method packages, whose controllers import this module
+    from .settings import ControllerSettings
 
 __all__ = ["Controller", "DesignError", "Feedforward", "StepInfo", "torque_limits", "schedule_radii", "interpolate",
            "numerics", "blame", "designs", "design_error_in_file", "design_from_file", "design_form", "design_line"]

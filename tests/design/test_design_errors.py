@@ -81,7 +81,7 @@ def test_numerical_failures_become_design_errors_naming_the_place():
 
 
 def test_a_singular_model_inside_a_design_names_controller_and_zone(film, monkeypatch):
-    import tensionctl.design.lqr as lqr
+    import tensionctl.design.lqr.controller as lqr
 
     def singular(*args, **kwargs):
         raise np.linalg.LinAlgError("Singular matrix")

@@ -23,12 +23,12 @@ from typing import Mapping
 import control
 import numpy as np
 
-from .. import signals as sig
-from .._kernel_types import PIMemory, PIParams, contiguous, ints, padded
-from ..line import Line
-from ..linear.build import ModelCache
-from ..linear.model import zoh
-from .base import Controller, DesignError, blame, check_material, designs, interpolate, numerics, schedule_radii
+from ... import signals as sig
+from ..._kernel_types import PIMemory, PIParams, contiguous, ints, padded
+from ...line import Line
+from ...linear.build import ModelCache
+from ...linear.model import zoh
+from ..base import Controller, DesignError, blame, check_material, designs, interpolate, numerics, schedule_radii
 from .settings import PISettings
 
 __all__ = ["PIGains", "LoopDesign", "PIController", "design_pi", "pi_at_crossover"]

@@ -38,12 +38,12 @@ import numpy as np
 import scipy.signal
 from pydantic import ValidationError
 
-from .. import signals as sig
-from .._kernel_types import StateSpaceMemory, StateSpaceParams, contiguous
-from ..line import Line
-from .base import Controller, DesignError, check_material, designs, numerics
-from .settings import (AntiWindup, Discretize, StateSpaceSettings, plain_schema_error, statespace_shape_problem,
-                       statespace_signal_problem)
+from ... import signals as sig
+from ..._kernel_types import StateSpaceMemory, StateSpaceParams, contiguous
+from ...line import Line
+from ..base import Controller, DesignError, check_material, designs, numerics
+from ..settings_base import plain_schema_error
+from .settings import (AntiWindup, Discretize, StateSpaceSettings, statespace_shape_problem, statespace_signal_problem)
 
 __all__ = ["StateSpaceController", "design_statespace", "discretize", "settings_from_system"]
 

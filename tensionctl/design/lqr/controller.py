@@ -23,15 +23,15 @@ import control
 import numpy as np
 import scipy.linalg
 
-from .. import signals as sig
-from .._kernel_types import LQRMemory, LQRParams, contiguous, ints, padded
-from ..signals import SignalKind, signal
-from ..line import Line
-from ..linear import linearize
-from ..linear.build import ModelCache
-from ..linear.model import zoh
-from ..operating import operating_point
-from .base import Controller, DesignError, check_material, designs, interpolate, numerics, schedule_radii, torque_limits
+from ... import signals as sig
+from ..._kernel_types import LQRMemory, LQRParams, contiguous, ints, padded
+from ...signals import SignalKind, signal
+from ...line import Line
+from ...linear import linearize
+from ...linear.build import ModelCache
+from ...linear.model import zoh
+from ...operating import operating_point
+from ..base import Controller, DesignError, check_material, designs, interpolate, numerics, schedule_radii, torque_limits
 from .settings import LQRSettings, Structure
 
 __all__ = ["LQRBlock", "LQRDesign", "LQRController", "design_lqr", "interconnected_check", "InterconnectedCheck",
@@ -450,7 +450,7 @@ class LQRController(Controller):
 
 def linearize_layout(line: Line) -> tuple[str, ...]:
     """State names of the line's linear model, in model order."""
-    from ..linear.build import StateLayout
+    from ...linear.build import StateLayout
 
     return StateLayout.of(line).names
 

@@ -57,11 +57,11 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .. import signals as sig
-from ..line import Line
-from ..linear import linearize
-from .base import Controller, DesignError, check_material, designs, numerics
-from .lqr import measurement_map
+from ... import signals as sig
+from ...line import Line
+from ...linear import linearize
+from ..base import Controller, DesignError, check_material, designs, numerics
+from ..lqr import measurement_map
 from .settings import MPCSettings, MPCSolver
 
 __all__ = ["MPCController", "design_mpc", "MPCPrediction", "cvxpy_problem", "CondensedQP", "prediction_matrices"]
@@ -183,7 +183,7 @@ def _region_test(MaT, ma, p, rows, bound, side, inv, WT, rlo, rhi, ZuT, zu, HAT,
 @functools.cache
 def _region_kernel():
     """:func:`_region_test` compiled (numba, cached on disk), or None without numba."""
-    from .. import _jit
+    from ... import _jit
 
     return _jit.njit(_region_test) if _jit.available() else None
 

@@ -1,0 +1,42 @@
+"""The LQR's settings (``method: lqr``), mapped one-to-one from a design file."""
+
+from __future__ import annotations
+
+import enum
+from typing import Annotated, Literal
+
+from pydantic import Field, Strict
+
+
+from ..settings_base import Positive, Fraction, Flag, Method, _Settings
+
+
+class Structure(str, enum.Enum):
+    """LQR structure: one design per zone (couplings ignored) or one for the whole line."""
+
+    DECENTRALISED = "decentralised"
+    CENTRALISED = "centralised"
+
+
+
+class LQRSettings(_Settings):
+    """Linear-quadratic regulator with integral action, per zone or for the whole line.
+
+    Weights follow Bryson's rule: each state and integral weighted by 1/(allowed deviation)²,
+    each input by 1/(allowed input)²."""
+
+    method: Literal[Method.LQR] = Method.LQR
+    structure: Structure = Structure.DECENTRALISED
+    """``decentralised``: per zone on its own M⁻¹C, M⁻¹B (couplings ignored); ``centralised``: whole line."""
+    tension_deviation: Fraction = 0.05
+    """Allowed tension deviation, as a fraction of the zone setpoint."""
+    speed_deviation: Fraction = 0.01
+    """Allowed speed deviation, as a fraction of the line speed."""
+    integral_time: Positive = 0.5
+    """Allowed integral of the tracking error is (allowed deviation) × this time, s."""
+    input_fraction: Positive = 0.5
+    """Allowed input deviation, as a fraction of the torque limit."""
+    schedule_points: Annotated[int, Strict(), Field(ge=1, le=50)] = 5
+    """Radii from core to full roll for the unwind and rewind zones (decentralised only)."""
+    feedforward: Flag = True
+    """Steady-state and inertia torque feed-forward."""

@@ -1,0 +1,7 @@
+"""The cascaded PI method: its settings, design and controller (gain-file section in
+:mod:`tensionctl.design.gains`, compiled step in :mod:`tensionctl._kernels`)."""
+
+from .controller import LoopDesign, PIController, PIGains, ZoneLoops, design_pi, pi_at_crossover, scale_gains
+from .settings import PILoop, PISettings
+
+__all__ = ["LoopDesign", "PIController", "PIGains", "PILoop", "PISettings", "ZoneLoops", "design_pi", "pi_at_crossover", "scale_gains"]

@@ -1,0 +1,69 @@
+"""The cascaded PI's settings (``method: pi``), mapped one-to-one from a design file."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, Strict
+
+
+from ..settings_base import Name, Positive, Gain, Flag, Bandwidth, Method, _Settings
+
+
+class PILoop(BaseModel):
+    """Per-zone overrides of a PI design (any omitted key takes the controller's value)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    speed_bandwidth: Optional[Bandwidth] = None
+    """Crossover of the zone's inner speed loop, rad/s."""
+    tension_bandwidth: Optional[Bandwidth] = None
+    """Crossover of the zone's outer tension loop, rad/s."""
+    phase_margin: Optional[Annotated[float, Strict(), Field(gt=0, lt=90)]] = None
+    """Phase margin of both loops, degrees."""
+    kp_speed: Optional[Gain] = None
+    """Hand-entered speed-loop proportional gain, input units per m/s (with ki_speed)."""
+    ki_speed: Optional[Gain] = None
+    """Hand-entered speed-loop integral gain, input units per m (input per (m/s)·s)."""
+    kp_tension: Optional[Gain] = None
+    """Hand-entered tension-loop proportional gain, (m/s) per N."""
+    ki_tension: Optional[Gain] = None
+    """Hand-entered tension-loop integral gain, (m/s) per N s."""
+
+
+class PISettings(_Settings):
+    """Cascaded PI: per zone an outer tension PI feeding the speed reference of an inner
+    speed PI on the owning roller; a speed PI on the master.  Tuned for a crossover and a
+    phase margin on the zone's linear model, with steady-state and inertia feed-forward and
+    anti-windup (conditional integration) against the torque limits."""
+
+    method: Literal[Method.PI] = Method.PI
+    speed_bandwidth: Bandwidth = 40.0
+    """Crossover of the inner speed loops (and the master's), rad/s."""
+    tension_bandwidth: Optional[Bandwidth] = None
+    """Crossover of the outer tension loops, rad/s.  Default per zone: a fifth of the zone's
+    lowest web-roller resonance (with its speed loop closed), at most a fifth of the speed
+    crossover."""
+    phase_margin: Annotated[float, Strict(), Field(gt=0, lt=90)] = 60.0
+    """Phase margin of every loop, degrees."""
+    loops: dict[Name, PILoop] = {}
+    """Per-zone overrides, by zone (driven roller) name."""
+    load_cell_filter: Optional[Positive] = 5.0
+    """Cut-off of a first-order low-pass filter on each load cell, as a multiple of the zone's
+    tension crossover (null: no filter).  It keeps the lightly damped web-roller resonance
+    (typically 100-300 rad/s on stiff films) out of the tension loop; the loops are tuned with
+    the filter in the plant."""
+    reference_filter: Optional[Positive] = 1.0
+    """Cut-off of a first-order prefilter on each tension setpoint, as a multiple of the zone's
+    tension crossover (null: none).  Setpoint changes then reach the loop, and the steady-state
+    feed-forward, at the loop's own pace instead of as a step; margins and disturbance
+    rejection are unchanged."""
+    schedule_points: Annotated[int, Strict(), Field(ge=1, le=50)] = 5
+    """Radii from core to full roll at which the unwind and rewind zones are designed (1: no schedule)."""
+    feedforward: Flag = True
+    """Steady-state and inertia (acceleration) torque feed-forward."""
+    gain_scale: dict[Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+\.(kp|ki)_(speed|tension)$")],
+                     Annotated[float, Strict(), Field(gt=0, le=1e6, allow_inf_nan=False)]] = {}
+    """Multipliers on the tuned gains of a zone at every schedule radius, ``<zone>.kp_speed``,
+    ``.ki_speed``, ``.kp_tension``, ``.ki_tension`` (absent: 1): what ``tensionctl tune`` finds,
+    written back into the design file so that the tuned design is reproduced without tuning."""
