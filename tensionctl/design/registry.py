@@ -17,7 +17,9 @@ from typing import Any, Callable, Mapping
 from ..line import Line
 from .base import Controller
 from .lqr import LQRController, design_lqr
+from .lqr.settings import TUNING_KNOBS as LQR_KNOBS
 from .mpc import MPCController, design_mpc
+from .mpc.settings import TUNING_KNOBS as MPC_KNOBS
 from .pi import PIController, design_pi
 from .settings import LQRSettings, Method, MPCSettings, PISettings, StateSpaceSettings
 from .statespace import StateSpaceController, design_statespace
@@ -44,6 +46,10 @@ class MethodEntry:
         arrays and names its kernels.
     exportable : bool
         Its step exports as C and Structured Text (:mod:`tensionctl.export`).
+    tuning_knobs : tuple of str or None
+        The settings ``tensionctl tune`` scales (its package's ``TUNING_KNOBS``); ``()`` for a
+        method tuned through its designed gains instead (PI: ``gain_scale``), None for one with
+        nothing to tune.
     """
 
     method: Method
@@ -52,12 +58,16 @@ class MethodEntry:
     design: Callable[[Any, Line], Controller]
     compiled: bool
     exportable: bool
+    tuning_knobs: tuple[str, ...] | None = None
 
 
 METHODS: Mapping[Method, MethodEntry] = MappingProxyType({
-    Method.PI: MethodEntry(Method.PI, PISettings, PIController, design_pi, compiled=True, exportable=True),
-    Method.LQR: MethodEntry(Method.LQR, LQRSettings, LQRController, design_lqr, compiled=True, exportable=True),
-    Method.MPC: MethodEntry(Method.MPC, MPCSettings, MPCController, design_mpc, compiled=False, exportable=False),
+    Method.PI: MethodEntry(Method.PI, PISettings, PIController, design_pi, compiled=True, exportable=True,
+                           tuning_knobs=()),
+    Method.LQR: MethodEntry(Method.LQR, LQRSettings, LQRController, design_lqr, compiled=True, exportable=True,
+                            tuning_knobs=LQR_KNOBS),
+    Method.MPC: MethodEntry(Method.MPC, MPCSettings, MPCController, design_mpc, compiled=False, exportable=False,
+                            tuning_knobs=MPC_KNOBS),
     Method.STATESPACE: MethodEntry(Method.STATESPACE, StateSpaceSettings, StateSpaceController, design_statespace,
                                    compiled=True, exportable=True),
 })

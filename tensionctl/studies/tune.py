@@ -38,6 +38,7 @@ from ..analysis.loops import LoopReport, loop_report
 from ..design.base import Controller, DesignError, design_error_in_file, design_from_file
 from ..design.gains import design_controller
 from ..design.pi import PIController, scale_gains
+from ..design.registry import METHODS, method_entry
 from ..design.settings import ControllerSettings, Design, Method, PISettings
 from ..forms import ModelForm
 from ..verify.requirements import Requirements, requirements_from
@@ -219,24 +220,19 @@ def tuned_settings(settings: ControllerSettings, multipliers: dict[str, float]) 
     return settings.model_copy(update=upd)
 
 
-_SETTINGS_KNOBS = {
-    Method.LQR: ("tension_deviation", "speed_deviation", "integral_time", "input_fraction"),
-    Method.MPC: ("tension_weight", "speed_weight", "input_rate_weight", "disturbance_gain"),
-}
-"""The settings the tuner scales, per method with settings weights (PI: its loops' gains)."""
 _UPPER = {"tension_deviation": 0.99, "speed_deviation": 0.99, "disturbance_gain": 1.0}
 
 
 def _builder(settings: ControllerSettings, line) -> tuple[list[str], Callable[[dict[str, float]], Controller], Controller]:
     """The tunable parameters, a function from multipliers to a controller, and the recipe."""
-    method = Method(settings.method)
-    if method is not Method.PI and method not in _SETTINGS_KNOBS:  # never tune it as another method
-        raise DesignError(f"the tuner has no knobs for the {method.value} method (it tunes "
-                          f"{', '.join(m.value for m in (Method.PI, *_SETTINGS_KNOBS))})", "tune", settings.name)
+    keys = method_entry(settings).tuning_knobs  # each method names its own (registry)
+    if keys is None:  # never tune it as another method
+        tunable = [m.value for m, e in METHODS.items() if e.tuning_knobs is not None]
+        raise DesignError(f"the tuner has no knobs for the {Method(settings.method).value} method (it tunes "
+                          f"{', '.join(tunable)})", "tune", settings.name)
     recipe = design_controller(settings, line)
-    if method is Method.PI:
+    if not keys:  # tuned through its designed gains (PI: gain_scale)
         return _pi_knobs(recipe), lambda m: _scaled_pi(recipe, m), recipe
-    keys = _SETTINGS_KNOBS[method]
 
     def build(m: dict[str, float]) -> Controller:
         return design_controller(tuned_settings(settings, m), line)

@@ -46,3 +46,16 @@ def test_unknown_methods_fail_by_name():
 
     with pytest.raises(KeyError, match="no design method builds a Other"):
         method_entry(Other.__new__(Other))
+
+
+def test_every_tuning_knob_is_a_numeric_setting_of_its_method():
+    """A method's tuning knobs (its package's TUNING_KNOBS, in the registry) are fields of its
+    settings with a number default, so the tuner cannot scale a setting that is not there."""
+    for method, entry in METHODS.items():
+        if not entry.tuning_knobs:
+            continue
+        fields = entry.settings.model_fields
+        for knob in entry.tuning_knobs:
+            assert knob in fields, (method, knob)
+            assert isinstance(fields[knob].default, float), (method, knob, fields[knob].default)
+    assert METHODS[Method.STATESPACE].tuning_knobs is None and METHODS[Method.PI].tuning_knobs == ()

@@ -19,6 +19,10 @@ class Structure(str, enum.Enum):
 
 
 
+TUNING_KNOBS: tuple[str, ...] = ("tension_deviation", "speed_deviation", "integral_time", "input_fraction")
+"""The settings ``tensionctl tune`` scales for an LQR (Bryson's allowed deviations)."""
+
+
 class LQRSettings(_Settings):
     """Linear-quadratic regulator with integral action, per zone or for the whole line.
 

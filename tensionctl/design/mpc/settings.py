@@ -35,6 +35,10 @@ DEFAULT_MPC_SOLVER = MPCSolver.DAQP if _installed("daqp") else MPCSolver.OSQP
 
 
 
+TUNING_KNOBS: tuple[str, ...] = ("tension_weight", "speed_weight", "input_rate_weight", "disturbance_gain")
+"""The settings ``tensionctl tune`` scales for an MPC (its weights and estimator gain)."""
+
+
 class MPCSettings(_Settings):
     """Linear MPC on the zero-order-hold model of the whole line, velocity form (offset-free):
     the QP is built once, each step updates vectors and warm- or hot-starts the solver."""
