@@ -37,7 +37,8 @@ from .banded import BandedSensitivity
 from .sensitivity import InputSensitivity, PlantModalSensitivity
 from .ssv import mu_max
 
-__all__ = ["LoopModel", "loop_model", "plant_model", "closed_loop_poles", "actuator_loop", "input_loop", "disk_margin",
+__all__ = ["LoopModel", "loop_model", "plant_model", "loop_margins", "response", "closed_loop_poles",
+           "actuator_loop", "input_loop", "disk_margin",
            "disturbance_to_tension", "InputSensitivity",
            "ActuatorMargins", "LoopReport", "loop_report"]
 

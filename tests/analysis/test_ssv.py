@@ -21,7 +21,6 @@ equal to ``μ_D`` for up to three blocks).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np

@@ -16,7 +16,7 @@ from tensionctl.design.gains import design_controller
 from tensionctl.design.settings import load_design
 from tensionctl.linefile import read_yaml
 from tensionctl.studies.check import check_file
-from tensionctl.verify.envelope import EnvelopeSettings, envelope_from, envelope_points, roll_radii
+from tensionctl.verify.envelope import envelope_from, envelope_points, roll_radii
 
 ROOT = Path(__file__).resolve().parents[2]
 WINDER = ROOT / "designs" / "winder-3motor.yaml"
