@@ -27,6 +27,7 @@ total tension is what acts on the rollers and what a load cell measures.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -156,16 +157,26 @@ class LineArrays:
         )
 
     # --------------------------------------------------------------- rollers
+    @functools.cached_property
+    def unwind(self) -> int:
+        """Index of the unwind roll (found by its kind: ``roll_sign`` -1)."""
+        return int(np.flatnonzero(self.roll_sign < 0)[0])
+
+    @functools.cached_property
+    def rewind(self) -> int:
+        """Index of the rewind roll (``roll_sign`` +1)."""
+        return int(np.flatnonzero(self.roll_sign > 0)[0])
+
     def radii(self, R_unwind: float, R_rewind: float) -> np.ndarray:
         """All roller radii with the rolls at the given radii, m."""
         R = self.radius.copy()
-        R[0], R[-1] = R_unwind, R_rewind
+        R[self.unwind], R[self.rewind] = R_unwind, R_rewind
         return R
 
     def inertias(self, R: np.ndarray) -> np.ndarray:
         """Inertia of every roller at radii ``R`` (wound web added on the rolls), kg m²."""
         J = self.inertia.copy()
-        for i in (0, -1):
+        for i in (self.unwind, self.rewind):
             J[i] = eq.roll_inertia(self.inertia[i], self.k_rho, R[i], self.core[i])
         return J
 

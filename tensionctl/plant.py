@@ -222,7 +222,8 @@ class NonlinearPlant:
         dv = a.speed_rate(v, tension, R, J, self._torque(u, d))
         lam_in = None if self.transport is Transport.KINEMATIC else self._lam_in(lam)
         dlam = lam * stretch_rate_ratio(v, lam, a.length, lam_in)  # λ̇ = λ g
-        dR0, dRn = a.radius_rate(v[0], v[-1], R[0], R[-1])
+        u_, r_ = a.unwind, a.rewind
+        dR0, dRn = a.radius_rate(v[u_], v[r_], R[u_], R[r_])
         return np.concatenate((dv, dlam, [dR0, dRn]))
 
     def jacobian(self, t: float, x: ArrayLike, u: ArrayLike, d: ArrayLike | None = None) -> Array:
@@ -257,7 +258,8 @@ class NonlinearPlant:
         t_pad = np.concatenate(([0.0], tension, [0.0]))
         net = t_pad[1:] - t_pad[:-1]
         N = a.load(v, tension, R, J) + tau * R
-        for i, col in ((0, self._iR[0]), (n_r - 1, self._iR[1])):
+        iu, ir = a.unwind, a.rewind
+        for i, col in ((iu, self._iR[0]), (ir, self._iR[1])):
             dJ = eq.roll_inertia_slope(a.k_rho, R[i])
             dgeom = eq.winding_factor_slope(J[i], dJ, R[i], a.k_rho, a.jdot)
             dN = a.roll_sign[i] * a.c_h * dgeom * v[i] ** 2 + 2.0 * net[i] * R[i] + tau[i]
@@ -278,10 +280,10 @@ class NonlinearPlant:
 
         # radii
         r0, rn = self._iR
-        jac[r0, 0] = -a.c_h / R[0]
-        jac[r0, r0] = a.c_h * v[0] / R[0] ** 2
-        jac[rn, n_r - 1] = a.c_h / R[-1]
-        jac[rn, rn] = -a.c_h * v[-1] / R[-1] ** 2
+        jac[r0, iu] = -a.c_h / R[iu]
+        jac[r0, r0] = a.c_h * v[iu] / R[iu] ** 2
+        jac[rn, ir] = a.c_h / R[ir]
+        jac[rn, rn] = -a.c_h * v[ir] / R[ir] ** 2
         return jac
 
     def input_jacobian(self, t: float, x: ArrayLike, u: ArrayLike | None = None) -> Array:
