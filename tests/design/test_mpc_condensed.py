@@ -195,3 +195,24 @@ def test_a_missing_solver_is_a_design_error(line4, monkeypatch):
         design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=10, solver="daqp"), line4)
     assert info.value.field == "solver"
     design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=10, solver="osqp"), line4)  # OSQP still works
+
+
+def test_first_move_is_exact_on_a_generated_line_with_binding_limits():
+    """A line none of the designs tuned for (the benchmark's generator: 7 spans, alternating idle
+    and driven rollers, a stiff film), limits that bind on a setpoint square wave: the DAQP step's
+    first move equals Clarabel's on every step."""
+    from tensionctl.studies.bench import generated_line
+
+    line = generated_line(7)
+    base = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12), line)
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12, torque_limits=_tight_limits(base)), line)
+    r0 = ctrl.references_at_operating_point()
+
+    def refs(k):
+        r = r0.copy()
+        r[0] *= 1 + 0.15 * np.sign(np.sin(2 * np.pi * k / 24))
+        return r
+
+    binding, sources = _check_against_clarabel(ctrl, refs, 48)
+    assert binding > 0.2, binding  # the limits bind in a good share of the steps
+    assert "daqp" in sources

@@ -59,3 +59,12 @@ def test_every_tuning_knob_is_a_numeric_setting_of_its_method():
             assert knob in fields, (method, knob)
             assert isinstance(fields[knob].default, float), (method, knob, fields[knob].default)
     assert METHODS[Method.STATESPACE].tuning_knobs is None and METHODS[Method.PI].tuning_knobs == ()
+
+
+def test_a_method_is_compiled_exactly_when_its_controller_packs_kernel_arrays():
+    """The base Controller's kernel_arrays/restore_kernel_memory raise NotImplementedError: the
+    registry's ``compiled`` flag must name exactly the controllers that override both."""
+    for method, entry in METHODS.items():
+        own = all(getattr(entry.controller, f) is not getattr(Controller, f)
+                  for f in ("kernel_arrays", "restore_kernel_memory"))
+        assert own == entry.compiled, method

@@ -253,3 +253,20 @@ def test_kernel_arrays_share_one_layout(path, name):
                 assert a.flags.c_contiguous and a.dtype in (np.float64, np.int64, np.bool_), (field, a.dtype, a.flags)
             else:  # a scalar the kernels type as float64: a Python float, never an int or a numpy scalar
                 assert type(a) is float, (field, type(a))
+
+
+def test_the_kernels_know_every_material_law():
+    """NonlinearPlant.kernel_arrays refuses a law the kernels do not know (NotImplementedError,
+    never run as another law); every law tensionctl has must be one they know, and each must
+    give the numpy plant's right-hand side."""
+    from tensionctl.materials import MaterialKind
+
+    line = load_design(Path(__file__).parents[2] / "designs" / "opp-film-4roll.yaml").line
+    for kind in MaterialKind:
+        plant = NonlinearPlant(line, material=kind)
+        P = plant.kernel_arrays()
+        out, tens = np.empty(plant.n_states), np.empty(plant.n_spans)
+        x = plant.x0 * (1 + 1e-4 * np.arange(plant.n_states))
+        rhs_into(x, plant._torque(plant.u0, None), P, tens, out)
+        ref = plant.rhs(0.0, x, plant.u0)
+        np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max(), err_msg=kind.value)
