@@ -16,7 +16,7 @@ from .. import _json
 from ..design.base import Controller
 from ..line import Line
 
-__all__ = ["Event", "SimulationResult", "elastodynamic_term", "zone_metrics"]
+__all__ = ["Event", "SimulationResult", "column_units", "elastodynamic_term", "zone_metrics"]
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,9 @@ class SimulationResult:
         return self.signals[name]
 
     def save(self, folder: str | Path, stem: str = "run") -> tuple[Path, Path]:
-        """Write ``<stem>.csv`` (``time`` and one column per signal) and ``<stem>.json`` (metadata)."""
+        """Write ``<stem>.csv`` (``time`` and one column per signal, headed by the signal's name
+        alone) and ``<stem>.json`` (metadata, with ``units``: the SI unit of every CSV column,
+        :func:`column_units`)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         csv_path, json_path = folder / f"{stem}.csv", folder / f"{stem}.json"
@@ -85,9 +87,25 @@ class SimulationResult:
             "metrics": self.metrics,
             "counters": self.counters,
             **self.meta,
+            "units": column_units(["time", *names]),
         }
         json_path.write_text(_json.dumps(meta, indent=1) + "\n")
         return csv_path, json_path
+
+
+def column_units(names: list[str]) -> dict[str, str]:
+    """The unit of each column of a run's CSV: ``s`` for ``time``, ``N`` for the elastodynamic
+    term ``e_<span>``, else the signal kind's (:attr:`tensionctl.signals.SignalKind.unit`: ``N``,
+    ``m/s``, ``m``, and ``1`` for a motor input, whose torque is ``torque_gain`` N m per unit)."""
+    out = {}
+    for name in names:
+        if name == "time":
+            out[name] = "s"
+        elif name.startswith("e_"):
+            out[name] = "N"
+        else:
+            out[name] = sig.signal(name).unit
+    return out
 
 
 def elastodynamic_term(line: Line, lam: np.ndarray, lam_dot: np.ndarray, dt: float) -> np.ndarray:

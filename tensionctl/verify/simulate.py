@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import progress as _progress
 from .. import signals as sig
 from ..design.base import Controller
 from .._kernel_types import Measurements, Record, RunSettings, Tables
@@ -50,7 +51,7 @@ from .scenarios import Scenario
 
 __all__ = ["Engine", "Event", "SimulationResult", "SimulationLimitError", "MAX_STEPS", "MAX_RECORD", "RunPlan",
            "plan_run", "sample_cap", "MAX_STEPS_PYTHON", "default_max_steps", "runs_compiled",
-           "elastodynamic_term", "simulate", "simulate_linear", "zone_metrics"]
+           "elastodynamic_term", "simulate", "simulate_linear", "zone_metrics", "input_info"]
 
 MAX_STEPS = 20_000_000
 """Default cap on the RK4 steps of one run of the compiled engine (:func:`simulate`'s
@@ -394,6 +395,7 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
     tables = Tables(r=run.r, d=run.d, noise=run.noise)
     rec = Record(X=run.X, U=run.U, HIT=run.HIT, DLAM=run.DLAM)
     if not kernel.signatures:  # first use in this process: compile, or load numba's cache, apart
+        _progress.compile_notice(kernel)  # one line on stderr (CLI, not --quiet) when there is no cache yet
         t0 = _time.perf_counter()
         kernel(run.plant.x0.copy(), P, settings, meas, Tables(*(a[:1] for a in tables)),
                Record(*(a[:1].copy() for a in rec)), cs.params, type(cs.state)(*(a.copy() for a in cs.state)),
@@ -470,6 +472,19 @@ def _events(run: _Run, controller: Controller) -> tuple[list[Event], str]:
     return events, status
 
 
+def input_info(line: Line, controller: Controller) -> dict[str, dict[str, object]]:
+    """Per motor input ``u_<roller>`` of ``controller``: its ``roller``, ``torque_gain`` (N m of
+    roller torque per unit of input, so that the torque is ``torque_gain * u``) and ``limit``
+    (largest ``|u|`` the controller commands, in units of input).  A run's JSON metadata carries
+    it (``inputs``) so that a plot of the run can draw torques with their limits."""
+    gains = {r.name: r.torque_gain for r in line.rollers}
+    out = {}
+    for name, lim in zip(controller.input_names, controller.limits):
+        roller = sig.signal(name).element
+        out[name] = {"roller": roller, "torque_gain": float(gains[roller]), "limit": float(lim)}
+    return out
+
+
 def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tuple[str, ...], engine: Engine,
             wall: float) -> SimulationResult:
     line, plant, last = run.line, run.plant, run.last
@@ -512,6 +527,7 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
             "scenario": scenario.name,
             "sample_time": run.Ts,
             "engine": engine.value,
+            "inputs": input_info(line, controller),
         },
     )
     res.metrics = zone_metrics(res, line, controller)
