@@ -1,0 +1,291 @@
+"""Many closed-loop runs of one controller on lines that differ in their parameters: the Monte
+Carlo sweep's runner (:mod:`tensionctl.studies.montecarlo`).
+
+Two ways to run a set of lines, with the same result per run (:class:`RunSummary`):
+
+* :func:`run_one`: one :func:`~tensionctl.verify.simulate.simulate` per line (any controller,
+  any plant the simulator takes), summarised from its
+  :class:`~tensionctl.verify.result.SimulationResult`;
+* :func:`run_batched`: the batched compiled kernel (:mod:`tensionctl._kernels_batch`), every
+  line's plant packed on a last axis of runs and advanced together, for the cascaded PI on an
+  elastic web with rollers, spans and rolls only (:func:`batch_unsupported` says why not
+  otherwise: a caller must not get a wrong answer from a plant the kernel does not model).
+  Runs that diverge are run again through :func:`run_one`, whose metrics cover the samples
+  before the run stopped.
+
+The metrics are :func:`~tensionctl.verify.result.zone_metrics`' per tension zone, computed by
+it from the record either way, without the elastodynamic ratio (the paper's dropped term, which
+no requirement reads and the batched kernel does not record).
+"""
+
+from __future__ import annotations
+
+import enum
+import inspect
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import signals as sig
+from .._batch_types import BatchMetrics, BatchOutput, BatchPIMemory, BatchPlant, BatchRun, BatchTables
+from ..design.base import Controller
+from ..design.registry import method_entry
+from ..line import Line
+from .result import SimulationResult, zone_metrics
+from .scenarios import Scenario
+from .simulate import _measurement_index, plan_run, simulate
+
+__all__ = ["DROPPED", "Status", "RunSummary", "batch_unsupported", "BatchUnsupported", "run_one", "run_batched",
+           "summary_of"]
+
+DROPPED = ("elastodynamic_ratio",)
+""":func:`~tensionctl.verify.result.zone_metrics`' metrics a run's summary leaves out (the
+batched kernel does not record the stretch rates the elastodynamic term needs)."""
+
+
+class Status(str, enum.Enum):
+    """How a run ended: as :attr:`SimulationResult.status`, and ``invalid`` for a sample whose
+    line is not a valid line (the run was not made)."""
+
+    OK = "ok"
+    SLACK = "slack"
+    DIVERGED = "diverged"
+    INVALID = "invalid"
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What a sweep keeps of one run.
+
+    Attributes
+    ----------
+    status : Status
+    metrics : dict zone -> dict metric -> float
+        :func:`~tensionctl.verify.result.zone_metrics`' per tension zone but :data:`DROPPED`.
+    slack_time, saturation_time, diverged_time : float
+        First time a span went slack, an input hit its limit, the run stopped; s (nan: never).
+    saturated_steps : int
+        Controller samples with an input at its limit.
+    engine : str
+        ``batched`` or the simulator's engine (``compiled``, ``python``).
+    detail : str
+        Why a sample is invalid ("" otherwise).
+    """
+
+    status: Status
+    metrics: dict[str, dict[str, float]] = field(default_factory=dict)
+    slack_time: float = math.nan
+    saturation_time: float = math.nan
+    diverged_time: float = math.nan
+    saturated_steps: int = 0
+    engine: str = ""
+    detail: str = ""
+
+
+class BatchUnsupported(ValueError):
+    """The batched kernel does not model this controller or plant (the message says what)."""
+
+
+def summary_of(res) -> RunSummary:
+    """A :class:`RunSummary` of a :class:`~tensionctl.verify.result.SimulationResult`."""
+    def first(kind: str) -> float:
+        return next((e.time for e in res.events if e.kind == kind), math.nan)
+
+    return RunSummary(Status(res.status), _kept(res.metrics), first("slack"), first("saturation"), first("diverged"),
+                      int(res.counters.get("saturated_steps", 0)), str(res.meta.get("engine", "")))
+
+
+def run_one(line: Line, controller: Controller, scenario: Scenario, sample_time: float | None = None) -> RunSummary:
+    """One run through :func:`~tensionctl.verify.simulate.simulate`, summarised."""
+    return summary_of(simulate(line, controller, scenario, sample_time=sample_time))
+
+
+def batch_unsupported(line: Line, controller: Controller) -> str | None:
+    """Why the batched kernel cannot run ``controller`` on ``line`` (None: it can)."""
+    try:
+        method = method_entry(controller).method.value
+    except KeyError:
+        method = type(controller).__name__
+    if method != "pi":
+        return f"controller {controller.name!r} is {method}: the batched kernel runs the cascaded PI only"
+    if line.web.damping != 0.0:
+        return "the web is damped (web.damping > 0): the batched kernel models elastic webs only"
+    if getattr(line, "carriages", ()):
+        return "the line has carriages (moving rollers): the batched kernel does not model them"
+    kinds = {s.kind for s in line.layout.signals}
+    known = {sig.SignalKind.SPEED, sig.SignalKind.STRETCH, sig.SignalKind.RADIUS}
+    if not kinds <= known:
+        other = ", ".join(sorted(k.name.lower() for k in kinds - known))
+        return f"the plant has states the batched kernel does not model ({other})"
+    nr = line.n_rollers
+    lay = line.layout
+    if any(lay.speed(r.name) != i for i, r in enumerate(line.rollers)) or \
+            any(lay.stretch(s.name) != nr + j for j, s in enumerate(line.spans)):
+        return "the plant's state layout is not speeds then stretches (the batched kernel's)"
+    return None
+
+
+def _law_code(plant) -> float:
+    from ..materials import MaterialKind
+
+    codes = {MaterialKind.NEO_HOOKEAN: 0.0, MaterialKind.HOOKEAN: 1.0}
+    if plant.law.kind not in codes:
+        raise BatchUnsupported(f"the batched kernel has no {plant.law.kind.value} law")
+    return codes[plant.law.kind]
+
+
+def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
+                sample_time: float | None = None, noise: list[float | None] | None = None) -> list[RunSummary]:
+    """Run ``controller`` on every line of ``lines`` through ``scenario`` with the batched
+    kernel; one summary per line, each equal to :func:`run_one`'s (the metrics to rounding).
+
+    ``noise``: per line, the load cells' noise sd (N) instead of the scenario's (None: the
+    scenario's).  Lines whose RK4 step count per sample differs run in separate kernel calls.
+
+    Raises
+    ------
+    BatchUnsupported
+        When a line or the controller has something the kernel does not model.
+    """
+    if not lines:
+        return []
+    for ln in lines:
+        why = batch_unsupported(ln, controller)
+        if why:
+            raise BatchUnsupported(why)
+    noise = list(noise) if noise is not None else [None] * len(lines)
+    Ts = sample_time or controller.sample_time or 1e-3
+    plans = [plan_run(ln, scenario, Ts) for ln in lines]
+    out: list[RunSummary | None] = [None] * len(lines)
+    groups: dict[int, list[int]] = {}
+    for i, p in enumerate(plans):
+        groups.setdefault(p.substeps, []).append(i)
+    for substeps, idx in groups.items():
+        for i, summary in zip(idx, _run_group([plans[i] for i in idx], controller, scenario, Ts, substeps,
+                                              [noise[i] for i in idx])):
+            out[i] = summary
+    for i, s in enumerate(out):
+        if s is None:  # diverged (or too short to judge): the one-run path's metrics up to the stop
+            sc = scenario if noise[i] is None else _with_noise(scenario, noise[i])
+            out[i] = run_one(lines[i], controller, sc, Ts)
+    return out  # type: ignore[return-value]
+
+
+def _with_noise(scenario: Scenario, sd: float) -> Scenario:
+    return Scenario(**{**scenario.__dict__, "noise": {**dict(scenario.noise), "t": float(sd)}})
+
+
+def _run_group(plans, controller: Controller, scenario: Scenario, Ts: float, substeps: int,
+               noise: list[float | None]) -> list[RunSummary | None]:
+    from .._mcdev import run_pi_batch
+    from ..design._kernel_arrays import compiled_step
+
+    B = len(plans)
+    line0, plant0 = plans[0].line, plans[0].plant
+    n = plans[0].samples
+    arrays = [p.plant.kernel_arrays() for p in plans]
+    A0 = arrays[0]
+    for a in arrays[1:]:
+        if a.law != A0.law or a.transport != A0.transport or a.jdot != A0.jdot \
+                or not np.array_equal(a.roll_sign, A0.roll_sign) or not np.array_equal(a.roll_state, A0.roll_state):
+            raise BatchUnsupported("the lines of one batch differ in their plant form (law, span model, roll "
+                                   "equation or rolls)")
+
+    def stack(name: str) -> np.ndarray:
+        return np.ascontiguousarray(np.stack([getattr(a, name) for a in arrays], axis=-1))
+
+    P = BatchPlant(radius=stack("radius"), inertia=stack("inertia"), friction=stack("friction"), gain=stack("gain"),
+                   roll_sign=A0.roll_sign, core=A0.core, length=stack("length"),
+                   c_h=np.array([a.c_h for a in arrays]), k_rho=np.array([a.k_rho for a in arrays]),
+                   stiffness=np.array([a.stiffness for a in arrays]), lam_wound=np.array([a.lam_wound for a in arrays]),
+                   law=_law_code(plant0), transport=A0.transport, jdot=A0.jdot, roll_state=A0.roll_state)
+    tracked = [line0.spans[z.setpoint_span].name for z in line0.zones if z.setpoint_span is not None]
+    base_t = {s: line0.spans[line0.span_index(s)].tension for s in tracked}
+    for p in plans[1:]:
+        if any(p.line.spans[p.line.span_index(s)].tension != base_t[s] for s in tracked):
+            raise BatchUnsupported("the lines of one batch differ in their tension setpoints")
+    rollers = tuple(r.name for r in line0.rollers)
+    times = np.arange(n) * Ts
+    r_t, dv, d = scenario.tables(times, tuple(tracked), base_t, 0.0, rollers)
+    names = controller.measurement_names
+    kind, index = _measurement_index(plant0, names)
+    kinds = [sig.signal(m).kind for m in names]
+    sd = np.zeros((len(names), B))
+    for b in range(B):
+        for m, k in enumerate(kinds):
+            if k is sig.SignalKind.TENSION:
+                sd[m, b] = scenario.noise.get("t", 0.0) if noise[b] is None else noise[b]
+            elif k is sig.SignalKind.SPEED:
+                sd[m, b] = scenario.noise.get("v", 0.0)
+    z = np.random.default_rng(scenario.seed).standard_normal((n, len(names))) if np.any(sd) \
+        else np.zeros((0, len(names)))
+    tables = BatchTables(r_t=np.ascontiguousarray(r_t), dv=np.ascontiguousarray(dv),
+                         speed=np.array([p.line.speed for p in plans]), d=np.ascontiguousarray(d), z=z,
+                         noise_sd=sd, meas_kind=kind, meas_index=index,
+                         is_tension=np.array([k is sig.SignalKind.TENSION for k in kinds]))
+    stretch_limit = np.array([float(p.plant.law.stretch(100 * (max(base_t.values()) if base_t else 1.0)))
+                              for p in plans])
+    run = BatchRun(h=Ts / substeps, substeps=np.int64(substeps), Ts=Ts,
+                   speed_limit=np.array([10 * p.line.speed + 10 for p in plans]), stretch_limit=stretch_limit,
+                   lc_pole=math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0,
+                   driven=np.asarray(line0.driven, np.int64))
+    controller.reset()
+    cs = compiled_step(controller, Ts)
+    C, S0 = cs.params, cs.state
+    cut_t = np.array([_fixed_cut(C.tcut[q], C.npts[C.tz[q]]) for q in range(len(C.tz))])
+    cut_r = np.array([_fixed_cut(C.rcut[q], C.npts[C.tz[q]]) for q in range(len(C.tz))])
+
+    def tile(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.repeat(a[:, None], B, axis=1))
+
+    S = BatchPIMemory(It=tile(S0.It), Iv=tile(S0.Iv), tf=tile(S0.tf), rf=tile(S0.rf),
+                      last_v=np.full(B, S0.mem[0]), first=np.array([S0.mem[1]]), cut_t=cut_t, cut_r=cut_r)
+    zones = [z for z in line0.zones if z.setpoint_span is not None]
+    nz, nd = len(zones), len(controller.input_names)
+    M = BatchMetrics(span=np.array([z.setpoint_span for z in zones], np.int64))
+    rec = BatchOutput(last=np.zeros(B, np.int64), rec_t=np.zeros((n, nz, B)), rec_u=np.zeros((n, nd, B)),
+                      sat_steps=np.zeros(B, np.int64), sat_first=np.full((nd, B), -1, np.int64),
+                      slack_first=np.full(B, -1, np.int64))
+    x = np.ascontiguousarray(np.stack([p.plant.x0 for p in plans], axis=-1))
+    run_pi_batch(x, P, run, tables, C, S, cs.feedforward, M, rec)
+    out: list[RunSummary | None] = []
+    span_names = [line0.spans[z.setpoint_span].name for z in zones]
+    for b in range(B):
+        last = int(rec.last[b])
+        if last < n:  # diverged: the one-run path says what happened before the stop
+            out.append(None)
+            continue
+        signals = {sig.tension(s): rec.rec_t[:, q, b] for q, s in enumerate(span_names)}
+        signals.update({nm: rec.rec_u[:, a, b] for a, nm in enumerate(controller.input_names)})
+        signals.update({sig.tension_reference(s): r_t[:, q] for q, s in enumerate(tracked)})
+        signals[sig.SPEED_REFERENCE] = tables.speed[b] + dv
+        res = SimulationResult(times, signals, "slack" if rec.slack_first[b] >= 0 else "ok")
+        metrics = _zone_metrics(res, plans[b].line, controller, scenario)
+        hits = rec.sat_first[:, b]
+        out.append(RunSummary(Status(res.status), _kept(metrics),
+                              rec.slack_first[b] * Ts if rec.slack_first[b] >= 0 else math.nan,
+                              float(hits[hits >= 0].min() * Ts) if np.any(hits >= 0) else math.nan, math.nan,
+                              int(rec.sat_steps[b]), "batched"))
+    return out
+
+
+def _kept(metrics: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+    """The metrics a sweep keeps: all of zone_metrics' but the elastodynamic ratio."""
+    return {z: {k: float(v) for k, v in m.items() if k not in DROPPED} for z, m in metrics.items()}
+
+
+def _zone_metrics(res: SimulationResult, line: Line, controller: Controller, scenario: Scenario):
+    """:func:`zone_metrics` called as the simulator calls it (with the scenario where it takes one)."""
+    if "scenario" in inspect.signature(zone_metrics).parameters:
+        return zone_metrics(res, line, controller, scenario=scenario)
+    return zone_metrics(res, line, controller)
+
+
+def _fixed_cut(row: np.ndarray, npts: int) -> float:
+    """The cut-off of a loop whose filter is not scheduled (the same at every schedule point, or
+    none: inf), else nan."""
+    if math.isinf(row[0]):
+        return math.inf
+    vals = row[:npts]
+    return float(vals[0]) if np.all(vals == vals[0]) else math.nan
