@@ -15,6 +15,7 @@ from .. import signals as sig
 from .. import _json
 from ..design.base import Controller
 from ..line import Line
+from .metrics import changes, deviation_pct, step_metrics, window_end
 
 __all__ = ["Event", "SimulationResult", "column_units", "elastodynamic_term", "zone_metrics"]
 
@@ -45,9 +46,12 @@ class SimulationResult:
         ``ok``, ``slack`` (a span went slack at least once) or ``diverged`` (run stopped).
     events : list of Event
     metrics : dict zone -> dict
-        Per tension zone: ``iae`` (N s), ``peak_deviation_pct``, ``overshoot_pct`` and
-        ``settling_time`` (s, 2 % band) of the last setpoint step (nan without one),
-        ``peak_torque`` of its roller, ``elastodynamic_ratio`` (max |e| / t on its spans).
+        Per tension zone: ``iae`` (N s); ``overshoot_pct``, ``step_peak_pct`` and
+        ``settling_time`` (s, 2 % band; inf: not settled) of the last setpoint change on its own
+        window (nan without one); ``ramp_deviation_pct`` (under speed changes) and
+        ``peak_deviation_pct`` (outside the zone's setpoint changes); ``peak_torque`` of its
+        roller; ``elastodynamic_ratio`` (max |e| / t on its spans).  Defined in words in
+        :data:`tensionctl.verify.metrics.DEFINITIONS`.
     counters : dict
         ``controller_steps``, ``rhs_evaluations``, ``saturated_steps``, ``failed_steps``,
         ``substeps`` (RK4 steps per sample), ``wall_time`` (s, the run), ``compile_time`` (s: the
@@ -125,42 +129,61 @@ def elastodynamic_term(line: Line, lam: np.ndarray, lam_dot: np.ndarray, dt: flo
     return -(w.density / 12.0) * w.area * (w.thickness**2 + w.width**2) * f / (lam2 * lam2)
 
 
-def zone_metrics(res: SimulationResult, line: Line, controller: Controller) -> dict[str, dict[str, float]]:
-    """Per tension zone: IAE, peak deviation, overshoot and settling of the last setpoint step,
-    peak torque of its roller, and the elastodynamic ratio on its spans."""
+def _disturbance_starts(t: np.ndarray, scenario) -> list[int]:
+    """First sample of every torque disturbance's change (a scenario's, when given)."""
+    if scenario is None:
+        return []
+    out = []
+    for profiles in scenario.torque_disturbances.values():
+        for f in profiles:
+            at = getattr(f, "time", getattr(f, "start", None))
+            if at is not None:
+                out.append(int(np.searchsorted(t, at, side="left" if hasattr(f, "time") else "right")))
+    return out
+
+
+def zone_metrics(res: SimulationResult, line: Line, controller: Controller,
+                 scenario=None) -> dict[str, dict[str, float]]:
+    """Per tension zone: IAE, the last setpoint change's overshoot, peak and settling time on its
+    own window, the deviation under speed changes and outside setpoint changes, the peak input
+    of its roller, and the elastodynamic ratio on its spans (:data:`.metrics.DEFINITIONS`).
+
+    The run is cut into windows at every change of a reference signal and, when ``scenario``
+    (the :class:`~tensionctl.verify.scenarios.Scenario` run) is given, of a torque disturbance
+    (:mod:`.metrics`)."""
     t = res.time
     out = {}
     if len(t) < 2:
         return out
+    n = len(t)
     dt = t[1] - t[0]
+    names = [sig.tension_reference(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None]
+    refs = {name: changes(res.signals[name]) for name in (*names, sig.SPEED_REFERENCE) if name in res.signals}
+    bounds = sorted({c.first for cs in refs.values() for c in cs} | set(_disturbance_starts(t, scenario)))
+    speed_windows = [(c.first, window_end(c.first, bounds, n)) for c in refs.get(sig.SPEED_REFERENCE, [])]
     for z in line.zones:
         if z.setpoint_span is None:
             continue
         s = line.spans[z.setpoint_span].name
         y, r = res.signals[sig.tension(s)], res.signals[sig.tension_reference(s)]
-        err = y - r
+        own = [(c, window_end(c.first, bounds, n)) for c in refs.get(sig.tension_reference(s), [])]
         m = {
-            "iae": float(np.sum(np.abs(err)) * dt),
-            "peak_deviation_pct": float(100 * np.max(np.abs(err) / r)),
+            "iae": float(np.sum(np.abs(y - r)) * dt),
             "overshoot_pct": math.nan,
+            "step_peak_pct": math.nan,
             "settling_time": math.nan,
+            "ramp_deviation_pct": deviation_pct(y, r, speed_windows),
         }
-        jumps = np.nonzero(np.abs(np.diff(r)) > 1e-9 * np.abs(r[:-1]))[0]
-        if jumps.size:
-            k0 = jumps[-1] + 1
-            # a ramp is a run of changes: take its start as the step's start
-            start = k0
-            while start - 1 in set(jumps):
-                start -= 1
-            before, after = r[start - 1], r[-1]
-            size = after - before
-            if abs(size) > 0:
-                seg = (y[start:] - before) / size
-                m["overshoot_pct"] = float(max(0.0, 100 * (seg.max() - 1.0)))
-                outside = np.nonzero(np.abs(seg - 1.0) > 0.02)[0]
-                m["settling_time"] = float((outside[-1] + 1) * dt if outside.size else 0.0)
-                if outside.size and outside[-1] == len(seg) - 1:
-                    m["settling_time"] = math.inf
+        regulation, k = [], 0
+        for c, end in own:
+            regulation.append((k, c.first))
+            k = end
+        regulation.append((k, n))
+        m["peak_deviation_pct"] = deviation_pct(y, r, regulation)
+        if own:
+            c, end = own[-1]
+            st = step_metrics(t, y, c, end)
+            m["overshoot_pct"], m["step_peak_pct"], m["settling_time"] = st.overshoot_pct, st.peak_pct, st.settling_time
         u = res.signals[sig.motor_input(line.rollers[z.roller].name)]
         m["peak_torque"] = float(np.max(np.abs(u)))
         if all(f"e_{line.spans[j].name}" in res.signals for j in z.spans):

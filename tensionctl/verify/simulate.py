@@ -530,7 +530,7 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
             "inputs": input_info(line, controller),
         },
     )
-    res.metrics = zone_metrics(res, line, controller)
+    res.metrics = zone_metrics(res, line, controller, scenario)
     return res
 
 
@@ -636,5 +636,5 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
               "plant_material": (line.web.material if material is None else MaterialKind(material)).value,
               "scenario": scenario.name, "sample_time": Ts},
     )
-    res.metrics = zone_metrics(res, line, controller)
+    res.metrics = zone_metrics(res, line, controller, scenario)
     return res
