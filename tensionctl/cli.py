@@ -27,7 +27,9 @@ from .design.base import design_error_in_file
 from .design.settings import Design
 from .analysis.plots import bode_figure, step_figure
 from .studies.bench import BENCHMARKS, run_benchmarks
+from .studies.plot_run import SETTLING_BAND_PCT, load_run, run_data, run_figure
 from .studies.report import make_report
+from .studies.show import design_summary, summary_text
 from .verify import Engine, ScenarioKind, builtin_scenario, simulate, simulate_linear
 from .verify.scenarios import MAX_DURATION, find_scenario, scenarios_from
 from .verify.simulate import MAX_STEPS, MAX_STEPS_PYTHON, SimulationLimitError, plan_run
@@ -40,6 +42,7 @@ from .linefile import load_line
 from .operating import operating_point
 from .scaling import scaled_parameters
 from . import _json, linear
+from . import progress as _progress
 from .analysis import kappa_figure, kappa_table
 from .linear import Form, export
 from .line import Transport
@@ -89,6 +92,20 @@ def _bad_input(func: Callable[..., Any]) -> Callable[..., Any]:
         sys.exit(EXIT_BAD_INPUT)
 
     return wrapper
+
+
+def _quiet_option(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Add ``--quiet`` to a command that takes more than a couple of seconds: without it the
+    command runs with progress on (:func:`tensionctl.progress.scope`), which shows on standard
+    error when that is a terminal (or ``TENSIONCTL_PROGRESS=always``), never on standard output."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, quiet: bool = False, **kwargs: Any) -> Any:
+        with _progress.scope(not quiet):
+            return func(*args, **kwargs)
+
+    return click.option("--quiet", is_flag=True,
+                        help="No progress on standard error (shown only on a terminal anyway).")(wrapper)
 
 
 # ------------------------------------------------------------------ option types
@@ -476,6 +493,7 @@ EXIT_SHORT = 1
 @click.option("--max-evaluations", type=click.IntRange(min=1, max=100_000), default=DEFAULT_EVALUATIONS,
               show_default=True, help="Largest number of candidate controllers evaluated.")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
+@_quiet_option
 @_bad_input
 def tune(file: str, name: str, output: str | None, max_evaluations: int, fmt: str) -> None:
     """Tune a controller of FILE to the file's requirements over its envelope and plant forms.
@@ -490,9 +508,7 @@ def tune(file: str, name: str, output: str | None, max_evaluations: int, fmt: st
 
     spec = load_design(file)
     _chosen(spec, (name,), file)
-    res = tune_design_controller(spec, name, max_evaluations=max_evaluations,
-                                 progress=(lambda n, h: click.echo(f"  {n} evaluations: worst goal {h:+.3f}", err=True))
-                                 if fmt == "table" else None)
+    res = tune_design_controller(spec, name, max_evaluations=max_evaluations, progress=_progress.active())
     entry = res.settings.model_dump(mode="json", exclude_defaults=True)
     entry = {"name": res.settings.name, "method": res.settings.method.value, **entry}
     if output:
@@ -534,12 +550,13 @@ def _design_files(paths: tuple[str, ...]) -> list[str]:
 @click.option("--gains", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="Check the controllers of this gain file instead of fresh designs.")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
+@_quiet_option
 @_bad_input
 def check(paths: tuple[str, ...], gains: str | None, fmt: str) -> None:
     """Design each controller of each design file (a folder: its *.yaml), compute closed-loop
     stability and margins on the plant of each material law, and compare with the file's
     requirements.  Exit status 1 if anything falls short, 2 for bad input."""
-    reports = [check_file(f, gains) for f in _design_files(paths)]
+    reports = [check_file(f, gains, progress=_progress.active()) for f in _design_files(paths)]
     rows = [r for rep in reports for r in rep.rows]
     skipped = [(rep.file, name, why) for rep in reports for name, why in rep.skipped]
     if fmt == "json":
@@ -602,20 +619,34 @@ def margins(file: str, names: tuple[str, ...], material: str | None, fmt: str) -
               help="compiled (PI, LQR), python (any controller; the reference), or auto.")
 @MAX_STEPS_OPTION
 @click.option("-o", "--output", type=OutputDir(), default=None,
-              help="Folder for run.csv and run.json (created if missing).")
+              help="Folder for run.csv and run.json (created if missing); `tensionctl plot DIR` draws it.")
+@click.option("--plot", "plot_path", is_flag=False, flag_value="", default=None, metavar="[PATH]",
+              help="Also draw the run (as `tensionctl plot` does) into PATH (format from the extension); "
+                   "without PATH: DIR/run.png with -o, else simulate-<controller>-<scenario>.png here.")
+@_quiet_option
 @_bad_input
 def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, material: str | None,
-                 duration: float | None, engine: str, max_steps: int | None, output: str | None) -> None:
+                 duration: float | None, engine: str, max_steps: int | None, output: str | None,
+                 plot_path: str | None) -> None:
     """Run a controller on the nonlinear plant of FILE through a scenario (default: a setpoint
     step in every tension zone, then a line-speed ramp) and print its metrics."""
     spec = load_design(file)
     [(k, settings)] = _chosen(spec, (name,), file)
+    try:
+        step_req = requirements_from(spec).for_controller(name).step
+    except LineError as exc:
+        raise LineFileError(file, exc.path, exc.problem) from None
     try:
         run = find_scenario(scenario, spec.line, spec.scenarios, duration)
     except LineError as exc:
         if exc.path == "scenario":  # not a scenario of the file nor a built-in one
             raise click.BadParameter(exc.problem, param_hint="--scenario") from None
         raise LineFileError(file, exc.path, exc.problem) from None
+    if plot_path is not None:  # checked as -o's figure files are, before any work
+        if plot_path == "":
+            plot_path = str(Path(output) / "run.png") if output else f"simulate-{name}-{run.name}.png"
+        plot_param = next(p for p in click.get_current_context().command.params if p.name == "plot_path")
+        plot_path = OutputFile(figure=True).convert(plot_path, plot_param, click.get_current_context())
     if Engine(engine) is Engine.COMPILED and settings.method.value == "mpc":
         raise click.BadParameter(f"controller {name!r} is an MPC, which has no compiled step; use --engine python "
                                  "or auto", param_hint="--engine")
@@ -640,9 +671,14 @@ def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, materia
                              "elastodyn./t"], rows))
     for e in res.events[:20]:
         click.echo(f"  t = {e.time:.3f} s  {e.kind}: {e.detail}")
+    if step_req is not None:  # what the plot draws as the step's limits
+        res.meta["requirements"] = {"overshoot_pct": step_req.overshoot_pct, "settling_time": step_req.settling_time,
+                                    "settling_band_pct": SETTLING_BAND_PCT}
     if output:
         csv_path, json_path = res.save(output)
         click.echo(f"wrote {csv_path} and {json_path}")
+    if plot_path is not None:
+        click.echo(f"wrote {run_figure(run_data(res), plot_path)}")
 
 
 def _scenario_path(spec: Design, name: str) -> str:
@@ -655,25 +691,49 @@ def _scenario_path(spec: Design, name: str) -> str:
 
 
 @cli.command()
+@click.argument("run_dir", metavar="RUN", type=click.Path(path_type=str))
+@click.option("-o", "--output", type=OutputFile(figure=True), default=None,
+              help="Figure file (format from the extension: .png, .pdf, .svg, ...; default: the run's CSV as .png).")
+@_bad_input
+def plot(run_dir: str, output: str | None) -> None:
+    """Plot a run: RUN is the folder `tensionctl simulate -o DIR` wrote (run.csv, run.json), or
+    one run's .csv or .json (a report's runs/<scenario>-<controller>.csv).
+
+    On one time axis: span tensions with their setpoints, the settling band and the overshoot
+    limit of the last setpoint change (from the design file's step requirements); roller surface
+    speeds with the line speed; motor torques with their limits; roll radii.
+    """
+    run = load_run(run_dir)
+    path = output if output is not None else str(Path(run.source).with_suffix(".png"))
+    click.echo(f"wrote {run_figure(run, path)}")
+
+
+@cli.command()
+@FILE
+@click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
+              help="Text tables for people, JSON for machines.")
+@_bad_input
+def show(file: str, fmt: str) -> None:
+    """List what the design (or line) file FILE holds: its zones, controllers (method and the
+    settings the file gives), requirements in force and scenarios.  Nothing is designed."""
+    summary = design_summary(load_design(file), file)
+    if fmt == "json":
+        click.echo(_json.dumps(summary, indent=1))
+    else:
+        click.echo(summary_text(summary))
+
+
+@cli.command()
 @FILE
 @click.option("-o", "--output", type=OutputDir(), required=True,
               help="Folder to write the report into (index.md and its files; created if missing).")
 @click.option("--quick", is_flag=True, help="Shorter runs and a 3-point sweep.")
+@_quiet_option
 @_bad_input
 def report(file: str, output: str, quick: bool) -> None:
     """The main job: parameters, linear model, gains, margins, Bode and step comparisons,
     nonlinear verification and the strain sweep of FILE, tied together by OUTPUT/index.md."""
-    bar = {"obj": None}
-
-    def progress(stage: str, done: int, total: int) -> None:
-        if bar["obj"] is None:
-            bar["obj"] = click.progressbar(length=total, label="strain sweep", file=sys.stderr)
-            bar["obj"].__enter__()
-        bar["obj"].update(1)
-        if done == total:
-            bar["obj"].__exit__(None, None, None)
-
-    index = make_report(file, output, quick=quick, progress=progress)
+    index = make_report(file, output, quick=quick, progress=_progress.active())
     click.echo(f"wrote {index}")
 
 
@@ -699,6 +759,7 @@ def bode(file: str, names: tuple[str, ...], output: str) -> None:
 @MAX_STEPS_OPTION
 @click.option("-o", "--output", type=OutputFile(figure=True), required=True,
               help="Figure file (format from the extension: .png, .pdf, .svg, ...).")
+@_quiet_option
 @_bad_input
 def step(file: str, names: tuple[str, ...], duration: float, max_steps: int | None, output: str) -> None:
     """Setpoint step in every tension zone on the linear model and on the nonlinear plant."""
@@ -721,13 +782,14 @@ def step(file: str, names: tuple[str, ...], duration: float, max_steps: int | No
 @click.option("--only", type=click.Choice(list(BENCHMARKS)), default=None, help="Run one benchmark.")
 @click.option("--json", "json_path", type=OutputFile(), default=None,
               help="Also write the results as a JSON list (name, value, unit, baseline, ratio, goal, met).")
+@_quiet_option
 def bench(quick: bool, only: str | None, json_path: str | None) -> None:
     """Benchmarks against the tools a user would pick instead, side by side in one process:
     the nonlinear closed loop against python-control, scaling with line length, the MPC step
     against cvxpy, design at scale, tuning a PI on a stiff foil line against one full check, and
     the recipe and tuned PI on a corpus of generated lines (about 15 minutes: run only with
     --only tuning-corpus, or in a --quick smoke run).  Each figure with its baseline, ratio and goal."""
-    results = run_benchmarks(quick=quick, only=only)
+    results = run_benchmarks(quick=quick, only=only, progress=_progress.active())
     rows = [[r.name, r.value, r.unit, r.baseline, r.ratio, r.goal, "met" if r.met else "NOT met"] for r in results]
     click.echo(format_table(["benchmark", "value", "unit", "baseline", "ratio", "goal", ""], rows))
     for r in results:

@@ -31,6 +31,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .. import progress as _progress
 from .. import signals as sig
 from ..design.settings import LQRSettings, MPCSettings, PISettings
 from ..line import Line
@@ -526,8 +527,9 @@ def bench_tuning_corpus(n_lines: int, budget: int, seed: int = 0, radii: int = 3
     )
 
 
-def run_benchmarks(quick: bool = False, only: str | None = None) -> list[BenchResult]:
-    """Run the benchmarks (``quick``: shorter runs and smaller sizes, for a smoke test)."""
+def run_benchmarks(quick: bool = False, only: str | None = None, progress: bool = False) -> list[BenchResult]:
+    """Run the benchmarks (``quick``: shorter runs and smaller sizes, for a smoke test);
+    ``progress``: a bar on standard error naming the benchmark that runs (:mod:`tensionctl.progress`)."""
     jobs = {
         "nonlinear-closed-loop": lambda: bench_nonlinear_closed_loop(2.0 if quick else 60.0),
         "scaling": lambda: bench_scaling(0.2 if quick else 5.0, (5, 20) if quick else (5, 20, 50, 100, 200)),
@@ -536,7 +538,12 @@ def run_benchmarks(quick: bool = False, only: str | None = None) -> list[BenchRe
         "tuning": lambda: bench_tuning(3 if quick else None),  # None: the tuner's default budget
         "tuning-corpus": lambda: bench_tuning_corpus(2 if quick else 20, 2 if quick else 80),
     }
-    if only is not None:
-        return [jobs[only]()]
     # a full run leaves the 15-minute corpus out (``--only tuning-corpus``); a quick one smokes all
-    return [job() for name, job in jobs.items() if quick or name not in OPT_IN]
+    names = [only] if only is not None else [n for n in jobs if quick or n not in OPT_IN]
+    out = []
+    with _progress.bar(len(names), "bench", enabled=progress, unit="benchmark") as bar:
+        for name in names:
+            bar.describe(f"bench {name}")
+            out.append(jobs[name]())
+            bar.advance()
+    return out

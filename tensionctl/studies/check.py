@@ -19,6 +19,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
+from .. import progress as _progress
 from ..analysis.bandwidth import tension_bandwidths
 from ..analysis.loop_model import PlantModels
 from ..analysis.loops import ActuatorMargins, LoopReport, loop_report
@@ -298,11 +299,12 @@ def _judge_step(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[E
 
 
 def check_design(design: Design, gains: str | None = None,
-                 built: dict[str, tuple[Controller, Any]] | None = None) -> CheckReport:
+                 built: dict[str, tuple[Controller, Any]] | None = None, progress: bool = False) -> CheckReport:
     """Check every controller of ``design``, or, with ``gains``, the controllers that gain file
     holds (each must be a controller of the design file; the others are skipped and listed).
     ``built``: controllers already designed (or tuned), by name, as :func:`.tune.controller_for`
-    returns them, used instead of designing them again."""
+    returns them, used instead of designing them again.  ``progress``: a bar on standard error
+    over the (controller, plant form) checks (:mod:`tensionctl.progress`)."""
     req_all = requirements_from(design)
     scenarios_from(design.scenarios, design.line)  # validate the file's scenarios too
     file = design.source or design.line.name
@@ -322,44 +324,49 @@ def check_design(design: Design, gains: str | None = None,
     points = envelope_points(line, envelope_from(design.envelope))
     plants = PlantModels()  # every controller is closed around the same plants: each linearised once
     rows: list[CheckRow] = []
-    for settings in chosen:
-        index = design.controllers.index(settings)
-        req = req_all.for_controller(settings.name)
-        wants_step = req.step is not None and (req.step.overshoot_pct is not None or req.step.settling_time is not None)
-        if wants_step:  # refuse a step run beyond the simulator's caps before designing anything
-            _plan_step(line, settings, req, req_all)
-        tuned = None
-        if gains:
-            ctrl = load_gains(gains, line, settings.name)
-        elif built and settings.name in built:
-            ctrl, tuned = built[settings.name]
-        else:
-            ctrl, tuned = controller_for(design, settings, index, file)
-        for form in req.forms(line):
-            reports = [(p, _report(ctrl, form, p, plants)) for p in points]
-            row = CheckRow.over_envelope(file, ctrl, form.material.value, reports)
-            row.transport = form.transport.value
-            row.roll_equation = form.roll_equation.value
-            row.design_form = ctrl.form.label
-            row.tuned = tuned is not None
-            row.requirements = _limits(req)
-            if req.tension_bandwidth is not None and row.stable:
-                _bandwidth(row, ctrl, form, points, plants)
-            _judge(row, req)
-            if wants_step and row.stable:  # the step on the nonlinear plant of this form, at every point
-                _judge_step(row, ctrl, form, points, req.step)
-            rows.append(row)
+    total = sum(len(req_all.for_controller(s.name).forms(line)) for s in chosen)
+    with _progress.bar(total, f"check {os.path.basename(file)}", enabled=progress, unit="form") as bar:
+        for settings in chosen:
+            index = design.controllers.index(settings)
+            req = req_all.for_controller(settings.name)
+            wants_step = req.step is not None and (req.step.overshoot_pct is not None
+                                                   or req.step.settling_time is not None)
+            if wants_step:  # refuse a step run beyond the simulator's caps before designing anything
+                _plan_step(line, settings, req, req_all)
+            tuned = None
+            if gains:
+                ctrl = load_gains(gains, line, settings.name)
+            elif built and settings.name in built:
+                ctrl, tuned = built[settings.name]
+            else:
+                ctrl, tuned = controller_for(design, settings, index, file, progress=progress)
+            bar.describe(f"check {os.path.basename(file)}: {settings.name}")
+            for form in req.forms(line):
+                reports = [(p, _report(ctrl, form, p, plants)) for p in points]
+                row = CheckRow.over_envelope(file, ctrl, form.material.value, reports)
+                row.transport = form.transport.value
+                row.roll_equation = form.roll_equation.value
+                row.design_form = ctrl.form.label
+                row.tuned = tuned is not None
+                row.requirements = _limits(req)
+                if req.tension_bandwidth is not None and row.stable:
+                    _bandwidth(row, ctrl, form, points, plants)
+                _judge(row, req)
+                if wants_step and row.stable:  # the step on the nonlinear plant of this form, at every point
+                    _judge_step(row, ctrl, form, points, req.step)
+                rows.append(row)
+                bar.advance()
     return CheckReport(file, rows, skipped)
 
 
-def check_file(path: str | os.PathLike[str], gains: str | None = None) -> CheckReport:
+def check_file(path: str | os.PathLike[str], gains: str | None = None, progress: bool = False) -> CheckReport:
     """:func:`check_design` on a design file; input errors name the file."""
     file = os.fspath(path)
     design = load_design(file)
     if not design.controllers:
         raise LineFileError(file, "controllers", "the design file has no controllers to check")
     try:
-        return check_design(design, gains)
+        return check_design(design, gains, progress=progress)
     except LineFileError:
         raise
     except LineError as exc:

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Callable
 
 from .. import _json
+from .. import progress as _pg
 from ..analysis.kappa import kappa_figure, kappa_table
 from ..analysis.loop_model import PlantModels
 from ..analysis.plots import bode_figure, envelope_figure, step_figure
@@ -155,11 +156,12 @@ def _form_section(design, built, out: Path, *, duration: float) -> list[str]:
 
 
 def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
-                progress: Callable[[str, int, int], None] | None = None) -> Path:
+                progress: bool | Callable[[str, int, int], None] | None = None) -> Path:
     """Write the report of the design file ``path`` into the folder ``out``; returns index.md.
 
     ``quick`` shortens the runs and the sweep (for tests).  ``progress(stage, done, total)`` is
-    called as the sweep advances.
+    called as the sweep advances; ``True``: bars and a line per stage on standard error instead
+    (:mod:`tensionctl.progress`).
     """
     design = load_design(path)
     if not design.controllers:
@@ -173,7 +175,8 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
         raise LineFileError(str(path), exc.path, exc.problem) from None
     # every controller designed before anything is written: a design that cannot be met leaves
     # no half-written report behind
-    built = [controller_for(design, s, k, str(path)) for k, s in enumerate(design.controllers)]
+    show = bool(progress) and not callable(progress)  # bars and stage notes of tensionctl.progress
+    built = [controller_for(design, s, k, str(path), progress=show) for k, s in enumerate(design.controllers)]
     controllers = [c for c, _ in built]
     tuning = {c.name: res.as_dict() for c, res in built if res is not None}
     out = Path(out)
@@ -214,7 +217,8 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
                      [[c.name, c.settings.method.value, c.material.value, c.sample_time or "continuous"] for c in controllers]), ""]
 
     # 4. margins against requirements
-    rows = check_design(design, built={c.name: (c, res) for c, res in built}).rows
+    rows = check_design(design, built={c.name: (c, res) for c, res in built}, progress=show).rows
+    _pg.note("report: margins over the envelope and the plant forms", enabled=show)
     md += ["## Stability and margins (loop at a time at each actuator, others closed; MIMO disk margin)", ""]
     md += [_md_table(list(CHECK_HEADERS[1:]), [r[1:] for r in check_table(rows)]), "",
            "Each margin is the worst over the envelope's points, with the loop, frequency and point where it occurs. "
@@ -226,6 +230,7 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     md += _form_section(design, built, out, duration=3.0 if quick else 6.0)
 
     # 5. Bode and step comparisons
+    _pg.note("report: frequency responses and setpoint steps", enabled=show)
     bode_figure(controllers, line, out / "bode.png")
     duration = 3.0 if quick else 6.0
     step = builtin_scenario("setpoint-step", line, duration=duration)
@@ -239,6 +244,7 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     scenarios += list(scenarios_from(design.scenarios, line))
     md += ["## Nonlinear verification", "", "Scenarios: " + ", ".join(f"`{s.name}` ({s.duration:g} s)" for s in scenarios), ""]
     table = []
+    _pg.note(f"report: {len(scenarios) * len(controllers)} runs on the nonlinear plant", enabled=show)
     for sc in scenarios:
         for c in controllers:
             res = simulate(line, c, sc)
@@ -260,7 +266,7 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     # 7. strain sweep
     strains = (0.001, 0.03, 1.0) if quick else DEFAULT_STRAINS
     pts = strain_sweep(line, design.controllers, strains,
-                       progress=(lambda d, t: progress("sweep", d, t)) if progress else None,
+                       progress=(lambda d, t: progress("sweep", d, t)) if callable(progress) else show,
                        step_duration=1.5 if quick else 3.0)
     sweep_figure(pts, out / "sweep.png", f"{line.name}: margins on the Neo-Hookean plant against strain")
     md += ["## Strain sweep: designed on κ̄* and on κ̄, verified on the Neo-Hookean plant", "", "![sweep](sweep.png)", "",

@@ -14,6 +14,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .. import progress as _progress
 from ..analysis.loop_model import PlantModels
 from ..analysis.loops import loop_report
 from ..design.base import DesignError
@@ -57,10 +58,16 @@ class SweepPoint:
 
 
 def strain_sweep(line: Line, settings: Sequence[ControllerSettings], strains: Sequence[float] = DEFAULT_STRAINS,
-                 progress: Callable[[int, int], None] | None = None, step_duration: float | None = 3.0) -> list[SweepPoint]:
+                 progress: bool | Callable[[int, int], None] | None = None,
+                 step_duration: float | None = 3.0) -> list[SweepPoint]:
     """For every strain and controller: design on κ̄* (Hookean) and on κ̄ (Neo-Hookean), verify
     each on the Neo-Hookean plant: margins, and (unless ``step_duration`` is None) a setpoint
-    step on the nonlinear plant.  ``progress(done, total)`` is called after each point."""
+    step on the nonlinear plant.  ``progress(done, total)`` is called after each point; ``True``:
+    a bar on standard error (:mod:`tensionctl.progress`)."""
+    if progress is not None and not callable(progress):
+        with _progress.bar(None, "strain sweep", enabled=bool(progress), unit="design") as bar:
+            return strain_sweep(line, settings, strains, progress=bar.update_to if bar.shown else None,
+                                step_duration=step_duration)
 
     # the sweep designs on both laws itself: settings that differ only in material are one
     unique, seen = [], set()

@@ -31,6 +31,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .. import progress as _progress
 from .. import signals as sig
 from ..analysis.bandwidth import tension_bandwidths
 from ..analysis.loop_model import PlantModels
@@ -243,8 +244,20 @@ def _builder(settings: ControllerSettings, line) -> tuple[list[str], Callable[[d
 # -------------------------------------------------------------- search
 def tune_controller(settings: ControllerSettings, line, req: Requirements, points: list[EnvelopePoint],
                     forms: list[ModelForm], *, max_evaluations: int = DEFAULT_EVALUATIONS,
-                    progress: Callable[[int, float], None] | None = None) -> TuneResult:
-    """Tune ``settings`` on ``line`` to ``req`` over ``points`` × ``forms`` (module docstring)."""
+                    progress: bool | Callable[[int, float], None] | None = None) -> TuneResult:
+    """Tune ``settings`` on ``line`` to ``req`` over ``points`` × ``forms`` (module docstring).
+
+    ``progress``: ``progress(evaluations, worst goal)`` after each full check of the incumbent,
+    or ``True`` for a bar on standard error (:mod:`tensionctl.progress`) counting evaluations
+    against ``max_evaluations`` with the worst goal so far."""
+    if progress is not None and not callable(progress):
+        with _progress.bar(max_evaluations, f"tune {settings.name}", enabled=bool(progress), unit="eval") as bar:
+            def advance(n: int, worst: float) -> None:
+                bar.update_to(min(n, max_evaluations))
+                bar.postfix(f"worst goal {worst:+.3f}")
+
+            return tune_controller(settings, line, req, points, forms, max_evaluations=max_evaluations,
+                                   progress=advance if bar.shown else None)
     t0 = time.perf_counter()
     knobs, build, recipe = _builder(settings, line)
     pairs = [(p, f) for p in points for f in forms]
@@ -383,7 +396,7 @@ def _roller_of(ctrl: Controller, knob: str) -> str:
 
 
 def tune_design_controller(design: Design, name: str, *, max_evaluations: int = DEFAULT_EVALUATIONS,
-                           progress: Callable[[int, float], None] | None = None) -> TuneResult:
+                           progress: bool | Callable[[int, float], None] | None = None) -> TuneResult:
     """:func:`tune_controller` for the controller ``name`` of ``design``, on the file's
     requirements (with that controller's overrides), envelope and plant forms."""
     settings = design.controller(name)
@@ -393,15 +406,17 @@ def tune_design_controller(design: Design, name: str, *, max_evaluations: int = 
                            max_evaluations=max_evaluations, progress=progress)
 
 
-def controller_for(design: Design, settings: ControllerSettings, index: int, file: str
+def controller_for(design: Design, settings: ControllerSettings, index: int, file: str, progress: bool = False
                    ) -> tuple[Controller, TuneResult | None]:
     """The controller ``controllers[index]`` of ``design`` as ``design``, ``check`` and ``report``
     build it: designed, or (``tune: true``) tuned to the file's requirements over its envelope;
-    a design that cannot be met is a :class:`~tensionctl.LineFileError` naming the field."""
+    a design that cannot be met is a :class:`~tensionctl.LineFileError` naming the field.
+    ``progress``: a bar on standard error while it tunes."""
     if not settings.tune:
         return design_from_file(settings, design.line, file, index), None
     try:
-        res = tune_design_controller(design, settings.name, max_evaluations=settings.tune_evaluations)
+        res = tune_design_controller(design, settings.name, max_evaluations=settings.tune_evaluations,
+                                     progress=progress)
     except DesignError as exc:
         raise design_error_in_file(exc.of(settings.name), file, index) from None
     return res.controller, res
