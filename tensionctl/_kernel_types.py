@@ -68,6 +68,15 @@ class PlantArrays(NamedTuple):
     jdot: float             #: 1 paper's roll equation, 0 momentum balance
     damping: float          #: Kelvin-Voigt c, N s (0 elastic)
     roll_state: np.ndarray  #: int (n_rollers,) where the plant's layout holds the roller's radius (-1: a fixed radius)
+    span_carriage: np.ndarray  #: int (n_spans,) the carriage carrying each span (-1: a fixed span)
+    span_geometry: np.ndarray  #: (n_spans,) geometry g of the span's carriage (0: a fixed span)
+    car_mass: np.ndarray       #: (n_carriages,) m, kg
+    car_damping: np.ndarray    #: (n_carriages,) c, N s/m
+    car_stiffness: np.ndarray  #: (n_carriages,) k, N/m
+    car_preload: np.ndarray    #: (n_carriages,) F0, N
+    car_geometry: np.ndarray   #: (n_carriages,) g
+    car_x: np.ndarray          #: int (n_carriages,) where the layout holds each carriage's position
+    car_v: np.ndarray          #: int (n_carriages,) where the layout holds each carriage's speed
 
 
 class FeedforwardArrays(NamedTuple):

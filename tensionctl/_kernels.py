@@ -47,6 +47,9 @@ _feedforward_input = njit(inline=True)(_eq.feedforward_input)
 _radius_rate = njit(inline=True)(_eq.radius_rate)
 _kinematic = njit(inline=True)(_eq.kinematic_relative_rate)
 _mass_balance = njit(inline=True)(_eq.mass_balance_relative_rate)
+_span_length = njit(inline=True)(_eq.span_length)
+_moving_rate = njit(inline=True)(_eq.moving_length_relative_rate)
+_carriage_acceleration = njit(inline=True)(_eq.carriage_acceleration)
 
 
 @njit(inline=True)
@@ -88,6 +91,11 @@ def span_tension(x: np.ndarray, j: int, P: tuple) -> float:
     t = tension(x[nr + j], P.law, P.stiffness)
     if P.damping == 0.0:
         return t
+    if P.span_carriage[j] >= 0:  # on a carriage: the rate at its length now, with g ẋ / L
+        if not x[nr + j] > 1.0:
+            return t
+        t = t + P.damping * _moving_span_rate(x, j, nr, P)
+        return t if t > 0.0 else 0.0
     return damped(t, x, j, nr, P.length, P.transport, P.lam_wound, P.damping)
 
 
@@ -107,6 +115,8 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     if P.damping != 0.0:  # a damped web: c λ̇/λ
         for j in range(ns):
             tens[j] = damped(tens[j], x, j, nr, length, transport, lam_wound, P.damping)
+        if P.car_mass.shape[0] > 0:
+            carriage_tensions_into(x, P, tens)
     roll_state = P.roll_state
     for i in range(nr):  # roller speeds, Eqs. 1, 3, 4 times R/J
         R = radius[i]
@@ -128,6 +138,66 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     for i in range(nr):  # roll radii, Eqs. 2, 5
         if roll_state[i] >= 0:
             out[roll_state[i]] = _radius_rate(roll_sign[i], c_h, x[i], x[roll_state[i]])
+    if P.car_mass.shape[0] > 0:
+        carriages_into(x, P, tens, out)
+
+
+@njit(inline=True)
+def _moving_span_rate(x: np.ndarray, j: int, nr: int, P: tuple) -> float:
+    """``λ̇/λ`` of span ``j`` on a carriage, 1/s: the span model at its length now ``L + g x``
+    plus the moving-roller term ``g ẋ / L`` (paper Eq. 12; :func:`stretch_rate_ratio`)."""
+    k = P.span_carriage[j]
+    geom = P.span_geometry[j]
+    L_t = _span_length(P.length[j], geom, x[P.car_x[k]])
+    lam = x[nr + j]
+    if P.transport == 0.0:
+        g = _kinematic(x[j], x[j + 1], L_t)
+    else:
+        lam_in = P.lam_wound if j == 0 else x[nr + j - 1]
+        g = _mass_balance(lam, lam_in, x[j], x[j + 1], L_t)
+    return g + _moving_rate(geom, x[P.car_v[k]], L_t)
+
+
+@njit(inline=True)
+def carriage_tensions_into(x: np.ndarray, P: tuple, tens: np.ndarray) -> None:
+    """On a damped web, the tension of every span on a carriage with its moving-roller rate:
+    ``law(λ) + c λ̇/λ`` clipped at 0 (0 if slack), overwriting :func:`damped`'s fixed-span value."""
+    nr = P.radius.shape[0]
+    for j in range(P.length.shape[0]):
+        if P.span_carriage[j] < 0:
+            continue
+        lam = x[nr + j]
+        t = tension(lam, P.law, P.stiffness)
+        if lam > 1.0:
+            t = t + P.damping * _moving_span_rate(x, j, nr, P)
+            if t < 0.0:
+                t = 0.0
+        tens[j] = t
+
+
+@njit(inline=True)
+def carriages_into(x: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray) -> None:
+    """The carriages' part of ``ẋ`` (:mod:`tensionctl.carriage`), after :func:`rhs_into` has
+    written the fixed-span model everywhere: the spans on a carriage get their stretch rate at
+    their length now with the moving-roller term (on a damped web, their tension with it,
+    which :func:`carriage_tensions_into` gave the rollers before); each carriage's
+    ``ẍ = (F0 - g Σ t_j - c ẋ - k x)/m`` (``tens`` the span tensions)."""
+    nr = P.radius.shape[0]
+    ns = P.length.shape[0]
+    nc = P.car_mass.shape[0]
+    sc = P.span_carriage
+    for j in range(ns):
+        if sc[j] >= 0:
+            out[nr + j] = x[nr + j] * _moving_span_rate(x, j, nr, P)
+    for k in range(nc):
+        total = 0.0
+        for j in range(ns):
+            if sc[j] == k:
+                total += tens[j]
+        xs, vs = P.car_x[k], P.car_v[k]
+        out[xs] = x[vs]
+        out[vs] = _carriage_acceleration(P.car_preload[k], total, x[xs], x[vs], P.car_mass[k], P.car_damping[k],
+                                         P.car_stiffness[k], P.car_geometry[k])
 
 
 @njit(inline=True)

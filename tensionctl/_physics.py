@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,13 +39,22 @@ from .line import Line, RollEquation, RollerKind
 __all__ = ["LineArrays", "stretch_rate_ratio", "damped_tension", "damped_tension_partials"]
 
 
-def stretch_rate_ratio(v: np.ndarray, lam: np.ndarray, length: np.ndarray, lam_in: np.ndarray | None) -> np.ndarray:
+def stretch_rate_ratio(v: np.ndarray, lam: np.ndarray, length: np.ndarray, lam_in: np.ndarray | None,
+                       moving: "tuple[np.ndarray, np.ndarray] | None" = None) -> np.ndarray:
     """``g = λ̇/λ`` of every span, 1/s: ``(v_{j+1} - v_j)/L_j`` (``lam_in`` None: kinematic,
     paper Eq. 12) or ``(v_{j+1} - v_j λ_j/λ_in,j)/L_j`` (mass balance; ``lam_in`` the stretch of
-    the web entering each span).  Written as the compiled kernel writes it (same roundings)."""
+    the web entering each span).  Written as the compiled kernel writes it (same roundings).
+
+    ``moving``: ``(geometry, xdot)`` per span on a line with carriages (g and the carriage speed,
+    0 on fixed spans; ``length`` then the spans' lengths now, ``L + g x``): adds the moving-roller
+    term ``g ẋ / L`` (paper Eq. 12's ``ℓ̇_p/L``)."""
     if lam_in is None:
-        return eq.kinematic_relative_rate(v[..., :-1], v[..., 1:], length)
-    return eq.mass_balance_relative_rate(lam, lam_in, v[..., :-1], v[..., 1:], length)
+        g = eq.kinematic_relative_rate(v[..., :-1], v[..., 1:], length)
+    else:
+        g = eq.mass_balance_relative_rate(lam, lam_in, v[..., :-1], v[..., 1:], length)
+    if moving is not None:
+        g = g + eq.moving_length_relative_rate(moving[0], moving[1], length)
+    return g
 
 
 def damped_tension(elastic: np.ndarray, lam: np.ndarray, g: np.ndarray, damping: float) -> np.ndarray:
@@ -69,7 +78,8 @@ def damped_tension(elastic: np.ndarray, lam: np.ndarray, g: np.ndarray, damping:
 
 
 def damped_tension_partials(elastic: np.ndarray, stiffness: np.ndarray, v: np.ndarray, lam: np.ndarray,
-                            length: np.ndarray, lam_in: np.ndarray | None, damping: float) -> dict[str, np.ndarray]:
+                            length: np.ndarray, lam_in: np.ndarray | None, damping: float,
+                            moving: "tuple[np.ndarray, np.ndarray] | None" = None) -> dict[str, np.ndarray]:
     """Partial derivatives of the damped span tension ``t_j`` (:func:`damped_tension`).
 
     Returns a mapping of arrays, shape (n_spans,), zero where the span is slack or the tension
@@ -82,8 +92,11 @@ def damped_tension_partials(elastic: np.ndarray, stiffness: np.ndarray, v: np.nd
         stretch is the constant wound-in one, and for kinematic transport), N.
     ``v_up``, ``v_down``
         ``∂t_j/∂v_j = -c λ_j/(λ_in L_j)`` (kinematic: ``-c/L_j``) and ``∂t_j/∂v_{j+1} = c/L_j``, N s/m.
+    ``x``, ``xdot`` (with ``moving``, :func:`stretch_rate_ratio`)
+        ``∂t_j/∂x = -c g_j γ_j/L_j`` and ``∂t_j/∂ẋ = c γ_j/L_j`` of the span's carriage (``γ`` its
+        geometry, 0 on fixed spans; ``L`` the span's length now), N/m and N s/m.
     """
-    g = stretch_rate_ratio(v, lam, length, lam_in)
+    g = stretch_rate_ratio(v, lam, length, lam_in, moving)
     active = (lam > 1.0) & (elastic + damping * g > 0.0)
     zero = np.zeros_like(lam)
     if lam_in is None:
@@ -95,7 +108,25 @@ def damped_tension_partials(elastic: np.ndarray, stiffness: np.ndarray, v: np.nd
         d_up = -damping * lam / (lam_in * length)
     d_down = damping / length
     out = {"lam": stiffness + d_lam, "lam_in": d_in, "v_up": d_up + zero, "v_down": d_down + zero}
+    if moving is not None:
+        out["x"] = -damping * g * moving[0] / length
+        out["xdot"] = damping * moving[0] / length
     return {k: np.where(active, a, 0.0) for k, a in out.items()}
+
+
+def _carriage_arrays(line: Line) -> dict[str, np.ndarray]:
+    cars = line.carriages
+    on = line.carriage_of_span
+    sc = np.array([on.get(j, -1) for j in range(line.n_spans)], dtype=np.int64)
+    return {
+        "span_carriage": sc,
+        "span_geometry": np.array([cars[k].geometry if k >= 0 else 0.0 for k in sc], float),
+        "car_mass": np.array([c.mass for c in cars], float),
+        "car_damping": np.array([c.damping for c in cars], float),
+        "car_stiffness": np.array([c.stiffness for c in cars], float),
+        "car_preload": np.array([c.preload for c in cars], float),
+        "car_geometry": np.array([c.geometry for c in cars], float),
+    }
 
 
 @dataclass(frozen=True)
@@ -124,6 +155,12 @@ class LineArrays:
         1 where the roll equation keeps the ``J̇ ω`` term (``paper``), 0 for ``momentum``.
     damping : float
         Kelvin-Voigt damping c of the web, N s (0: elastic).
+    span_carriage : ndarray of int (n,)
+        Index of the carriage that carries each span, -1 for a fixed span.
+    span_geometry : ndarray (n,)
+        Geometry factor g of each span's carriage (0 for a fixed span).
+    car_mass, car_damping, car_stiffness, car_preload, car_geometry : ndarray (n_carriages,)
+        Each carriage's m (kg), c (N s/m), k (N/m), F0 (N) and g (:class:`~tensionctl.carriage.Carriage`).
     """
 
     radius: np.ndarray
@@ -137,6 +174,13 @@ class LineArrays:
     k_rho: float
     jdot: float = 0.0
     damping: float = 0.0
+    span_carriage: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    span_geometry: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    car_mass: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    car_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    car_stiffness: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    car_preload: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    car_geometry: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
     def from_line(cls, line: Line) -> "LineArrays":
@@ -154,7 +198,33 @@ class LineArrays:
             k_rho=2.0 * math.pi * line.web.density * line.web.width,
             jdot=1.0 if line.roll_equation is RollEquation.PAPER else 0.0,
             damping=float(line.web.damping),
+            **_carriage_arrays(line),
         )
+
+    @property
+    def n_carriages(self) -> int:
+        return int(self.car_mass.shape[0])
+
+    def span_lengths(self, x_car: np.ndarray) -> np.ndarray:
+        """Every span's length now, m: ``L + g x`` on a carriage (``x_car`` the carriages'
+        positions, shape (..., n_carriages)), ``L`` on a fixed span."""
+        if not self.n_carriages:
+            return self.length
+        on = self.span_carriage >= 0
+        x = np.where(on, x_car[..., np.maximum(self.span_carriage, 0)], 0.0)
+        return np.where(on, eq.span_length(self.length, self.span_geometry, x), self.length)
+
+    def span_speeds(self, xdot_car: np.ndarray) -> np.ndarray:
+        """The carriage speed of each span, m/s (0 on a fixed span), shape (..., n)."""
+        on = self.span_carriage >= 0
+        return np.where(on, xdot_car[..., np.maximum(self.span_carriage, 0)], 0.0)
+
+    def tension_sums(self, t: np.ndarray) -> np.ndarray:
+        """``Σ t_j`` over each carriage's spans, N, shape (..., n_carriages)."""
+        out = np.zeros(t.shape[:-1] + (self.n_carriages,))
+        for k in range(self.n_carriages):
+            out[..., k] = t[..., self.span_carriage == k].sum(axis=-1)
+        return out
 
     # --------------------------------------------------------------- rollers
     @functools.cached_property

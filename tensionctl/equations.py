@@ -27,6 +27,7 @@ __all__ = [
     "roll_inertia", "roll_inertia_slope", "winding_factor", "winding_factor_slope",
     "roller_load", "speed_rate", "feedforward_input", "radius_rate",
     "kinematic_relative_rate", "mass_balance_relative_rate",
+    "span_length", "moving_length_relative_rate", "carriage_acceleration",
 ]
 
 
@@ -118,3 +119,30 @@ def mass_balance_relative_rate(lam, lam_in, v_up, v_down, L):
     ``d/dt(L/λ) = v_up/λ_in - v_down/λ``; ``lam_in`` the stretch of the web entering it; the
     stretch rate is ``λ̇ = λ g``)."""
     return (v_down - v_up * lam / lam_in) / L
+
+
+# ---------------------------------------------------------------------------- carriages
+def span_length(L, geometry, x):
+    """``L(t) = L + g x`` of a span on a carriage, m: ``L`` its length in the line file (carriage
+    at ``x = 0``), ``geometry`` g the span's lengthening per unit of carriage travel (1 for a span
+    parallel to the travel), ``x`` the carriage position (m)."""
+    return L + geometry * x
+
+
+def moving_length_relative_rate(geometry, xdot, L_t):
+    """``ℓ̇_p / L = g ẋ / L(t)`` of a span on a moving carriage, 1/s: the moving-roller term of
+    paper Eq. 12, added to the span's :func:`kinematic_relative_rate` or
+    :func:`mass_balance_relative_rate` (both evaluated at the span's length ``L_t`` now).  The
+    mass balance ``d/dt(L/λ) = v_up/λ_in - v_down/λ`` gives the same term for a moving roller
+    (MODEL.md; Pagilla, Siraskar & Dwivedula 2007)."""
+    return geometry * xdot / L_t
+
+
+def carriage_acceleration(force, tension_sum, x, xdot, mass, damping, stiffness, geometry):
+    """``ẍ = (F - g Σ t_j - c ẋ - k x) / m`` of a carriage, m/s² (Newton's law on the carriage:
+    Pagilla, Siraskar & Dwivedula 2007; Kuhm & Knittel 2010): ``force`` F the load (preload plus
+    actuator, N, pushing towards longer spans), ``tension_sum`` Σ t_j of its spans (N), ``x``,
+    ``xdot`` its position (m) and speed (m/s), ``mass`` m (kg), ``damping`` c (N s/m),
+    ``stiffness`` k (N/m), ``geometry`` g (each span's tension pulls the carriage back with
+    ``g t_j``: virtual work with ``L_j = L_j0 + g x``)."""
+    return (force - geometry * tension_sum - damping * xdot - stiffness * x) / mass

@@ -1,8 +1,10 @@
 """The plant's state layout: the concatenation of the states the line's components declare.
 
 Every roller declares its surface speed, every span its stretch, every roll (unwind, rewind)
-its radius (:attr:`tensionctl.line.Roller.states`, :attr:`tensionctl.line.Span.states`).  The
-layout orders them by kind (speeds, stretches, radii: each kind one contiguous block, which the
+its radius (:attr:`tensionctl.line.Roller.states`, :attr:`tensionctl.line.Span.states`), every
+carriage its position and speed (:attr:`tensionctl.carriage.Carriage.states`).  The layout
+orders them by kind (speeds, stretches, radii, carriage positions, carriage speeds: each kind
+one contiguous block, which the
 compiled kernels and the linear models rely on) and in web order within a kind.  Code asks the
 layout for "the radius of roll X" (:meth:`PlantLayout.radius`), never an index or a name prefix.
 """
@@ -17,7 +19,8 @@ from .signals import Signal, SignalKind, signal
 
 __all__ = ["PlantLayout", "STATE_KINDS"]
 
-STATE_KINDS: tuple[SignalKind, ...] = (SignalKind.SPEED, SignalKind.STRETCH, SignalKind.RADIUS)
+STATE_KINDS: tuple[SignalKind, ...] = (SignalKind.SPEED, SignalKind.STRETCH, SignalKind.RADIUS, SignalKind.POSITION,
+                                       SignalKind.CARRIAGE_SPEED)
 """The kinds of plant state, in the order of their blocks in the state vector."""
 
 
@@ -84,6 +87,14 @@ class PlantLayout:
     def stretch(self, span: str) -> int:
         """Position of the stretch of ``span``."""
         return self.index(Signal(SignalKind.STRETCH, span))
+
+    def position(self, carriage: str) -> int:
+        """Position of the position state of ``carriage``."""
+        return self.index(Signal(SignalKind.POSITION, carriage))
+
+    def carriage_speed(self, carriage: str) -> int:
+        """Position of the speed state of ``carriage``."""
+        return self.index(Signal(SignalKind.CARRIAGE_SPEED, carriage))
 
     def radius(self, roll: str) -> int:
         """Position of the radius of roll ``roll``."""

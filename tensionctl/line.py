@@ -24,12 +24,13 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import equations as eq
+from .carriage import Carriage
 from .errors import LineError, shorten
 from .layout import PlantLayout
 from .signals import Signal, SignalKind
 from .materials import MaterialKind, MaterialLaw, material_law
 
-__all__ = ["RollerKind", "RollEquation", "Transport", "ZoneKind", "Web", "Roller", "Span", "Zone", "Line", "Range", "RANGES",
+__all__ = ["Carriage", "RollerKind", "RollEquation", "Transport", "ZoneKind", "Web", "Roller", "Span", "Zone", "Line", "Range", "RANGES",
            "MAX_NAME_LENGTH", "MAX_ROLLERS", "STRAIN_RANGE",
            "RELAXATION_RANGE"]
 
@@ -437,7 +438,10 @@ class Zone:
     idlers : tuple of int
         Indices of the idle rollers inside the zone, in web order.
     setpoint_span : int or None
-        Index of the span that carries the zone's setpoint and load cell (None for the master).
+        Index of the span that carries the zone's setpoint and load cell (None for the master,
+        and for a zone whose carriage is held at a position: its load sets the tension).
+    carriage : int or None
+        Index in :attr:`Line.carriages` of the carriage on the zone's spans, if any.
     """
 
     name: str
@@ -446,6 +450,7 @@ class Zone:
     spans: tuple[int, ...]
     idlers: tuple[int, ...]
     setpoint_span: int | None
+    carriage: int | None = None
 
     @property
     def is_master(self) -> bool:
@@ -473,11 +478,62 @@ def _upstream_tension(roller: "Roller", k: int, t_down: float, idler_speed: Call
     return float(brentq(residual, 0.0, t_down, xtol=1e-16 * t_down, rtol=4 * np.finfo(float).eps))
 
 
+def _propagate(line: "Line", zone: Zone, s: int, t_s: float, idler_speed: Callable[[int, float], float],
+               t: np.ndarray) -> None:
+    """Fill ``t`` over ``zone``'s spans from span ``s`` at tension ``t_s`` across the idlers."""
+    t[s] = t_s
+    for j in range(s + 1, zone.spans[-1] + 1):  # downstream: explicit
+        r = line.rollers[j]
+        t[j] = t[j - 1] + r.friction * idler_speed(j, t[j - 1]) / r.radius**2
+    for j in range(s - 1, zone.spans[0] - 1, -1):  # upstream: implicit in t[j]
+        t[j] = _upstream_tension(line.rollers[j + 1], j + 1, t[j + 1], idler_speed)
+        if t[j] <= 0:
+            t[zone.spans[0] : j] = t[j]
+            break
+
+
+def carriage_load(carriage: Carriage) -> float:
+    """What the carriage's spans carry at its steady position, N: ``F0 - k x`` with ``x`` the
+    position setpoint (``g Σ t_j`` equals it at rest)."""
+    return carriage.preload - carriage.stiffness * (carriage.position or 0.0)
+
+
+def _held_zone_tensions(line: "Line", zone: Zone, idler_speed: Callable[[int, float], float],
+                        t: np.ndarray) -> None:
+    """Steady tensions of a zone whose carriage is held at its position setpoint: the zone's
+    tensions (propagated across its idlers) such that ``g Σ t_j = F0 - k x`` over the carriage's
+    spans.  Raises :class:`LineError` when the load cannot carry the idlers' drag."""
+    c = line.carriages[zone.carriage]
+    spans = [line.span_index(n) for n in c.spans]
+    anchor = spans[0]
+    target = carriage_load(c) / c.geometry
+
+    def excess(t_a: float) -> float:
+        _propagate(line, zone, anchor, t_a, idler_speed, t)
+        return float(sum(t[j] for j in spans)) - target
+
+    # Σ t_j grows with t_a; at t_a -> 0 it is at most the drags, at t_a = target at least target
+    lo, hi = 1e-12 * target, target
+    k = line.carriages.index(c)
+    if excess(lo) >= 0 or not np.all(t[list(zone.spans)] > 0):
+        _propagate(line, zone, anchor, lo, idler_speed, t)
+        raise LineError(f"line.carriages[{k}].preload",
+                        f"carriage {c.name!r}: its load F0 - k x = {carriage_load(c):.6g} N cannot carry the drag of "
+                        f"the idlers in zone {zone.name!r} (the web would go slack): it needs more than "
+                        f"{c.geometry * float(sum(max(t[j], 0.0) for j in spans)):.4g} N")
+    while excess(hi) < 0:
+        hi *= 2.0
+    t_a = brentq(excess, lo, hi, xtol=1e-16 * target, rtol=4 * np.finfo(float).eps)
+    _propagate(line, zone, anchor, t_a, idler_speed, t)
+
+
 def steady_tensions(line: "Line", idler_speed: Callable[[int, float], float]) -> np.ndarray:
     """Steady span tensions of every zone, propagated from its setpoint across the idlers.
 
     Across an idle roller ``k`` (between spans ``k-1`` and ``k``) the steady roller equation
-    (paper Eq. 3 with u = 0) gives ``t_k = t_{k-1} + b_fk v_k / R_k²``.
+    (paper Eq. 3 with u = 0) gives ``t_k = t_{k-1} + b_fk v_k / R_k²``.  A zone whose carriage
+    is held at a position (:attr:`Carriage.position`) takes the tensions that its load balances,
+    ``g Σ t_j = F0 - k x`` over the carriage's spans.
 
     Parameters
     ----------
@@ -493,19 +549,23 @@ def steady_tensions(line: "Line", idler_speed: Callable[[int, float], float]) ->
     """
     t = np.full(len(line.spans), np.nan)
     for zone in line.zones:
-        if zone.setpoint_span is None:
-            continue
-        s = zone.setpoint_span
-        t[s] = line.spans[s].tension
-        for j in range(s + 1, zone.spans[-1] + 1):  # downstream: explicit
-            r = line.rollers[j]
-            t[j] = t[j - 1] + r.friction * idler_speed(j, t[j - 1]) / r.radius**2
-        for j in range(s - 1, zone.spans[0] - 1, -1):  # upstream: implicit in t[j]
-            t[j] = _upstream_tension(line.rollers[j + 1], j + 1, t[j + 1], idler_speed)
-            if t[j] <= 0:
-                t[zone.spans[0] : j] = t[j]
-                break
+        if zone.setpoint_span is not None:
+            _propagate(line, zone, zone.setpoint_span, line.spans[zone.setpoint_span].tension, idler_speed, t)
+        elif zone.carriage is not None:
+            _held_zone_tensions(line, zone, idler_speed, t)
     return t
+
+
+def carriage_positions(line: "Line", tensions: np.ndarray) -> np.ndarray:
+    """Steady position of every carriage, m: its setpoint, or for a floating (spring-loaded) one
+    ``x = (F0 - g Σ t_j)/k`` at the span tensions ``tensions`` (N)."""
+    x = np.zeros(len(line.carriages))
+    for k, c in enumerate(line.carriages):
+        if c.position is not None:
+            x[k] = c.position
+        else:
+            x[k] = (c.preload - c.geometry * sum(tensions[line.span_index(n)] for n in c.spans)) / c.stiffness
+    return x
 
 
 @dataclass(frozen=True)
@@ -533,6 +593,8 @@ class Line:
         Name of the speed-controlled roller; default the first driven roller after the unwind.
     roll_equation : RollEquation
         The rolls' momentum balance: ``momentum`` (default) or ``paper`` (Eqs. 1 and 4).
+    carriages : tuple of Carriage
+        Moving rollers: dancers and accumulators (:mod:`tensionctl.carriage`); none by default.
     zones : tuple of Zone
         Derived: the tension zones in web order (one per driven roller).
     """
@@ -546,6 +608,7 @@ class Line:
     wound_tension: float = 0.0
     master: str | None = None
     roll_equation: RollEquation = RollEquation.MOMENTUM
+    carriages: tuple[Carriage, ...] = ()
     zones: tuple[Zone, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -567,10 +630,13 @@ class Line:
         _check_number("line.wound_tension", self.wound_tension, positive=False, key="wound_tension")
         self._check_kinds()
         self._check_names()
+        object.__setattr__(self, "carriages", tuple(self.carriages))
+        self._check_carriages()
         self._resolve_full_radii()
         self._resolve_master()
         object.__setattr__(self, "zones", self._build_zones())
         self._check_steady_tension()
+        self._check_carriage_positions()
 
     # ------------------------------------------------------------------ checks
     def _check_kinds(self) -> None:
@@ -601,6 +667,60 @@ class Line:
             if name in seen:
                 raise LineError(path, f"duplicate name {shorten(name)} (already used at {seen[name]})")
             seen[name] = path
+
+    def _check_carriages(self) -> None:
+        """Each carriage's spans exist, are consecutive, lie on no other carriage, and stay
+        longer than zero over its stroke."""
+        spans = {s.name: j for j, s in enumerate(self.spans)}
+        names = {r.name for r in self.rollers} | set(spans)
+        owner: dict[int, str] = {}
+        seen: set[str] = set()
+        for k, c in enumerate(self.carriages):
+            path = f"line.carriages[{k}]"
+            if not isinstance(c, Carriage):
+                raise LineError(path, f"must be a Carriage (got {type(c).__name__})")
+            if c.name in names or c.name in seen:
+                raise LineError(f"{path}.name", f"duplicate name {shorten(c.name)} (a roller, span or carriage has it)")
+            seen.add(c.name)
+            idx = []
+            for q, n in enumerate(c.spans):
+                if n not in spans:
+                    raise LineError(f"{path}.spans[{q}]", f"unknown span {shorten(n)}; spans are: {_names(spans)}")
+                idx.append(spans[n])
+            if idx != list(range(idx[0], idx[0] + len(idx))):
+                raise LineError(f"{path}.spans", f"the spans of carriage {c.name!r} must be consecutive, in web order "
+                                f"(got {', '.join(c.spans)})")
+            for j in idx:
+                if j in owner:
+                    raise LineError(f"{path}.spans", f"span {self.spans[j].name!r} is already on carriage {owner[j]!r}")
+                owner[j] = c.name
+                L_min = self.spans[j].length + c.geometry * c.stroke[0]
+                if not L_min > 0:
+                    raise LineError(f"{path}.stroke", f"at x_min = {c.stroke[0]:g} m span {self.spans[j].name!r} would be "
+                                    f"{L_min:.4g} m long; the stroke must keep every span longer than 0")
+
+    @functools.cached_property
+    def carriage_of_span(self) -> dict[int, int]:
+        """Span index -> index of the carriage that carries it (spans on no carriage absent)."""
+        return {self.span_index(n): k for k, c in enumerate(self.carriages) for n in c.spans}
+
+    def _check_carriage_positions(self) -> None:
+        """A floating (spring-loaded) carriage's steady position lies inside its stroke."""
+        if not self.carriages:
+            return
+        t = steady_tensions(self, lambda k, t_up: self.speed)
+        x = carriage_positions(self, t)
+        for k, c in enumerate(self.carriages):
+            if c.position is not None:
+                continue
+            lo, hi = c.stroke
+            if not lo < x[k] < hi:
+                load = c.geometry * sum(t[self.span_index(n)] for n in c.spans)
+                need = (load + c.stiffness * lo, load + c.stiffness * hi)
+                raise LineError(f"line.carriages[{k}].preload",
+                                f"carriage {c.name!r}: with its spans at {load:.6g} N in all (g Σ t) it would rest at "
+                                f"x = {x[k]:.4g} m, outside its stroke [{lo:g}, {hi:g}] m: the preload must lie "
+                                f"between {need[0]:.6g} and {need[1]:.6g} N")
 
     def _resolve_full_radii(self) -> None:
         rollers = list(self.rollers)
@@ -648,6 +768,25 @@ class Line:
             idlers = tuple(j + 1 for j in spans[:-1])
             setpoints = [j for j in spans if self.spans[j].tension is not None]
             names = _names(self.spans[j].name for j in spans)
+            carriage = self._zone_carriage(self.rollers[d].name, spans, kind)
+            held = carriage is not None and self.carriages[carriage].position is not None
+            if held:
+                if setpoints:
+                    c = self.carriages[carriage]
+                    raise LineError(f"line.spans[{setpoints[0]}].tension",
+                                    f"tension zone {self.rollers[d].name!r} holds carriage {c.name!r} at position "
+                                    f"{c.position:g} m, so its load sets the tension; remove the tension setpoint "
+                                    "(or the carriage's position, and give it a stiffness, for a spring-loaded dancer "
+                                    "under tension control)")
+                zones.append(Zone(self.rollers[d].name, kind, d, spans, idlers, None, carriage))
+                continue
+            if carriage is not None and self.carriages[carriage].stiffness == 0:
+                c = self.carriages[carriage]
+                raise LineError(f"line.carriages[{carriage}]",
+                                f"carriage {c.name!r} has no stiffness and no position setpoint: with the tension of "
+                                f"zone {self.rollers[d].name!r} set by its load cell the carriage has no rest position "
+                                "(its load alone sets the tension). Give it a position (the dancer-position loop) or "
+                                "a stiffness (a spring-loaded dancer)")
             if spans and not setpoints:
                 raise LineError(
                     f"line.spans[{spans[0]}].tension" if len(spans) == 1 else "line.spans",
@@ -660,8 +799,25 @@ class Line:
                     f"tension zone {self.rollers[d].name!r} (spans {names}) has {len(setpoints)} tension setpoints "
                     f"({_names(self.spans[j].name for j in setpoints)}); give exactly one",
                 )
-            zones.append(Zone(self.rollers[d].name, kind, d, spans, idlers, setpoints[0] if setpoints else None))
+            zones.append(Zone(self.rollers[d].name, kind, d, spans, idlers, setpoints[0] if setpoints else None,
+                              carriage))
         return tuple(zones)
+
+    def _zone_carriage(self, zone: str, spans: tuple[int, ...], kind: ZoneKind) -> int | None:
+        """The carriage on a zone's spans (None if none); a carriage across two zones, two
+        carriages in one zone, or one in the master's place are errors."""
+        found = sorted({self.carriage_of_span[j] for j in spans if j in self.carriage_of_span})
+        if len(found) > 1:
+            raise LineError(f"line.carriages[{found[1]}]", f"tension zone {zone!r} carries two carriages "
+                            f"({self.carriages[found[0]].name!r}, {self.carriages[found[1]].name!r}); at most one")
+        if not found:
+            return None
+        k = found[0]
+        outside = [n for n in self.carriages[k].spans if self.span_index(n) not in spans]
+        if outside:
+            raise LineError(f"line.carriages[{k}].spans", f"carriage {self.carriages[k].name!r} reaches beyond tension "
+                            f"zone {zone!r} (span {outside[0]!r} belongs to another zone); its spans must lie in one zone")
+        return k
 
     def _check_steady_tension(self) -> None:
         t = steady_tensions(self, lambda k, t_up: self.speed)
@@ -672,8 +828,10 @@ class Line:
                     raise LineError(
                         f"line.spans[{j}]",
                         f"steady tension in span {self.spans[j].name!r} would be {t[j]:.4g} N <= 0: the friction "
-                        f"of the idlers ({drag}) is larger than the setpoint "
-                        f"{self.spans[zone.setpoint_span].tension} N of zone {zone.name!r} can carry",
+                        f"of the idlers ({drag}) is larger than "
+                        + (f"the setpoint {self.spans[zone.setpoint_span].tension} N" if zone.setpoint_span is not None
+                           else f"the load of carriage {self.carriages[zone.carriage].name!r}")
+                        + f" of zone {zone.name!r} can carry",
                     )
         EA = self.web.youngs_modulus * self.web.area
         lo, hi = STRAIN_RANGE.low, STRAIN_RANGE.high
@@ -798,4 +956,5 @@ class Line:
     @functools.cached_property
     def layout(self) -> PlantLayout:
         """The plant's state layout: what the rollers and spans declare (:mod:`tensionctl.layout`)."""
-        return PlantLayout.of([s for r in self.rollers for s in r.states] + [s for sp in self.spans for s in sp.states])
+        return PlantLayout.of([s for r in self.rollers for s in r.states] + [s for sp in self.spans for s in sp.states]
+                              + [s for c in self.carriages for s in c.states])

@@ -29,7 +29,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
 from .errors import LineError, LineFileError, clip, shorten
-from .line import MAX_NAME_LENGTH, Line, RollEquation, Roller, RollerKind, Span, Transport, Web
+from .line import MAX_NAME_LENGTH, Carriage, Line, RollEquation, Roller, RollerKind, Span, Transport, Web
 from .materials import MaterialKind
 
 __all__ = ["load_line", "line_from_mapping", "read_yaml", "parse_yaml", "schema_error", "LINE_KEYS", "DESIGN_KEYS",
@@ -72,6 +72,18 @@ class SpanSchema(_Schema):
     tension: Optional[Number] = None
 
 
+class CarriageSchema(_Schema):
+    name: Name
+    spans: list[Name]
+    mass: Number
+    damping: Number
+    preload: Number
+    stroke: tuple[Number, Number]
+    stiffness: Number = 0.0
+    geometry: Number = 1.0
+    position: Optional[Number] = None
+
+
 class LineSchema(_Schema):
     name: Name
     web: WebSchema
@@ -82,6 +94,7 @@ class LineSchema(_Schema):
     master: Optional[Name] = None
     rollers: list[RollerSchema]
     spans: list[SpanSchema]
+    carriages: list[CarriageSchema] = Field(default_factory=list)
 
 
 class DesignSchema(_Schema):
@@ -394,6 +407,12 @@ def _build_line(schema: LineSchema) -> Line:
             spans.append(Span(**s.model_dump()))
         except LineError as exc:
             raise exc.within(f"line.spans[{j}]") from None
+    carriages = []
+    for k, c in enumerate(schema.carriages):
+        try:
+            carriages.append(Carriage(**{**c.model_dump(), "spans": tuple(c.spans)}))
+        except LineError as exc:
+            raise exc.within(f"line.carriages[{k}]") from None
     return Line(
         name=schema.name,
         web=web,
@@ -404,6 +423,7 @@ def _build_line(schema: LineSchema) -> Line:
         wound_tension=schema.wound_tension,
         master=schema.master,
         roll_equation=schema.roll_equation,
+        carriages=tuple(carriages),
     )
 
 

@@ -19,7 +19,7 @@ mappings of floats), so a caller cannot change the point another caller receives
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
 
@@ -28,7 +28,7 @@ from scipy.optimize import brentq
 
 from ._physics import LineArrays
 from .errors import OperatingPointError
-from .line import Line, Transport, steady_tensions
+from .line import Line, Transport, carriage_positions, steady_tensions
 from .materials import MaterialKind
 
 __all__ = ["OperatingPoint", "operating_point", "CACHE_SIZE"]
@@ -66,6 +66,9 @@ class OperatingPoint:
     flow : float or None
         Unstretched web flow ``v / λ``, m/s, the same in every span (mass-balance transport);
         None for kinematic transport, which does not conserve web mass span to span.
+    position : mapping carriage name -> float
+        Steady carriage positions, m (empty without carriages): the position setpoint, or the
+        rest position of a spring-loaded carriage (:func:`~tensionctl.line.carriage_positions`).
     """
 
     line: Line
@@ -78,6 +81,7 @@ class OperatingPoint:
     radius: Mapping[str, float]
     inertia: Mapping[str, float]
     flow: float | None
+    position: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
 
     @property
     def strain(self) -> Mapping[str, float]:
@@ -96,6 +100,7 @@ class OperatingPoint:
             "radius": dict(self.radius),
             "inertia": dict(self.inertia),
             "flow": self.flow,
+            **({"position": dict(self.position)} if self.position else {}),
         }
 
 
@@ -206,4 +211,5 @@ def _compute(line: Line, material: MaterialKind, transport: Transport) -> Operat
         radius=_frozen([names[0], names[-1]], R[[0, -1]]),
         inertia=_frozen(names, J),
         flow=flow,
+        position=_frozen([c.name for c in line.carriages], carriage_positions(line, t)),
     )

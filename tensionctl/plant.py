@@ -4,7 +4,9 @@ State (in this order)::
 
     x = [v_<roller> for every roller,        m/s   roller surface speeds
          lambda_<span> for every span,       -     span stretches (paper Eq. 10)
-         R_<unwind>, R_<rewind>]             m     roll radii
+         R_<unwind>, R_<rewind>,             m     roll radii
+         x_<carriage> for every carriage,    m     carriage positions (0 at the file's span lengths)
+         xdot_<carriage> for every carriage] m/s   carriage speeds
 
 Inputs ``u_<roller>`` for every driven roller (unwind and rewind included): the motor input,
 torque = torque_gain × u.  Optional torque disturbances ``d_<roller>`` (N m) act on every roller.
@@ -15,6 +17,11 @@ Equations: roller speeds (paper Eqs. 1, 3, 4; see :mod:`tensionctl._physics`), r
 * kinematic (paper Eq. 12, fixed rollers): ``λ̇_j = λ_j (v_{j+1} - v_j) / L_j``;
 * mass balance: ``λ̇_j = (λ_j / L_j)(v_{j+1} - v_j λ_j / λ_{j-1})``, with the stretch of the
   wound-in tension entering the first span.
+
+On a carriage (a dancer, an accumulator: :mod:`tensionctl.carriage`) a span is ``L_j + g x``
+long and its stretch rate gains the moving-roller term ``λ_j g ẋ / L_j(t)`` (Eq. 12's
+``ℓ̇_p``; the mass balance ``d/dt(L/λ) = v_in/λ_in - v_out/λ`` gives the same); the carriage
+obeys ``m ẍ = F0 - g Σ t_j - c ẋ - k x``.
 
 Tension follows from stretch by the material law, so a slack span (λ < 1, zero tension)
 needs no special treatment.  A viscoelastic web (line key ``web.damping``, c in N s; a
@@ -86,6 +93,8 @@ class NonlinearPlant:
         self._v = self.layout.block(SignalKind.SPEED)
         self._lam = self.layout.block(SignalKind.STRETCH)
         self._iR = (self.layout.radius(line.unwind.name), self.layout.radius(line.rewind.name))
+        self._ix = self.layout.block(SignalKind.POSITION)
+        self._ixd = self.layout.block(SignalKind.CARRIAGE_SPEED)
         self._driven = np.array(line.driven, dtype=int)
         self._lam_wound = float(self.law.stretch(line.wound_tension))
 
@@ -96,7 +105,8 @@ class NonlinearPlant:
         self.operating_point: OperatingPoint = operating_point(line, self.law.kind, self.transport)
         op = self.operating_point
         steady = {SignalKind.SPEED: op.speed, SignalKind.STRETCH: op.stretch,
-                  SignalKind.RADIUS: {r.name: r.radius for r in line.rolls}}
+                  SignalKind.RADIUS: {r.name: r.radius for r in line.rolls}, SignalKind.POSITION: op.position,
+                  SignalKind.CARRIAGE_SPEED: {c.name: 0.0 for c in line.carriages}}
         self.x0: Array = np.array([steady[s.kind][s.element] for s in self.layout.signals], float)
         self.u0: Array = np.array([op.torque[line.rollers[i].name] for i in line.driven], float)
 
@@ -136,7 +146,7 @@ class NonlinearPlant:
         """
         x = np.asarray(x, float)
         lam = x[..., self._lam]
-        return self._span_tensions(x[..., self._v], lam)
+        return self._span_tensions(x[..., self._v], lam, *self._moving(x))
 
     def elastic_tensions(self, x: ArrayLike) -> Array:
         """``law(λ)`` of every span at state(s) ``x`` (last axis), N: the tensions without the
@@ -148,7 +158,19 @@ class NonlinearPlant:
         """``λ̇/λ`` of every span at state(s) ``x`` (last axis), 1/s, from the span model."""
         x = np.asarray(x, float)
         lam = x[..., self._lam]
-        return stretch_rate_ratio(x[..., self._v], lam, self._arr.length, self._lam_in_of(lam))
+        return stretch_rate_ratio(x[..., self._v], lam, *self._moving_in(x, lam))
+
+    def _moving(self, x: Array) -> tuple[Array, tuple[Array, Array] | None]:
+        """``(L, moving)``: the spans' lengths now and, with carriages, ``(g, ẋ)`` per span
+        (:func:`~tensionctl._physics.stretch_rate_ratio`); ``(L, None)`` on a line without."""
+        a = self._arr
+        if not a.n_carriages:
+            return a.length, None
+        return a.span_lengths(x[..., self._ix]), (a.span_geometry, a.span_speeds(x[..., self._ixd]))
+
+    def _moving_in(self, x: Array, lam: Array) -> tuple:
+        L, moving = self._moving(x)
+        return L, self._lam_in_of(lam), moving
 
     def _lam_in_of(self, lam: Array) -> Array | None:
         """Stretch of the web entering each span (mass balance), None for kinematic transport."""
@@ -158,12 +180,12 @@ class NonlinearPlant:
             return self._lam_in(lam)
         return np.concatenate((np.full(lam.shape[:-1] + (1,), self._lam_wound), lam[..., :-1]), axis=-1)
 
-    def _span_tensions(self, v: Array, lam: Array) -> Array:
+    def _span_tensions(self, v: Array, lam: Array, length: Array, moving: tuple[Array, Array] | None) -> Array:
         elastic = np.asarray(self.law.tension(lam), float)
         c = self._arr.damping
         if c == 0.0:
             return elastic
-        return damped_tension(elastic, lam, stretch_rate_ratio(v, lam, self._arr.length, self._lam_in_of(lam)), c)
+        return damped_tension(elastic, lam, stretch_rate_ratio(v, lam, length, self._lam_in_of(lam), moving), c)
 
     def tension_jacobian(self, x: ArrayLike) -> Array:
         """``∂t/∂x`` of the span tensions :meth:`tensions`, shape (n_spans, n_states), N per
@@ -178,12 +200,18 @@ class NonlinearPlant:
         if self._arr.damping == 0.0:
             D[js, n_r + js] = k
             return D
-        p = damped_tension_partials(np.asarray(self.law.tension(lam), float), k, v, lam, self._arr.length,
-                                    self._lam_in_of(lam), self._arr.damping)
+        L, lam_in, moving = self._moving_in(np.asarray(x, float), lam)
+        p = damped_tension_partials(np.asarray(self.law.tension(lam), float), k, v, lam, L, lam_in,
+                                    self._arr.damping, moving)
         D[js, n_r + js] = p["lam"]
         D[js[1:], n_r + js[1:] - 1] = p["lam_in"][1:]
         D[js, js] = p["v_up"]
         D[js, js + 1] = p["v_down"]
+        if moving is not None:
+            on = np.flatnonzero(self._arr.span_carriage >= 0)
+            car = self._arr.span_carriage[on]
+            D[on, self._ix.start + car] = p["x"][on]
+            D[on, self._ixd.start + car] = p["xdot"][on]
         return D
 
     def split(self, x: ArrayLike) -> tuple[Array, Array, Array]:
@@ -215,16 +243,23 @@ class NonlinearPlant:
         d : array_like (n_rollers,), optional
             Torque disturbances, N m, in ``disturbance_names`` order.
         """
+        x = np.asarray(x, float)
         v, lam, R = self.split(x)
         a = self._arr
         J = a.inertias(R)
-        tension = self._span_tensions(v, lam)
+        L, moving = self._moving(x)
+        tension = self._span_tensions(v, lam, L, moving)
         dv = a.speed_rate(v, tension, R, J, self._torque(u, d))
         lam_in = None if self.transport is Transport.KINEMATIC else self._lam_in(lam)
-        dlam = lam * stretch_rate_ratio(v, lam, a.length, lam_in)  # λ̇ = λ g
+        dlam = lam * stretch_rate_ratio(v, lam, L, lam_in, moving)  # λ̇ = λ g
         u_, r_ = a.unwind, a.rewind
         dR0, dRn = a.radius_rate(v[u_], v[r_], R[u_], R[r_])
-        return np.concatenate((dv, dlam, [dR0, dRn]))
+        if not a.n_carriages:
+            return np.concatenate((dv, dlam, [dR0, dRn]))
+        xc, xd = x[self._ix], x[self._ixd]
+        ddx = eq.carriage_acceleration(a.car_preload, a.tension_sums(tension), xc, xd, a.car_mass, a.car_damping,
+                                       a.car_stiffness, a.car_geometry)
+        return np.concatenate((dv, dlam, [dR0, dRn], xd, ddx))
 
     def jacobian(self, t: float, x: ArrayLike, u: ArrayLike, d: ArrayLike | None = None) -> Array:
         """Analytic ``∂f/∂x``, shape (n_states, n_states).
@@ -233,11 +268,13 @@ class NonlinearPlant:
         (:meth:`tension_jacobian`): besides ``dt/dλ`` the speed-to-speed terms ``± c R²/(J L)``
         of the spans on either side (and, mass balance, the upstream stretch's term).
         """
+        x = np.asarray(x, float)
         v, lam, R = self.split(x)
         a = self._arr
         n_r, n_s = self.n_rollers, self.n_spans
         J = a.inertias(R)
-        tension = self._span_tensions(v, lam)
+        L, moving = self._moving(x)
+        tension = self._span_tensions(v, lam, L, moving)
         k = np.asarray(self.law.stiffness(lam), float)
         tau = self._torque(u, d)
         jac = np.zeros((self.n_states, self.n_states))
@@ -248,11 +285,11 @@ class NonlinearPlant:
         geom = eq.winding_factor(J, R, a.k_rho, a.jdot)
         jac[iv, iv] = (-a.friction + 2.0 * a.roll_sign * a.c_h * geom * v) / J
         # t_down of roller i is span i (i < n); t_up is span i-1 (i >= 1)
+        DT = self.tension_jacobian(x)
         if a.damping == 0.0:
             jac[iv[:-1], il] = k * R[:-1] ** 2 / J[:-1]
             jac[iv[1:], il] += -k * R[1:] ** 2 / J[1:]
         else:  # the damped tension depends on the speeds and (mass balance) the upstream stretch too
-            DT = self.tension_jacobian(x)
             jac[iv[:-1]] += (R[:-1] ** 2 / J[:-1])[:, None] * DT
             jac[iv[1:]] -= (R[1:] ** 2 / J[1:])[:, None] * DT
         t_pad = np.concatenate(([0.0], tension, [0.0]))
@@ -265,18 +302,36 @@ class NonlinearPlant:
             dN = a.roll_sign[i] * a.c_h * dgeom * v[i] ** 2 + 2.0 * net[i] * R[i] + tau[i]
             jac[i, col] = dN / J[i] - N[i] * dJ / J[i] ** 2
 
-        # stretches
+        # stretches (L: the spans' lengths now; a carriage's g ẋ adds to the numerator)
         dv_span = v[1:] - v[:-1]
+        Lx = 0.0 if moving is None else moving[0] * moving[1]
         if self.transport is Transport.KINEMATIC:
-            jac[il, il] = dv_span / a.length
-            jac[il, iv[1:]] = lam / a.length
-            jac[il, iv[:-1]] = -lam / a.length
+            jac[il, il] = (dv_span + Lx) / L
+            jac[il, iv[1:]] = lam / L
+            jac[il, iv[:-1]] = -lam / L
         else:
             lam_in = self._lam_in(lam)
-            jac[il, il] = (v[1:] - 2.0 * v[:-1] * lam / lam_in) / a.length
-            jac[il[1:], il[:-1]] = (v[:-1] * lam**2 / (lam_in**2 * a.length))[1:]
-            jac[il, iv[1:]] = lam / a.length
-            jac[il, iv[:-1]] = -(lam**2) / (lam_in * a.length)
+            jac[il, il] = (v[1:] - 2.0 * v[:-1] * lam / lam_in + Lx) / L
+            jac[il[1:], il[:-1]] = (v[:-1] * lam**2 / (lam_in**2 * L))[1:]
+            jac[il, iv[1:]] = lam / L
+            jac[il, iv[:-1]] = -(lam**2) / (lam_in * L)
+        if moving is not None:  # λ̇ = λ g(ẋ, L(x)): ∂/∂ẋ = λ γ/L, ∂/∂x = -λ̇ γ/L
+            on = np.flatnonzero(a.span_carriage >= 0)
+            car = a.span_carriage[on]
+            lam_in = None if self.transport is Transport.KINEMATIC else self._lam_in(lam)
+            dlam = lam * stretch_rate_ratio(v, lam, L, lam_in, moving)
+            gam = a.span_geometry[on]
+            jac[il[on], self._ixd.start + car] = lam[on] * gam / L[on]
+            jac[il[on], self._ix.start + car] = -dlam[on] * gam / L[on]
+            # carriages: ẋ' = ẍ = (F0 - g Σ t_j - c ẋ - k x)/m
+            ix = np.arange(self._ix.start, self._ix.stop)
+            ixd = np.arange(self._ixd.start, self._ixd.stop)
+            jac[ix, ixd] = 1.0
+            for kc in range(a.n_carriages):
+                rows = a.span_carriage == kc
+                jac[ixd[kc]] -= a.car_geometry[kc] * DT[rows].sum(axis=0) / a.car_mass[kc]
+            jac[ixd, ix] -= a.car_stiffness / a.car_mass
+            jac[ixd, ixd] -= a.car_damping / a.car_mass
 
         # radii
         r0, rn = self._iR
@@ -323,7 +378,12 @@ class NonlinearPlant:
             transport=0.0 if self.transport is Transport.KINEMATIC else 1.0, lam_wound=self._lam_wound,
             jdot=float(a.jdot), damping=float(a.damping),
             roll_state=np.array([self.layout.radius(r.name) if r.is_roll else -1 for r in self.line.rollers],
-                                np.int64)))
+                                np.int64),
+            span_carriage=a.span_carriage.astype(np.int64), span_geometry=a.span_geometry, car_mass=a.car_mass,
+            car_damping=a.car_damping, car_stiffness=a.car_stiffness, car_preload=a.car_preload,
+            car_geometry=a.car_geometry,
+            car_x=np.arange(self._ix.start, self._ix.stop, dtype=np.int64),
+            car_v=np.arange(self._ixd.start, self._ixd.stop, dtype=np.int64)))
 
     def signals(self, x: ArrayLike) -> dict[str, float]:
         """Named values at state ``x``: the states plus the tensions ``t_<span>`` (N, damping

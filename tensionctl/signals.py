@@ -14,6 +14,9 @@ python-control labels show::
     d_<roller>     torque disturbance, N m
     r_t_<span>     tension setpoint of a zone, N   (a reference)
     r_v            line speed, m/s                 (a reference: the master's surface speed)
+    x_<carriage>   carriage position, m            (a plant state; 0 at the line file's span lengths)
+    xdot_<carriage> carriage speed, m/s            (a plant state)
+    F_<carriage>   load force on a carriage, N     (a reported signal)
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ import functools
 from dataclasses import dataclass
 
 __all__ = ["SignalKind", "Signal", "signal", "speed", "stretch", "radius", "tension", "motor_input",
-           "disturbance", "tension_reference", "SPEED_REFERENCE"]
+           "disturbance", "tension_reference", "SPEED_REFERENCE", "position", "carriage_speed", "carriage_force"]
 
 
 class SignalKind(enum.Enum):
@@ -37,6 +40,9 @@ class SignalKind(enum.Enum):
     DISTURBANCE = "d"
     TENSION_REFERENCE = "r_t"
     SPEED_REFERENCE = "r_v"
+    POSITION = "x"
+    CARRIAGE_SPEED = "xdot"
+    CARRIAGE_FORCE = "F"
 
     @property
     def unit(self) -> str:
@@ -50,11 +56,14 @@ class SignalKind(enum.Enum):
 
 _UNITS = {SignalKind.SPEED: "m/s", SignalKind.STRETCH: "1", SignalKind.RADIUS: "m", SignalKind.TENSION: "N",
           SignalKind.INPUT: "1", SignalKind.DISTURBANCE: "N m", SignalKind.TENSION_REFERENCE: "N",
-          SignalKind.SPEED_REFERENCE: "m/s"}
+          SignalKind.SPEED_REFERENCE: "m/s", SignalKind.POSITION: "m", SignalKind.CARRIAGE_SPEED: "m/s",
+          SignalKind.CARRIAGE_FORCE: "N"}
 _WORDS = {SignalKind.SPEED: "surface speed of roller {}", SignalKind.STRETCH: "stretch of span {}",
           SignalKind.RADIUS: "radius of roll {}", SignalKind.TENSION: "tension of span {}",
           SignalKind.INPUT: "motor input of roller {}", SignalKind.DISTURBANCE: "torque disturbance on roller {}",
-          SignalKind.TENSION_REFERENCE: "tension setpoint of span {}", SignalKind.SPEED_REFERENCE: "line speed"}
+          SignalKind.TENSION_REFERENCE: "tension setpoint of span {}", SignalKind.SPEED_REFERENCE: "line speed",
+          SignalKind.POSITION: "position of carriage {}", SignalKind.CARRIAGE_SPEED: "speed of carriage {}",
+          SignalKind.CARRIAGE_FORCE: "load force on carriage {}"}
 # longest prefix first: "r_t_" before "t_"
 _PREFIXES = sorted((k for k in SignalKind if k is not SignalKind.SPEED_REFERENCE), key=lambda k: -len(k.value))
 
@@ -110,7 +119,7 @@ def signal(name: str) -> Signal:
         if name.startswith(prefix) and len(name) > len(prefix):
             return Signal(kind, name[len(prefix):])
     raise ValueError(f"{name!r} is not a signal name (v_<roller>, lambda_<span>, R_<roll>, t_<span>, "
-                     "u_<roller>, d_<roller>, r_t_<span> or r_v)")
+                     "u_<roller>, d_<roller>, r_t_<span>, x_<carriage>, xdot_<carriage>, F_<carriage> or r_v)")
 
 
 def speed(roller: str) -> str:
@@ -146,6 +155,21 @@ def disturbance(roller: str) -> str:
 def tension_reference(span: str) -> str:
     """``r_t_<span>``."""
     return Signal(SignalKind.TENSION_REFERENCE, span).name
+
+
+def position(carriage: str) -> str:
+    """``x_<carriage>``."""
+    return Signal(SignalKind.POSITION, carriage).name
+
+
+def carriage_speed(carriage: str) -> str:
+    """``xdot_<carriage>``."""
+    return Signal(SignalKind.CARRIAGE_SPEED, carriage).name
+
+
+def carriage_force(carriage: str) -> str:
+    """``F_<carriage>``."""
+    return Signal(SignalKind.CARRIAGE_FORCE, carriage).name
 
 
 SPEED_REFERENCE: str = SignalKind.SPEED_REFERENCE.value

@@ -35,7 +35,7 @@ def test_the_constructors_write_the_convention():
     assert (signal("t_s1").unit, signal("v_a").unit, signal("lambda_s").unit) == ("N", "m/s", "1")
 
 
-@pytest.mark.parametrize("bad", ["x_s1", "t_", "s1", "", "lambda", "r_t_", "T_s1"])
+@pytest.mark.parametrize("bad", ["y_s1", "t_", "s1", "", "lambda", "r_t_", "T_s1", "x_", "xdot_"])
 def test_a_name_outside_the_convention_is_an_error_that_names_it(bad):
     with pytest.raises(ValueError, match="is not a signal name"):
         signal(bad)

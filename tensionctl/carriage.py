@@ -1,0 +1,125 @@
+"""Moving rollers: a carriage that travels along one axis and lengthens the spans it carries.
+
+One concept serves dancers and accumulators (festoons).  A carriage at position ``x`` (m; 0 at
+the span lengths of the line file) lengthens each of its spans to ``L_j + g x`` (``g`` the
+geometry factor: 1 for spans parallel to the travel, ``cos θ`` for inclined ones) and moves at
+``ẋ``, which adds ``ℓ̇_p = g ẋ`` to each span's stretch rate (paper Eq. 12's moving-roller term;
+the mass balance holds for a moving roller as it stands, MODEL.md).  Newton's law on the carriage
+(Pagilla, Siraskar & Dwivedula 2007, "Decentralized control of web processing lines";
+Kuhm & Knittel 2010 for the festoon)::
+
+    m ẍ = F - g Σ_j t_j - c ẋ - k x,        F = F0 (preload: weights, a cylinder at constant pressure)
+
+A dancer is a carriage with two spans (before and after its roller), a festoon with N strands a
+carriage with N spans.  The rollers on a carriage are ordinary idle or driven rollers (their
+inertia and friction as for any roller; the carriage's mass includes them).  At steady state
+``g Σ t_j = F0 - k x``: the load sets the tension of the carriage's spans.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import LineError
+from .signals import Signal, SignalKind
+
+__all__ = ["Carriage"]
+
+
+def _positive(path: str, value: float, *, zero: bool = False, high: float = 1e9) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise LineError(path, f"must be a finite number (got {value!r})")
+    if zero and value == 0:
+        return
+    if not 0 < value <= high:
+        lo = "0 or" if zero else ""
+        raise LineError(path, f"must be {lo} positive and at most {high:g} (got {value!r})".replace("  ", " "))
+
+
+@dataclass(frozen=True)
+class Carriage:
+    """A carriage carrying one or more rollers (a dancer, a festoon accumulator).
+
+    Attributes
+    ----------
+    name : str
+        Unique name (letters, digits, ``_``, ``-``); its states are ``x_<name>`` (m) and
+        ``xdot_<name>`` (m/s).
+    spans : tuple of str
+        Names of the consecutive spans it lengthens (a dancer: the two spans around its roller).
+    mass : float
+        Moving mass m, kg: carriage plus the rollers on it (their rotational inertia is the
+        rollers' own).
+    damping : float
+        Viscous damping c of the carriage's guide (and of a cylinder), N s/m (>= 0).
+    preload : float
+        Load F0 pushing towards longer spans, N: weights, a spring's preload, or a pneumatic
+        cylinder at constant pressure.  At steady state ``g Σ t_j = F0 - k x``.
+    stroke : tuple of float
+        ``(x_min, x_max)``, m: the travel between its end stops, holding ``x = 0``.  Reaching an
+        end stop is an event of a run, never a silent clip.
+    stiffness : float
+        Spring rate k, N/m (>= 0; 0 for weights or a cylinder).
+    geometry : float
+        Lengthening g of each span per unit of travel (0 < g <= 1; 1 for spans parallel to the
+        travel); each span's tension pulls the carriage back with ``g t_j``.
+    position : float or None
+        Position setpoint, m (the classical dancer-position loop: the zone's drive holds the
+        carriage here while the load sets the tension).  None: the carriage floats at
+        ``x = (F0 - g Σ t_j)/k`` given the zone's tension setpoint (a spring-loaded dancer; needs
+        ``stiffness > 0``).
+    """
+
+    name: str
+    spans: tuple[str, ...]
+    mass: float
+    damping: float
+    preload: float
+    stroke: tuple[float, float]
+    stiffness: float = 0.0
+    geometry: float = 1.0
+    position: float | None = None
+
+    def __post_init__(self) -> None:
+        from .line import _check_name  # the line's name rule (line imports this module)
+
+        _check_name("name", self.name)
+        object.__setattr__(self, "spans", tuple(self.spans))
+        if not self.spans:
+            raise LineError("spans", "a carriage carries at least one span")
+        if len(set(self.spans)) != len(self.spans):
+            raise LineError("spans", f"a span is listed twice ({', '.join(self.spans)})")
+        _positive("mass", self.mass, high=1e7)
+        _positive("damping", self.damping, zero=True, high=1e9)
+        _positive("preload", self.preload, high=1e8)
+        _positive("stiffness", self.stiffness, zero=True, high=1e12)
+        _positive("geometry", self.geometry, high=1.0)
+        stroke = tuple(self.stroke)
+        if len(stroke) != 2:
+            raise LineError("stroke", f"must be [x_min, x_max] in m (got {len(stroke)} values)")
+        for k, v in enumerate(stroke):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or abs(v) > 1e3:
+                raise LineError(f"stroke[{k}]", f"must be a finite number of metres, at most 1000 in size (got {v!r})")
+        lo, hi = (float(v) for v in stroke)
+        if not lo <= 0.0 <= hi or not lo < hi:
+            raise LineError("stroke", f"[{lo:g}, {hi:g}] m must hold x = 0 (the span lengths of the line file) "
+                            "with x_min < x_max")
+        object.__setattr__(self, "stroke", (lo, hi))
+        if self.position is not None:
+            p = self.position
+            if isinstance(p, bool) or not isinstance(p, (int, float)) or not math.isfinite(p):
+                raise LineError("position", f"must be a finite number of metres (got {p!r})")
+            if not lo < p < hi:
+                raise LineError("position", f"setpoint {p:g} m is not inside the stroke [{lo:g}, {hi:g}] m")
+            object.__setattr__(self, "position", float(p))
+
+    @property
+    def states(self) -> tuple[Signal, ...]:
+        """The plant states this carriage declares: its position and its speed."""
+        return (Signal(SignalKind.POSITION, self.name), Signal(SignalKind.CARRIAGE_SPEED, self.name))
+
+    @property
+    def position_controlled(self) -> bool:
+        """True when the zone holds the carriage at :attr:`position` (the load sets the tension)."""
+        return self.position is not None
