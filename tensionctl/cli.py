@@ -10,6 +10,7 @@ output folders can be created (:class:`OutputDir`), controller names exist in th
 from __future__ import annotations
 
 import functools
+import json
 import math
 import os
 import shutil
@@ -35,6 +36,8 @@ from .verify.scenarios import MAX_DURATION, find_scenario, scenarios_from
 from .verify.simulate import MAX_STEPS, MAX_STEPS_PYTHON, SimulationLimitError, plan_run
 from .verify.requirements import requirements_from
 from .verify.envelope import envelope_from, envelope_points
+from .studies.montecarlo import DEFAULT_CHUNK, Engine as SweepEngine, SweepError, load_sweep_design, run_sweep
+from .verify.uncertainty import MAX_SAMPLES as MAX_SWEEP_SAMPLES
 from .studies.tune import DEFAULT_EVALUATIONS, controller_for, tune_design_controller
 from .studies.check import CHECK_HEADERS, check_file, check_table
 from .errors import LineError, LineFileError, OperatingPointError, ScalingError
@@ -643,10 +646,12 @@ def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, materia
             raise click.BadParameter(exc.problem, param_hint="--scenario") from None
         raise LineFileError(file, exc.path, exc.problem) from None
     if plot_path is not None:  # checked as -o's figure files are, before any work
-        if plot_path == "":
-            plot_path = str(Path(output) / "run.png") if output else f"simulate-{name}-{run.name}.png"
-        plot_param = next(p for p in click.get_current_context().command.params if p.name == "plot_path")
-        plot_path = OutputFile(figure=True).convert(plot_path, plot_param, click.get_current_context())
+        if plot_path == "" and output:
+            plot_path = str(Path(output) / "run.png")  # the folder -o creates (OutputDir checked it)
+        else:
+            plot_path = plot_path or f"simulate-{name}-{run.name}.png"
+            plot_param = next(p for p in click.get_current_context().command.params if p.name == "plot_path")
+            plot_path = OutputFile(figure=True).convert(plot_path, plot_param, click.get_current_context())
     if Engine(engine) is Engine.COMPILED and settings.method.value == "mpc":
         raise click.BadParameter(f"controller {name!r} is an MPC, which has no compiled step; use --engine python "
                                  "or auto", param_hint="--engine")
@@ -808,6 +813,90 @@ def _prefix_option(ctx: click.Context, param: click.Parameter, value: str | None
     if why:
         raise click.BadParameter(why)
     return value
+
+
+# ------------------------------------------------------------------ sweep (Monte Carlo)
+
+
+def _scheduler(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """A Dask scheduler's address: ``tcp://host:port`` (or ``host:port``)."""
+    if value is None:
+        return None
+    text = value if "://" in value else f"tcp://{value}"
+    scheme, _, rest = text.partition("://")
+    host, _, port = rest.rpartition(":")
+    if scheme not in ("tcp", "tls", "ws", "wss", "inproc") or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise click.BadParameter(f"{value!r} is not a scheduler address; expected tcp://HOST:PORT (e.g. "
+                                 "tcp://127.0.0.1:8786)")
+    return text
+
+
+@cli.command("sweep", short_help="Monte Carlo robustness sweep over the file's uncertainty section.")
+@FILE
+@click.option("--controller", "name", required=True, help="Controller to sweep (designed once on the nominal line).")
+@click.option("--samples", type=click.IntRange(min=1, max=MAX_SWEEP_SAMPLES), default=100, show_default=True,
+              help="Points of the sample (Latin hypercube, or Sobol with uncertainty.method: sobol).")
+@click.option("--seed", type=click.IntRange(min=0, max=2**63 - 1), default=0, show_default=True,
+              help="Seed of the sample (the same seed and file give the same points).")
+@click.option("--scenario", "scenarios", multiple=True, metavar="NAME",
+              help=f"Scenario every point runs (repeat for several; default: default). Built-in "
+                   f"({', '.join(k.value for k in ScenarioKind)}) or a name from FILE's scenarios.")
+@_duration_option(None, "Every scenario's simulated time, s (default: each scenario's own).")
+@click.option("--workers", type=click.IntRange(min=0, max=1024), default=None,
+              help="Workers of the local Dask cluster (default: this machine's cores; 0: no Dask, this process).")
+@click.option("--scheduler", callback=_scheduler, default=None, metavar="ADDRESS",
+              help="An existing Dask cluster's scheduler (tcp://host:8786) instead of a local cluster; its "
+                   "workers need tensionctl installed.")
+@click.option("--margins", is_flag=True, help="Also the linear margins (GM, PM, disk) at every point.")
+@click.option("--chunk", type=click.IntRange(min=1, max=100_000), default=DEFAULT_CHUNK, show_default=True,
+              help="Points per task (the results do not depend on it, but a resume needs the same).")
+@click.option("--engine", "sweep_engine", type=click.Choice([e.value for e in SweepEngine]),
+              default=SweepEngine.AUTO.value, show_default=True,
+              help="batched: the batched kernel (PI on elastic webs; refused otherwise); one: one simulator run "
+                   "at a time; auto: batched where it can.")
+@click.option("-o", "--output", type=OutputDir(), required=True,
+              help="Folder for the sweep (created if missing); a sweep interrupted there is resumed.")
+@_quiet_option
+@_bad_input
+def sweep_cmd(file: str, name: str, samples: int, seed: int, scenarios: tuple[str, ...], duration: float | None,
+              workers: int | None, scheduler: str | None, margins: bool, chunk: int, sweep_engine: str,
+              output: str) -> None:
+    """Monte Carlo robustness sweep: the controller NAME, designed once on FILE's line, run on
+    the nonlinear plant of lines drawn from FILE's `uncertainty` section (not the strain sweep
+    of the report).
+
+    \b
+    uncertainty:                      # per parameter exactly one of relative/absolute/range
+      web: {youngs_modulus: {relative: "±20 %"}, thickness: {relative: 0.05, distribution: normal}}
+      speed: {range: [1.0, 3.0]}      # line speed, m/s
+      friction: {relative: 0.5}       # every roller's, each drawn on its own
+      rollers: {unwind: {radius: {range: core-to-full}}}
+      spans: {s1: {length: {absolute: 0.02}}}
+
+    Also: inertia, torque_gain, span_length, density, width, wound_tension, load_cell_noise.
+    Each point runs every --scenario; DIR gets samples.parquet and samples.csv (a row per point:
+    parameters, status, events, per-zone metrics, margins, whether it meets FILE's
+    requirements), summary.json and summary.md (yield, worst points, Spearman rank correlations)
+    and yield.png, ecdf.png, influence.png.
+    """
+    if workers is not None and scheduler is not None:
+        raise click.UsageError("give --workers (a local cluster) or --scheduler (an existing one), not both")
+    sd = load_sweep_design(file)
+    try:
+        res = run_sweep(sd, name, output, samples=samples, seed=seed, scenarios=scenarios or ("default",),
+                        workers=workers, scheduler=scheduler, margins=margins, chunk=chunk, engine=sweep_engine,
+                        duration=duration, progress=_progress.active(None))
+    except SweepError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    summary = json.loads((Path(output) / "summary.json").read_text())
+    lo, hi = summary["yield_95ci"]
+    click.echo(f"{summary['samples']} points: yield {100 * summary['yield']:.1f} % (95 % interval {100 * lo:.1f}-"
+               f"{100 * hi:.1f} %); " + ", ".join(f"{k} {v}" for k, v in summary["status"].items()))
+    click.echo(f"{res.chunks_run} chunks run, {res.chunks_reused} reused, {res.wall_time:.1f} s on "
+               f"{res.workers or 'no'} Dask workers; most influential: {', '.join(summary['most_influential'])}")
+    click.echo(f"wrote {output}/samples.parquet, samples.csv, summary.json, summary.md, yield.png, ecdf.png, "
+               "influence.png")
 
 
 @cli.command("export")

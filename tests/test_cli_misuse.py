@@ -83,8 +83,17 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
         "SCENARIO_NAN": _design(base, "scenario-nan", _set("scenarios", [
             {"name": "never", "duration": float("nan")}])),
     }
+    runs = {"RUN": "time,t_s1,r_t_s1\n0.0,14.0,14.0\n0.001,14.0,14.0\n",  # a run as simulate -o writes one
+            "BAD_RUN": "time,t_s1\n0.0,14.0\n0.001,fourteen\n",
+            "ODD_RUN": "time,t_s1,torque\n0.0,14.0,1.0\n0.001,14.0,1.0\n"}
+    for key, text in runs.items():
+        (base / key).mkdir()
+        (base / key / "run.csv").write_text(text, encoding="utf-8")
+        (base / key / "run.json").write_text("{}\n", encoding="utf-8")
+    (base / "lone.csv").write_text(runs["RUN"], encoding="utf-8")
     return {"D": str(SHIPPED), "FILE": str(plain_file), "EMPTY": str(empty),
-            "MISSING": str(base / "missing.yaml"), **{k: str(v) for k, v in files.items()}}
+            "MISSING": str(base / "missing.yaml"), **{k: str(v) for k, v in files.items()},
+            **{k: str(base / k) for k in runs}, "LONE": str(base / "lone.csv"), "LONE_JSON": str(base / "lone.json")}
 
 
 NYQ = "controllers[0].speed_bandwidth: controller 'fast': zone 'unwind': crossover 100000 rad/s is above the Nyquist"
@@ -216,6 +225,26 @@ CASES: list[tuple[str, str, str, str]] = [
      "its parent folder '{FILE}' is a file, not a folder", USAGE),
     ("simulate_missing_gains", "simulate {D} --controller pi --gains {MISSING}", "{MISSING}: no such file", FILE_ERROR),
     ("simulate_nyquist", "simulate {NYQUIST} --controller fast --duration 1", "{NYQUIST}: " + NYQ, FILE_ERROR),
+    ("simulate_plot_format", "simulate {D} --controller pi --plot {O}/run.xyz", "'.xyz' is not one matplotlib writes",
+     USAGE),
+    ("simulate_plot_missing_folder", "simulate {D} --controller pi --plot {O}/no/run.png", "does not exist", USAGE),
+    # -------------------------------------------------------------- plot
+    ("plot_no_run", "plot", "Missing argument 'RUN'", USAGE),
+    ("plot_missing_run", "plot {MISSING}", "{MISSING}: no such file or folder", FILE_ERROR),
+    ("plot_not_a_run_folder", "plot {EMPTY}", "{EMPTY}: not a run folder: it holds no run.csv and run.json",
+     FILE_ERROR),
+    ("plot_not_a_run_file", "plot {FILE}", "{FILE}: not a run: give the folder", FILE_ERROR),
+    ("plot_csv_without_json", "plot {LONE}", "{LONE_JSON}: missing: a run is lone.csv and lone.json", FILE_ERROR),
+    ("plot_bad_value", "plot {BAD_RUN}", "{BAD_RUN}/run.csv: row 3: 'fourteen' is not a number", FILE_ERROR),
+    ("plot_bad_column", "plot {ODD_RUN}", "{ODD_RUN}/run.csv: row 1: column 'torque' is not a signal name",
+     FILE_ERROR),
+    ("plot_format", "plot {RUN} -o {O}/run.xyz", "'.xyz' is not one matplotlib writes", USAGE),
+    ("plot_output_missing_folder", "plot {RUN} -o {O}/no/run.png", "does not exist", USAGE),
+    # -------------------------------------------------------------- show
+    ("show_no_file", "show", "Missing argument 'FILE'", USAGE),
+    ("show_missing_file", "show {MISSING}", "{MISSING}: no such file", FILE_ERROR),
+    ("show_format", "show {D} --format xml", "'xml' is not one of 'table', 'json'", USAGE),
+    ("show_scenario_nan", "show {SCENARIO_NAN}", "{SCENARIO_NAN}: scenarios[0].duration: must be finite", FILE_ERROR),
     # -------------------------------------------------------------- margins
     ("margins_unknown_controller", "margins {D} --controller nope", "no controller 'nope'", USAGE),
     ("margins_unknown_among_known", "margins {D} --controller pi --controller nope",
@@ -395,6 +424,7 @@ def test_every_command_runs_without_runtime_warnings(small_design: Path, tmp_pat
         ["kappa", "-o", str(tmp_path / "kappa.svg")],
         ["design", d, *pick, "-o", str(tmp_path / "gains.yaml")],
         ["simulate", d, "--controller", "pi", "--scenario", "noisy-step", "-o", str(tmp_path / "runs" / "pi")],
+        ["plot", str(tmp_path / "runs" / "pi"), "-o", str(tmp_path / "run.png")], ["show", d, "--format", "json"],
         ["simulate", d, "--controller", "mpc", "--duration", "2", "--scenario", "large-strain"],
         ["margins", d, *pick, "--format", "json"], ["bode", d, *pick, "-o", str(tmp_path / "bode.png")],
         ["step", d, *pick, "--duration", "2", "-o", str(tmp_path / "step.pdf")],

@@ -32,7 +32,8 @@ from .. import signals as sig
 from ..errors import LineFileError
 from ..verify.result import SimulationResult, column_units
 
-__all__ = ["RunData", "StepChange", "load_run", "run_data", "run_figure", "last_change", "SETTLING_BAND_PCT"]
+__all__ = ["RunData", "StepChange", "load_run", "run_data", "run_figure", "draw_run", "last_change",
+           "SETTLING_BAND_PCT"]
 
 SETTLING_BAND_PCT = 2.0
 """The settling band the run's metrics use: per cent of the step size around the new setpoint."""
@@ -237,7 +238,15 @@ def _legend(ax) -> None:
 
 
 def run_figure(run: RunData, path: str | Path, dpi: int = 110) -> Path:
-    """Draw ``run`` into the figure file ``path`` (format from its extension) and return it.
+    """Draw ``run`` (:func:`draw_run`) into the figure file ``path`` (format from its extension)
+    and return ``path``."""
+    path = Path(path)
+    draw_run(run).savefig(path, dpi=dpi)
+    return path
+
+
+def draw_run(run: RunData):
+    """The figure of ``run`` (a matplotlib ``Figure``, no pyplot).
 
     Panels on one time axis: span tensions (N) with their setpoints, the ±2 % settling band
     and the overshoot limit (from the run's requirements) after each zone's last setpoint
@@ -287,14 +296,14 @@ def run_figure(run: RunData, path: str | Path, dpi: int = 110) -> Path:
             after = t >= change.time
             band = abs(change.size) * SETTLING_BAND_PCT / 100
             ax.fill_between(t[after], r[after] - band, r[after] + band, color=colour, alpha=0.15, lw=0,
-                            label=f"±{SETTLING_BAND_PCT:g} % of the step ({band:.3g} N)")
+                            label=f"{span}: ±{SETTLING_BAND_PCT:g} % of the step ({band:.3g} N)")
             if overshoot is not None:
                 limit = change.before + change.size * (1 + overshoot / 100)
                 ax.hlines(limit, change.time, t[-1], colors=colour, linestyles=":", lw=1.0,
-                          label=f"overshoot limit {overshoot:g} %")
-            if settle is not None and change.time + settle <= t[-1]:
+                          label=f"{span}: overshoot limit {overshoot:g} %")
+            if settle is not None and change.time + settle < t[-1]:
                 ax.axvline(change.time + settle, color=colour, ls="-.", lw=0.8,
-                           label=f"settle by {change.time + settle:.3g} s")
+                           label=f"{span}: settle by {change.time + settle:.3g} s")
         ax.set_ylabel(f"tension ({run.units.get(tensions[0], 'N')})")
         ax.set_title("span tensions (load cells) and setpoints", fontsize=9, loc="left")
 
@@ -350,6 +359,4 @@ def run_figure(run: RunData, path: str | Path, dpi: int = 110) -> Path:
     axes[-1].set_xlabel(f"time ({run.units.get('time', 's')})")
     axes[-1].set_xlim(t[0], t[-1])
     fig.suptitle(run.title, fontsize=11)
-    path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    return path
+    return fig

@@ -84,7 +84,7 @@ def design_summary(design: Design, file: str | None = None) -> dict[str, Any]:
                       "tension_N": span.tension if span is not None else None})
     controllers = []
     for c in design.controllers:
-        given = c.model_dump(mode="json", exclude_defaults=True)
+        given = c.model_dump(mode="json", exclude_unset=True)  # what the file gives, defaults or not
         entry = {"name": c.name, "method": c.method.value,
                  "material": None if c.material is None else getattr(c.material, "value", c.material),
                  "sample_time": c.sample_time, "tune": bool(getattr(c, "tune", False)),
