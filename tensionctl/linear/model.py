@@ -17,6 +17,7 @@ import scipy.sparse as sp
 
 from ..line import Line, Transport, ZoneKind
 from ..materials import MaterialKind
+from .. import signals as sig
 from ..signals import SignalKind, signal
 
 __all__ = ["Form", "ZoneBlock", "LinearModel", "DiscreteModel", "zoh", "measurement_rows"]
@@ -192,16 +193,31 @@ class LinearModel:
         return len(self.states)
 
     @cached_property
+    def ss_outputs(self) -> tuple[str, ...]:
+        """Outputs of :attr:`ss`: ``outputs`` (load cells, driven speeds), then every other span
+        tension ``t_<span>`` and roller speed ``v_<roller>`` a controller may measure (an LQR
+        measures every state), so that ``control.interconnect`` connects any controller's
+        ``as_statespace()`` to the plant by name."""
+        more = [sig.tension(s.name) for s in self.line.spans] + [sig.speed(r.name) for r in self.line.rollers]
+        return self.outputs + tuple(n for n in more if n not in self.outputs)
+
+    def _ss_output_matrix(self) -> np.ndarray:
+        """``C`` then the :meth:`measurement_matrix` rows of the added :attr:`ss_outputs`."""
+        return np.vstack([self.C.toarray(), self.measurement_matrix(list(self.ss_outputs[len(self.outputs):]))])
+
+    @cached_property
     def ss(self) -> control.StateSpace:
-        """The whole line as a continuous python-control ``StateSpace`` with named signals."""
+        """The whole line as a continuous python-control ``StateSpace`` with named signals;
+        outputs :attr:`ss_outputs`, each as its sensor reads it (:meth:`measurement_matrix`)."""
+        C = self._ss_output_matrix()
         return control.ss(
             self.A.toarray(),
             self.B.toarray(),
-            self.C.toarray(),
-            self.D,
+            C,
+            np.zeros((C.shape[0], len(self.inputs) + len(self.disturbances))),
             states=list(self.states),
             inputs=list(self.inputs + self.disturbances),
-            outputs=list(self.outputs),
+            outputs=list(self.ss_outputs),
             name=f"{self.line.name}-{self.form.value}",
         )
 
@@ -262,11 +278,13 @@ class DiscreteModel:
 
     @cached_property
     def ss(self) -> control.StateSpace:
-        """Discrete python-control ``StateSpace`` (``dt = Ts``) with named signals."""
+        """Discrete python-control ``StateSpace`` (``dt = Ts``) with named signals, outputs as the
+        continuous model's :attr:`~LinearModel.ss_outputs`."""
         c = self.continuous
+        C = c._ss_output_matrix()
         return control.ss(
-            self.Ad, self.Bd, self.C, self.D, self.Ts,
-            states=list(c.states), inputs=list(c.inputs + c.disturbances), outputs=list(c.outputs),
+            self.Ad, self.Bd, C, np.zeros((C.shape[0], self.Bd.shape[1])), self.Ts,
+            states=list(c.states), inputs=list(c.inputs + c.disturbances), outputs=list(c.ss_outputs),
             name=f"{c.line.name}-{c.form.value}-zoh",
         )
 

@@ -138,7 +138,8 @@ def test_sparse_storage_and_named_state_space(film):
     assert isinstance(ss, control.StateSpace)
     assert ss.state_labels == list(model.states)
     assert ss.input_labels == ["u_unwind", "u_lead", "u_rewind", "d_unwind", "d_idler1", "d_lead", "d_rewind"]
-    assert ss.output_labels == ["t_s1", "t_s3", "v_unwind", "v_lead", "v_rewind"]
+    # the load cells and driven speeds, then what else a controller may measure (issue 18)
+    assert ss.output_labels == ["t_s1", "t_s3", "v_unwind", "v_lead", "v_rewind", "t_s2", "v_idler1"]
     np.testing.assert_array_equal(ss.A, model.A.toarray())
 
 

@@ -1,0 +1,115 @@
+"""Close a tensionctl controller around the line's linear model with python-control, by name.
+
+The plant's system (``linearize(line).ss``, or its ``discretize(Ts).ss`` for a sampled
+controller) outputs every signal a controller may measure: the load-cell tensions and driven
+speeds first, then every other span tension ``t_<span>`` and roller speed ``v_<roller>``.  A
+controller's ``as_statespace()`` takes its measurements and references (``r_t_<span>``,
+``r_v``) by those names and gives the motor inputs ``u_<roller>``, which the plant takes by
+name too.  So ``control.interconnect`` wires the loop from the names alone: no index
+bookkeeping, and no signal left unconnected.
+
+The closed loop built that way is tensionctl's own loop model
+(:mod:`tensionctl.analysis.loop_model`): ``tests/test_examples.py`` checks that both have the
+same closed-loop eigenvalues, for a PI and an LQR, with warnings turned into errors.
+
+Run it::
+
+    python examples/interconnect.py [DESIGN_FILE] [CONTROLLER ...]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import control
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from tensionctl import linearize, load_design
+from tensionctl import signals as sig
+from tensionctl.analysis.loop_model import closed_matrices, loop_model
+from tensionctl.design import design_controller
+
+DESIGN = Path(__file__).resolve().parents[1] / "designs" / "opp-film-4roll.yaml"
+
+
+def _controller(design, name: str, continuous: bool):
+    settings = design.controller(name)
+    if continuous:
+        settings = settings.model_copy(update={"sample_time": None})
+    return design_controller(settings, design.line)
+
+
+def closed_loop(design_file: str | Path, controller: str, continuous: bool = False) -> control.InterconnectedSystem:
+    """The closed loop of ``controller`` (a name in ``design_file``) around the line's exact
+    linear model, wired by ``control.interconnect`` from the signal names.
+
+    Inputs: the controller's references and the plant's torque disturbances; outputs: the
+    tensions the zones track (their load cells).  ``continuous``: the controller designed
+    without its sample time (a continuous loop).
+    """
+    design = load_design(design_file)
+    line = design.line
+    ctrl = _controller(design, controller, continuous)
+    K = ctrl.as_statespace()  # continuous, or sampled at the controller's sample time
+    model = linearize(line)  # exact, physical units, the line's own law
+    plant = model.discretize(K.dt).ss if K.isdtime(strict=True) else model.ss
+    references = [n for n in K.input_labels if sig.signal(n).kind in
+                  (sig.SignalKind.TENSION_REFERENCE, sig.SignalKind.SPEED_REFERENCE)]
+    measured = [n for n in K.input_labels if n not in references]
+    tracked = [sig.tension(sig.signal(r).element) for r in references if r != sig.SPEED_REFERENCE]
+    inputs = references + list(model.disturbances)
+    return control.interconnect(
+        [plant, K],
+        inplist=inputs, inputs=inputs,
+        outlist=tracked, outputs=tracked,
+        # the plant's outputs this controller does not measure, said out loud rather than warned about
+        ignore_outputs=[y for y in plant.output_labels if y not in measured and y not in tracked],
+        name=f"{line.name}-{controller}-closed",
+    )
+
+
+def tensionctl_loop(design_file: str | Path, controller: str, continuous: bool = False) -> np.ndarray:
+    """The closed-loop state matrix of the same loop from :func:`loop_model` (every input fed back)."""
+    design = load_design(design_file)
+    ctrl = _controller(design, controller, continuous)
+    lm = loop_model(ctrl, design.line)
+    return closed_matrices(lm, np.zeros(lm.B.shape[1], bool))[0]
+
+
+def matched_eigenvalues(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The eigenvalues ``a`` and ``b`` (same count) paired up so that the total distance is
+    least (an assignment, so repeated or close eigenvalues pair correctly)."""
+    cost = np.abs(a[:, None] - b[None, :])
+    i, j = linear_sum_assignment(cost)
+    return a[i], b[j]
+
+
+def compare(design_file: str | Path, controller: str, continuous: bool = False) -> float:
+    """Largest ``|λ_interconnect - λ_tensionctl| / max(1, |λ|)`` over the closed-loop eigenvalues
+    (for a sampled loop: of ``z``, so ``max(1, |z|)`` is 1)."""
+    sys_ = closed_loop(design_file, controller, continuous)
+    A_ic = np.asarray(sys_.A, float)
+    A_tc = tensionctl_loop(design_file, controller, continuous)
+    if A_ic.shape != A_tc.shape:
+        raise AssertionError(f"{controller}: {A_ic.shape[0]} states by interconnect, {A_tc.shape[0]} in the loop model")
+    a, b = matched_eigenvalues(np.linalg.eigvals(A_ic), np.linalg.eigvals(A_tc))
+    return float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))))
+
+
+def main(argv: list[str]) -> int:
+    design = argv[0] if argv else str(DESIGN)
+    names = argv[1:] or ["pi", "lqr"]
+    for name in names:
+        for continuous in (False, True):
+            sys_ = closed_loop(design, name, continuous)
+            err = compare(design, name, continuous)
+            where = f"sampled at {sys_.dt:g} s" if sys_.isdtime(strict=True) else "continuous"
+            print(f"{name} ({where}): {sys_.nstates} states, inputs {', '.join(sys_.input_labels)}; closed-loop "
+                  f"eigenvalues equal tensionctl's loop model to {err:.1e} (relative)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
