@@ -49,7 +49,7 @@ from dataclasses import dataclass, replace
 from typing import Annotated, Any, Optional, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict
 
 from ..design.settings import section_from
 from ..errors import LineError
@@ -93,30 +93,31 @@ class Spread(BaseModel):
     """± fraction of the nominal (uniform), or sd over the nominal (normal); ``"±20 %"`` too."""
     absolute: Optional[_Pos] = None
     """± in the parameter's unit (uniform), or the sd (normal)."""
-    range: Optional[Union[Annotated[tuple[_Num, _Num], Field()], str]] = None
+    range: Optional[Union[tuple[_Num, _Num], str]] = None
     """``[low, high]`` in the parameter's unit, or ``core-to-full`` for a roll's radius."""
     distribution: Distribution = Distribution.UNIFORM
 
-    @field_validator("relative")
-    @classmethod
-    def _percent(cls, v: Any) -> Any:
-        if isinstance(v, str):
-            m = _PERCENT.match(v)
-            if not m:
-                raise ValueError(f"a relative spread is a fraction (0.2) or a percentage ('±20 %'), got {v!r}")
-            v = float(m.group(1)) / 100.0
-            if not v > 0:
-                raise ValueError("a relative spread must be above 0 %")
-        return v
 
-    @field_validator("range")
-    @classmethod
-    def _range(cls, v: Any) -> Any:
-        if isinstance(v, str) and v != "core-to-full":
-            raise ValueError(f"a range is [low, high] or 'core-to-full' (a roll's radius), got {v!r}")
-        if isinstance(v, tuple) and not v[0] < v[1]:
-            raise ValueError(f"a range's low end must be below its high end (got [{v[0]:g}, {v[1]:g}])")
+def _relative(v: float | str, path: str) -> float:
+    """A relative spread as a fraction (``"±20 %"`` -> 0.2)."""
+    if isinstance(v, str):
+        m = _PERCENT.match(v)
+        if not m:
+            raise LineError(path, f"a relative spread is a fraction (0.2) or a percentage ('±20 %'), got {v!r}")
+        v = float(m.group(1)) / 100.0
+        if not v > 0:
+            raise LineError(path, "a relative spread must be above 0 %")
+    return float(v)
+
+
+def _bounds(v: tuple[float, float] | str, path: str) -> tuple[float, float] | str:
+    if isinstance(v, str):
+        if v != "core-to-full":
+            raise LineError(path, f"a range is [low, high] or core-to-full (a roll's radius), got {v!r}")
         return v
+    if not v[0] < v[1]:
+        raise LineError(path, f"the low end must be below the high end (got [{v[0]:g}, {v[1]:g}])")
+    return v
 
 
 class _WebSpreads(BaseModel):
@@ -210,20 +211,21 @@ def _parameter(name: str, key: str, nominal: float, spread: Spread, path: str,
                         + (f" (got {', '.join(given)})" if given else ""))
     normal = spread.distribution is Distribution.NORMAL
     if spread.range is not None:
+        rng = _bounds(spread.range, f"{path}.range")
         if normal:
             raise LineError(f"{path}.distribution", "a range is uniform: give relative or absolute for a normal spread")
-        if spread.range == "core-to-full":
+        if rng == "core-to-full":
             if bounds is None:
                 raise LineError(f"{path}.range", "core-to-full is a roll's radius only")
             low, high = bounds
         else:
-            low, high = spread.range
+            low, high = rng
         sd = math.nan
     else:
         if spread.relative is not None:
             if nominal == 0:
                 raise LineError(f"{path}.relative", "the nominal value is 0: give absolute or range instead")
-            half = abs(nominal) * float(spread.relative)
+            half = abs(nominal) * _relative(spread.relative, f"{path}.relative")
         else:
             half = float(spread.absolute)
         sd = half if normal else math.nan
