@@ -127,7 +127,7 @@ class Bar:
 
 
 def _tqdm(total: int | None, desc: str, unit: str, iterable: Iterable | None = None):
-    from tqdm.auto import tqdm as _bar  # imported when a bar is shown: tensionctl loads without it
+    from tqdm import tqdm as _bar  # imported when a bar is shown (plain tqdm: no notebook widgets needed)
 
     return _bar(iterable, total=total, desc=desc, unit=unit, file=_stderr(), leave=False, dynamic_ncols=True,
                 disable=False)
