@@ -700,6 +700,16 @@ class Line:
                                     f"{L_min:.4g} m long; the stroke must keep every span longer than 0")
 
     @functools.cached_property
+    def reference_tension(self) -> float:
+        """The default t_ref of the scaled and linear models, N: the largest tension setpoint, or
+        without one (every zone holds a carriage, whose load sets the tension) the largest
+        steady tension."""
+        setpoints = [s.tension for s in self.spans if s.tension is not None]
+        if setpoints:
+            return max(setpoints)
+        return float(np.max(steady_tensions(self, lambda k, t_up: self.speed)))
+
+    @functools.cached_property
     def carriage_of_span(self) -> dict[int, int]:
         """Span index -> index of the carriage that carries it (spans on no carriage absent)."""
         return {self.span_index(n): k for k, c in enumerate(self.carriages) for n in c.spans}

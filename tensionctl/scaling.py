@@ -38,7 +38,9 @@ E A/t_ref).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
+import numpy as np
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
 
@@ -48,7 +50,7 @@ from .line import Line, RollEquation
 from .materials import Hookean, NeoHookean
 from .operating import operating_point
 
-__all__ = ["RollerParameters", "SpanParameters", "ScaledParameters", "scaled_parameters"]
+__all__ = ["CarriageParameters", "RollerParameters", "SpanParameters", "ScaledParameters", "scaled_parameters"]
 
 
 @dataclass(frozen=True)
@@ -121,6 +123,36 @@ class SpanParameters:
 
 
 @dataclass(frozen=True)
+class CarriageParameters:
+    """Scaled parameters of one carriage (a dancer, an accumulator; the paper has none).
+
+    Attributes
+    ----------
+    name, zone : str
+    omega_n : float
+        Natural frequency of the carriage on its spans and spring with the rollers held,
+        ``sqrt((k + g² Σ_j λ_j (dt/dλ)_j / L_j) / m)``, rad/s (a mass on the spans' stiffness:
+        a stretch change ``δλ_j = λ_j g δx / L_j`` per unit travel, Eq. 12).
+    zeta : float
+        Damping ratio ``c / (2 m ω_n)`` of the carriage's own damping.
+    transport_ratio : float
+        ``ω_n L̄ / v_ref`` (L̄ the mean length of its spans): the carriage's frequency over the
+        spans' transport bandwidth ``v/L``; a dancer well above 1 rings against its spans, one
+        below 1 follows the web.
+    sigma : float
+        ``g t_ref / (m v_ref)``, 1/s: the gain of the scaled tensions in the scaled carriage
+        equation ``x̃dot' = σ (F̃ - Σ t̃_j) - (c/m) x̃dot - (k/m) x̃`` (``x̃ = x/(v_ref · 1 s)``).
+    """
+
+    name: str
+    zone: str
+    omega_n: float
+    zeta: float
+    transport_ratio: float
+    sigma: float
+
+
+@dataclass(frozen=True)
 class ScaledParameters:
     """The paper's scaled parameters of a line.
 
@@ -136,6 +168,8 @@ class ScaledParameters:
     spans : mapping name -> SpanParameters
     zones : mapping zone name -> tuple of element names
         The spans and rollers of each zone (for tables per zone).
+    carriages : mapping name -> CarriageParameters
+        Empty for a line without carriages.
     """
 
     t_ref: float
@@ -145,6 +179,7 @@ class ScaledParameters:
     rollers: Mapping[str, RollerParameters]
     spans: Mapping[str, SpanParameters]
     zones: Mapping[str, tuple[str, ...]]
+    carriages: Mapping[str, CarriageParameters] = field(default_factory=lambda: MappingProxyType({}))
 
 
 def scaled_parameters(line: Line, t_ref: float | None = None, v_ref: float | None = None) -> ScaledParameters:
@@ -170,7 +205,7 @@ def scaled_parameters(line: Line, t_ref: float | None = None, v_ref: float | Non
             f"line {line.name!r}: roller(s) {', '.join(frictionless)} have zero bearing friction; the paper's "
             "scaling divides by b_f, so this line has no scaled form (the physical model, NonlinearPlant, still works)"
         )
-    t_ref = max(s.tension for s in line.spans if s.tension is not None) if t_ref is None else float(t_ref)
+    t_ref = line.reference_tension if t_ref is None else float(t_ref)
     v_ref = line.speed if v_ref is None else float(v_ref)
     for name, value in (("t_ref", t_ref), ("v_ref", v_ref)):
         if not (math.isfinite(value) and value > 0):
@@ -236,6 +271,18 @@ def scaled_parameters(line: Line, t_ref: float | None = None, v_ref: float | Non
         else:
             rollers[r.name] = RollerParameters(**common)
 
+    law = line.web.law()
+    carriages = {}
+    for c in line.carriages:
+        js = [line.span_index(n) for n in c.spans]
+        lam = np.array([op.stretch[line.spans[j].name] for j in js])
+        L = np.array([line.spans[j].length + c.geometry * op.position[c.name] for j in js])
+        k_spans = c.geometry**2 * float(np.sum(lam * np.asarray(law.stiffness(lam), float) / L))
+        w = math.sqrt((c.stiffness + k_spans) / c.mass)
+        carriages[c.name] = CarriageParameters(
+            name=c.name, zone=zone_of[line.spans[js[0]].name], omega_n=w, zeta=c.damping / (2.0 * c.mass * w),
+            transport_ratio=w * float(np.mean(L)) / v_ref, sigma=c.geometry * t_ref / (c.mass * v_ref))
+
     return ScaledParameters(
         t_ref=t_ref,
         v_ref=v_ref,
@@ -244,5 +291,6 @@ def scaled_parameters(line: Line, t_ref: float | None = None, v_ref: float | Non
         rollers=MappingProxyType(rollers),
         spans=MappingProxyType(spans),
         zones=MappingProxyType({k: tuple(v) for k, v in members.items()}),
+        carriages=MappingProxyType(carriages),
     )
 

@@ -75,6 +75,16 @@ class GainFileError(LineFileError):
 def design_controller(settings: ControllerSettings, line: Line) -> Controller:
     """Design the controller that ``settings`` describes for ``line`` (on the model form its
     ``material`` and ``model`` settings name: :func:`~tensionctl.design.base.design_form`)."""
+    held = [line.carriages[z.carriage].name for z in line.zones if z.carriage is not None and z.setpoint_span is None]
+    if held:
+        raise DesignError(f"controller {settings.name!r}: zone(s) holding a carriage at a position ({', '.join(held)}) "
+                          "need the dancer-position loop, which no design method builds yet; give the carriage a "
+                          "stiffness and its zone a tension setpoint (a spring-loaded dancer under tension control) "
+                          "to design on this line")
+    if line.carriages and settings.method.value in ("lqr", "mpc"):
+        raise DesignError(f"controller {settings.name!r}: the {settings.method.value.upper()} design does not take "
+                          f"carriage states yet (line {line.name!r} has carriage(s) "
+                          f"{', '.join(c.name for c in line.carriages)}); design a PI, or a statespace controller")
     line = design_line(settings, line)
     return method_entry(settings).design(settings, line)
 
@@ -106,6 +116,14 @@ def line_parameters(line: Line) -> dict[str, Any]:
         out[f"spans[{j}].name"] = s.name
         out[f"spans[{j}].length"] = float(s.length)
         out[f"spans[{j}].tension"] = None if s.tension is None else float(s.tension)
+    for k, c in enumerate(line.carriages):  # only with carriages: other lines' fingerprints stay as they were
+        p = f"carriages[{k}]"
+        out[f"{p}.name"] = c.name
+        out[f"{p}.spans"] = ",".join(c.spans)
+        for key in ("mass", "damping", "preload", "stiffness", "geometry"):
+            out[f"{p}.{key}"] = float(getattr(c, key))
+        out[f"{p}.stroke"] = f"{c.stroke[0]!r},{c.stroke[1]!r}"
+        out[f"{p}.position"] = None if c.position is None else float(c.position)
     return out
 
 

@@ -2,7 +2,12 @@
 and the exact Jacobian of the nonlinear plant, in one zone-ordered state layout.
 
 State layout: zones in web order; within a zone its spans' tensions ``t_<span>``, its idlers'
-speeds ``v_<idler>`` and its driven roller's speed ``v_<roller>`` (the master zone: its speed).
+speeds ``v_<idler>`` and its driven roller's speed ``v_<roller>`` (the master zone: its speed),
+then, for a zone with a carriage (a dancer, an accumulator), the carriage's position
+``x_<carriage>`` and speed ``xdot_<carriage>``: the paper's block structure
+``M_i ż_i = C_i z_i + Σ A_ij z_j + B_i u_i`` holds as it stands, the carriage couples only to
+its own zone's tensions (its spans lie in one zone), so a zone's block grows by two states and
+no new coupling appears between zones.
 
 Damped webs (``web.damping`` c > 0, Kelvin-Voigt): the tension states stay the elastic tensions
 ``t_e = law(λ)``; the span tension that acts on the rollers and that a load cell measures is
@@ -14,7 +19,7 @@ tension terms) to the roller rows, and the tension outputs become
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
@@ -62,12 +67,15 @@ class StateLayout:
     tension : dict span index -> state index
     speed : dict roller index -> state index
     zone_states : dict zone name -> tuple of state indices
+    position, carriage_speed : dict carriage index -> state index
     """
 
     names: tuple[str, ...]
     tension: dict[int, int]
     speed: dict[int, int]
     zone_states: dict[str, tuple[int, ...]]
+    position: dict[int, int] = field(default_factory=dict)
+    carriage_speed: dict[int, int] = field(default_factory=dict)
 
     @classmethod
     def of(cls, line: Line) -> "StateLayout":
@@ -75,6 +83,8 @@ class StateLayout:
         tension: dict[int, int] = {}
         speed: dict[int, int] = {}
         zone_states: dict[str, tuple[int, ...]] = {}
+        position: dict[int, int] = {}
+        carriage_speed: dict[int, int] = {}
         for z in line.zones:
             start = len(names)
             for j in z.spans:
@@ -83,12 +93,20 @@ class StateLayout:
             for i in (*z.idlers, z.roller):
                 speed[i] = len(names)
                 names.append(sig.speed(line.rollers[i].name))
+            if z.carriage is not None:
+                c = line.carriages[z.carriage].name
+                position[z.carriage] = len(names)
+                names.append(sig.position(c))
+                carriage_speed[z.carriage] = len(names)
+                names.append(sig.carriage_speed(c))
             zone_states[z.name] = tuple(range(start, len(names)))
-        return cls(tuple(names), tension, speed, zone_states)
+        return cls(tuple(names), tension, speed, zone_states, position, carriage_speed)
 
 
 def _scale(layout: StateLayout, t_ref: float, v_ref: float) -> np.ndarray:
-    """``t_ref`` for the tension states, ``v_ref`` for the speeds: the scaling of each state."""
+    """``t_ref`` for the tension states, ``v_ref`` for the speeds: the scaling of each state.
+    A carriage's position and speed scale by ``v_ref`` too (time stays in seconds, as in the
+    paper's scaled model: ``x̃ = x / (v_ref · 1 s)``)."""
     return np.array([t_ref if sig.signal(s).kind is SignalKind.TENSION else v_ref for s in layout.names])
 
 
@@ -172,7 +190,35 @@ def _seed_rows(line: Line, layout: StateLayout, material: MaterialKind, t_ref: f
             a = C[row, tj]
             C[row, down] += a * zeta
             C[row, up] -= a * zeta
+    _seed_carriage_rows(line, layout, par, M, C, T)
     return M, C, Bu, Bd, T, par.t_ref, par.v_ref
+
+
+def _seed_carriage_rows(line: Line, layout: StateLayout, par, M: np.ndarray, C: np.ndarray, T: np.ndarray) -> None:
+    """The carriages in the seed's scaled variables (the paper has none; tensionctl.carriage).
+
+    Span rows: Eq. 12's moving-roller term, ``γ δt̃' = κ̄ (δṽ_down - δṽ_up + g δx̃dot)`` (γ at
+    the file's span lengths); a damped span's tension ``t̃_e + ζ(...)`` carries it too.  Carriage
+    rows: ``δx̃' = δx̃dot`` and ``m δx̃dot' = -(t_ref/v_ref) g Σ δt̃_j - c δx̃dot - k δx̃`` (Newton's
+    law on the carriage divided by ``v_ref``).
+    """
+    for k, c in enumerate(line.carriages):
+        ix, iv = layout.position[k], layout.carriage_speed[k]
+        for name in c.spans:
+            j = line.span_index(name)
+            tj, up, down = layout.tension[j], layout.speed[j], layout.speed[j + 1]
+            C[tj, iv] += c.geometry * C[tj, down]
+            zeta = par.spans[name].zeta
+            if zeta:
+                T[j, iv] += zeta * c.geometry
+                for row in (up, down):
+                    C[row, iv] += C[row, tj] * zeta * c.geometry
+        M[ix], M[iv] = 1.0, c.mass
+        C[ix, iv] = 1.0
+        C[iv, ix] -= c.stiffness
+        C[iv, iv] -= c.damping
+        for name in c.spans:
+            C[iv] -= c.geometry * par.t_ref / par.v_ref * T[line.span_index(name)]
 
 
 def _exact_rows(line: Line, layout: StateLayout, material: MaterialKind, transport: Transport,
@@ -192,6 +238,10 @@ def _exact_rows(line: Line, layout: StateLayout, material: MaterialKind, transpo
         fac[row] = stiff[j]  # δt = (dt/dλ) δλ
     for i, row in layout.speed.items():
         idx[row] = i
+    for k, row in layout.position.items():
+        idx[row] = plant.layout.position(line.carriages[k].name)
+    for k, row in layout.carriage_speed.items():
+        idx[row] = plant.layout.carriage_speed(line.carriages[k].name)
     C = fac[:, None] * Jp[np.ix_(idx, idx)] / fac[None, :]
     Bu = fac[:, None] * Bp[idx]
     Bd = fac[:, None] * Ep[idx]
@@ -268,7 +318,7 @@ def linearize(
             T = t_ref * T / scale[None, :]
     else:
         tr = line.transport if transport is None else Transport(transport)
-        t_ref = max(s.tension for s in line.spans if s.tension is not None) if t_ref is None else float(t_ref)
+        t_ref = line.reference_tension if t_ref is None else float(t_ref)
         v_ref = line.speed if v_ref is None else float(v_ref)
         if not (t_ref > 0 and v_ref > 0):
             raise ScalingError(f"t_ref and v_ref must be positive (got {t_ref!r}, {v_ref!r})")
@@ -287,6 +337,7 @@ def _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd, T
     dist = tuple(sig.disturbance(r.name) for r in line.rollers)
     outputs = [sig.tension(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None]
     outputs += [sig.speed(line.rollers[i].name) for i in line.driven]
+    outputs += [sig.position(c.name) for c in line.carriages]
     Cy = measurement_rows(line, names, T, outputs)
 
     zone_index = np.empty(len(names), dtype=int)
@@ -326,6 +377,9 @@ def _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd, T
         x_op[names[row]] = op.tension[line.spans[j].name]
     for i, row in layout.speed.items():
         x_op[names[row]] = op.speed[line.rollers[i].name]
+    for k, row in layout.position.items():
+        x_op[names[row]] = op.position[line.carriages[k].name]
+        x_op[names[layout.carriage_speed[k]]] = 0.0
     return LinearModel(
         line=line,
         form=form,
