@@ -178,7 +178,7 @@ def _with_noise(scenario: Scenario, sd: float) -> Scenario:
 
 def _run_group(plans, controller: Controller, scenario: Scenario, Ts: float, substeps: int,
                noise: list[float | None]) -> list[RunSummary | None]:
-    from .._mcdev import run_pi_batch
+    from .._kernels_batch import run_pi_batch
     from ..design._kernel_arrays import compiled_step
 
     B = len(plans)

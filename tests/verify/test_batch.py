@@ -1,0 +1,139 @@
+"""The batched kernel (tensionctl._kernels_batch through tensionctl.verify.batch) against the
+single-run compiled simulator, run by run: the same metrics (to 1e-12 relative), status and
+first slack/saturation times on lines that differ in every parameter the sweep varies, on
+both laws and span models, with noise and a load-cell filter, a saturating design, slack and
+a diverging run; and its refusals of what it does not model."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tensionctl.design import load_design
+from tensionctl.design.gains import design_controller
+from tensionctl.design.settings import PISettings
+from tensionctl.line import Transport
+from tensionctl.materials import MaterialKind
+from tensionctl.verify.batch import BatchUnsupported, Status, batch_unsupported, run_batched, run_one
+from tensionctl.verify.scenarios import Scenario, Step, builtin_scenario
+
+DESIGN = Path(__file__).resolve().parents[2] / "designs" / "opp-film-4roll.yaml"
+
+
+@pytest.fixture(scope="module")
+def film():
+    d = load_design(DESIGN)
+    return d.line, design_controller(d.controller("pi"), d.line)
+
+
+def _perturbed(line, rng: np.random.Generator, n: int) -> list:
+    """``n`` lines with every parameter the sweep varies drawn at random (rolls core to full)."""
+    out = []
+    for _ in range(n):
+        f = lambda s: 1.0 + s * rng.uniform(-1.0, 1.0)  # noqa: E731
+        web = dataclasses.replace(line.web, youngs_modulus=line.web.youngs_modulus * f(0.3),
+                                  width=line.web.width * f(0.05), thickness=line.web.thickness * f(0.05),
+                                  density=line.web.density * f(0.2))
+        rollers = []
+        for r in line.rollers:
+            changes = {"friction": r.friction * f(0.5), "inertia": r.inertia * f(0.3)}
+            if r.is_driven:
+                changes["torque_gain"] = (r.torque_gain or 1.0) * f(0.2)
+            if r.is_roll:
+                changes["radius"] = r.core_radius + rng.uniform(0.0, 1.0) * (r.full_radius - r.core_radius)
+            rollers.append(dataclasses.replace(r, **changes))
+        spans = tuple(dataclasses.replace(s, length=s.length * f(0.1)) for s in line.spans)
+        out.append(line.replace(web=web, rollers=tuple(rollers), spans=spans, speed=line.speed * f(0.5),
+                                wound_tension=rng.uniform(0.0, 5.0)))
+    return out
+
+
+def _same(batched, single) -> None:
+    assert batched.status is single.status
+    for t in ("slack_time", "saturation_time", "diverged_time"):
+        a, b = getattr(batched, t), getattr(single, t)
+        assert (math.isnan(a) and math.isnan(b)) or a == b, t
+    assert batched.saturated_steps == single.saturated_steps
+    assert batched.metrics.keys() == single.metrics.keys()
+    for zone, m in single.metrics.items():
+        assert batched.metrics[zone].keys() == m.keys()
+        for k, v in m.items():
+            got = batched.metrics[zone][k]
+            if math.isnan(v) or math.isinf(v):
+                assert got == v or (math.isnan(got) and math.isnan(v)), (zone, k, got, v)
+            else:
+                assert got == pytest.approx(v, rel=1e-12, abs=1e-300), (zone, k, got, v)
+
+
+def test_batched_runs_equal_single_runs_on_perturbed_lines(film):
+    line, ctrl = film
+    lines = _perturbed(line, np.random.default_rng(5), 12)
+    sc = builtin_scenario("default", line, 1.5)  # the +5 % setpoint step at 1 s
+    batched = run_batched(lines, ctrl, sc)
+    assert {b.engine for b in batched} == {"batched"}
+    for b, ln in zip(batched, lines):
+        _same(b, run_one(ln, ctrl, sc))
+
+
+def test_noise_per_run_load_cell_filter_and_a_speed_ramp(film):
+    line, ctrl = film
+    lines = _perturbed(line, np.random.default_rng(6), 4)
+    sc = Scenario("noisy-ramp", 1.5, {"s1": (Step(0.3, 1.0),)}, speed_changes=(Step(0.8, 0.1),),
+                  noise={"t": 0.02, "v": 1e-4}, seed=4, load_cell_filter=0.002)
+    noise = [None, 0.0, 0.05, 0.3]  # the scenario's, none on the load cells, two others
+    batched = run_batched(lines, ctrl, sc, noise=noise)
+    for b, ln, sd in zip(batched, lines, noise):
+        ref = sc if sd is None else Scenario(**{**sc.__dict__, "noise": {"t": sd, "v": 1e-4}})
+        _same(b, run_one(ln, ctrl, ref))
+
+
+@pytest.mark.parametrize("material, transport", [(MaterialKind.HOOKEAN, Transport.KINEMATIC),
+                                                 (MaterialKind.NEO_HOOKEAN, Transport.KINEMATIC)])
+def test_the_other_law_and_span_model(film, material, transport):
+    line, _ = film
+    other = line.replace(web=dataclasses.replace(line.web, material=material), transport=transport)
+    ctrl = design_controller(PISettings(name="pi", sample_time=0.001, feedforward=False, schedule_points=3), other)
+    lines = _perturbed(other, np.random.default_rng(7), 3)
+    sc = builtin_scenario("setpoint-step", other, 1.5)
+    for b, ln in zip(run_batched(lines, ctrl, sc), lines):
+        _same(b, run_one(ln, ctrl, sc))
+
+
+def test_saturation_slack_and_divergence(film):
+    line, ctrl = film
+    tight = design_controller(PISettings(name="tight", sample_time=0.001, torque_limits={"unwind": 0.98, "rewind": 0.66}), line)
+    sc = builtin_scenario("default", line, 1.5)
+
+    def gain(f):
+        return line.replace(rollers=tuple(dataclasses.replace(r, torque_gain=(r.torque_gain or 1.0) * f)
+                                          if r.name == "lead" else r for r in line.rollers))
+
+    sat = run_batched([line, gain(1.5)], tight, sc)
+    refs = [run_one(ln, tight, sc) for ln in (line, gain(1.5))]
+    assert refs[0].saturated_steps > 0  # the case saturates
+    for b, r in zip(sat, refs):
+        _same(b, r)
+    lines = [gain(300.0), gain(1e5), line]  # slack, diverged (its first sample), as designed
+    out = run_batched(lines, ctrl, sc)
+    assert [o.status for o in out] == [Status.SLACK, Status.DIVERGED, Status.OK]
+    assert out[1].engine != "batched"  # a diverged run's metrics come from the one-run path
+    for b, ln in zip(out, lines):
+        _same(b, run_one(ln, ctrl, sc))
+
+
+def test_refuses_what_it_does_not_model(film):
+    line, _ = film
+    d = load_design(DESIGN)
+    lqr = design_controller(d.controller("lqr"), line)
+    assert "runs the cascaded PI only" in batch_unsupported(line, lqr)
+    with pytest.raises(BatchUnsupported, match="cascaded PI only"):
+        run_batched([line], lqr, builtin_scenario("default", line, 0.1))
+    pi = design_controller(d.controller("pi"), line)
+    damped = line.replace(web=dataclasses.replace(line.web, damping=1.0))
+    assert "damped" in batch_unsupported(damped, pi)
+    with pytest.raises(BatchUnsupported, match="damped"):
+        run_batched([line, damped], pi, builtin_scenario("default", line, 0.1))
