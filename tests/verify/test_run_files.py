@@ -46,3 +46,14 @@ def test_inputs_carry_torque_gain_and_limit(saved):
         assert info["limit"] == ctrl.limits[k]
         assert info["torque_gain"] == line.rollers[line.roller_index(sig.signal(name).element)].torque_gain
         assert np.max(np.abs(res[name])) <= info["limit"] * (1 + 1e-12)  # the controller keeps to it
+
+
+def test_the_compile_notice_sees_the_kernels_numba_cached(saved):
+    """After a compiled PI run in this process, numba has written (or loaded) its cache: the
+    notice's probe finds the index of the kernel that ran, so a second process says nothing."""
+    from tensionctl import _kernels, progress
+
+    _, _, res, _, _ = saved
+    assert res.meta["engine"] == "compiled"
+    assert _kernels.run_pi.signatures  # the kernel the run used
+    assert progress._cached(_kernels.run_pi)
