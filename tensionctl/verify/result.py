@@ -23,7 +23,7 @@ __all__ = ["Event", "SimulationResult", "column_units", "elastodynamic_term", "z
 @dataclass(frozen=True)
 class Event:
     """Something noteworthy during a run: ``kind`` is ``slack``, ``slack-end``, ``saturation``,
-    ``diverged`` or ``controller``."""
+    ``diverged``, ``end-stop`` (a carriage left its stroke) or ``controller``."""
 
     time: float
     kind: str

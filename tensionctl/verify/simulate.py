@@ -464,11 +464,21 @@ def _events(run: _Run, controller: Controller) -> tuple[list[Event], str]:
             found.append((ks[0], 2, a, Event(ks[0] * Ts, "saturation", f"{nm} at its limit")))
     for i, (k, detail) in enumerate(run.controller_events):
         found.append((k, 3, i, Event(k * Ts, "controller", detail)))
+    stopped = False
+    for c in line.carriages:  # the plant has no end stops: leaving the stroke is reported, never clipped
+        x = run.X[:last, run.plant.layout.position(c.name)]
+        out = (x < c.stroke[0]) | (x > c.stroke[1])
+        ks = np.nonzero(out)[0]
+        if ks.size:
+            stopped = True
+            side = "x_min" if x[ks[0]] < c.stroke[0] else "x_max"
+            found.append((ks[0], 3, -1, Event(ks[0] * Ts, "end-stop", f"carriage {c.name} reached its end stop "
+                                              f"({side}); the run past it is not physical")))
     if last < run.n:
         found.append((last, 4, 0, Event(last * Ts, "diverged", "state left the physical range; run stopped")))
     found.sort(key=lambda e: e[:3])
     events = [e[3] for e in found]
-    status = "diverged" if last < run.n else ("slack" if slack.any() else "ok")
+    status = "diverged" if last < run.n else ("slack" if slack.any() else ("end-stop" if stopped else "ok"))
     return events, status
 
 
@@ -498,6 +508,10 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
     out.update({sig.speed(name): X[i] for i, name in enumerate(rollers)})
     out.update({nm: U[a] for a, nm in enumerate(controller.input_names)})
     out.update({sig.radius(r.name): X[plant.layout.radius(r.name)] for r in line.rolls})
+    for c in line.carriages:  # x_, xdot_ and the load F_ (the preload: carriages are passive)
+        out[sig.position(c.name)] = X[plant.layout.position(c.name)]
+        out[sig.carriage_speed(c.name)] = X[plant.layout.carriage_speed(c.name)]
+        out[sig.carriage_force(c.name)] = np.full(last, float(c.preload))
     out.update({sig.tension_reference(s): r[k] for k, s in enumerate(run.tracked)})
     out[sig.SPEED_REFERENCE] = r[-1]
     out.update({f"e_{s.name}": ed[j] for j, s in enumerate(line.spans)})
