@@ -772,12 +772,19 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
     -------
     FMUResult
     """
+    if line.carriages:
+        raise ExportError(f"line {line.name!r} has carriage(s) ({', '.join(c.name for c in line.carriages)}): the FMU "
+                          "writer does not write moving rollers yet (their states and Eq. 12's moving-roller term); "
+                          "export a line without carriages")
     plant = NonlinearPlant(line, material=material, transport=transport)
     P = plant.kernel_arrays()
     known = ("radius", "inertia", "friction", "gain", "roll_sign", "core", "length", "c_h", "k_rho", "law",
              "stiffness", "transport", "lam_wound", "jdot", "damping", "roll_state")
-    if P._fields != known:  # a plant parameter the C source below would not carry
-        raise ExportError(f"the plant's kernel arrays are {P._fields}, the FMU writer knows {known}; "
+    # the carriages' arrays are empty on a line without carriages (refused above)
+    carriage_fields = ("span_carriage", "span_geometry", "car_mass", "car_damping", "car_stiffness", "car_preload",
+                       "car_geometry", "car_x", "car_v")
+    if P._fields != known + carriage_fields:  # a plant parameter the C source below would not carry
+        raise ExportError(f"the plant's kernel arrays are {P._fields}, the FMU writer knows {known + carriage_fields}; "
                           "update tensionctl/export/fmu.py")
     nr, ns = len(P.radius), len(P.length)
     if [plant.layout.radius(r.name) for r in line.rolls] != [nr + ns, nr + ns + 1]:
