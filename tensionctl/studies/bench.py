@@ -15,6 +15,9 @@ one process (ratios, not absolute times, are what transfer between machines).
 6. ``tuning-corpus``: the recipe PI and the tuned PI on 20 seeded generated lines with idlers
    and stiff webs (:mod:`._corpus`): the share of lines where each meets the goals (slow: tens
    of minutes; ``--quick`` runs 2 lines with a tiny budget).
+7. ``monte-carlo``: ten-second runs of the 5-span PI line at 1 kHz on lines drawn around it:
+   the batched kernel (whole path and kernel alone) against one :func:`simulate` at a time,
+   then the same chunks directly and on local Dask clusters of 1 and 2 workers.
 
 Each result: ``name``, ``value``, ``unit``, ``baseline``, ``ratio``, ``goal``, ``met``.  Times
 are the best of a few repeats (3 for tensionctl's simulator, 2 for python-control and for the
@@ -39,7 +42,7 @@ from ..linefile import line_from_mapping
 
 __all__ = ["BenchResult", "BENCHMARKS", "generated_line", "run_benchmarks", "foil_recipe_design", "TUNING_REQUIREMENTS"]
 
-BENCHMARKS = ("nonlinear-closed-loop", "scaling", "mpc-step", "design-at-scale", "tuning", "tuning-corpus")
+BENCHMARKS = ("nonlinear-closed-loop", "scaling", "mpc-step", "design-at-scale", "tuning", "tuning-corpus", "monte-carlo")
 """The benchmarks' names, in the order they run (``tensionctl bench --only NAME``)."""
 
 OPT_IN = ("tuning-corpus",)
@@ -527,6 +530,91 @@ def bench_tuning_corpus(n_lines: int, budget: int, seed: int = 0, radii: int = 3
     )
 
 
+def _monte_carlo_problem(n: int, duration: float = 10.0):
+    """The 5-span PI line of the closed-loop benchmark, ``n`` lines drawn around it (modulus ±20 %,
+    every friction ±50 %, inertias ±20 %, span lengths ±5 %) and a 1 N setpoint step at 0.5 s."""
+    from ..design.gains import design_controller
+    from ..verify.scenarios import Scenario, Step
+    from ..verify.uncertainty import apply_point, draw_sample, parameters, uncertainty_from
+
+    line = generated_line(5)
+    settings = PISettings(name="pi", sample_time=None, feedforward=False, schedule_points=1,
+                          torque_limits={line.rollers[i].name: 1e6 for i in line.driven})
+    ctrl = design_controller(settings, line)
+    span = line.spans[line.zones[0].setpoint_span].name
+    sc = Scenario("step", duration, {span: (Step(0.5, 1.0),)})
+    unc = uncertainty_from({"web": {"youngs_modulus": {"relative": 0.2}}, "friction": {"relative": 0.5},
+                            "inertia": {"relative": 0.2}, "span_length": {"relative": 0.05}}, line)
+    params = parameters(unc, line)
+    values = draw_sample(params, n, seed=0)
+    return line, ctrl, sc, params, values, [apply_point(line, params, v)[0] for v in values]
+
+
+def bench_monte_carlo(batch: int, single: int, dask_samples: int, chunk: int, duration: float = 10.0) -> BenchResult:
+    """Ten-second closed-loop runs of the 5-span PI line at 1 kHz on lines drawn around it:
+    the batched kernel (whole path: plant set-up, kernel, metrics; and the kernel alone) against
+    the present one-run-at-a-time API (:func:`simulate` per line), both on one core; then the same
+    chunks run directly in this process and as tasks on local Dask clusters of 1 and 2 workers
+    (cluster start-up timed apart)."""
+    import logging
+    import os
+
+    from ..verify.batch import run_batched
+    from ..verify.simulate import simulate
+    from .montecarlo import Engine, SweepSetup, run_chunk
+
+    line, ctrl, sc, params, values, lines = _monte_carlo_problem(max(batch, dask_samples), duration)
+    run_batched(lines[:2], ctrl, sc.__class__("warm-up", 0.01))  # compile or load from the cache, apart
+    simulate(line, ctrl, sc.__class__("warm-up", 0.01), sample_time=1e-3)
+    t_one, _ = _timed(lambda: [simulate(ln, ctrl, sc, sample_time=1e-3) for ln in lines[:single]])
+    one_rate = single / t_one
+    timings: dict[str, float] = {}
+    t_batch, out = _timed(lambda: run_batched(lines[:batch], ctrl, sc, 1e-3, timings=timings))
+    if not all(o.engine == "batched" for o in out):
+        raise RuntimeError("the benchmark's lines should all run on the batched kernel")
+    batch_rate, kernel_rate = batch / t_batch, batch / timings["kernel"]
+    res = simulate(lines[0], ctrl, sc, sample_time=1e-3)
+    iae_gap = max(abs(out[0].metrics[z]["iae"] - m["iae"]) / abs(m["iae"]) for z, m in res.metrics.items())
+    # the same chunks directly, and as Dask tasks on 1 and 2 local workers
+    summary = next(iter(out))
+    setup = SweepSetup(line, ctrl, (sc,), params, 1e-3, False, Engine.AUTO, tuple(summary.metrics),
+                       tuple(next(iter(summary.metrics.values()))))
+    cuts = [(a, min(a + chunk, dask_samples)) for a in range(0, dask_samples, chunk)]
+    t_direct, _ = _timed(lambda: [run_chunk(setup, a, values[a:b]) for a, b in cuts])
+    dask_rates, startup = {}, {}
+    from dask.distributed import Client, LocalCluster
+
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                          silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+            shared = client.scatter(setup, broadcast=True)
+            client.submit(run_chunk, shared, 0, values[:1], pure=False).result()  # workers load the kernels
+            startup[workers] = time.perf_counter() - t0
+
+            def job():
+                futs = [client.submit(run_chunk, shared, a, values[a:b], pure=False) for a, b in cuts]
+                return client.gather(futs)
+
+            t, _ = _timed(job)
+            dask_rates[workers] = dask_samples / t
+    direct_rate = dask_samples / t_direct
+    load = os.getloadavg()[0]
+    goal_met = batch_rate >= 1000
+    return BenchResult(
+        f"Monte Carlo: {duration:g} s runs of the 5-span PI line at 1 kHz, batched kernel (whole path, one core)",
+        batch_rate,
+        "runs/s", one_rate, batch_rate / one_rate, ">= 1000 runs/s per core in the batched kernel", bool(goal_met),
+        f"one core: batched {batch_rate:.0f} runs/s (kernel alone {kernel_rate:.0f} runs/s, {batch} runs), one "
+        f"simulate() at a time {one_rate:.0f} runs/s ({single} runs): {batch_rate / one_rate:.1f}x; IAE of run 0 "
+        f"equal to the single run to {iae_gap:.1e}. {dask_samples} runs in chunks of {chunk}: directly "
+        f"{direct_rate:.0f} runs/s, Dask 1 worker {dask_rates[1]:.0f} runs/s (overhead "
+        f"{100 * (direct_rate / dask_rates[1] - 1):+.0f} %), 2 workers {dask_rates[2]:.0f} runs/s "
+        f"({dask_rates[2] / dask_rates[1]:.2f}x 1 worker); cluster start-up {startup[1]:.1f} s / {startup[2]:.1f} s, "
+        f"not counted; load average {load:.2f} on {os.cpu_count()} cores",
+    )
+
+
 def run_benchmarks(quick: bool = False, only: str | None = None, progress: bool = False) -> list[BenchResult]:
     """Run the benchmarks (``quick``: shorter runs and smaller sizes, for a smoke test);
     ``progress``: a bar on standard error naming the benchmark that runs (:mod:`tensionctl.progress`)."""
@@ -537,6 +625,8 @@ def run_benchmarks(quick: bool = False, only: str | None = None, progress: bool 
         "design-at-scale": lambda: bench_design(5 if quick else 100),
         "tuning": lambda: bench_tuning(3 if quick else None),  # None: the tuner's default budget
         "tuning-corpus": lambda: bench_tuning_corpus(2 if quick else 20, 2 if quick else 80),
+        "monte-carlo": lambda: bench_monte_carlo(16 if quick else 256, 4 if quick else 32, 16 if quick else 512,
+                                                 8 if quick else 128, 1.0 if quick else 10.0),
     }
     # a full run leaves the 15-minute corpus out (``--only tuning-corpus``); a quick one smokes all
     names = [only] if only is not None else [n for n in jobs if quick or n not in OPT_IN]

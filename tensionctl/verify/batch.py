@@ -23,6 +23,7 @@ from __future__ import annotations
 import enum
 import inspect
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -136,12 +137,14 @@ def _law_code(plant) -> float:
 
 
 def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
-                sample_time: float | None = None, noise: list[float | None] | None = None) -> list[RunSummary]:
+                sample_time: float | None = None, noise: list[float | None] | None = None,
+                timings: dict[str, float] | None = None) -> list[RunSummary]:
     """Run ``controller`` on every line of ``lines`` through ``scenario`` with the batched
     kernel; one summary per line, each equal to :func:`run_one`'s (the metrics to rounding).
 
     ``noise``: per line, the load cells' noise sd (N) instead of the scenario's (None: the
     scenario's).  Lines whose RK4 step count per sample differs run in separate kernel calls.
+    ``timings``: where to add the seconds spent in the kernel (``kernel``), for the benchmark.
 
     Raises
     ------
@@ -163,7 +166,7 @@ def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
         groups.setdefault(p.substeps, []).append(i)
     for substeps, idx in groups.items():
         for i, summary in zip(idx, _run_group([plans[i] for i in idx], controller, scenario, Ts, substeps,
-                                              [noise[i] for i in idx])):
+                                              [noise[i] for i in idx], timings)):
             out[i] = summary
     for i, s in enumerate(out):
         if s is None:  # diverged (or too short to judge): the one-run path's metrics up to the stop
@@ -177,7 +180,7 @@ def _with_noise(scenario: Scenario, sd: float) -> Scenario:
 
 
 def _run_group(plans, controller: Controller, scenario: Scenario, Ts: float, substeps: int,
-               noise: list[float | None]) -> list[RunSummary | None]:
+               noise: list[float | None], timings: dict[str, float] | None = None) -> list[RunSummary | None]:
     from .._kernels_batch import run_pi_batch
     from ..design._kernel_arrays import compiled_step
 
@@ -248,7 +251,10 @@ def _run_group(plans, controller: Controller, scenario: Scenario, Ts: float, sub
                       sat_steps=np.zeros(B, np.int64), sat_first=np.full((nd, B), -1, np.int64),
                       slack_first=np.full(B, -1, np.int64))
     x = np.ascontiguousarray(np.stack([p.plant.x0 for p in plans], axis=-1))
+    t0 = time.perf_counter()
     run_pi_batch(x, P, run, tables, C, S, cs.feedforward, M, rec)
+    if timings is not None:
+        timings["kernel"] = timings.get("kernel", 0.0) + time.perf_counter() - t0
     out: list[RunSummary | None] = []
     span_names = [line0.spans[z.setpoint_span].name for z in zones]
     for b in range(B):

@@ -137,3 +137,12 @@ def test_a_full_run_leaves_the_corpus_to_only(monkeypatch):
     assert bench.run_benchmarks() == [n for n in bench.BENCHMARKS if n not in bench.OPT_IN]
     assert bench.run_benchmarks(only="tuning-corpus") == ["tuning-corpus"]
     assert bench.run_benchmarks(quick=True) == list(bench.BENCHMARKS)
+
+
+def test_quick_monte_carlo_reports_batched_against_one_run_and_dask(quick):
+    data, output = quick
+    rec = _record(data, "Monte Carlo: 1 s runs of the 5-span PI line at 1 kHz")
+    assert rec["unit"] == "runs/s" and rec["value"] > 0 and rec["baseline"] > 0
+    assert rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
+    assert "kernel alone" in output and "Dask 1 worker" in output and "2 workers" in output
+    assert "IAE of run 0 equal to the single run to 0.0e+00" in output

@@ -75,11 +75,11 @@ def test_bench_bar_names_the_benchmark_running(forced, capsys, monkeypatch):
     import tensionctl.studies.bench as bench
 
     for attr in ("bench_nonlinear_closed_loop", "bench_scaling", "bench_mpc", "bench_design", "bench_tuning",
-                 "bench_tuning_corpus"):
+                 "bench_tuning_corpus", "bench_monte_carlo"):
         monkeypatch.setattr(bench, attr, lambda *a, _n=attr, **k: _n)
     assert bench.run_benchmarks(only="tuning", progress=True) == ["bench_tuning"]
     err = capsys.readouterr().err
     assert "bench tuning" in err and "0/1" in err, err
     assert bench.run_benchmarks(quick=True, progress=False) == [f"bench_{n}" for n in (
-        "nonlinear_closed_loop", "scaling", "mpc", "design", "tuning", "tuning_corpus")]
+        "nonlinear_closed_loop", "scaling", "mpc", "design", "tuning", "tuning_corpus", "monte_carlo")]
     assert capsys.readouterr().err == ""
