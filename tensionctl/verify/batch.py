@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import progress as _progress
 from .. import signals as sig
 from .._batch_types import BatchMetrics, BatchOutput, BatchPIMemory, BatchPlant, BatchRun, BatchTables
 from ..design.base import Controller
@@ -251,6 +252,8 @@ def _run_group(plans, controller: Controller, scenario: Scenario, Ts: float, sub
                       sat_steps=np.zeros(B, np.int64), sat_first=np.full((nd, B), -1, np.int64),
                       slack_first=np.full(B, -1, np.int64))
     x = np.ascontiguousarray(np.stack([p.plant.x0 for p in plans], axis=-1))
+    if not run_pi_batch.signatures:  # first call in the process: one line if numba has no cache of it yet
+        _progress.compile_notice(run_pi_batch, "the batched closed-loop kernel", 60.0)
     t0 = time.perf_counter()
     run_pi_batch(x, P, run, tables, C, S, cs.feedforward, M, rec)
     if timings is not None:
