@@ -137,3 +137,15 @@ def test_refuses_what_it_does_not_model(film):
     assert "damped" in batch_unsupported(damped, pi)
     with pytest.raises(BatchUnsupported, match="damped"):
         run_batched([line, damped], pi, builtin_scenario("default", line, 0.1))
+
+
+def test_refuses_a_line_with_carriages_and_the_one_run_path_takes_it():
+    d = load_design(DESIGN.parent / "opp-film-dancer.yaml")
+    assert d.line.carriages  # the dancer
+    pi = design_controller(d.controller("pi"), d.line)
+    why = batch_unsupported(d.line, pi)
+    assert "carriages" in why
+    sc = builtin_scenario("setpoint-step", d.line, 0.2)
+    with pytest.raises(BatchUnsupported, match="carriages"):
+        run_batched([d.line], pi, sc)
+    assert run_one(d.line, pi, sc).status is Status.OK
