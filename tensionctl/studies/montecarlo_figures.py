@@ -68,11 +68,14 @@ def _ecdf(ax, x: np.ndarray, label: str, limit: float | None, unit: str, limit_l
             ax.text(0.02, 0.95, f"{n - finite.size} of {n} points without a value (diverged, not settled, none)",
                     transform=ax.transAxes, fontsize=7, va="top")
     else:
-        ax.text(0.5, 0.5, "no finite values", transform=ax.transAxes, ha="center")
+        ax.text(0.5, 0.5, "no values: nothing to measure in this scenario\n(e.g. no setpoint change for an overshoot)",
+                transform=ax.transAxes, ha="center", fontsize=7)
+        limit = None
     if limit is not None:
         ax.axvline(limit, color="#e76f51", ls="--", lw=1)
         ax.text(limit, 0.04, f" {limit_label} {limit:g}", color="#e76f51", fontsize=7, rotation=90, va="bottom")
-    ax.set_xlabel(f"{label} ({unit})" if unit else label, fontsize=8)
+    short = label.split(": ", 1)[-1].replace(", worst zone", "").replace(", sum over zones", "")
+    ax.set_xlabel(f"{short} ({unit})" if unit else short, fontsize=8)
     ax.set_ylabel("share of points at or below", fontsize=8)
     ax.set_ylim(0, 1.02)
     ax.grid(alpha=0.3)
@@ -145,7 +148,7 @@ def _influence(folder: Path, table: dict[str, np.ndarray], summary: dict[str, An
         ax_r.set_xlim(-1, 1)
         ax_r.set_xlabel("Spearman rank correlation", fontsize=8)
         ax_r.set_title("What matters (largest |ρ| with the first metric on top)", fontsize=9)
-        ax_r.legend(fontsize=7, loc="lower left")
+        ax_r.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
         ax_r.tick_params(labelsize=7)
     ax_s.tick_params(labelsize=7)
     fig.savefig(folder / "influence.png", dpi=110)
