@@ -3,8 +3,14 @@ together by ``index.md``.
 
 Contents: parameters and zones; the linear model (seed form against exact Jacobian); κ̄ against
 κ̄*; every controller's gains (``gains.yaml``); closed-loop stability and margins on both plant
-laws against the file's requirements; Bode and step comparisons; nonlinear verification runs
-(CSV and JSON per controller) with their metrics and events; the strain sweep.
+laws against the file's requirements; Bode (every loop at a time, margins marked), Nyquist of
+the worst loop with its disk, the gang of four and the setpoint step (nonlinear against linear,
+inputs against limits); nonlinear verification runs (CSV and JSON per controller) with their
+metrics and events; the strain sweep; what each metric means.
+
+``index.html`` (:mod:`.report_html`) holds the same as a page: a summary table (one row per
+controller), the margins at each actuator, and the figures, the frequency and step figures
+interactive (plotly, :mod:`.report_plotly`).
 """
 
 from __future__ import annotations
@@ -18,7 +24,8 @@ from .. import _json
 from .. import progress as _pg
 from ..analysis.kappa import kappa_figure, kappa_table
 from ..analysis.loop_model import PlantModels
-from ..analysis.plots import bode_figure, envelope_figure, step_figure
+from ..analysis.figures import gang_curves, loop_curves, step_traces, step_window, tension_crossover
+from ..analysis.plots import bode_figure, envelope_figure, gang_figure, nyquist_figure, step_figure
 from ..design.gains import design_controller, write_gains
 from ..design.settings import load_design
 from ..errors import LineError, LineFileError, ScalingError
@@ -34,14 +41,27 @@ from .robustness import default_forms, form_matrix
 from ..verify.simulate import simulate, simulate_linear
 from .sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
 from .tune import controller_for
+from ..verify.metrics import DEFINITIONS
+from .report_html import Figure, summary_rows, words, write_html
+from .report_plotly import bode_plotly, gang_plotly, nyquist_plotly, step_plotly
 
 __all__ = ["make_report"]
 
 
 def _fmt(x: float) -> str:
-    if isinstance(x, float) and (math.isinf(x) or math.isnan(x)):
-        return "inf" if x == math.inf else "-"
-    return f"{x:.4g}" if isinstance(x, float) else str(x)
+    return words(x) if isinstance(x, float) else str(x)
+
+
+def _settle(x: float) -> str:
+    return words(x, "settling")
+
+
+def _overshoot(m: dict) -> str:
+    """The overshoot cell: "not reached" when the response never came within the settling band."""
+    peak = m.get("step_peak_pct", math.nan)
+    if math.isfinite(peak) and peak < 98.0:
+        return f"not reached (peak {peak:.3g} % of the step)"
+    return words(m["overshoot_pct"])
 
 
 def _md_table(headers, rows) -> str:
@@ -99,7 +119,7 @@ def _envelope_section(design, rows, built, out: Path, *, duration: float) -> lis
         bode_figure([recipe, c], line, out / f"{stem}-bode.png")
         step = builtin_scenario("setpoint-step", line, duration=duration)
         step_figure({k.name: (simulate(line, k, step), simulate_linear(line, k, step)) for k in (recipe, c)}, line,
-                    out / f"{stem}-step.png")
+                    out / f"{stem}-step.png", controllers=(recipe, c))
         how = "tuned by `tune: true`" if c.settings.tune else "its `gain_scale` from `tensionctl tune`"
         md += [f"### {c.name}: recipe against tuned ({how})", "",
                _md_table(["", "stable", "GM dB", "PM deg", "disk", "verdict"],
@@ -220,24 +240,34 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
     rows = check_design(design, built={c.name: (c, res) for c, res in built}, progress=show).rows
     _pg.note("report: margins over the envelope and the plant forms", enabled=show)
     md += ["## Stability and margins (loop at a time at each actuator, others closed; MIMO disk margin)", ""]
-    md += [_md_table(list(CHECK_HEADERS[1:]), [r[1:] for r in check_table(rows)]), "",
+    settle_col = list(CHECK_HEADERS[1:]).index("settle s")
+    md += [_md_table(list(CHECK_HEADERS[1:]), [[_settle(x) if k == settle_col else x for k, x in enumerate(r[1:])]
+                                               for r in check_table(rows)]), "",
            "Each margin is the worst over the envelope's points, with the loop, frequency and point where it occurs. "
-           "`inf`: no crossing (the margin is unbounded); `-`: not measured (no step requirement).", ""]
+           "\"unbounded\": no crossing (the margin is unbounded); \"not measured\": no step requirement.", ""]
     (out / "margins.json").write_text(_json.dumps([r.as_dict() for r in rows], indent=1))
     md += _envelope_section(design, rows, built, out, duration=3.0 if quick else 6.0)
 
     # 4b. model-form robustness
     md += _form_section(design, built, out, duration=3.0 if quick else 6.0)
 
-    # 5. Bode and step comparisons
+    # 5. frequency figures and the setpoint step
     _pg.note("report: frequency responses and setpoint steps", enabled=show)
-    bode_figure(controllers, line, out / "bode.png")
+    curves = loop_curves(controllers, line)
+    gang = gang_curves(controllers, line)
+    bode_figure(controllers, line, out / "bode.png", curves=curves)
+    nyquist_figure(controllers, line, out / "nyquist.png", curves=curves)
+    gang_figure(controllers, line, out / "gang.png", gang=gang)
     duration = 3.0 if quick else 6.0
     step = builtin_scenario("setpoint-step", line, duration=duration)
     runs = {c.name: (simulate(line, c, step), simulate_linear(line, c, step)) for c in controllers}
-    step_figure(runs, line, out / "step.png")
-    md += ["## Bode comparison", "", "![bode](bode.png)", "", "## Setpoint step: linear model against nonlinear plant",
-           "", "![step](step.png)", ""]
+    crossover = tension_crossover(curves, line)
+    step_figure(runs, line, out / "step.png", controllers, crossover)
+    md += ["## Loops at each actuator: Bode, Nyquist, gang of four", "",
+           "Each loop broken at one plant input, the others closed, on the line's own plant law; the margins marked "
+           "are `tensionctl.analysis.loop_margins`' (the check's, at the line as written).", "", "![bode](bode.png)", "",
+           "![nyquist](nyquist.png)", "", "![gang](gang.png)", "",
+           "## Setpoint step: linear model against nonlinear plant", "", "![step](step.png)", ""]
 
     # 6. nonlinear verification
     scenarios = [builtin_scenario("default", line, duration=6.0 if quick else None)]
@@ -250,18 +280,16 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
             res = simulate(line, c, sc)
             res.save(out / "runs", f"{sc.name}-{c.name}")
             for zone, m in res.metrics.items():
-                table.append([sc.name, c.name, zone, res.status, m["iae"], m["peak_deviation_pct"], m["overshoot_pct"],
-                              m["settling_time"], m["peak_torque"], m["elastodynamic_ratio"]])
+                table.append([sc.name, c.name, zone, res.status, m["iae"], _overshoot(m), _settle(m["settling_time"]),
+                              m["ramp_deviation_pct"], m["peak_deviation_pct"], m["peak_torque"],
+                              m["elastodynamic_ratio"]])
             for e in res.events[:10]:
                 md.append(f"- {sc.name} / {c.name}: t = {e.time:.3f} s, {e.kind}: {e.detail}")
-    md += ["", _md_table(["scenario", "controller", "zone", "status", "IAE N s", "peak dev %", "overshoot %",
-                          "settle s", "peak torque", "elastodynamic / t"], table), "",
-           "Runs as CSV (one column per signal) and JSON metadata: `runs/<scenario>-<controller>.csv|json`. The last "
-           "column is the largest ratio of the paper's dropped elastodynamic term (Eq. 15) to the tension. "
-           "Overshoot and settling refer to the scenario's last setpoint step (`-`: the scenario has none; `inf` "
-           "settling: the tension never stayed within 2 % until the end of the run); peak dev % is the largest "
-           "|tension - setpoint| over the run in per cent of the setpoint (after a setpoint step it includes the "
-           "step itself: compare it under disturbances, not steps).", ""]
+    md += ["", _md_table(["scenario", "controller", "zone", "status", "IAE N s", "step overshoot %", "step settle s",
+                          "ramp dev %", "regulation dev %", "peak input", "elastodynamic / t"], table), "",
+           "Runs as CSV (one column per signal) and JSON metadata: `runs/<scenario>-<controller>.csv|json`. "
+           "\"not measured\": the scenario has no such event (no setpoint change, no speed change). "
+           "The metrics are defined under *What the metrics mean* below.", ""]
 
     # 7. strain sweep
     strains = (0.001, 0.03, 1.0) if quick else DEFAULT_STRAINS
@@ -274,7 +302,53 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
                       "settle s", "IAE N s"],
                      [[p.strain, p.controller, p.design_material, "yes" if p.stable else "NO", p.gain_margin_db,
                        p.phase_margin_deg, p.disk_margin, p.overshoot_pct, p.settling_time, p.iae] for p in pts]), ""]
+    md += ["## What the metrics mean", ""] + [f"- {text}" for text in DEFINITIONS.values()] + [""]
     index = out / "index.md"
     index.write_text("\n".join(md) + "\n")
+    _write_page(out, path, design, controllers, rows, runs, curves, gang, crossover)
     return index
+
+
+def _write_page(out: Path, path, design, controllers, rows, runs, curves, gang, crossover) -> Path:
+    """``index.html``: the summary, each actuator's margins (the line's own form), the figures."""
+    line = design.line
+    own = _own_rows(rows, line)
+    summary = summary_rows(controllers, rows, {n: nl for n, (nl, _) in runs.items()})
+    actuators = []
+    for c in controllers:
+        r = own.get(c.name)
+        if r is None:
+            continue
+        actuators.append((f"{c.name} on the {r.law} / {r.transport} plant (the line's own form, the line as written)",
+                          ["input", "GM dB", "GM at rad/s", "PM deg", "PM at rad/s", "delay margin ms", "disk margin"],
+                          [[a.input, words(a.margins.gain_margin_db, "margin", 3), words(a.margins.gm_frequency, digits=4),
+                            words(a.margins.phase_margin_deg, "margin", 3), words(a.margins.pm_frequency, digits=4),
+                            words(a.margins.delay_margin * 1e3, "margin", 3), words(a.disk_margin, digits=3)]
+                           for a in r.actuators]))
+    traces = step_traces(runs, line, controllers)
+    window = step_window(runs, crossover)
+    law = line.web.material
+    figures = [
+        Figure("bode", "Bode: every loop at a time", "Magnitude and phase of the loop broken at each plant input (others "
+               "closed) on the line's own law; hover a dot or square for the phase or gain margin. Controllers whose "
+               "loops coincide are drawn once; the other law's difference is plotted below where it exceeds 0.1 dB.",
+               plot=bode_plotly(curves, law)),
+        Figure("nyquist", "Nyquist of the worst loop", "Each controller's loop with the smallest disk margin; it stays "
+               "outside the shaded disk, which its disk margin defines; x: the -1 point.", plot=nyquist_plotly(curves, law)),
+        Figure("gang", "Gang of four", "S, T, torque disturbance to load-cell tension, load-cell noise to input, at each "
+               "tension zone.", plot=gang_plotly(gang)),
+        Figure("step", "Setpoint step", "+5 % on every tension setpoint; nonlinear plant (solid) against the linear model "
+               "(dashed), their difference, and the inputs with their limits.", plot=step_plotly(traces, window)),
+    ]
+    for name, title in (("envelope", "Margins over the operating envelope"), ("kappa", "κ̄ against κ̄*"),
+                        ("sweep", "Strain sweep")):
+        if (out / f"{name}.png").exists():
+            figures.append(Figure(name, title, f"Static figure ({name}.png); see index.md for its table.", png=f"{name}.png"))
+    note = ("Worst margins over every plant form (law and span model) and the envelope's points; the step columns are "
+            "the +5 % setpoint step on the line's own plant, worst zone (IAE summed over the zones); the verdict holds "
+            "the controller to the design file's requirements on every plant form.")
+    return write_html(out, title=f"tensionctl report: {line.name}", design=str(path), summary=summary,
+                      summary_note=note, actuators=actuators,
+                      actuator_note="Loop at a time at each plant input, the other loops closed; SISO disk margin.",
+                      figures=figures)
 

@@ -18,15 +18,13 @@ OPP = ROOT / "designs" / "opp-film-4roll.yaml"
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def test_report_quick(tmp_path):
-    out = tmp_path / "report"
-    res = CliRunner().invoke(cli, ["report", str(OPP), "-o", str(out), "--quick"])
-    assert res.exit_code == 0, res.output
+def test_report_quick(quick_report):
+    out = quick_report
     index = (out / "index.md").read_text()
-    for section in ("## Linear model", "## Controllers", "## Stability and margins", "## Bode comparison",
-                    "## Nonlinear verification", "## Strain sweep"):
+    for section in ("## Linear model", "## Controllers", "## Stability and margins", "## Loops at each actuator",
+                    "## Nonlinear verification", "## Strain sweep", "## What the metrics mean"):
         assert section in index
-    for fig in ("kappa.png", "bode.png", "step.png", "sweep.png"):
+    for fig in ("kappa.png", "bode.png", "nyquist.png", "gang.png", "step.png", "sweep.png"):
         assert (out / fig).read_bytes()[:8] == PNG and f"({fig})" in index
     for name in ("pi", "lqr", "mpc"):
         assert (out / "runs" / f"default-{name}.csv").exists() and (out / "runs" / f"noisy-step-{name}.csv").exists()
