@@ -36,6 +36,7 @@ from .verify.scenarios import MAX_DURATION, find_scenario, scenarios_from
 from .verify.simulate import MAX_STEPS, MAX_STEPS_PYTHON, SimulationLimitError, plan_run
 from .verify.requirements import requirements_from
 from .verify.envelope import envelope_from, envelope_points
+from .verify.metrics import words
 from .studies.montecarlo import DEFAULT_CHUNK, Engine as SweepEngine, SweepError, load_sweep_design, run_sweep
 from .verify.uncertainty import MAX_SAMPLES as MAX_SWEEP_SAMPLES
 from .studies.tune import DEFAULT_EVALUATIONS, controller_for, tune_design_controller
@@ -667,12 +668,13 @@ def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, materia
         if Engine(engine) is not Engine.COMPILED or isinstance(exc, LineError):
             raise
         raise click.BadParameter(str(exc), param_hint="--engine")
-    rows = [[z, m["iae"], m["peak_deviation_pct"], m["overshoot_pct"], m["settling_time"], m["peak_torque"],
+    rows = [[z, m["iae"], words(m["overshoot_pct"]), words(m["settling_time"], "settling"),
+             words(m["ramp_deviation_pct"]), words(m["peak_deviation_pct"]), m["peak_torque"],
              m["elastodynamic_ratio"]] for z, m in res.metrics.items()]
     click.echo(f"{spec.line.name} / {ctrl.name} / {res.meta['scenario']} on the {res.meta['plant_material']} plant: "
                f"status {res.status}, {len(res.events)} event(s), {res.counters['wall_time']:.2f} s wall "
                f"({res.meta['engine']} engine)")
-    click.echo(format_table(["zone", "IAE N s", "peak dev %", "overshoot %", "settle s", "peak torque",
+    click.echo(format_table(["zone", "IAE N s", "overshoot %", "settle s", "ramp dev %", "regulation dev %", "peak input",
                              "elastodyn./t"], rows))
     for e in res.events[:20]:
         click.echo(f"  t = {e.time:.3f} s  {e.kind}: {e.detail}")

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 import plotly.io as pio
 from plotly.offline import get_plotlyjs
 
-from ..verify.metrics import DEFINITIONS, SETTLING_BAND
+from ..verify.metrics import DEFINITIONS, SETTLING_BAND, words
 
 __all__ = ["SummaryRow", "Figure", "summary_rows", "write_html", "words", "PLOTLY_JS"]
 
@@ -65,20 +65,6 @@ $definitions
 
 def _e(x: Any) -> str:
     return html.escape(str(x), quote=True)
-
-
-def words(x: float, kind: str = "number", digits: int = 4) -> str:
-    """A number as the report writes it: inf and nan in words that say what they mean.
-
-    ``kind``: ``margin`` (inf: no crossing, the margin is unbounded), ``settling`` (inf: not
-    settled), anything else (inf: unbounded); nan is "not measured" for every kind."""
-    if isinstance(x, (int, float)) and not isinstance(x, bool):
-        if math.isnan(x):
-            return "not measured"
-        if math.isinf(x):
-            return {"margin": "unbounded (no crossing)", "settling": "not settled"}.get(kind, "unbounded")
-        return f"{x:.{digits}g}"
-    return str(x)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 __all__ = ["Change", "StepMetrics", "DEFINITIONS", "SETTLING_BAND", "changes", "window_end", "step_metrics",
-           "deviation_pct"]
+           "deviation_pct", "words"]
 
 SETTLING_BAND = 0.02
 """Settling band: a fraction of the step size (2 %)."""
@@ -159,3 +159,17 @@ def deviation_pct(y: np.ndarray, r: np.ndarray, windows: Sequence[tuple[int, int
         if b > a:
             best = max(best, float(np.max(np.abs(y[a:b] - r[a:b]) / np.abs(r[a:b]))))
     return 100.0 * best if best > -math.inf else math.nan
+
+
+def words(x: float, kind: str = "number", digits: int = 4) -> str:
+    """A number as the report writes it: inf and nan in words that say what they mean.
+
+    ``kind``: ``margin`` (inf: no crossing, the margin is unbounded), ``settling`` (inf: not
+    settled), anything else (inf: unbounded); nan is "not measured" for every kind."""
+    if isinstance(x, (int, float)) and not isinstance(x, bool):
+        if math.isnan(x):
+            return "not measured"
+        if math.isinf(x):
+            return {"margin": "unbounded (no crossing)", "settling": "not settled"}.get(kind, "unbounded")
+        return f"{x:.{digits}g}"
+    return str(x)
