@@ -780,7 +780,7 @@ def step(file: str, names: tuple[str, ...], duration: float, max_steps: int | No
     chosen = _design_all(spec, selected, file)
     runs = {c.name: (simulate(spec.line, c, sc, max_steps=max_steps),
                      simulate_linear(spec.line, c, sc, max_steps=max_steps)) for c in chosen}
-    step_figure(runs, spec.line, output)
+    step_figure(runs, spec.line, output, controllers=chosen)  # limits drawn, window from the loops' crossover
     click.echo(f"wrote {output}")
 
 
