@@ -701,8 +701,10 @@ def _scenario_path(spec: Design, name: str) -> str:
 @click.argument("run_dir", metavar="RUN", type=click.Path(path_type=str))
 @click.option("-o", "--output", type=OutputFile(figure=True), default=None,
               help="Figure file (format from the extension: .png, .pdf, .svg, ...; default: the run's CSV as .png).")
+@click.option("--start", type=FiniteFloat(min=0), default=None, help="Draw from this time on, s (default: the start).")
+@click.option("--end", type=FiniteFloat(min=0), default=None, help="Draw up to this time, s (default: the end).")
 @_bad_input
-def plot(run_dir: str, output: str | None) -> None:
+def plot(run_dir: str, output: str | None, start: float | None, end: float | None) -> None:
     """Plot a run: RUN is the folder `tensionctl simulate -o DIR` wrote (run.csv, run.json), or
     one run's .csv or .json (a report's runs/<scenario>-<controller>.csv).
 
@@ -710,9 +712,15 @@ def plot(run_dir: str, output: str | None) -> None:
     limit of the last setpoint change (from the design file's step requirements); roller surface
     speeds with the line speed; motor torques with their limits; roll radii.
     """
+    if start is not None and end is not None and not start < end:
+        raise click.BadParameter("must be below --end", param_hint="--start")
     run = load_run(run_dir)
+    try:
+        run.window(start, end)  # a window with no samples is a bad option, found before drawing
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--start/--end") from None
     path = output if output is not None else str(Path(run.source).with_suffix(".png"))
-    click.echo(f"wrote {run_figure(run, path)}")
+    click.echo(f"wrote {run_figure(run, path, start=start, end=end)}")
 
 
 @cli.command()

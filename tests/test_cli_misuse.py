@@ -243,6 +243,11 @@ CASES: list[tuple[str, str, str, str]] = [
      FILE_ERROR),
     ("plot_format", "plot {RUN} -o {O}/run.xyz", "'.xyz' is not one matplotlib writes", USAGE),
     ("plot_output_missing_folder", "plot {RUN} -o {O}/no/run.png", "does not exist", USAGE),
+    ("plot_start_nan", "plot {RUN} --start nan", "'nan' is not a finite number", USAGE),
+    ("plot_end_negative", "plot {RUN} --end -1", "is not in the range", USAGE),
+    ("plot_start_after_end", "plot {RUN} --start 2 --end 1", "Invalid value for --start: must be below --end",
+     USAGE),
+    ("plot_empty_window", "plot {RUN} --start 5", "holds 0 sample(s) of the run (0-0.001 s)", USAGE),
     # -------------------------------------------------------------- show
     ("show_no_file", "show", "Missing argument 'FILE'", USAGE),
     ("show_missing_file", "show {MISSING}", "{MISSING}: no such file", FILE_ERROR),

@@ -112,7 +112,7 @@ def test_bench_json_is_strict(monkeypatch, tmp_path):
     """The benchmark list with a figure that has no baseline ratio (NaN) and an unbounded one."""
     results = [BenchResult("a", 0.05, "s", 2.9, 58.0, ">= 20x", True),
                BenchResult("b", math.inf, "s", None, math.nan, "<= 2 s", False)]
-    monkeypatch.setattr(tensionctl.cli, "run_benchmarks", lambda quick, only: results)
+    monkeypatch.setattr(tensionctl.cli, "run_benchmarks", lambda quick, only, progress=False: results)
     _run(["bench", "--quick", "--json", tmp_path / "bench.json"])
     rows = strict((tmp_path / "bench.json").read_text())
     assert rows[1]["value"] is None and rows[1]["ratio"] is None and rows[1]["baseline"] is None

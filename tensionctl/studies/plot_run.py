@@ -74,6 +74,25 @@ class RunData:
                 continue
         return out
 
+    def window(self, start: float | None = None, end: float | None = None) -> "RunData":
+        """The samples with ``start <= time <= end`` (s; None: the run's own end).
+
+        Raises
+        ------
+        ValueError
+            When fewer than two samples fall in the window (the message gives the run's span).
+        """
+        t = self.time
+        keep = np.ones(t.shape, bool)
+        if start is not None:
+            keep &= t >= start
+        if end is not None:
+            keep &= t <= end
+        if keep.sum() < 2:
+            raise ValueError(f"the window {start if start is not None else t[0]:g}-{end if end is not None else t[-1]:g}"
+                             f" s holds {int(keep.sum())} sample(s) of the run ({t[0]:g}-{t[-1]:g} s); it needs two")
+        return RunData(self.source, t[keep], {k: v[keep] for k, v in self.signals.items()}, self.units, self.meta)
+
     @property
     def title(self) -> str:
         """``line / controller / scenario on the <law> plant (status)`` from the metadata."""
@@ -237,16 +256,19 @@ def _legend(ax) -> None:
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False)
 
 
-def run_figure(run: RunData, path: str | Path, dpi: int = 110) -> Path:
+def run_figure(run: RunData, path: str | Path, dpi: int = 110, start: float | None = None,
+               end: float | None = None) -> Path:
     """Draw ``run`` (:func:`draw_run`) into the figure file ``path`` (format from its extension)
     and return ``path``."""
     path = Path(path)
-    draw_run(run).savefig(path, dpi=dpi)
+    draw_run(run, start, end).savefig(path, dpi=dpi)
     return path
 
 
-def draw_run(run: RunData):
-    """The figure of ``run`` (a matplotlib ``Figure``, no pyplot).
+def draw_run(run: RunData, start: float | None = None, end: float | None = None):
+    """The figure of ``run`` (a matplotlib ``Figure``, no pyplot), from ``start`` to ``end`` (s;
+    default the whole run: :meth:`RunData.window`).  The setpoint changes are found on the whole
+    run, so a window that starts after a step still shows its band.
 
     Panels on one time axis: span tensions (N) with their setpoints, the ±2 % settling band
     and the overshoot limit (from the run's requirements) after each zone's last setpoint
@@ -256,6 +278,11 @@ def draw_run(run: RunData):
     """
     from matplotlib.figure import Figure
 
+    changes = {name: last_change(run.time, run.signals[name]) for name in run.of_kind(sig.SignalKind.TENSION_REFERENCE)}
+    title = run.title
+    if start is not None or end is not None:
+        run = run.window(start, end)
+        title += f", {run.time[0]:g}-{run.time[-1]:g} s"
     t = run.time
     tensions = run.of_kind(sig.SignalKind.TENSION)
     speeds = run.of_kind(sig.SignalKind.SPEED)
@@ -290,8 +317,8 @@ def draw_run(run: RunData):
                 continue
             r = run.signals[ref]
             ax.plot(t, r, color=colour, lw=1.0, ls="--", label=f"{ref} setpoint")
-            change = last_change(t, r)
-            if change is None or change.size == 0:
+            change = changes.get(ref)
+            if change is None or change.size == 0 or change.time > t[-1]:
                 continue
             after = t >= change.time
             band = abs(change.size) * SETTLING_BAND_PCT / 100
@@ -299,9 +326,9 @@ def draw_run(run: RunData):
                             label=f"{span}: ±{SETTLING_BAND_PCT:g} % of the step ({band:.3g} N)")
             if overshoot is not None:
                 limit = change.before + change.size * (1 + overshoot / 100)
-                ax.hlines(limit, change.time, t[-1], colors=colour, linestyles=":", lw=1.0,
+                ax.hlines(limit, max(change.time, t[0]), t[-1], colors=colour, linestyles=":", lw=1.0,
                           label=f"{span}: overshoot limit {overshoot:g} %")
-            if settle is not None and change.time + settle < t[-1]:
+            if settle is not None and t[0] <= change.time + settle < t[-1]:
                 ax.axvline(change.time + settle, color=colour, ls="-.", lw=0.8,
                            label=f"{span}: settle by {change.time + settle:.3g} s")
         ax.set_ylabel(f"tension ({run.units.get(tensions[0], 'N')})")
@@ -358,5 +385,5 @@ def draw_run(run: RunData):
         _legend(ax)
     axes[-1].set_xlabel(f"time ({run.units.get('time', 's')})")
     axes[-1].set_xlim(t[0], t[-1])
-    fig.suptitle(run.title, fontsize=11)
+    fig.suptitle(title, fontsize=11)
     return fig

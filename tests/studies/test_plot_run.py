@@ -94,6 +94,20 @@ def test_figure_draws_limits_bands_and_requirements_where_they_are(run):
     assert not any("s3:" in h.get_label() for h in ax.collections)  # s3 took no step: no band
 
 
+def test_a_window_keeps_the_step_found_on_the_whole_run(run):
+    _, folder = run
+    data = load_run(folder)
+    part = data.window(0.2, 0.35)
+    assert part.time[0] >= 0.2 and part.time[-1] <= 0.35 and len(part.time) == len(part.signals["t_s1"])
+    np.testing.assert_array_equal(part.signals["t_s1"], data.signals["t_s1"][(data.time >= 0.2) & (data.time <= 0.35)])
+    fig = draw_run(data, 0.2, 0.35)  # the step at 0.1 s lies before the window: its band still shows
+    ax = _axes(fig)["tension (N)"]
+    assert any(c.get_label().startswith("s1: ±2 %") for c in ax.collections)
+    assert ax.get_xlim() == (part.time[0], part.time[-1]) and fig._suptitle.get_text().endswith(f"{part.time[0]:g}-{part.time[-1]:g} s")
+    with pytest.raises(ValueError, match=r"holds 0 sample\(s\) of the run \(0-0.4 s\)"):
+        data.window(1.0, 2.0)
+
+
 def test_a_run_written_before_units_and_inputs_still_plots(run, tmp_path):
     """A run.json without units, inputs or requirements (as written before issue 18): units from
     the signal names, the inputs in units of input without limits."""
