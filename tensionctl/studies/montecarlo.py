@@ -323,7 +323,7 @@ def _check_folder(folder: Path, manifest: dict[str, Any]) -> None:
         old = json.loads(path.read_text())
     except ValueError:
         raise SweepFolderError(f"{path}: not a sweep's manifest (use another -o)") from None
-    keys = [k for k in manifest if k != "tensionctl"]
+    keys = [k for k in manifest if k not in ("tensionctl", "design")]  # the file by its digest, not its path
     differ = [k for k in keys if old.get(k) != json.loads(_json.dumps(manifest[k]))]
     if differ:
         raise SweepFolderError(f"{folder} holds another sweep ({', '.join(differ)} differ): use another -o, or "
