@@ -1,4 +1,4 @@
-# OPP film line with a spring-loaded dancer: unwind -> dancer roller -> lead (master) -> rewind.
+# OPP film line with a spring-loaded dancer under tension control: unwind -> dancer roller -> lead (master) -> rewind.
 #
 # What it is: the shipped 4-roll OPP film line (designs/opp-film-4roll.yaml; 14 N at 1 m/s) with
 # its idler on a dancer carriage, the spans before and after it (s1, s2) lengthening by x each.
@@ -10,10 +10,10 @@
 # 25 N s/m, a stroke of +-50 mm.
 #
 # What it exercises: carriage states in the unwind zone's block (natural frequency about
-# 22 Hz on the spans' and the spring's stiffness; tensionctl params), the moving-roller term of
+# 21 Hz on the spans' and the spring's stiffness; tensionctl params), the moving-roller term of
 # Eq. 12 in the mass balance, and every design method on a zone with a dancer.
 line:
-  name: opp-film-dancer
+  name: opp-film-spring-dancer
   web:
     material: neo-hookean
     youngs_modulus: 2.0e9    # Pa; OPP (BOPP, machine direction) is typically 1.7-2.5 GPa: mid value chosen
@@ -73,7 +73,7 @@ requirements:
   # 2.5 mm (1/k per span), and the recipe PI settles in 2.95 s (tensionctl check, 2026-12-15);
   # `tensionctl tune --controller pi` found no gains meeting 2 s with 30 deg of phase margin over
   # the roll (150 evaluations: the best kept 26.7 deg).  A position-controlled dancer (the load
-  # sets the tension) is the classical cure; its loop is not designed yet.
+  # sets the tension) is the classical cure: designs/opp-film-dancer.yaml.
   step: {overshoot_pct: 30, settling_time: 3.5, duration: 6.0}
 
 # A run with realistic sensors: +1 N on the unwind zone, load-cell noise and filtering.

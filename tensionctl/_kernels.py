@@ -272,11 +272,14 @@ def _radius(col: int, first: float, R0: float, Rn: float) -> float:
 
 @njit(inline=True)
 def _ff_tensions(FF: tuple, r_t: np.ndarray, out: np.ndarray) -> None:
-    """Steady span tensions for zone setpoints ``r_t`` (:meth:`Feedforward.tensions`)."""
+    """Steady span tensions for zone references ``r_t`` (:meth:`Feedforward.tensions`)."""
     t0, zone_of_span, setpoint = FF.t0, FF.zone_of_span, FF.setpoint
     for j in range(t0.shape[0]):
         z = zone_of_span[j]
-        out[j] = t0[j] + (r_t[z] - t0[setpoint[z]])
+        if setpoint[z] < 0:  # a zone holding its carriage at a position: its load sets the tension
+            out[j] = t0[j]
+        else:
+            out[j] = t0[j] + (r_t[z] - t0[setpoint[z]])
 
 
 @njit(inline=True)

@@ -699,6 +699,32 @@ class Line:
                     raise LineError(f"{path}.stroke", f"at x_min = {c.stroke[0]:g} m span {self.spans[j].name!r} would be "
                                     f"{L_min:.4g} m long; the stroke must keep every span longer than 0")
 
+    def zone_output(self, zone: Zone) -> Signal | None:
+        """What a zone regulates: the tension of its load-cell span, or the position of the
+        carriage it holds; None for the master (a speed)."""
+        if zone.setpoint_span is not None:
+            return Signal(SignalKind.TENSION, self.spans[zone.setpoint_span].name)
+        if zone.carriage is not None:
+            return Signal(SignalKind.POSITION, self.carriages[zone.carriage].name)
+        return None
+
+    def zone_reference(self, zone: Zone) -> Signal | None:
+        """The reference of :meth:`zone_output`: ``r_t_<span>`` or ``r_x_<carriage>`` (None for the master)."""
+        out = self.zone_output(zone)
+        if out is None:
+            return None
+        kind = SignalKind.TENSION_REFERENCE if out.kind is SignalKind.TENSION else SignalKind.POSITION_REFERENCE
+        return Signal(kind, out.element)
+
+    def zone_setpoint(self, zone: Zone) -> float | None:
+        """The value of :meth:`zone_reference` in the line file: the tension setpoint (N) or the
+        carriage's position setpoint (m)."""
+        if zone.setpoint_span is not None:
+            return self.spans[zone.setpoint_span].tension
+        if zone.carriage is not None:
+            return self.carriages[zone.carriage].position
+        return None
+
     @functools.cached_property
     def reference_tension(self) -> float:
         """The default t_ref of the scaled and linear models, N: the largest tension setpoint, or

@@ -17,6 +17,7 @@ python-control labels show::
     x_<carriage>   carriage position, m            (a plant state; 0 at the line file's span lengths)
     xdot_<carriage> carriage speed, m/s            (a plant state)
     F_<carriage>   load force on a carriage, N     (a reported signal)
+    r_x_<carriage> position setpoint of a carriage, m (a reference: a zone that holds its dancer)
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import functools
 from dataclasses import dataclass
 
 __all__ = ["SignalKind", "Signal", "signal", "speed", "stretch", "radius", "tension", "motor_input",
-           "disturbance", "tension_reference", "SPEED_REFERENCE", "position", "carriage_speed", "carriage_force"]
+           "disturbance", "tension_reference", "SPEED_REFERENCE", "position", "carriage_speed", "carriage_force", "position_reference"]
 
 
 class SignalKind(enum.Enum):
@@ -41,6 +42,7 @@ class SignalKind(enum.Enum):
     TENSION_REFERENCE = "r_t"
     SPEED_REFERENCE = "r_v"
     POSITION = "x"
+    POSITION_REFERENCE = "r_x"
     CARRIAGE_SPEED = "xdot"
     CARRIAGE_FORCE = "F"
 
@@ -49,6 +51,11 @@ class SignalKind(enum.Enum):
         """SI unit of the signal (``1`` for a stretch and a motor input)."""
         return _UNITS[self]
 
+    @property
+    def is_reference(self) -> bool:
+        """True for a reference (a zone's tension or carriage-position setpoint, the line speed)."""
+        return self in (SignalKind.TENSION_REFERENCE, SignalKind.POSITION_REFERENCE, SignalKind.SPEED_REFERENCE)
+
     def describe(self, element: str | None) -> str:
         """The signal in words, for headers and generated code."""
         return _WORDS[self].format(element)
@@ -56,13 +63,13 @@ class SignalKind(enum.Enum):
 
 _UNITS = {SignalKind.SPEED: "m/s", SignalKind.STRETCH: "1", SignalKind.RADIUS: "m", SignalKind.TENSION: "N",
           SignalKind.INPUT: "1", SignalKind.DISTURBANCE: "N m", SignalKind.TENSION_REFERENCE: "N",
-          SignalKind.SPEED_REFERENCE: "m/s", SignalKind.POSITION: "m", SignalKind.CARRIAGE_SPEED: "m/s",
+          SignalKind.SPEED_REFERENCE: "m/s", SignalKind.POSITION: "m", SignalKind.POSITION_REFERENCE: "m", SignalKind.CARRIAGE_SPEED: "m/s",
           SignalKind.CARRIAGE_FORCE: "N"}
 _WORDS = {SignalKind.SPEED: "surface speed of roller {}", SignalKind.STRETCH: "stretch of span {}",
           SignalKind.RADIUS: "radius of roll {}", SignalKind.TENSION: "tension of span {}",
           SignalKind.INPUT: "motor input of roller {}", SignalKind.DISTURBANCE: "torque disturbance on roller {}",
           SignalKind.TENSION_REFERENCE: "tension setpoint of span {}", SignalKind.SPEED_REFERENCE: "line speed",
-          SignalKind.POSITION: "position of carriage {}", SignalKind.CARRIAGE_SPEED: "speed of carriage {}",
+          SignalKind.POSITION: "position of carriage {}", SignalKind.POSITION_REFERENCE: "position setpoint of carriage {}", SignalKind.CARRIAGE_SPEED: "speed of carriage {}",
           SignalKind.CARRIAGE_FORCE: "load force on carriage {}"}
 # longest prefix first: "r_t_" before "t_"
 _PREFIXES = sorted((k for k in SignalKind if k is not SignalKind.SPEED_REFERENCE), key=lambda k: -len(k.value))
@@ -119,7 +126,7 @@ def signal(name: str) -> Signal:
         if name.startswith(prefix) and len(name) > len(prefix):
             return Signal(kind, name[len(prefix):])
     raise ValueError(f"{name!r} is not a signal name (v_<roller>, lambda_<span>, R_<roll>, t_<span>, "
-                     "u_<roller>, d_<roller>, r_t_<span>, x_<carriage>, xdot_<carriage>, F_<carriage> or r_v)")
+                     "u_<roller>, d_<roller>, r_t_<span>, x_<carriage>, xdot_<carriage>, F_<carriage>, r_x_<carriage> or r_v)")
 
 
 def speed(roller: str) -> str:
@@ -160,6 +167,11 @@ def tension_reference(span: str) -> str:
 def position(carriage: str) -> str:
     """``x_<carriage>``."""
     return Signal(SignalKind.POSITION, carriage).name
+
+
+def position_reference(carriage: str) -> str:
+    """``r_x_<carriage>``."""
+    return Signal(SignalKind.POSITION_REFERENCE, carriage).name
 
 
 def carriage_speed(carriage: str) -> str:

@@ -42,7 +42,9 @@ def _zones_rows(line: Line) -> list[list[Any]]:
                 z.kind.value,
                 ", ".join(line.spans[j].name for j in z.spans) or "-",
                 ", ".join(line.rollers[i].name for i in z.idlers) or "-",
-                line.spans[z.setpoint_span].name if z.setpoint_span is not None else "(speed)",
+                line.spans[z.setpoint_span].name if z.setpoint_span is not None
+                else (f"x_{line.carriages[z.carriage].name} = {line.carriages[z.carriage].position:g} m"
+                      if z.carriage is not None else "(speed)"),
             ]
         )
     return rows
@@ -73,6 +75,16 @@ def params_text(line: Line, op: OperatingPoint, sp: ScaledParameters | None, not
             [[s.name, op.tension[s.name], op.stretch[s.name], 100.0 * op.strain[s.name]] for s in line.spans],
         ),
     ]
+    if line.carriages:
+        parts += [
+            "",
+            "carriages (dancers, accumulators)",
+            format_table(
+                ["carriage", "spans", "mass kg", "preload N", "k N/m", "c N s/m", "g", "held at m", "rests at m"],
+                [[c.name, ", ".join(c.spans), c.mass, c.preload, c.stiffness, c.damping, c.geometry,
+                  "-" if c.position is None else c.position, op.position[c.name]] for c in line.carriages],
+            ),
+        ]
     if sp is not None:
         parts += [
             "",
@@ -94,6 +106,15 @@ def params_text(line: Line, op: OperatingPoint, sp: ScaledParameters | None, not
                 ],
             ),
         ]
+        if sp.carriages:
+            parts += [
+                "",
+                format_table(
+                    ["carriage", "zone", "omega_n rad/s", "f_n Hz", "zeta", "omega_n L/v", "sigma 1/s"],
+                    [[p.name, p.zone, p.omega_n, p.omega_n / (2 * 3.141592653589793), p.zeta, p.transport_ratio,
+                      p.sigma] for p in sp.carriages.values()],
+                ),
+            ]
     if note:
         parts += ["", note]
     return "\n".join(parts)
@@ -112,6 +133,7 @@ def params_data(line: Line, op: OperatingPoint, sp: ScaledParameters | None, not
                 "spans": [line.spans[j].name for j in z.spans],
                 "idlers": [line.rollers[i].name for i in z.idlers],
                 "setpoint_span": line.spans[z.setpoint_span].name if z.setpoint_span is not None else None,
+                **({"carriage": line.carriages[z.carriage].name} if z.carriage is not None else {}),
             }
             for z in line.zones
         ],
@@ -128,6 +150,7 @@ def params_data(line: Line, op: OperatingPoint, sp: ScaledParameters | None, not
                 k: {**vars(p), "relative_difference": p.relative_difference} for k, p in sp.spans.items()
             },
             "rollers": {k: dict(vars(p)) for k, p in sp.rollers.items()},
+            **({"carriages": {k: dict(vars(p)) for k, p in sp.carriages.items()}} if sp.carriages else {}),
         }
     if note:
         data["note"] = note

@@ -20,11 +20,12 @@ from tensionctl.errors import LineError
 from tensionctl.linefile import line_from_mapping, read_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-DANCER = ROOT / "designs" / "opp-film-dancer.yaml"
+SPRING = ROOT / "designs" / "opp-film-spring-dancer.yaml"  # spring-loaded, under tension control
+DANCER = ROOT / "designs" / "opp-film-dancer.yaml"  # weight-loaded, held by the dancer-position loop
 
 
 def _base() -> dict:
-    return read_yaml(DANCER)["line"]
+    return read_yaml(SPRING)["line"]
 
 
 def _line(edit) -> tc.Line:
@@ -91,7 +92,7 @@ def test_the_preload_error_says_what_preload_would_balance_the_zone():
 
 
 def test_the_cli_names_the_file_and_field_and_exits_2(tmp_path):
-    doc = read_yaml(DANCER)
+    doc = read_yaml(SPRING)
     doc["line"]["carriages"][0]["stroke"] = [0.01, 0.05]
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(doc))
@@ -102,7 +103,7 @@ def test_the_cli_names_the_file_and_field_and_exits_2(tmp_path):
 
 # ----------------------------------------------------------------------------- physics
 def _lines():
-    spring = tc.load_design(DANCER).line
+    spring = tc.load_design(SPRING).line
     return {"spring": spring, "held": _line(_held), "festoon": festoon(4)}
 
 
@@ -149,7 +150,7 @@ def test_the_operating_point_is_an_equilibrium_with_the_load_balancing_the_spans
 def test_the_dancer_rings_at_the_closed_form_natural_frequency_with_the_rollers_held():
     """Kinematic spans, carriage undamped, rollers held: a mass on its spring and on the spans'
     stiffness, ω² = (k + g² Σ λ_j t'(λ_j) / L_j) / m with t' the Neo-Hookean GA(1 + 2/λ³)."""
-    line = tc.load_design(DANCER).line
+    line = tc.load_design(SPRING).line
     c = dataclasses.replace(line.carriages[0], damping=0.0, geometry=0.8)
     line = line.replace(carriages=(c,), transport="kinematic")
     p = tc.NonlinearPlant(line)
@@ -231,7 +232,7 @@ def test_the_web_stored_on_a_carriage_changes_by_what_flows_in_minus_out():
 # ------------------------------------------------------------------- design and engines
 @pytest.fixture(scope="module")
 def dancer_runs():
-    design = tc.load_design(DANCER)
+    design = tc.load_design(SPRING)
     ctrl = tc.design_controller(design.controller("pi"), design.line)
     from tensionctl.verify.scenarios import Scenario, Step
     from tensionctl.verify.simulate import simulate
@@ -260,7 +261,7 @@ def test_the_dancer_comes_to_rest_where_its_load_balances_its_spans(dancer_runs)
 
 
 def test_a_carriage_past_its_stroke_is_an_event_not_a_clip():
-    design = tc.load_design(DANCER)
+    design = tc.load_design(SPRING)
     c = dataclasses.replace(design.line.carriages[0], stroke=(-0.002, 0.05))  # rests at +4.6 mm; +6 N pulls it to -10 mm
     line = design.line.replace(carriages=(c,))
     from tensionctl.verify.scenarios import Scenario, Step
@@ -273,13 +274,77 @@ def test_a_carriage_past_its_stroke_is_an_event_not_a_clip():
     assert np.asarray(run.signals["x_dancer"]).min() < c.stroke[0]  # reported, not clipped
 
 
-def test_lqr_and_held_zones_are_refused_by_name():
-    design = tc.load_design(DANCER)
-    from tensionctl.design.settings import LQRSettings, PISettings
-
+def test_lqr_and_mpc_refuse_a_line_with_carriages_by_name():
     from tensionctl.design import DesignError
+    from tensionctl.design.settings import LQRSettings, MPCSettings
 
-    with pytest.raises(DesignError, match="carriage states"):
-        tc.design_controller(LQRSettings(name="lqr", sample_time=0.001), design.line)
-    with pytest.raises(DesignError, match="dancer-position loop"):
-        tc.design_controller(PISettings(name="pi"), _line(_held))
+    for design in (tc.load_design(SPRING), tc.load_design(DANCER)):
+        with pytest.raises(DesignError, match="carriage states"):
+            tc.design_controller(LQRSettings(name="lqr", sample_time=0.001), design.line)
+        with pytest.raises(DesignError, match="carriage states"):
+            tc.design_controller(MPCSettings(name="mpc"), design.line)
+
+
+# -------------------------------------------------------------- the dancer-position loop
+@pytest.fixture(scope="module")
+def held_runs():
+    from tensionctl.verify.scenarios import builtin_scenario
+    from tensionctl.verify.simulate import simulate
+
+    design = tc.load_design(DANCER)
+    ctrl = tc.design_controller(design.controller("pi"), design.line)
+    sc = builtin_scenario("torque-disturbance", design.line)
+    return design.line, ctrl, {e: simulate(design.line, ctrl, sc, engine=e) for e in ("compiled", "python")}
+
+
+def test_a_held_zone_measures_its_carriage_and_tracks_its_position_reference(held_runs):
+    line, ctrl, _ = held_runs
+    assert "x_dancer" in ctrl.measurement_names and "t_s1" not in ctrl.measurement_names
+    assert ctrl.reference_names == ("r_x_dancer", "r_t_s3", "r_v")
+    assert list(ctrl.references_at_operating_point()) == [0.0, 14.0, line.speed]
+
+
+def test_the_position_loop_returns_the_dancer_to_its_setpoint_while_the_load_sets_the_tension(held_runs):
+    line, _, runs = held_runs
+    c = line.carriages[0]
+    for run in runs.values():
+        assert run.status == "ok"
+        x = np.asarray(run.signals["x_dancer"])
+        total = np.asarray(run.signals["t_s1"]) + np.asarray(run.signals["t_s2"])
+        assert np.abs(x).max() > 1e-5  # the disturbance moved it
+        assert abs(x[-1]) <= 1e-2 * np.abs(x).max()  # the integrator brought it back
+        assert abs(total[-1] - c.preload) <= 1e-4 * c.preload  # at rest the load is the tension
+        assert np.all(np.asarray(run.signals["r_x_dancer"]) == c.position)
+    a, b = runs["compiled"], runs["python"]
+    for name in ("x_dancer", "t_s1", "u_unwind"):
+        ya, yb = np.asarray(a.signals[name]), np.asarray(b.signals[name])
+        assert np.abs(ya - yb).max() <= 1e-9 * (np.abs(yb).max() + 1e-12), name
+
+
+def test_the_position_loop_is_stable_with_margins_on_the_closed_loop_eigenvalues(held_runs):
+    """Every plant form the check uses: stable closed loop (eigenvalues of the scaled loop) and
+    the loop-at-a-time margins of the unwind's input (the position loop's actuator)."""
+    from tensionctl.analysis.loops import loop_report
+
+    line, ctrl, _ = held_runs
+    for law in ("neo-hookean", "hookean"):
+        rep = loop_report(ctrl, line, law)
+        assert rep.stable
+        a = {m.input: m for m in rep.actuators}["u_unwind"].margins
+        assert a.gain_margin_db > 6 and a.phase_margin_deg > 30
+
+
+def test_a_held_dancer_pi_round_trips_through_a_gain_file(tmp_path, held_runs):
+    line, ctrl, _ = held_runs
+    design = tc.load_design(DANCER)
+    path = tmp_path / "gains.yaml"
+    tc.write_gains([ctrl], design.line, path)
+    back = tc.load_gains(path, design.line, "pi")
+    y, r = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
+    rng = np.random.default_rng(3)
+    ctrl.reset()
+    back.reset()
+    for _ in range(50):
+        yk = y * (1 + 1e-3 * rng.standard_normal(len(y)))
+        yk[list(ctrl.measurement_names).index("x_dancer")] = 1e-3 * rng.standard_normal()
+        assert np.allclose(ctrl.step(yk, r), back.step(yk, r), rtol=1e-12, atol=0)

@@ -37,15 +37,17 @@ def closed_loop_reference(controller: Controller, line: Line | None = None, mate
     K = controller.as_statespace(discrete=lm.dt is not None, radii=(line.unwind.radius, line.rewind.radius))
     names = list(K.input_labels)
     kinds = {n: sig.signal(n).kind for n in names}
-    refs = [n for n in names if kinds[n] is sig.SignalKind.TENSION_REFERENCE]
-    meas = [n for n in names if kinds[n] not in (sig.SignalKind.TENSION_REFERENCE, sig.SignalKind.SPEED_REFERENCE)]
+    refs = [n for n in names if kinds[n] in (sig.SignalKind.TENSION_REFERENCE, sig.SignalKind.POSITION_REFERENCE)]
+    meas = [n for n in names if not kinds[n].is_reference]
     spans = [sig.signal(r).element for r in refs]
     Bk_r = np.asarray(K.B, float)[:, [names.index(r) for r in refs]]
     Dk_r = np.asarray(K.D, float)[:, [names.index(r) for r in refs]]
     nk = lm.Ak.shape[0]
     A = np.block([[lm.A + lm.B @ lm.Dk @ lm.Cm, lm.B @ lm.Ck], [lm.Bk @ lm.Cm, lm.Ak]])
     B = np.vstack([lm.B @ Dk_r, Bk_r])
-    C = np.hstack([lm.Cm[[meas.index(sig.tension(s)) for s in spans]], np.zeros((len(refs), nk))])
+    # each reference's measured signal: its load cell, or the position of the carriage it holds
+    out = [sig.tension(s) if kinds[r] is sig.SignalKind.TENSION_REFERENCE else sig.position(s) for r, s in zip(refs, spans)]
+    C = np.hstack([lm.Cm[[meas.index(o) for o in out]], np.zeros((len(refs), nk))])
     return A, B, C, lm.dt, tuple(spans)
 
 

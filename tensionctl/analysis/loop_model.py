@@ -120,8 +120,7 @@ def loop_model(controller: Controller, line: Line | None = None, material: Mater
         model = plant
     A = model.A.toarray()
     B = model.B_u.toarray() / model.M[:, None]
-    refs = (sig.SignalKind.TENSION_REFERENCE, sig.SignalKind.SPEED_REFERENCE)
-    meas = [n for n in K.input_labels if sig.signal(n).kind not in refs]
+    meas = [n for n in K.input_labels if not sig.signal(n).kind.is_reference]
     # the plant's measured signals: a tension is the load cell's reading (on a damped web
     # t_e + c λ̇/λ, with speed entries), a speed its state
     Cm = model.measurement_matrix(meas)

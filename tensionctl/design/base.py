@@ -215,9 +215,11 @@ class Feedforward:
         self._ratio = np.array([op.speed[r.name] for r in line.rollers]) / line.speed
         self._zone_of_span = np.zeros(line.n_spans, dtype=int)
         self._setpoint = []
-        for k, z in enumerate(z for z in line.zones if z.setpoint_span is not None):
+        # one entry per zone reference (reference_names order); a zone holding its carriage at a
+        # position (setpoint -1) keeps its steady tensions: its load sets them, not the reference
+        for k, z in enumerate(z for z in line.zones if line.zone_reference(z) is not None):
             self._zone_of_span[list(z.spans)] = k
-            self._setpoint.append(z.setpoint_span)
+            self._setpoint.append(-1 if z.setpoint_span is None else z.setpoint_span)
         self._setpoint = np.array(self._setpoint, dtype=int)
 
     @property
@@ -226,8 +228,11 @@ class Feedforward:
         return self._ratio
 
     def tensions(self, r_t: np.ndarray) -> np.ndarray:
-        """Steady span tensions for zone setpoints ``r_t`` (each zone shifted by its change)."""
-        shift = np.asarray(r_t, float) - self._t0[self._setpoint]
+        """Steady span tensions for zone references ``r_t`` (each tension zone shifted by its
+        change; a zone holding a carriage at a position keeps its tensions)."""
+        r_t = np.asarray(r_t, float)
+        held = self._setpoint < 0
+        shift = np.where(held, 0.0, r_t - self._t0[np.where(held, 0, self._setpoint)])
         return self._t0 + shift[self._zone_of_span]
 
     def kernel_arrays(self, enabled: bool, u0: np.ndarray) -> FeedforwardArrays:
@@ -285,7 +290,7 @@ class Controller(ABC):
         self.ff = Feedforward(line, self.op)
         self.input_names = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
         self.reference_names = tuple(
-            sig.tension_reference(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None
+            line.zone_reference(z).name for z in line.zones if line.zone_reference(z) is not None
         ) + (sig.SPEED_REFERENCE,)
         self.u0 = np.array([self.op.torque[line.rollers[i].name] for i in line.driven])
         for name, lim, u in zip(self.input_names, self.limits, self.u0):
@@ -338,15 +343,16 @@ class Controller(ABC):
 
     def references_at_operating_point(self) -> np.ndarray:
         """The reference vector of the design's operating point."""
+        steady = {sig.SignalKind.TENSION_REFERENCE: self.op.tension, sig.SignalKind.POSITION_REFERENCE: self.op.position}
         return np.array(
-            [self.op.tension[sig.signal(n).element] for n in self.reference_names[:-1]] + [self.line.speed], float
-        )
+            [steady[sig.signal(n).kind][sig.signal(n).element] for n in self.reference_names[:-1]] + [self.line.speed],
+            float)
 
     def measurements_at_operating_point(self) -> np.ndarray:
         """The measurement vector at the operating point (current radii)."""
         vals = []
         steady = {sig.SignalKind.TENSION: self.op.tension, sig.SignalKind.SPEED: self.op.speed,
-                  sig.SignalKind.RADIUS: self.op.radius}
+                  sig.SignalKind.RADIUS: self.op.radius, sig.SignalKind.POSITION: self.op.position}
         for n in self.measurement_names:
             s = sig.signal(n)
             vals.append(steady[s.kind][s.element])

@@ -75,12 +75,6 @@ class GainFileError(LineFileError):
 def design_controller(settings: ControllerSettings, line: Line) -> Controller:
     """Design the controller that ``settings`` describes for ``line`` (on the model form its
     ``material`` and ``model`` settings name: :func:`~tensionctl.design.base.design_form`)."""
-    held = [line.carriages[z.carriage].name for z in line.zones if z.carriage is not None and z.setpoint_span is None]
-    if held:
-        raise DesignError(f"controller {settings.name!r}: zone(s) holding a carriage at a position ({', '.join(held)}) "
-                          "need the dancer-position loop, which no design method builds yet; give the carriage a "
-                          "stiffness and its zone a tension setpoint (a spring-loaded dancer under tension control) "
-                          "to design on this line")
     if line.carriages and settings.method.value in ("lqr", "mpc"):
         raise DesignError(f"controller {settings.name!r}: the {settings.method.value.upper()} design does not take "
                           f"carriage states yet (line {line.name!r} has carriage(s) "
@@ -174,12 +168,16 @@ def _pi_document(c: PIController) -> dict[str, Any]:
         entry: dict[str, Any] = {
             "zone": z.zone,
             "actuated": sig.motor_input(z.roller),
-            "measured": ([sig.tension(z.load_cell)] if z.load_cell else []) + [sig.speed(z.roller)],
+            "measured": ([z.measured] if z.measured else []) + [sig.speed(z.roller)],
             "roll": z.roll,
             "radius_schedule_m": _f(z.radii),
             "speed_loop": gains(z.speed, "input per m/s", "input per m (per (m/s) s)"),
         }
-        if z.tension is not None:
+        if z.tension is not None and z.carriage is not None:  # the dancer-position loop
+            entry["tension_loop"] = gains(z.tension, "m/s per m", "m/s per m s")
+            entry["load_cell_filter_rad_s"] = None if z.tension_filter is None else _f(z.tension_filter)
+            entry["reference_filter_rad_s"] = None if z.reference_filter is None else _f(z.reference_filter)
+        elif z.tension is not None:
             entry["tension_loop"] = gains(z.tension, "m/s per N", "m/s per N s")
             entry["load_cell_filter_rad_s"] = None if z.tension_filter is None else _f(z.tension_filter)
             entry["reference_filter_rad_s"] = None if z.reference_filter is None else _f(z.reference_filter)
@@ -534,16 +532,18 @@ def _rebuild_pi(entry: _Controller, settings: PISettings, line: Line, material: 
         p = f"{path}.pi.loops[{i}]"
         roller = line.rollers[z.roller]
         span = line.spans[z.setpoint_span].name if z.setpoint_span is not None else None
+        held = line.carriages[z.carriage].name if span is None and z.carriage is not None else None
+        outer = line.zone_output(z)
         want = {"zone": z.name, "actuated": sig.motor_input(roller.name),
-                "measured": ([sig.tension(span)] if span else []) + [sig.speed(roller.name)],
+                "measured": ([outer.name] if outer else []) + [sig.speed(roller.name)],
                 "roll": roller.name if roller.is_roll else None}
         for key, value in want.items():
             if getattr(lp, key) != value:
                 raise LineError(f"{p}.{key}",
                                 f"expected {value!r} (zone {z.name!r} of this line), got {getattr(lp, key)!r}")
-        if (lp.tension_loop is None) != (span is None):
-            raise LineError(f"{p}.tension_loop", f"required: zone {z.name!r} has a tension setpoint" if span
-                            else f"zone {z.name!r} has no tension setpoint, so no tension loop")
+        if (lp.tension_loop is None) != (outer is None):
+            raise LineError(f"{p}.tension_loop", f"required: zone {z.name!r} has a tension setpoint or holds a carriage"
+                            if outer else f"zone {z.name!r} has no tension setpoint, so no tension loop")
         n = len(lp.radius_schedule_m)
         if n == 0:
             raise LineError(f"{p}.radius_schedule_m", "must hold at least one radius")
@@ -572,6 +572,7 @@ def _rebuild_pi(entry: _Controller, settings: PISettings, line: Line, material: 
             tension=tuple(PIGains(p_, q) for p_, q in zip(tl.kp, tl.ki)) if tl else None,
             tension_filter=tuple(lp.load_cell_filter_rad_s) if lp.load_cell_filter_rad_s else None,
             reference_filter=tuple(lp.reference_filter_rad_s) if lp.reference_filter_rad_s else None,
+            carriage=held,
         ))
     try:
         return PIController(settings, line, material, tuple(zones))

@@ -162,7 +162,7 @@ class _Run:
     Ts: float
     substeps: int
     n: int
-    tracked: list[str]
+    tracked: list[str]  # the controller's zone references, r_t_<span> or r_x_<carriage>
     meas_kind: np.ndarray  # 0 span tension, 1 roller speed, 2 roll radius
     meas_index: np.ndarray  # the span (tensions), else the state in the plant's layout
     is_t: np.ndarray
@@ -220,6 +220,19 @@ def _stiffest_rate(plant: NonlinearPlant) -> float:
         except (ArpackNoConvergence, ArpackError):
             pass
     return float(np.abs(np.linalg.eigvals(jac)).max())
+
+
+def _zone_references(line: Line, names: tuple[str, ...], tracked: list[str], r_t: np.ndarray) -> np.ndarray:
+    """The controller's zone references (``names`` without ``r_v``) from the tension setpoints of
+    the ``tracked`` spans (columns of ``r_t``): a zone holding its carriage gets the carriage's
+    position setpoint (held constant), shape (n_times, len(names))."""
+    col = {sig.tension_reference(s): k for k, s in enumerate(tracked)}
+    cars = {c.name: c for c in line.carriages}
+    out = np.empty((r_t.shape[0], len(names)))
+    for k, name in enumerate(names):
+        s = sig.signal(name)
+        out[:, k] = r_t[:, col[name]] if s.kind is sig.SignalKind.TENSION_REFERENCE else cars[s.element].position
+    return out
 
 
 def _setup(line: Line, controller: Controller, scenario: Scenario):
@@ -356,9 +369,10 @@ def simulate(
                           else 0.0 for k in (sig.signal(m).kind for m in meas_names)])
     times = np.arange(n) * Ts
     r_t, r_v, d = scenario.tables(times, tuple(tracked), base_t, line.speed, rollers)
+    r_t = _zone_references(line, controller.reference_names[:-1], tracked, r_t)
     noise = (noise_std * np.random.default_rng(scenario.seed).standard_normal((n, len(meas_names)))
              if np.any(noise_std) else np.zeros((0, len(meas_names))))
-    run = _Run(line, plant, Ts, int(substeps), n, tracked, kind, index,
+    run = _Run(line, plant, Ts, int(substeps), n, list(controller.reference_names[:-1]), kind, index,
                np.array([sig.signal(m).kind is sig.SignalKind.TENSION for m in meas_names]),
                math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0,
                np.column_stack([r_t, r_v]), d, noise, 10 * line.speed + 10,
@@ -512,7 +526,7 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
         out[sig.position(c.name)] = X[plant.layout.position(c.name)]
         out[sig.carriage_speed(c.name)] = X[plant.layout.carriage_speed(c.name)]
         out[sig.carriage_force(c.name)] = np.full(last, float(c.preload))
-    out.update({sig.tension_reference(s): r[k] for k, s in enumerate(run.tracked)})
+    out.update({name: r[k] for k, name in enumerate(run.tracked)})  # r_t_<span>, r_x_<carriage>
     out[sig.SPEED_REFERENCE] = r[-1]
     out.update({f"e_{s.name}": ed[j] for j, s in enumerate(line.spans)})
     events, status = _events(run, controller)
@@ -550,7 +564,8 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
 
 def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """``(kind, index)`` of each measurement: kind 0 span tension (index the span), 1 roller speed,
-    2 roll radius (index the state in the plant's layout)."""
+    2 a state read as it is, a roll radius or a carriage position (index the state in the plant's
+    layout)."""
     kind, index = [], []
     for nm in names:
         s = sig.signal(nm)
@@ -560,11 +575,11 @@ def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[n
         elif s.kind is sig.SignalKind.SPEED:
             kind.append(1)
             index.append(plant.layout.speed(s.element))
-        elif s.kind is sig.SignalKind.RADIUS:
-            kind.append(2)
-            index.append(plant.layout.radius(s.element))
+        elif s.kind in (sig.SignalKind.RADIUS, sig.SignalKind.POSITION):
+            kind.append(2)  # a state read as it is: a roll radius, a carriage position
+            index.append(plant.layout.index(s))
         else:
-            raise ValueError(f"{nm!r} is not a measurement (t_<span>, v_<roller>, R_<roll>)")
+            raise ValueError(f"{nm!r} is not a measurement (t_<span>, v_<roller>, R_<roll>, x_<carriage>)")
     return np.array(kind, np.int64), np.array(index, np.int64)
 
 
@@ -594,12 +609,13 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
     col = {s: k for k, s in enumerate(model.states)}
     R = np.array([line.unwind.radius, line.rewind.radius])
     meas = [sig.signal(nm) for nm in names]
-    in_model = [s.kind in (sig.SignalKind.TENSION, sig.SignalKind.SPEED) for s in meas]
+    in_model = [s.kind in (sig.SignalKind.TENSION, sig.SignalKind.SPEED, sig.SignalKind.POSITION) for s in meas]
     pick = [col[nm] if m else None for nm, m in zip(names, in_model)]
     rolls = [r.name for r in line.rolls]
     radius_of = [rolls.index(s.element) if s.kind is sig.SignalKind.RADIUS else 0 for s in meas]
     rng = np.random.default_rng(scenario.seed)
-    noise = np.array([scenario.noise.get(s.kind.value, 0.0) if m else 0.0 for s, m in zip(meas, in_model)])
+    noise = np.array([scenario.noise.get(s.kind.value, 0.0) if m and s.kind is not sig.SignalKind.POSITION else 0.0
+                      for s, m in zip(meas, in_model)])
     is_t = np.array([s.kind is sig.SignalKind.TENSION for s in meas])
     lc_pole = math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0
     y_filt = None
@@ -608,7 +624,8 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
     out.update({sig.speed(r): np.zeros(n) for r in rollers})
     out.update({nm: np.zeros(n) for nm in controller.input_names})
     out.update({sig.radius(r.name): np.full(n, R[k]) for k, r in enumerate(line.rolls)})
-    out.update({sig.tension_reference(s): np.zeros(n) for s in tracked})
+    refs = controller.reference_names[:-1]
+    out.update({name: np.zeros(n) for name in refs})
     out[sig.SPEED_REFERENCE] = np.zeros(n)
     events: list[Event] = []
     slack_now = np.zeros(line.n_spans, bool)
@@ -623,7 +640,7 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
             y_filt = y.copy() if y_filt is None else np.where(is_t, lc_pole * y_filt + (1 - lc_pole) * y, y)
             y = y_filt
         ref_t, ref_v = scenario.references(t, base_t, line.speed)
-        r = np.array([ref_t[s] for s in tracked] + [ref_v])
+        r = np.append(_zone_references(line, refs, tracked, np.array([[ref_t[s] for s in tracked]]))[0], ref_v)
         u = controller.step(y, r, dt=Ts)
         d = scenario.disturbance(t, rollers)
         tens = np.array([xa[col[sig.tension(s.name)]] for s in line.spans])
@@ -637,8 +654,8 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
             out[sig.speed(rname)][k] = xa[col[sig.speed(rname)]]
         for j, nm in enumerate(controller.input_names):
             out[nm][k] = u[j]
-        for s in tracked:
-            out[sig.tension_reference(s)][k] = ref_t[s]
+        for q, name in enumerate(refs):
+            out[name][k] = r[q]
         out[sig.SPEED_REFERENCE][k] = ref_v
         x = dm.Ad @ x + dm.Bd[:, :m] @ (u - u_op) + dm.Bd[:, m:] @ d
     res = SimulationResult(

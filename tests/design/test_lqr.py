@@ -13,12 +13,15 @@ from tensionctl import load_line
 from tensionctl.design import LQRSettings, design_lqr, interconnected_check
 
 DESIGNS = sorted((Path(__file__).resolve().parents[2] / "designs").glob("*.yaml"))
+LQR_LINES = [p for p in DESIGNS if not load_line(p).carriages]
+"""The shipped lines an LQR designs on: it refuses a line with carriages (dancers) by name
+(tests/test_carriage.py::test_lqr_and_mpc_refuse_a_line_with_carriages_by_name)."""
 STRONGLY_COUPLED = {"foil-5span"}
 """Lines whose web couples the zones strongly: on the stiff foil the decentralised continuous
 LQR's slowest mode decays at under half the rate of its blocks' (continuous: -0.62 against -1.33 1/s)."""
 
 
-@pytest.mark.parametrize("path", DESIGNS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", LQR_LINES, ids=lambda p: p.stem)
 @pytest.mark.parametrize("structure", ["decentralised", "centralised"])
 @pytest.mark.parametrize("Ts", [None, 1e-3], ids=["continuous", "1kHz"])
 def test_riccati_and_closed_loop_eigenvalues(path, structure, Ts):

@@ -116,7 +116,8 @@ class _ZoneModel:
         self.A, self.B = Minv @ blk.C, Minv @ blk.B
         self.states = blk.states
         self.iv = blk.states.index(sig.speed(line.rollers[zone.roller].name))
-        self.it = blk.states.index(sig.tension(line.spans[zone.setpoint_span].name)) if zone.setpoint_span is not None else None
+        out = line.zone_output(zone)  # the load-cell tension, or the position of the carriage the zone holds
+        self.it = blk.states.index(out.name) if out is not None else None
 
 
 def _ss(A, B, C, Ts):
@@ -235,7 +236,7 @@ class ZoneLoops:
     roller : str
         The zone's driven roller (its actuator).
     load_cell : str or None
-        Span of the zone's tension measurement (None for the master).
+        Span of the zone's tension measurement (None for the master and a dancer-position zone).
     roll : str or None
         Roll whose radius schedules the gains (unwind / rewind zones), else None.
     radii : ndarray
@@ -243,7 +244,8 @@ class ZoneLoops:
     speed : tuple of PIGains
         Inner speed-loop gains per radius.
     tension : tuple of PIGains or None
-        Outer tension-loop gains per radius (None for the master).
+        Outer-loop gains per radius (None for the master): the tension loop (m/s per N), or on a
+        zone that holds its carriage at a position the dancer-position loop (m/s per m).
     tension_filter : tuple of float or None
         Load-cell filter cut-off per radius, rad/s (None: no filter).
     reference_filter : tuple of float or None
@@ -259,6 +261,19 @@ class ZoneLoops:
     tension: tuple[PIGains, ...] | None
     tension_filter: tuple[float, ...] | None = None
     reference_filter: tuple[float, ...] | None = None
+    carriage: str | None = None
+    """The carriage whose position the outer loop holds (the classical dancer-position loop: the
+    zone's drive trims its speed to keep the dancer at its setpoint while the load sets the
+    tension); None for a tension loop."""
+
+    @property
+    def measured(self) -> str | None:
+        """The outer loop's measurement: ``t_<load_cell>`` or ``x_<carriage>`` (None: the master)."""
+        if self.load_cell is not None:
+            return sig.tension(self.load_cell)
+        if self.carriage is not None:
+            return sig.position(self.carriage)
+        return None
 
 
 @designs
@@ -301,9 +316,10 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
             speed_g.append(g)
             designs.append(LoopDesign(z.name, "speed", float(R) if roll else None, _ss(A, B, C, Ts), g,
                                       None if hand else wv, None if hand else pm))
-            if z.setpoint_span is None:
+            if line.zone_output(z) is None:  # the master: its speed loop only
                 continue
-            what = f"zone {z.name!r} tension loop at R = {R:.4g} m"
+            loop = "tension" if z.setpoint_span is not None else "dancer-position"
+            what = f"zone {z.name!r} {loop} loop at R = {R:.4g} m"
             with numerics(f"{where}: tension loop"), blame(wt_field):
                 if wt_given:
                     wt = wt_given
@@ -329,9 +345,10 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
                 roll=roll,
                 radii=np.asarray(radii, float),
                 speed=tuple(speed_g),
-                tension=tuple(tension_g) if z.setpoint_span is not None else None,
+                tension=tuple(tension_g) if line.zone_output(z) is not None else None,
                 tension_filter=tuple(filters) if (filters and filters[0] is not None) else None,
                 reference_filter=tuple(prefilters) if (prefilters and prefilters[0] is not None) else None,
+                carriage=line.carriages[z.carriage].name if z.setpoint_span is None and z.carriage is not None else None,
             ), settings.gain_scale))
     return PIController(settings, line, material, tuple(zones), tuple(designs))
 
@@ -364,7 +381,7 @@ class PIController(Controller):
         self.designs = designs
         if [z.roller for z in zones] != [line.rollers[i].name for i in line.driven]:
             raise ValueError("PI zones must be given in the line's driven-roller order")
-        self._tz = [k for k, z in enumerate(zones) if z.load_cell is not None]  # tension zones, driven index
+        self._tz = [k for k, z in enumerate(zones) if z.measured is not None]  # outer-loop zones, driven index
         self._ratio = self.ff.speed_ratio[list(line.driven)]
         roll_names = (line.unwind.name, line.rewind.name)
         self._roll_col = [None if z.roll is None else roll_names.index(z.roll) for z in zones]
@@ -374,7 +391,7 @@ class PIController(Controller):
     @property
     def measurement_names(self) -> tuple[str, ...]:
         return (
-            tuple(sig.tension(self.zones[k].load_cell) for k in self._tz)
+            tuple(self.zones[k].measured for k in self._tz)
             + tuple(sig.speed(z.roller) for z in self.zones)
             + (sig.radius(self.line.unwind.name), sig.radius(self.line.rewind.name))
         )
