@@ -162,6 +162,9 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
     work = np.empty((5, nx, B))
     tens = np.empty((ns, B))
     active = np.ones(B, np.bool_)
+    ok = np.ones(B, np.bool_)
+    slack = np.zeros(B, np.bool_)
+    anyhit = np.zeros(B, np.bool_)
     v_line = np.empty(B)
     accel = np.empty(B)
     dvz = np.empty((nd, B))
@@ -183,24 +186,24 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
         out.last[b] = n
     for k in range(n):
         # ---- observe (tensionctl._kernels._observe): stop a run that left the physical range
+        # (element by element with the runs innermost, so that the checks compile to SIMD too)
+        for b in range(B):
+            ok[b] = True
+        for i in range(nx):
+            for b in range(B):
+                ok[b] = ok[b] and math.isfinite(x[i, b])
+        for i in range(nr):
+            for b in range(B):
+                ok[b] = ok[b] and abs(x[i, b]) < run.speed_limit[b]
+        for j in range(ns):
+            for b in range(B):
+                ok[b] = ok[b] and x[nr + j, b] < run.stretch_limit[b]
         alive = 0
         for b in range(B):
-            if active[b]:
-                ok = True
-                for i in range(nx):
-                    if not math.isfinite(x[i, b]):
-                        ok = False
-                for i in range(nr):
-                    if not abs(x[i, b]) < run.speed_limit[b]:
-                        ok = False
-                for j in range(ns):
-                    if not x[nr + j, b] < run.stretch_limit[b]:
-                        ok = False
-                if not ok:
-                    active[b] = False
-                    out.last[b] = k
-                else:
-                    alive += 1
+            if active[b] and not ok[b]:
+                active[b] = False
+                out.last[b] = k
+            alive += 1 if active[b] else 0
         if alive == 0:
             return k
         for m in range(nm):
@@ -224,11 +227,13 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
                     y[m, b] = y_filt[m, b]
         # ---- the record (what zone_metrics reads) and the slack event (_events)
         for b in range(B):
-            if active[b] and out.slack_first[b] < 0:
-                for j in range(ns):
-                    if x[nr + j, b] < 1.0:
-                        out.slack_first[b] = k
-                        break
+            slack[b] = False
+        for j in range(ns):
+            for b in range(B):
+                slack[b] = slack[b] or x[nr + j, b] < 1.0
+        for b in range(B):
+            if active[b] and slack[b] and out.slack_first[b] < 0:
+                out.slack_first[b] = k
         for q in range(nz):
             js = M.span[q]
             for b in range(B):
@@ -329,17 +334,17 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
             for b in range(B):
                 if not (hit[zi, b] and _sign(kit[q, b] * e_t[q, b] * kpv[zi, b]) == push[zi, b]):
                     It[q, b] += dt * kit[q, b] * e_t[q, b]
-        # ---- the inputs' metrics and events
+        # ---- the inputs' record and events
         for b in range(B):
-            if active[b]:
-                anyhit = False
-                for a in range(nd):
-                    if hit[a, b]:
-                        anyhit = True
-                        if out.sat_first[a, b] < 0:
-                            out.sat_first[a, b] = k
-                if anyhit:
-                    out.sat_steps[b] += 1
+            anyhit[b] = False
+        for a in range(nd):
+            for b in range(B):
+                h = active[b] and hit[a, b]
+                anyhit[b] = anyhit[b] or h
+                if h and out.sat_first[a, b] < 0:
+                    out.sat_first[a, b] = k
+        for b in range(B):
+            out.sat_steps[b] += 1 if anyhit[b] else 0
         for a in range(nd):
             for b in range(B):
                 out.rec_u[k, a, b] = u[a, b]
