@@ -29,7 +29,8 @@ from .loops import actuator_loop, disturbance_to_tension
 from .margins import Margins, loop_margins, response
 
 __all__ = ["LoopCurve", "GangCurve", "LawDifference", "StepTrace", "COINCIDE_DB", "step_traces", "step_window",
-           "tension_crossover", "coincident_groups", "gang_groups", "phase_limits", "frequency_grid", "loop_curves", "gang_curves",
+           "tension_crossover", "coincident_groups", "gang_groups", "phase_limits", "frequency_grid", "loop_curves",
+           "gang_curves",
            "law_difference", "disk", "siso_disk_margin", "tension_zones"]
 
 COINCIDE_DB = 0.1

@@ -30,8 +30,9 @@ from .. import signals as sig
 from ..design.base import Controller
 from ..line import Line
 from ..materials import MaterialKind
-from .figures import (COINCIDE_DB, coincident_groups, gang_groups, phase_limits, GangCurve, LawDifference, LoopCurve, disk, gang_curves, law_difference,
-                      loop_curves, siso_disk_margin, step_traces, step_window, tension_crossover, tension_zones)
+from .figures import (COINCIDE_DB, coincident_groups, disk, gang_curves, gang_groups, GangCurve, law_difference,
+                      LawDifference, loop_curves, LoopCurve, phase_limits, siso_disk_margin, step_traces,
+                      step_window, tension_crossover, tension_zones)
 
 __all__ = ["bode_figure", "nyquist_figure", "gang_figure", "step_figure", "envelope_figure", "crossover_phase_margin",
            "worst_disk_loops"]
@@ -118,7 +119,8 @@ def bode_figure(controllers: Sequence[Controller], line: Line, path: str | Path,
             axes[1, col].plot([gm[0]], [gm[2]], "s", color=colour, ms=5, mfc="none", mew=1.3)
         if show_diff:
             for law in others:
-                o = next((x for x in curves if x.controller == c.controller and x.input == c.input and x.law is law), None)
+                o = next((x for x in curves
+                          if x.controller == c.controller and x.input == c.input and x.law is law), None)
                 if o is not None:
                     axes[2, col].semilogx(c.w, o.magnitude_db - c.magnitude_db, color=colour, lw=1.0)
     for col, inp in enumerate(inputs):
@@ -305,7 +307,8 @@ def step_figure(runs: dict[str, tuple[object, object]], line: Line, path: str | 
         for r in range(3):
             axes[r, zi].grid(True, alpha=0.3)
         axes[1, zi].legend(fontsize=7, loc="best")
-    fig.legend(*axes[0, 0].get_legend_handles_labels(), fontsize=8, loc="outside lower center", ncol=min(4, 2 * len(names) + 1))
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), fontsize=8, loc="outside lower center",
+               ncol=min(4, 2 * len(names) + 1))
     fig.suptitle(f"{line.name}: setpoint step, nonlinear plant against linear model ({t0:.2f}-{t1:.2f} s)", fontsize=11)
     path = Path(path)
     fig.savefig(path, dpi=100)

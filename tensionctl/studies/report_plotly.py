@@ -79,9 +79,11 @@ def bode_plotly(curves: Sequence[LoopCurve], own: MaterialKind) -> go.Figure:
         if c.dt and c.w[-1] < 0.99 * max(x.w[-1] for x in curves):
             fig.add_vline(x=math.pi / c.dt, line=dict(color=colour, dash="dash", width=1), row=1, col=col)
         if show_diff:
-            o = next((x for x in curves if x.controller == c.controller and x.input == c.input and x.law is not own), None)
+            o = next((x for x in curves
+                      if x.controller == c.controller and x.input == c.input and x.law is not own), None)
             if o is not None:
-                fig.add_trace(go.Scatter(x=_f32(c.w), y=_f32(o.magnitude_db - c.magnitude_db), name=name, legendgroup=name,
+                fig.add_trace(go.Scatter(x=_f32(c.w), y=_f32(o.magnitude_db - c.magnitude_db), name=name,
+                                         legendgroup=name,
                                          showlegend=False, line=dict(color=colour, width=1),
                                          hovertemplate="%{x:.4g} rad/s: %{y:.3f} dB"), 3, col)
     for col in range(1, len(inputs) + 1):
@@ -122,8 +124,9 @@ def nyquist_plotly(curves: Sequence[LoopCurve], own: MaterialKind) -> go.Figure:
                                      line=dict(color="rgba(214,39,40,0.4)", width=1), fillcolor="rgba(214,39,40,0.15)",
                                      name="disk kept out by the disk margin", showlegend=col == 1, hoverinfo="skip"),
                           1, col)
-        fig.add_trace(go.Scatter(x=_f32(c.L.real), y=_f32(c.L.imag), mode="lines", line=dict(color=colour), name=c.controller,
-                                 customdata=_f32(c.w), hovertemplate="%{customdata:.4g} rad/s: %{x:.3f} %{y:+.3f}j"), 1, col)
+        fig.add_trace(go.Scatter(x=_f32(c.L.real), y=_f32(c.L.imag), mode="lines", line=dict(color=colour),
+                                 name=c.controller, customdata=_f32(c.w),
+                                 hovertemplate="%{customdata:.4g} rad/s: %{x:.3f} %{y:+.3f}j"), 1, col)
         fig.add_trace(go.Scatter(x=[-1], y=[0], mode="markers", marker=dict(symbol="x", size=11, color="black"),
                                  name="-1", showlegend=col == 1), 1, col)
         fig.update_xaxes(range=[-3, 1.5], title_text="Re L", row=1, col=col)
@@ -172,7 +175,8 @@ def step_plotly(traces: Sequence[StepTrace], window: tuple[float, float]) -> go.
             fig.add_trace(go.Scatter(x=tt, y=_f32(tr.linear[keep]), name=f"{tr.controller} linear model",
                                      legendgroup=tr.controller, showlegend=first,
                                      line=dict(color=colour, dash="dash", width=1)), 1, col)
-            fig.add_trace(go.Scatter(x=tt, y=_f32(tr.residual[keep]), name=f"{tr.controller}: max {tr.max_residual:.2g} N",
+            fig.add_trace(go.Scatter(x=tt, y=_f32(tr.residual[keep]),
+                                     name=f"{tr.controller}: max {tr.max_residual:.2g} N",
                                      legendgroup=tr.controller, showlegend=False, line=dict(color=colour, width=1)),
                           2, col)
         fig.add_trace(go.Scatter(x=tt, y=_f32(tr.input[keep]), name=tr.controller, legendgroup=tr.controller,
@@ -184,7 +188,8 @@ def step_plotly(traces: Sequence[StepTrace], window: tuple[float, float]) -> go.
         col = zones.index(z) + 1
         tr = next(t for t in traces if t.zone == z)
         keep = (tr.time >= t0) & (tr.time <= t1)
-        fig.add_trace(go.Scatter(x=_f32(tr.time[keep]), y=_f32(tr.setpoint[keep]), name="setpoint", legendgroup="setpoint",
+        fig.add_trace(go.Scatter(x=_f32(tr.time[keep]), y=_f32(tr.setpoint[keep]), name="setpoint",
+                                 legendgroup="setpoint",
                                  showlegend=col == 1, line=dict(color="black", dash="dot", width=1)), 1, col)
         fig.update_xaxes(title_text="time (s)", row=3, col=col)
     fig.update_yaxes(title_text="tension (N)", row=1, col=1)

@@ -56,7 +56,8 @@ def test_marks_agree_with_the_check_path(film) -> None:
     for ctrl in controllers:
         rep = loop_report(ctrl, line)
         for a in rep.actuators:
-            c = next(x for x in curves if x.controller == ctrl.name and x.input == a.input and x.law is line.web.material)
+            c = next(x for x in curves
+                     if x.controller == ctrl.name and x.input == a.input and x.law is line.web.material)
             assert c.margins.phase_margin_deg == pytest.approx(a.margins.phase_margin_deg, abs=1e-6)
             assert c.margins.gain_margin_db == pytest.approx(a.margins.gain_margin_db, abs=1e-6)
             # the sampled disk margin of the Nyquist figure against the check's (its grid is coarser)
@@ -74,7 +75,8 @@ def test_nyquist_curve_touches_its_disk(film) -> None:
         assert dist.min() >= radius * (1 - 1e-9)  # outside the disk everywhere
         assert dist[k] == pytest.approx(radius, rel=1e-9)  # and on its edge at the worst frequency
         lo, hi = centre - radius, centre + radius  # the real-axis ends: the disk margin's gain range
-        assert lo == pytest.approx(-(1 + alpha / 2) / (1 - alpha / 2)) and hi == pytest.approx(-(1 - alpha / 2) / (1 + alpha / 2))
+        assert lo == pytest.approx(-(1 + alpha / 2) / (1 - alpha / 2))
+        assert hi == pytest.approx(-(1 - alpha / 2) / (1 + alpha / 2))
 
 
 def test_law_difference_and_coincident_controllers(film) -> None:
@@ -83,7 +85,8 @@ def test_law_difference_and_coincident_controllers(film) -> None:
     for name in diffs:
         gaps = []
         for inp in ("u_unwind", "u_lead", "u_rewind"):
-            neo = next(c for c in curves if c.controller == name and c.input == inp and c.law is MaterialKind.NEO_HOOKEAN)
+            neo = next(c for c in curves
+                       if c.controller == name and c.input == inp and c.law is MaterialKind.NEO_HOOKEAN)
             hk = next(c for c in curves if c.controller == name and c.input == inp and c.law is MaterialKind.HOOKEAN)
             gaps.append(np.max(np.abs(20 * np.log10(np.abs(response(hk._sys, hk.w)))
                                       - 20 * np.log10(np.abs(response(neo._sys, neo.w))))))
@@ -118,5 +121,6 @@ def test_step_window() -> None:
 def test_tension_crossover_is_the_slowest_tension_loop(film) -> None:
     line, _, curves = film
     wc = tension_crossover(curves, line)
-    tension = [c.margins.crossover for c in curves if c.input in ("u_unwind", "u_rewind") and c.law is line.web.material]
+    tension = [c.margins.crossover for c in curves
+               if c.input in ("u_unwind", "u_rewind") and c.law is line.web.material]
     assert wc == min(tension)

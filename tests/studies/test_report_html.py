@@ -97,7 +97,8 @@ def test_summary_rows_are_the_checks_and_the_step_runs(quick_report) -> None:
         assert r[SUMMARY_HEADERS.index("verdict")] == ("pass" if all(c["passed"] for c in mine) else r[-1])
         law = next(s.material for s in design.controllers if s.name == r[0]) or design.line.web.material
         assert r[SUMMARY_HEADERS.index("design law")] == law.value
-        assert re.fullmatch(r"[\d.e+-]+ of [\d.e+-]+ u_\w+ \(\d+ %\)", r[SUMMARY_HEADERS.index("peak input of limit (step)")])
+        peak = r[SUMMARY_HEADERS.index("peak input of limit (step)")]
+        assert re.fullmatch(r"[\d.e+-]+ of [\d.e+-]+ u_\w+ \(\d+ %\)", peak)
     acts = [k for k in _parse(quick_report / "index.html").tables if k not in ("summary-table",)]
     assert len(acts) == len(design.controllers)
 

@@ -30,7 +30,8 @@ def test_changes_groups_a_ramp_and_finds_a_step() -> None:
     cs = changes(r)
     assert len(cs) == 2
     assert cs[0].first == cs[0].last == 50 and cs[0].size == pytest.approx(1.0)
-    assert t[cs[1].first] == pytest.approx(1.51) and t[cs[1].last] == pytest.approx(2.0) and cs[1].size == pytest.approx(2.0)
+    assert t[cs[1].first] == pytest.approx(1.51) and t[cs[1].last] == pytest.approx(2.0)
+    assert cs[1].size == pytest.approx(2.0)
 
 
 def test_first_order_step_settles_at_tau_ln_50() -> None:
