@@ -347,19 +347,24 @@ def draw_run(run: RunData, start: float | None = None, end: float | None = None)
         ax = ax_of["torque"]
         info = run.meta.get("inputs") if isinstance(run.meta.get("inputs"), dict) else {}
         as_torque = all(isinstance(info.get(n), dict) and "torque_gain" in info[n] for n in inputs)
-        peak = 0.0
+        gains = {n: float(info[n]["torque_gain"]) if as_torque else 1.0 for n in inputs}
+        # the axis spans 3x the peak torque: a limit beyond it is named in the legend, not drawn
+        peak = max((float(np.nanmax(np.abs(gains[n] * run.signals[n]))) for n in inputs), default=0.0)
+        top = 3 * peak if peak > 0 else math.inf
         for name in inputs:
             colour = roller_colour[sig.signal(name).element]
-            gain = float(info[name]["torque_gain"]) if as_torque else 1.0
-            y = gain * run.signals[name]
-            peak = max(peak, float(np.nanmax(np.abs(y))) if y.size else 0.0)
+            gain = gains[name]
             roller = sig.signal(name).element
-            ax.plot(t, y, color=colour, lw=1.1, label=f"{roller}" if as_torque else name)
+            ax.plot(t, gain * run.signals[name], color=colour, lw=1.1, label=f"{roller}" if as_torque else name)
             lim = info.get(name, {}).get("limit") if isinstance(info.get(name), dict) else None
             if isinstance(lim, (int, float)) and math.isfinite(lim):
-                for sgn in (1, -1):
-                    ax.axhline(sgn * gain * lim, color=colour, ls=":", lw=1.0,
-                               label=f"{roller} limit ±{gain * lim:.3g}" if sgn > 0 else None)
+                if gain * lim <= top:
+                    for sgn in (1, -1):
+                        ax.axhline(sgn * gain * lim, color=colour, ls=":", lw=1.0,
+                                   label=f"{roller} limit ±{gain * lim:.3g}" if sgn > 0 else None)
+                else:
+                    ax.plot([], [], color=colour, ls=":", lw=1.0,
+                            label=f"{roller} limit ±{gain * lim:.3g} (off the axis: {gain * lim / peak:.1f}x the peak)")
         if as_torque:
             ax.set_ylabel("roller torque (N m)")
             ax.set_title("motor torques (torque_gain × input) and their limits (dotted)", fontsize=9, loc="left")
@@ -368,7 +373,7 @@ def draw_run(run: RunData, start: float | None = None, end: float | None = None)
             ax.set_title("motor inputs (the run's metadata has no torque gains or limits)", fontsize=9, loc="left")
         if peak > 0:  # keep the traces readable when the limits are far away
             lo, hi = ax.get_ylim()
-            ax.set_ylim(max(lo, -3 * peak), min(hi, 3 * peak))
+            ax.set_ylim(max(lo, -top), min(hi, top))
 
     if "radius" in ax_of:
         ax = ax_of["radius"]

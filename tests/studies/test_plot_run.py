@@ -4,6 +4,7 @@ studies: tests/studies/test_progress_hooks.py."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -92,6 +93,13 @@ def test_figure_draws_limits_bands_and_requirements_where_they_are(run):
     settle = [ln for ln in ax.get_lines() if ln.get_label() == "s1: settle by 0.3 s"]
     assert settle and float(settle[0].get_xdata()[0]) == pytest.approx(0.3)
     assert not any("s3:" in h.get_label() for h in ax.collections)  # s3 took no step: no band
+    # a limit beyond 3x the peak torque is named in the legend with its ratio, not drawn
+    far = {k: dict(v) for k, v in data.meta["inputs"].items()}
+    far["u_lead"]["limit"] = 1e3
+    ax = _axes(draw_run(dataclasses.replace(data, meta={**data.meta, "inputs": far})))["roller torque (N m)"]
+    labels = [ln.get_label() for ln in ax.get_lines()]
+    assert any(lb.startswith("lead limit ±1e+03 (off the axis: ") for lb in labels), labels
+    assert not any(np.allclose(ln.get_ydata(), 1e3) for ln in ax.get_lines() if len(ln.get_ydata()))
 
 
 def test_a_window_keeps_the_step_found_on_the_whole_run(run):
