@@ -42,7 +42,7 @@ from ..design.settings import Design, design_from_mapping
 from ..errors import LineError, LineFileError
 from ..line import Line
 from ..linefile import read_yaml
-from ..verify.batch import RunSummary, Status, batch_unsupported, run_batched, run_one
+from ..verify.batch import RunSummary, Status, batch_unsupported, run_batched, run_one, with_noise
 from ..verify.requirements import Requirements, requirements_from
 from ..verify.scenarios import Scenario, find_scenario
 from ..verify.uncertainty import (Parameter, SamplingMethod, UncertaintySettings, apply_point, draw_sample, parameters,
@@ -234,7 +234,7 @@ def run_chunk(setup: SweepSetup, first: int, values: np.ndarray) -> list[dict[st
         if batched:
             sums = run_batched(good, setup.controller, sc, setup.sample_time, [noise[k] for k in valid])
         else:
-            sums = [run_one(ln, setup.controller, sc if noise[k] is None else _noisy(sc, noise[k]), setup.sample_time)
+            sums = [run_one(ln, setup.controller, sc if noise[k] is None else with_noise(sc, noise[k]), setup.sample_time)
                     for k, ln in zip(valid, good)]
         for k, s in zip(valid, sums):
             _row_runs(setup, rows[k], sc, s)
@@ -248,10 +248,6 @@ def run_chunk(setup: SweepSetup, first: int, values: np.ndarray) -> list[dict[st
             row.update(_margins(setup, lines[k]))
     cols = setup.columns
     return [{c: row.get(c, math.nan) for c in cols} for row in rows]
-
-
-def _noisy(sc: Scenario, sd: float) -> Scenario:
-    return Scenario(**{**sc.__dict__, "noise": {**dict(sc.noise), "t": float(sd)}})
 
 
 def _margins(setup: SweepSetup, line: Line | None) -> dict[str, Any]:

@@ -39,7 +39,7 @@ from .scenarios import Scenario
 from .simulate import _measurement_index, plan_run, simulate
 
 __all__ = ["DROPPED", "Status", "RunSummary", "batch_unsupported", "BatchUnsupported", "run_one", "run_batched",
-           "summary_of"]
+           "summary_of", "with_noise"]
 
 DROPPED = ("elastodynamic_ratio",)
 """:func:`~tensionctl.verify.result.zone_metrics`' metrics a run's summary leaves out (the
@@ -171,12 +171,13 @@ def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
             out[i] = summary
     for i, s in enumerate(out):
         if s is None:  # diverged (or too short to judge): the one-run path's metrics up to the stop
-            sc = scenario if noise[i] is None else _with_noise(scenario, noise[i])
+            sc = scenario if noise[i] is None else with_noise(scenario, noise[i])
             out[i] = run_one(lines[i], controller, sc, Ts)
     return out  # type: ignore[return-value]
 
 
-def _with_noise(scenario: Scenario, sd: float) -> Scenario:
+def with_noise(scenario: Scenario, sd: float) -> Scenario:
+    """``scenario`` with the load cells' noise sd ``sd`` (N) instead of its own."""
     return Scenario(**{**scenario.__dict__, "noise": {**dict(scenario.noise), "t": float(sd)}})
 
 

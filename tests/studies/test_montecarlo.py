@@ -1,5 +1,6 @@
 """The Monte Carlo sweep (tensionctl.studies.montecarlo): the table does not depend on the
-workers or the chunks (Dask local clusters of 1 and 2 workers, and this process), an
+workers or the chunks (a local cluster of 1 worker, an existing cluster of 2 reached by its
+scheduler's address, and this process), an
 interrupted sweep resumes from its chunks to the same table, a folder of another sweep is
 refused, and the summary's yield, worst points and rank correlations are what the table says
 (recounted here from the rows, the correlations from ranks by hand)."""
@@ -55,9 +56,14 @@ def _equal_tables(a: dict, b: dict) -> None:
 
 
 def test_the_table_does_not_depend_on_workers_or_chunks(design_file: Path, in_process, tmp_path: Path):
+    import logging
+
+    from dask.distributed import LocalCluster
+
     sd = load_sweep_design(design_file)
-    one = run_sweep(sd, "pi", tmp_path / "one", workers=1, summary=False, **KW)
-    two = run_sweep(sd, "pi", tmp_path / "two", workers=2, summary=False, **KW)
+    one = run_sweep(sd, "pi", tmp_path / "one", workers=1, summary=False, **KW)  # a local cluster of its own
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None, silence_logs=logging.ERROR) as c:
+        two = run_sweep(sd, "pi", tmp_path / "two", scheduler=c.scheduler_address, summary=False, **KW)  # existing
     assert (one.workers, two.workers) == (1, 2)
     _equal_tables(one.table, two.table)
     _equal_tables(one.table, in_process.table)
@@ -88,6 +94,15 @@ def test_an_interrupted_sweep_resumes_from_its_chunks(design_file: Path, in_proc
     assert (again.chunks_run, again.chunks_reused) == (0, 3)
     with pytest.raises(SweepFolderError, match=r"holds another sweep \(seed differ\)"):
         run_sweep(load_sweep_design(design_file), "pi", folder, workers=0, **{**KW, "seed": 4})
+
+
+def test_an_unreachable_scheduler_is_one_error(design_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    import tensionctl.studies.montecarlo as mc
+
+    monkeypatch.setattr(mc, "SCHEDULER_TIMEOUT", "1s")
+    with pytest.raises(mc.SweepError, match=r"cannot reach the Dask scheduler at 'tcp://127.0.0.1:1'"):
+        run_sweep(load_sweep_design(design_file), "pi", tmp_path / "x", scheduler="tcp://127.0.0.1:1",
+                  **{**KW, "samples": 2})
 
 
 def _ranks(x: np.ndarray) -> np.ndarray:
