@@ -231,9 +231,8 @@ def _parameter(name: str, key: str, nominal: float, spread: Spread, path: str,
         sd = half if normal else math.nan
         reach = NORMAL_TRUNCATION * half if normal else half
         low, high = nominal - reach, nominal + reach
-    lowest = 0.0 if key in _POSITIVE else (0.0 if key in ("friction", "wound_tension", "load_cell_noise") else -math.inf)
-    strict = key in _POSITIVE
-    if (low <= lowest) if strict else (low < lowest):
+    strict = key in _POSITIVE  # else a quantity that may be 0 (friction, wound tension, noise) but not below
+    if (low <= 0.0) if strict else (low < 0.0):
         what = "above 0" if strict else "at least 0"
         raise LineError(path, f"reaches {low:.6g} {_UNITS.get(key, '')}".rstrip() + f"; {key} must stay {what}"
                         + (" (a normal spread is truncated at ±3 sd)" if normal else ""))
