@@ -304,6 +304,7 @@ def _manifest(sd: SweepDesign, setup: SweepSetup, unc: UncertaintySettings, samp
             "margins": setup.margins, "sample_time": setup.sample_time,
             "parameters": [{"name": p.name, "nominal": p.nominal, "distribution": p.distribution.value,
                             "low": p.low, "high": p.high, "sd": p.sd, "unit": p.unit} for p in setup.params],
+            "columns": setup.columns,  # a resume must write the same table (the metrics can change between versions)
             "tensionctl": __version__}
 
 
