@@ -121,6 +121,14 @@ def _settings_text(settings: dict[str, Any]) -> str:
     for k, v in settings.items():
         if isinstance(v, dict) and len(v) > 4:
             parts.append(f"{k} {{{len(v)} entries: see --format json}}")
+        elif isinstance(v, list) and v and all(isinstance(x, list) for x in v):  # a matrix: its shape
+            parts.append(f"{k} {len(v)}x{len(v[0])}")
+        elif isinstance(v, list) and all(isinstance(x, str) for x in v):
+            parts.append(f"{k} [{', '.join(v)}]")
+        elif isinstance(v, list) and len(v) > 4:
+            parts.append(f"{k} [{len(v)} entries: see --format json]")
+        elif v is None:
+            parts.append(f"{k} null")
         elif isinstance(v, dict):
             inner = ", ".join(f"{a}: {b}" for a, b in v.items())
             parts.append(f"{k} {{{inner}}}")

@@ -180,6 +180,17 @@ def test_show_lists_the_file(tmp_path):
     for word in ("zones", "controllers", "requirements (from the file)", "scenarios", "noisy-step",
                  "input_rate_weight 1.0"):
         assert word in stdout_of(text), word
+    raw["controllers"].append({"name": "ss", "method": "statespace", "sample_time": 0.001, "dt": None,
+                               "states": ["I_s1"], "inputs": ["t_s1", "r_t_s1", "r_t_s3", "r_v"],
+                               "outputs": ["u_unwind", "u_lead", "u_rewind"], "A": [[0.0]],
+                               "B": [[-1.0, 1.0, 0.0, 0.0]], "C": [[-0.07], [0.0], [0.0]], "D": [[0.0] * 4] * 3})
+    with_ss = tmp_path / "with-ss.yaml"  # matrices as their shapes, signal names spelled out
+    with_ss.write_text(yaml.safe_dump(raw))
+    out = cli_runner().invoke(cli, ["show", str(with_ss)])
+    assert out.exit_code == 0, stderr_of(out)
+    assert "A 1x1; B 1x4; C 3x1; D 3x4" in stdout_of(out) and "inputs [t_s1, r_t_s1, r_t_s3, r_v]" in \
+        stdout_of(out), stdout_of(out)
+    raw["controllers"].pop()
     line_only = tmp_path / "line.yaml"  # a line file: zones, no controllers, default requirements
     line_only.write_text(yaml.safe_dump({"line": raw["line"]}))
     out = cli_runner().invoke(cli, ["show", str(line_only)])
