@@ -166,3 +166,17 @@ def test_the_command_line(design_file: Path, tmp_path: Path):
     assert np.all(np.isfinite(t["margins.phase_margin_deg"])) and set(t["margins.stable"]) == {1.0}
     other = cli_runner().invoke(cli, [*args[:-3], "--seed", "2", "-o", str(out)])
     assert other.exit_code == 2 and "holds another sweep (seed differ)" in stderr_of(other)
+
+
+def test_one_run_at_a_time_gives_the_batched_table(design_file: Path, in_process, tmp_path: Path):
+    one = run_sweep(load_sweep_design(design_file), "pi", tmp_path / "one-at-a-time", workers=0, engine="one",
+                    summary=False, **KW)
+    assert set(one.table["setpoint-step.engine"]) == {"compiled"}
+    for c, x in in_process.table.items():
+        if c == "setpoint-step.engine" or c not in one.table:
+            continue
+        y = one.table[c]
+        if np.asarray(x).dtype.kind == "f":
+            np.testing.assert_allclose(y, x, rtol=1e-12, atol=0, equal_nan=True, err_msg=c)
+        else:
+            assert list(x) == list(y), c
