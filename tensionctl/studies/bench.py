@@ -570,9 +570,10 @@ def bench_monte_carlo(batch: int, single: int, dask_samples: int, chunk: int, du
     one_rate = single / t_one
     timings: dict[str, float] = {}
     t_batch, out = _timed(lambda: run_batched(lines[:batch], ctrl, sc, 1e-3, timings=timings))
+    kernel_time = timings["kernel"]
     if not all(o.engine == "batched" for o in out):
         raise RuntimeError("the benchmark's lines should all run on the batched kernel")
-    batch_rate, kernel_rate = batch / t_batch, batch / timings["kernel"]
+    batch_rate, kernel_rate = batch / t_batch, batch / kernel_time
     res = simulate(lines[0], ctrl, sc, sample_time=1e-3)
     iae_gap = max(abs(out[0].metrics[z]["iae"] - m["iae"]) / abs(m["iae"]) for z, m in res.metrics.items())
     # the same chunks directly, and as Dask tasks on 1 and 2 local workers
@@ -580,7 +581,7 @@ def bench_monte_carlo(batch: int, single: int, dask_samples: int, chunk: int, du
     setup = SweepSetup(line, ctrl, (sc,), params, 1e-3, False, Engine.AUTO, tuple(summary.metrics),
                        tuple(next(iter(summary.metrics.values()))))
     cuts = [(a, min(a + chunk, dask_samples)) for a in range(0, dask_samples, chunk)]
-    t_direct, _ = _timed(lambda: [run_chunk(setup, a, values[a:b]) for a, b in cuts])
+    t_direct, _ = _timed(lambda: [run_chunk(setup, a, values[a:b]) for a, b in cuts], repeat=2)
     dask_rates, startup = {}, {}
     from dask.distributed import Client, LocalCluster
 
@@ -596,7 +597,7 @@ def bench_monte_carlo(batch: int, single: int, dask_samples: int, chunk: int, du
                 futs = [client.submit(run_chunk, shared, a, values[a:b], pure=False) for a, b in cuts]
                 return client.gather(futs)
 
-            t, _ = _timed(job)
+            t, _ = _timed(job, repeat=2)  # best of two: the least disturbed by the machine's other work
             dask_rates[workers] = dask_samples / t
     direct_rate = dask_samples / t_direct
     load = os.getloadavg()[0]
