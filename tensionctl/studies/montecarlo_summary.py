@@ -171,6 +171,23 @@ def _quantiles(col: np.ndarray) -> dict[str, float]:
             "max": float(q[4])}
 
 
+def _judged(req: dict[str, Any]) -> str:
+    """What a point was held to, in words."""
+    parts = ["every scenario ran to its end without a slack span or divergence"]
+    step = req.get("step")
+    if step:
+        if step.get("overshoot_pct") is not None:
+            parts.append(f"overshoot <= {step['overshoot_pct']:g} %")
+        if step.get("settling_time") is not None:
+            parts.append(f"settling <= {step['settling_time']:g} s (of each scenario's last setpoint change)")
+    if "gain_margin_db" in req:
+        parts.append(f"stable with GM >= {req['gain_margin_db']:g} dB, PM >= {req['phase_margin_deg']:g} deg, "
+                     f"disk margin >= {req['disk_margin']:g}")
+    else:
+        parts.append("no margins (run with --margins to hold the points to the margin requirements)")
+    return "; ".join(parts) + "."
+
+
 def _markdown(s: dict[str, Any], params: list[str], metrics: list[str]) -> str:
     sw = s["sweep"]
     lines = [f"# Monte Carlo sweep: {sw['controller']} on {Path(str(sw['design'])).name}", "",
@@ -179,6 +196,7 @@ def _markdown(s: dict[str, Any], params: list[str], metrics: list[str]) -> str:
              f"({s['chunks_run']} chunks run, {s['chunks_reused']} reused).", "",
              f"**Yield: {100 * s['yield']:.1f} %** meet the requirements ({s['meets_requirements']} of {s['samples']}; "
              f"95 % interval {100 * s['yield_95ci'][0]:.1f}-{100 * s['yield_95ci'][1]:.1f} %).", "",
+             "Judged: " + _judged(s["requirements"]), "",
              "| outcome | points |", "| --- | ---: |"]
     lines += [f"| {k} | {v} |" for k, v in s["status"].items()]
     if s["failures"]:
