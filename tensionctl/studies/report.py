@@ -41,7 +41,7 @@ from .robustness import default_forms, form_matrix
 from ..verify.simulate import simulate, simulate_linear
 from .sweep import DEFAULT_STRAINS, strain_sweep, sweep_figure
 from .tune import controller_for
-from ..verify.metrics import DEFINITIONS
+from ..verify.metrics import DEFINITIONS, overshoot_words
 from .report_html import Figure, summary_rows, words, write_html
 from .report_plotly import bode_plotly, gang_plotly, nyquist_plotly, step_plotly
 
@@ -58,10 +58,7 @@ def _settle(x: float) -> str:
 
 def _overshoot(m: dict) -> str:
     """The overshoot cell: "not reached" when the response never came within the settling band."""
-    peak = m.get("step_peak_pct", math.nan)
-    if math.isfinite(peak) and peak < 98.0:
-        return f"not reached (peak {peak:.3g} % of the step)"
-    return words(m["overshoot_pct"])
+    return overshoot_words(m["overshoot_pct"], m.get("step_peak_pct", math.nan))
 
 
 def _md_table(headers, rows) -> str:
@@ -301,7 +298,9 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
            _md_table(["strain", "controller", "designed on", "stable", "GM dB", "PM deg", "disk", "overshoot %",
                       "settle s", "IAE N s"],
                      [[p.strain, p.controller, p.design_material, "yes" if p.stable else "NO", p.gain_margin_db,
-                       p.phase_margin_deg, p.disk_margin, p.overshoot_pct, p.settling_time, p.iae] for p in pts]), ""]
+                       p.phase_margin_deg, p.disk_margin,
+                       _overshoot({"overshoot_pct": p.overshoot_pct, "step_peak_pct": p.step_peak_pct}),
+                       _settle(p.settling_time), p.iae] for p in pts]), ""]
     md += ["## What the metrics mean", ""] + [f"- {text}" for text in DEFINITIONS.values()] + [""]
     index = out / "index.md"
     index.write_text("\n".join(md) + "\n")

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 import plotly.io as pio
 from plotly.offline import get_plotlyjs
 
-from ..verify.metrics import DEFINITIONS, SETTLING_BAND, words
+from ..verify.metrics import DEFINITIONS, overshoot_words, words
 
 __all__ = ["SummaryRow", "Figure", "summary_rows", "write_html", "words", "PLOTLY_JS"]
 
@@ -100,9 +100,7 @@ class SummaryRow:
 
     @property
     def overshoot_words(self) -> str:
-        if math.isfinite(self.step_peak_pct) and self.step_peak_pct < 100 * (1 - SETTLING_BAND):
-            return f"not reached (peak {self.step_peak_pct:.3g} % of the step)"
-        return words(self.overshoot_pct, digits=3)
+        return overshoot_words(self.overshoot_pct, self.step_peak_pct)
 
     def cells(self) -> list[str]:
         share = f" ({100 * self.peak_input / self.limit:.0f} %)" if self.limit > 0 else ""

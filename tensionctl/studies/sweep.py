@@ -55,6 +55,15 @@ class SweepPoint:
     settling_time: float = math.nan
     iae: float = math.nan
     error: str | None = None
+    step_peak_pct: float = math.nan
+    """The smallest over the zones of the step's peak in per cent of the step: below 98 the
+    tension never came within the 2 % band of its new setpoint (its overshoot of 0 means "not
+    reached", not "no overshoot")."""
+
+    @property
+    def reached(self) -> bool:
+        """Every zone's tension came within the settling band of its new setpoint (nan peak: no step run)."""
+        return not self.step_peak_pct < 98.0
 
 
 def strain_sweep(line: Line, settings: Sequence[ControllerSettings], strains: Sequence[float] = DEFAULT_STRAINS,
@@ -110,7 +119,8 @@ def strain_sweep(line: Line, settings: Sequence[ControllerSettings], strains: Se
                             ms = list(res.metrics.values())
                             step = {"overshoot_pct": max(m["overshoot_pct"] for m in ms),
                                     "settling_time": max(m["settling_time"] for m in ms),
-                                    "iae": sum(m["iae"] for m in ms)}
+                                    "iae": sum(m["iae"] for m in ms),
+                                    "step_peak_pct": min(m["step_peak_pct"] for m in ms)}
                     out.append(SweepPoint(strain, s.name, law.value, rep.stable, rep.gain_margin_db,
                                           rep.phase_margin_deg, rep.disk_margin, **step))
                 except DesignError as exc:
@@ -129,24 +139,34 @@ def sweep_figure(points: Sequence[SweepPoint], path: str | Path, title: str = ""
     fig, grid = new_figure(1, 3, (17, 4.4))
     axes = grid[0]
     names = sorted({p.controller for p in points})
+    flagged = False
     for ci, name in enumerate(names):
-        for law, style in (("hookean", "--"), ("neo-hookean", "-")):
+        for law, style, fill in (("hookean", "--", "none"), ("neo-hookean", "-", None)):
             pts = sorted((p for p in points if p.controller == name and p.design_material == law), key=lambda p: p.strain)
             x = np.array([p.strain for p in pts])
             pm = np.array([p.phase_margin_deg if p.stable else np.nan for p in pts])
             dm = np.array([p.disk_margin if p.stable else np.nan for p in pts])
             label = f"{name}, designed on {'κ̄* (Hookean)' if law == 'hookean' else 'κ̄ (Neo-Hookean)'}"
             ov = np.array([p.overshoot_pct if p.stable else np.nan for p in pts])
-            axes[0].semilogx(x, pm, style, marker="o", color=f"C{ci}", label=label)
-            axes[1].semilogx(x, dm, style, marker="o", color=f"C{ci}", label=label)
-            axes[2].semilogx(x, ov, style, marker="o", color=f"C{ci}", label=label)
+            kw = dict(marker="o", color=f"C{ci}", mfc=fill or f"C{ci}", label=label)
+            axes[0].semilogx(x, pm, style, **kw)
+            axes[1].semilogx(x, dm, style, **kw)
+            axes[2].semilogx(x, ov, style, **kw)
+            missed = [p for p in pts if p.stable and not p.reached]  # an overshoot that is no clean step
+            if missed:
+                axes[2].plot([p.strain for p in missed], [p.overshoot_pct for p in missed], "x", color="red", ms=10,
+                             mew=2, label="a zone never came within 2 % of its new setpoint" if not flagged else None)
+                flagged = True
     axes[0].set_ylabel("smallest loop-at-a-time phase margin (deg)")
     axes[1].set_ylabel("MIMO disk margin (-)")
     axes[2].set_ylabel("overshoot of a +5 % setpoint step, nonlinear plant (%)")
     for ax in axes:
         ax.set_xlabel("operating strain of the largest setpoint (-)")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=8)
+    axes[0].legend(fontsize=8, handlelength=4)  # long enough to tell dashed (Hookean design) from solid
+    if flagged:
+        axes[2].legend(*[[h for h, lb in zip(*axes[2].get_legend_handles_labels()) if lb.startswith("a zone")],
+                         ["a zone never came within 2 % of its new setpoint"]], fontsize=8, loc="upper left")
     fig.suptitle(title or "Margins on the Neo-Hookean plant against strain (missing points: unstable)")
     path = Path(path)
     fig.savefig(path, dpi=100)

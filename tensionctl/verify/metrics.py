@@ -17,7 +17,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 __all__ = ["Change", "StepMetrics", "DEFINITIONS", "SETTLING_BAND", "changes", "window_end", "step_metrics",
-           "deviation_pct", "words"]
+           "deviation_pct", "words", "overshoot_words"]
 
 SETTLING_BAND = 0.02
 """Settling band: a fraction of the step size (2 %)."""
@@ -173,3 +173,16 @@ def words(x: float, kind: str = "number", digits: int = 4) -> str:
             return {"margin": "unbounded (no crossing)", "settling": "not settled"}.get(kind, "unbounded")
         return f"{x:.{digits}g}"
     return str(x)
+
+
+def overshoot_words(overshoot_pct: float, peak_pct: float, band: float = SETTLING_BAND) -> str:
+    """The overshoot as the report writes it: with "not reached" when the step's peak (``peak_pct``,
+    per cent of the step; over several zones the smallest) never came within the settling band of
+    the new setpoint, so that an overshoot of 0 is not read as a clean step."""
+    if math.isnan(overshoot_pct):
+        return "not measured"
+    if math.isfinite(peak_pct) and peak_pct < 100 * (1 - band):
+        if overshoot_pct > 0:
+            return f"{overshoot_pct:.3g}; a zone not reached (peak {peak_pct:.3g} % of the step)"
+        return f"not reached (peak {peak_pct:.3g} % of the step)"
+    return words(overshoot_pct, digits=3)

@@ -108,3 +108,12 @@ def test_zone_metrics_whole_run_would_not_settle() -> None:
     assert whole.settling_time > 5.0
     m = zone_metrics(_result(line, t, y1, r1, np.full_like(t, 14.0), np.full_like(t, 14.0), rv), line, None)
     assert m["unwind"]["settling_time"] == pytest.approx(0.2 * math.log(50), abs=2e-3)
+
+
+def test_overshoot_words() -> None:
+    from tensionctl.verify.metrics import overshoot_words
+
+    assert overshoot_words(0.0, 73.0) == "not reached (peak 73 % of the step)"
+    assert overshoot_words(21.5, 58.1) == "21.5; a zone not reached (peak 58.1 % of the step)"
+    assert overshoot_words(4.48, 104.48) == "4.48" and overshoot_words(0.0, 99.0) == "0"
+    assert overshoot_words(math.nan, math.nan) == "not measured"
