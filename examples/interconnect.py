@@ -34,26 +34,25 @@ from tensionctl.design import design_controller
 DESIGN = Path(__file__).resolve().parents[1] / "designs" / "opp-film-4roll.yaml"
 
 
-def _controller(design, name: str, continuous: bool):
+def controller_from(design_file: str | Path, name: str, continuous: bool = False):
+    """``(line, controller)``: the controller ``name`` of ``design_file`` designed on its line;
+    ``continuous``: without its sample time (a continuous loop)."""
+    design = load_design(design_file)
     settings = design.controller(name)
     if continuous:
         settings = settings.model_copy(update={"sample_time": None})
-    return design_controller(settings, design.line)
+    return design.line, design_controller(settings, design.line)
 
 
-def closed_loop(design_file: str | Path, controller: str, continuous: bool = False) -> control.InterconnectedSystem:
-    """The closed loop of ``controller`` (a name in ``design_file``) around the line's exact
-    linear model, wired by ``control.interconnect`` from the signal names.
+def closed_loop(line, ctrl) -> control.InterconnectedSystem:
+    """The closed loop of ``ctrl`` around ``line``'s exact linear model (physical units, the
+    line's own law), wired by ``control.interconnect`` from the signal names.
 
     Inputs: the controller's references and the plant's torque disturbances; outputs: the
-    tensions the zones track (their load cells).  ``continuous``: the controller designed
-    without its sample time (a continuous loop).
+    tensions the zones track (their load cells).
     """
-    design = load_design(design_file)
-    line = design.line
-    ctrl = _controller(design, controller, continuous)
     K = ctrl.as_statespace()  # continuous, or sampled at the controller's sample time
-    model = linearize(line)  # exact, physical units, the line's own law
+    model = linearize(line)
     plant = model.discretize(K.dt).ss if K.isdtime(strict=True) else model.ss
     references = [n for n in K.input_labels if sig.signal(n).kind in
                   (sig.SignalKind.TENSION_REFERENCE, sig.SignalKind.SPEED_REFERENCE)]
@@ -66,15 +65,13 @@ def closed_loop(design_file: str | Path, controller: str, continuous: bool = Fal
         outlist=tracked, outputs=tracked,
         # the plant's outputs this controller does not measure, said out loud rather than warned about
         ignore_outputs=[y for y in plant.output_labels if y not in measured and y not in tracked],
-        name=f"{line.name}-{controller}-closed",
+        name=f"{line.name}-{ctrl.name}-closed",
     )
 
 
-def tensionctl_loop(design_file: str | Path, controller: str, continuous: bool = False) -> np.ndarray:
+def tensionctl_loop(line, ctrl) -> np.ndarray:
     """The closed-loop state matrix of the same loop from :func:`loop_model` (every input fed back)."""
-    design = load_design(design_file)
-    ctrl = _controller(design, controller, continuous)
-    lm = loop_model(ctrl, design.line)
+    lm = loop_model(ctrl, line)
     return closed_matrices(lm, np.zeros(lm.B.shape[1], bool))[0]
 
 
@@ -86,16 +83,19 @@ def matched_eigenvalues(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.nd
     return a[i], b[j]
 
 
-def compare(design_file: str | Path, controller: str, continuous: bool = False) -> float:
-    """Largest ``|λ_interconnect - λ_tensionctl| / max(1, |λ|)`` over the closed-loop eigenvalues
-    (for a sampled loop: of ``z``, so ``max(1, |z|)`` is 1)."""
-    sys_ = closed_loop(design_file, controller, continuous)
-    A_ic = np.asarray(sys_.A, float)
-    A_tc = tensionctl_loop(design_file, controller, continuous)
+def compare(design_file: str | Path, controller: str, continuous: bool = False
+            ) -> tuple[float, control.InterconnectedSystem]:
+    """The interconnected loop of ``controller`` and the largest
+    ``|λ_interconnect - λ_tensionctl| / max(1, |λ|)`` over its closed-loop eigenvalues (for a
+    sampled loop they are ``z``, so ``max(1, |z|)`` is 1)."""
+    line, ctrl = controller_from(design_file, controller, continuous)
+    closed = closed_loop(line, ctrl)
+    A_ic = np.asarray(closed.A, float)
+    A_tc = tensionctl_loop(line, ctrl)
     if A_ic.shape != A_tc.shape:
         raise AssertionError(f"{controller}: {A_ic.shape[0]} states by interconnect, {A_tc.shape[0]} in the loop model")
     a, b = matched_eigenvalues(np.linalg.eigvals(A_ic), np.linalg.eigvals(A_tc))
-    return float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))))
+    return float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b)))), closed
 
 
 def main(argv: list[str]) -> int:
@@ -103,8 +103,7 @@ def main(argv: list[str]) -> int:
     names = argv[1:] or ["pi", "lqr"]
     for name in names:
         for continuous in (False, True):
-            sys_ = closed_loop(design, name, continuous)
-            err = compare(design, name, continuous)
+            err, sys_ = compare(design, name, continuous)
             where = f"sampled at {sys_.dt:g} s" if sys_.isdtime(strict=True) else "continuous"
             print(f"{name} ({where}): {sys_.nstates} states, inputs {', '.join(sys_.input_labels)}; closed-loop "
                   f"eigenvalues equal tensionctl's loop model to {err:.1e} (relative)")

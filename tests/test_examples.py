@@ -45,8 +45,7 @@ def test_interconnect_equals_the_loop_model(example, damped, design, controller,
     design = damped if design == "damped" else design
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an unconnected signal is a python-control UserWarning
-        closed = example["closed_loop"](design, controller, continuous)
-        err = example["compare"](design, controller, continuous)
+        err, closed = example["compare"](design, controller, continuous)
     assert closed.isdtime(strict=True) is not continuous
     assert all(n.startswith(("r_t_", "r_v", "d_")) for n in closed.input_labels), closed.input_labels
     assert err < 1e-9, err  # relative to max(1, |λ|)
