@@ -30,7 +30,7 @@ from .margins import Margins, loop_margins, response
 
 __all__ = ["LoopCurve", "GangCurve", "LawDifference", "StepTrace", "COINCIDE_DB", "step_traces", "step_window",
            "tension_crossover", "coincident_groups", "gang_groups", "phase_limits", "frequency_grid", "loop_curves",
-           "gang_curves",
+           "gang_curves", "bode_notes",
            "law_difference", "disk", "siso_disk_margin", "tension_zones"]
 
 COINCIDE_DB = 0.1
@@ -397,3 +397,25 @@ def gang_groups(gang: Sequence[GangCurve]) -> list[tuple[list[str], float]]:
         else:
             groups.append(([name], 0.0))
     return groups
+
+
+def bode_notes(curves: Sequence[LoopCurve], own: MaterialKind) -> list[str]:
+    """What a Bode figure of ``curves`` on the law ``own`` must say in words: the controllers drawn
+    once because their loops coincide, how far the other law's loops are (coincide within
+    :data:`COINCIDE_DB`, or plotted), and the traces that end at their Nyquist frequency."""
+    notes = [f"{' and '.join(names)}: loops coincide within {worst:.2g} dB, drawn once"
+             for names, worst in coincident_groups(curves, own) if len(names) > 1]
+    diffs = law_difference(curves)
+    other = next((c.law for c in curves if c.law is not own), None)
+    if diffs and other is not None:
+        parts = ", ".join(f"{d.controller} {d.max_db:.2g} dB" + (f" ({d.input} at {d.frequency:.3g} rad/s)"
+                                                                  if d.input else "") for d in diffs)
+        if any(not d.coincide for d in diffs):
+            notes.append(f"largest |L| difference on the {other.value} plant: {parts} (plotted in the bottom row)")
+        else:
+            notes.append(f"the {other.value} plant's loops coincide with these within {COINCIDE_DB:g} dB: {parts}")
+    top = max((float(c.w[-1]) for c in curves), default=0.0)
+    ends = {c.controller: math.pi / c.dt for c in curves if c.law is own and c.dt and math.pi / c.dt < 0.99 * top}
+    notes += [f"{n}'s trace ends at its Nyquist frequency {w:.3g} rad/s (sampled at {math.pi / w * 1e3:.3g} ms; "
+              "dashed vertical line)" for n, w in ends.items()]
+    return notes

@@ -30,9 +30,9 @@ from .. import signals as sig
 from ..design.base import Controller
 from ..line import Line
 from ..materials import MaterialKind
-from .figures import (COINCIDE_DB, coincident_groups, disk, gang_curves, gang_groups, GangCurve, law_difference,
-                      LawDifference, loop_curves, LoopCurve, phase_limits, siso_disk_margin, step_traces,
-                      step_window, tension_crossover, tension_zones)
+from .figures import (bode_notes, coincident_groups, disk, gang_curves, gang_groups, GangCurve, law_difference,
+                      loop_curves, LoopCurve, phase_limits, siso_disk_margin, step_traces, step_window,
+                      tension_crossover, tension_zones)
 
 __all__ = ["bode_figure", "nyquist_figure", "gang_figure", "step_figure", "envelope_figure", "crossover_phase_margin",
            "worst_disk_loops"]
@@ -64,22 +64,6 @@ def crossover_phase_margin(L: np.ndarray, w: np.ndarray) -> tuple[int, float, fl
     pms = 180.0 - np.abs(np.degrees(np.angle(L[cross])))
     j = int(np.argmin(pms))
     return int(cross[j]), float(w[cross[j]]), float(pms[j])
-
-
-def _law_note(diffs: Sequence[LawDifference], other: MaterialKind) -> str:
-    parts = [f"{d.controller} {d.max_db:.2g} dB" + (f" ({d.input} at {d.frequency:.3g} rad/s)" if d.input else "")
-             for d in diffs]
-    return f"largest |L| difference on the {other.value} plant: " + ", ".join(parts)
-
-
-def _limit_note(curves: Sequence[LoopCurve], w_top: float) -> list[str]:
-    """Words for the traces that end at their Nyquist frequency before the plot's end."""
-    seen = {}
-    for c in curves:
-        if c.dt and math.pi / c.dt < 0.99 * w_top:
-            seen[c.controller] = math.pi / c.dt
-    return [f"{n}'s trace ends at its Nyquist frequency {w:.3g} rad/s (sampled at {math.pi / w * 1e3:.3g} ms)"
-            for n, w in seen.items()]
 
 
 def bode_figure(controllers: Sequence[Controller], line: Line, path: str | Path,
@@ -151,16 +135,7 @@ def bode_figure(controllers: Sequence[Controller], line: Line, path: str | Path,
         axes[rows - 1, col].set_xlabel("frequency (rad/s)")
     notes = ["dots: gain crossover (phase margin); squares: phase crossover (gain margin); both as loop_margins "
              f"computes them, on the {own.value} plant (the line's law)"]
-    notes += [f"{' and '.join(names)}: loops coincide within {worst:.2g} dB, drawn once" for names, worst in groups
-              if len(names) > 1]
-    if diffs:
-        if show_diff:
-            notes.append(_law_note(diffs, others[0]) + " (bottom row)")
-        else:
-            notes.append(f"the {others[0].value} plant's loops coincide with these within {COINCIDE_DB:g} dB: "
-                         + _law_note(diffs, others[0]))
-    limited = _limit_note(drawn, w_top)
-    notes += [n + " (dashed vertical line)" for n in limited]
+    notes += bode_notes(curves, own)
     for c in drawn:
         if c.dt and math.pi / c.dt < 0.99 * w_top:
             for r in range(rows):

@@ -24,7 +24,7 @@ from .. import _json
 from .. import progress as _pg
 from ..analysis.kappa import kappa_figure, kappa_table
 from ..analysis.loop_model import PlantModels
-from ..analysis.figures import gang_curves, loop_curves, step_traces, step_window, tension_crossover
+from ..analysis.figures import bode_notes, gang_curves, loop_curves, step_traces, step_window, tension_crossover
 from ..analysis.plots import bode_figure, envelope_figure, gang_figure, nyquist_figure, step_figure
 from ..design.gains import design_controller, write_gains
 from ..design.settings import load_design
@@ -329,9 +329,8 @@ def _write_page(out: Path, path, design, controllers, rows, runs, curves, gang, 
     law = line.web.material
     figures = [
         Figure("bode", "Bode: every loop at a time", "Magnitude and phase of the loop broken at each plant input (others "
-               "closed) on the line's own law; hover a dot or square for the phase or gain margin. Controllers whose "
-               "loops coincide are drawn once; the other law's difference is plotted below where it exceeds 0.1 dB.",
-               plot=bode_plotly(curves, law)),
+               "closed) on the line's own law; hover a dot or square for the phase or gain margin. "
+               + "; ".join(bode_notes(curves, law)) + ".", plot=bode_plotly(curves, law)),
         Figure("nyquist", "Nyquist of the worst loop", "Each controller's loop with the smallest disk margin; it stays "
                "outside the shaded disk, which its disk margin defines; x: the -1 point.", plot=nyquist_plotly(curves, law)),
         Figure("gang", "Gang of four", "S, T, torque disturbance to load-cell tension, load-cell noise to input, at each "
