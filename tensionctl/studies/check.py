@@ -30,8 +30,8 @@ from ..errors import LineError, LineFileError, OperatingPointError
 from ..forms import ModelForm
 from ..line import Line
 from ..verify.envelope import EnvelopePoint, envelope_from, envelope_points
-from ..verify.requirements import Requirements, StepRequirements, requirements_from
-from ..verify.scenarios import builtin_scenario, scenarios_from
+from ..verify.requirements import Requirements, RollChangeRequirements, StepRequirements, requirements_from
+from ..verify.scenarios import RollChange, Scenario, builtin_scenario, scenarios_from
 from ..verify.simulate import SimulationLimitError, plan_run, simulate
 from .tune import controller_for
 
@@ -95,6 +95,10 @@ class CheckRow:
     bw_point: str = ""
     overshoot_pct: float = math.nan
     settling_time: float = math.nan
+    roll_change_dev_pct: float = math.nan
+    """Worst tension deviation of the other zones in the roll change, % (nan: not required)."""
+    roll_change_stroke_margin: float = math.nan
+    """Smallest distance of the carriage to its end stops in the roll change, m (nan: not required)."""
     actuators: list[ActuatorMargins] = field(default_factory=list)
     """Every actuator's margins at the line as written (the envelope's first point); the row's
     worst values are over the whole envelope (:attr:`envelope`, ``*_point``)."""
@@ -174,6 +178,9 @@ class CheckRow:
                 "tension_bandwidth_rad_s": f(self.tension_bandwidth), "bw_span": self.bw_span or None,
                 "sample_time_s": self.sample_time,
                 "overshoot_pct": f(self.overshoot_pct), "settling_time_s": f(self.settling_time),
+                **({"roll_change_tension_dev_pct": f(self.roll_change_dev_pct),
+                    "roll_change_stroke_margin_m": f(self.roll_change_stroke_margin)}
+                   if not math.isnan(self.roll_change_dev_pct) else {}),
                 "requirements": self.requirements,
                 "envelope_points": self.points,
                 "worst_points": {"gain_margin": self.gm_point or None, "phase_margin": self.pm_point or None,
@@ -226,6 +233,8 @@ def _limits(req: Requirements) -> dict[str, Any]:
         out["tension_bandwidth_rad_s"] = req.tension_bandwidth
     if req.step is not None:
         out["step"] = req.step.model_dump()
+    if req.roll_change is not None:
+        out["roll_change"] = req.roll_change.model_dump()
     return out
 
 
@@ -298,6 +307,57 @@ def _judge_step(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[E
                             + _point_suffix(row, settle_at))
 
 
+def _roll_change_scenario(design: Design, req: Requirements) -> Scenario | None:
+    """The scenario a ``roll_change`` requirement runs: the one it names, the design file's first
+    with a roll change, else the built-in (None when no controller requires one)."""
+    wanted = [r.roll_change for r in [req, *req.controllers.values()] if r.roll_change is not None]
+    if not wanted:
+        return None
+    found = scenarios_from(design.scenarios, design.line)
+    name = next((w.scenario for w in wanted if w.scenario), None)
+    if name is not None:
+        for sc in found:
+            if sc.name == name:
+                if not any(isinstance(f, RollChange) for fs in sc.position_changes.values() for f in fs):
+                    raise LineError("requirements.roll_change.scenario", f"scenario {name!r} has no roll_change")
+                return sc
+        raise LineError("requirements.roll_change.scenario", f"no scenario {name!r} in the design file "
+                        f"(its scenarios: {', '.join(s.name for s in found) or 'none'})")
+    for sc in found:
+        if any(isinstance(f, RollChange) for fs in sc.position_changes.values() for f in fs):
+            return sc
+    try:
+        return builtin_scenario("roll-change", design.line)
+    except LineError as exc:
+        raise LineError("requirements.roll_change", exc.problem) from None
+
+
+def _judge_roll_change(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint],
+                       req: RollChangeRequirements, scenario: Scenario) -> None:
+    """The roll change on the nonlinear plant of ``form`` at every envelope point: the other
+    zones' worst tension deviation and the carriage's smallest distance to its end stops
+    (:mod:`tensionctl.verify.carriage_metrics`), each against the requirement."""
+    worst_dev, worst_margin, where_dev, where_margin = -math.inf, math.inf, "", ""
+    for p in points:
+        plant = form.on(p.line)
+        res = simulate(plant, ctrl, scenario, material=form.material)
+        if res.status not in ("ok", "end-stop"):
+            row.failures.append(f"roll change run {res.status}" + (f" ({p.label})" if len(points) > 1 else ""))
+        for m in res.carriages.values():
+            dev = m.get("roll_change_tension_dev_pct", math.nan)
+            if not dev <= worst_dev:
+                worst_dev, where_dev = dev, p.label
+            if not m["stroke_margin"] >= worst_margin:
+                worst_margin, where_margin = m["stroke_margin"], p.label
+    row.roll_change_dev_pct, row.roll_change_stroke_margin = worst_dev, worst_margin
+    if req.tension_band_pct is not None and not worst_dev <= req.tension_band_pct:
+        row.failures.append(f"roll change: tension off by {worst_dev:.2f} % > {req.tension_band_pct:g}"
+                            + _point_suffix(row, where_dev))
+    if not worst_margin >= req.stroke_margin:
+        row.failures.append(f"roll change: carriage {worst_margin * 1e3:.1f} mm from its end stop, "
+                            f"needs {req.stroke_margin * 1e3:g}" + _point_suffix(row, where_margin))
+
+
 def check_design(design: Design, gains: str | None = None,
                  built: dict[str, tuple[Controller, Any]] | None = None, progress: bool = False) -> CheckReport:
     """Check every controller of ``design``, or, with ``gains``, the controllers that gain file
@@ -322,6 +382,7 @@ def check_design(design: Design, gains: str | None = None,
         skipped = [(c.name, f"not in the gain file {os.path.basename(gains)}") for c in design.controllers
                    if c.name not in held]
     points = envelope_points(line, envelope_from(design.envelope))
+    roll_change = _roll_change_scenario(design, req_all)
     plants = PlantModels()  # every controller is closed around the same plants: each linearised once
     rows: list[CheckRow] = []
     total = sum(len(req_all.for_controller(s.name).forms(line)) for s in chosen)
@@ -354,6 +415,8 @@ def check_design(design: Design, gains: str | None = None,
                 _judge(row, req)
                 if wants_step and row.stable:  # the step on the nonlinear plant of this form, at every point
                     _judge_step(row, ctrl, form, points, req.step)
+                if req.roll_change is not None and row.stable:
+                    _judge_roll_change(row, ctrl, form, points, req.roll_change, roll_change)
                 rows.append(row)
                 bar.advance()
     return CheckReport(file, rows, skipped)

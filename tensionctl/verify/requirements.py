@@ -19,6 +19,12 @@ the plant forms to hold them on, and per-controller overrides (read by ``check``
         overshoot_pct: 60
         settling_time: 5.0     # s, 2 % band
         duration: 6.0          # s simulated
+      roll_change:             # optional: a roll change on the nonlinear plant of every plant
+                               # form (lines with an accumulator held at a position)
+        tension_band_pct: 5    # every other zone's tension within 5 % of its setpoint
+        stroke_margin: 0.0     # m the carriage keeps from its end stops (default 0: inside)
+        scenario: splice       # a design-file scenario with a roll_change (default: the
+                               # file's first one, else the built-in roll-change)
       controllers:             # optional per-controller overrides of the keys above
         mpc: {phase_margin_deg: 10}
 """
@@ -36,7 +42,7 @@ from ..line import Line, RollEquation, Transport
 from ..materials import MaterialKind
 from .scenarios import MAX_DURATION
 
-__all__ = ["Requirements", "StepRequirements", "requirements_from"]
+__all__ = ["Requirements", "RollChangeRequirements", "StepRequirements", "requirements_from"]
 
 NonNegative = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)]
 Positive = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
@@ -50,6 +56,18 @@ class StepRequirements(BaseModel):
     """s simulated (at most :data:`scenarios.MAX_DURATION`; the simulator's step caps apply too)."""
 
 
+class RollChangeRequirements(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    tension_band_pct: Optional[Positive] = None
+    """Largest deviation of every other zone's tension from its setpoint during and after the
+    change, % (None: not required)."""
+    stroke_margin: Annotated[float, Strict(), Field(allow_inf_nan=False)] = 0.0
+    """m the carriage keeps from its end stops (0: it stays inside its stroke)."""
+    scenario: Optional[Annotated[str, Strict()]] = None
+    """A design-file scenario with a ``roll_change``; None: the file's first one, else the
+    built-in ``roll-change``."""
+
+
 class _Limits(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     gain_margin_db: Optional[NonNegative] = None
@@ -58,6 +76,7 @@ class _Limits(BaseModel):
     tension_bandwidth: Optional[Positive] = None
     disk_margin: Optional[NonNegative] = None
     step: Optional[StepRequirements] = None
+    roll_change: Optional[RollChangeRequirements] = None
 
 
 class _Form(BaseModel):
@@ -98,6 +117,7 @@ class Requirements(BaseModel):
     """The plant forms one by one, instead of the product of ``laws``, ``transports`` and
     ``roll_equations``."""
     step: Optional[StepRequirements] = None
+    roll_change: Optional[RollChangeRequirements] = None
     controllers: dict[str, _Limits] = {}
 
     def forms(self, line: Line) -> list[ModelForm]:
@@ -118,6 +138,8 @@ class Requirements(BaseModel):
         changes = {k: v for k, v in over.model_dump(exclude_none=True).items()}
         if over.step is not None:
             changes["step"] = over.step
+        if over.roll_change is not None:
+            changes["roll_change"] = over.roll_change
         return self.model_copy(update=changes)
 
 

@@ -59,6 +59,10 @@ class SimulationResult:
         apart; 0 otherwise).
     meta : dict
         Line, controller, scenario, plant material and transport, sample time.
+    carriages : dict carriage -> dict
+        Per carriage (dancer, accumulator): travel against its stroke, peak speed, the web mass
+        check and, in a roll change, the other zones' tension deviation and the stopping end's
+        lowest speed (:mod:`tensionctl.verify.carriage_metrics`); empty without carriages.
     """
 
     time: np.ndarray
@@ -68,6 +72,7 @@ class SimulationResult:
     metrics: dict[str, dict[str, float]] = field(default_factory=dict)
     counters: dict[str, float] = field(default_factory=dict)
     meta: dict[str, object] = field(default_factory=dict)
+    carriages: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -90,6 +95,7 @@ class SimulationResult:
             "events": [vars(e) for e in self.events],
             "metrics": self.metrics,
             "counters": self.counters,
+            **({"carriages": self.carriages} if self.carriages else {}),
             **self.meta,
             "units": column_units(["time", *names]),
         }

@@ -1,8 +1,9 @@
 """Scenarios for closed-loop runs: reference profiles, disturbances, initial radii, noise.
 
-A :class:`Scenario` gives, at each time, the tension setpoint of every tension zone and the
-line speed (its references), and a torque disturbance on each roller.  The built-in ones are
-made from the line's operating point by :func:`builtin_scenario`.
+A :class:`Scenario` gives, at each time, the tension setpoint of every tension zone, the position
+setpoint of every carriage a zone holds, and the line speed (its references), and a torque
+disturbance on each roller.  The built-in ones are made from the line's operating point by
+:func:`builtin_scenario`.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 from ..errors import LineError
 from ..line import Line
 
-__all__ = ["Step", "Ramp", "Scenario", "ScenarioKind", "builtin_scenario", "scenarios_from", "find_scenario",
+__all__ = ["Step", "Ramp", "RollChange", "roll_change_profile", "Scenario", "ScenarioKind", "builtin_scenario", "scenarios_from", "find_scenario",
            "MAX_DURATION"]
 
 MAX_DURATION = 1e5
@@ -64,6 +65,94 @@ class Ramp:
 
 
 @dataclass(frozen=True)
+class RollChange:
+    """The position-setpoint offset of an accumulator during a roll change, m.
+
+    The end of the line next to the accumulator (the entry, for an unwind roll change) ramps
+    from its speed to standstill over ``ramp`` s from ``start``, holds for ``hold`` s, and ramps
+    back; the far end runs on, so the carriage supplies (or takes up) the web: it travels at
+    ``rate (1 - s(t))`` with ``s`` the near end's speed fraction and ``rate = v / (g N)`` (``v`` the
+    near end's steady speed, ``g N`` the web one metre of travel stores: the festoon's steady
+    speed, Kuhm & Knittel 2010).  ``sign`` -1: the carriage empties (the entry stops), +1: it
+    fills (the exit stops).  The zone's position loop then makes the near end follow: the
+    plant from a speed trim to the position is an integrator, so the PI's type-2 loop tracks the
+    ramps of this profile without steady error.
+    """
+
+    start: float
+    ramp: float
+    hold: float
+    rate: float
+    sign: float = -1.0
+
+    @property
+    def end(self) -> float:
+        """When the near end is back at speed, s."""
+        return self.start + 2.0 * self.ramp + self.hold
+
+    @property
+    def travel(self) -> float:
+        """The carriage's whole travel, m (``rate (ramp + hold)``)."""
+        return self.rate * (self.ramp + self.hold)
+
+    def on(self, t: np.ndarray) -> np.ndarray:
+        """The offset at every time in ``t``: ``sign rate ∫ (1 - s) dt`` in closed form."""
+        t = np.asarray(t, float)
+        r, h = self.ramp, self.hold
+        a = np.clip(t - self.start, 0.0, r)  # into the ramp down
+        b = np.clip(t - self.start - r, 0.0, h)  # into the hold
+        c = np.clip(t - self.start - r - h, 0.0, r)  # into the ramp up
+        stopped = a * a / (2.0 * r) + b + (c - c * c / (2.0 * r))
+        return self.sign * self.rate * stopped
+
+    def __call__(self, t: float) -> float:
+        return float(self.on(np.array([t]))[0])
+
+    def speed_fraction(self, t: np.ndarray) -> np.ndarray:
+        """``s(t)``: the near end's speed over its steady speed (1 outside the change)."""
+        t = np.asarray(t, float)
+        down = 1.0 - np.clip(t - self.start, 0.0, self.ramp) / self.ramp
+        up = np.clip(t - self.start - self.ramp - self.hold, 0.0, self.ramp) / self.ramp
+        return np.where(t < self.start + self.ramp + self.hold, down, up)
+
+
+def roll_change_profile(line: Line, carriage: str, start: float, ramp: float, hold: float) -> RollChange:
+    """The :class:`RollChange` of ``line``'s accumulator ``carriage`` (a carriage its zone holds
+    at a position): its near end is the zone's drive (the entry when the zone lies upstream of
+    the master, the exit downstream), at its steady speed.
+
+    Raises
+    ------
+    LineError
+        For a carriage that no zone holds, or a stroke too short for the stop (the message says
+        how long a stop the stroke holds).
+    """
+    from ..operating import operating_point
+
+    names = {c.name: k for k, c in enumerate(line.carriages)}
+    if carriage not in names:
+        raise LineError("carriage", f"no such carriage; carriages: {', '.join(names) or 'none'}")
+    k = names[carriage]
+    c = line.carriages[k]
+    zone = next((z for z in line.zones if z.carriage == k), None)
+    if zone is None or c.position is None:
+        raise LineError("carriage", f"carriage {carriage!r} is not held at a position by its zone (give it a "
+                        "position): a roll change moves the position setpoint of an accumulator")
+    op = operating_point(line)
+    near = line.rollers[zone.roller]
+    upstream = zone.roller <= zone.spans[0]  # the drive feeds the carriage's spans: the entry
+    rate = op.speed[near.name] / (c.geometry * len(c.spans))
+    prof = RollChange(float(start), float(ramp), float(hold), rate, -1.0 if upstream else 1.0)
+    room = (c.position - c.stroke[0]) if upstream else (c.stroke[1] - c.position)
+    if prof.travel >= room:
+        most = room / rate - ramp
+        raise LineError("hold", f"the stop needs {prof.travel:.4g} m of travel of carriage {carriage!r} but its stroke "
+                        f"leaves {room:.4g} m from its setpoint: at {op.speed[near.name]:.4g} m/s it holds a hold "
+                        f"of at most {max(most, 0.0):.4g} s with {ramp:g} s ramps")
+    return prof
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A closed-loop run.
 
@@ -84,6 +173,8 @@ class Scenario:
         Measurement noise standard deviation: ``"t"`` (N), ``"v"`` (m/s).
     seed : int
         Seed of the measurement noise.
+    position_changes : mapping carriage -> tuple of Step/Ramp/RollChange
+        Changes of the position setpoint of a carriage its zone holds, m.
     load_cell_filter : float or None
         Time constant of a first-order filter on every measured tension (the load cell and its
         amplifier), s; None for none.
@@ -98,6 +189,7 @@ class Scenario:
     noise: Mapping[str, float] = field(default_factory=dict)
     seed: int = 0
     load_cell_filter: float | None = None
+    position_changes: Mapping[str, tuple] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         d = self.duration
@@ -109,6 +201,18 @@ class Scenario:
         """Setpoints by load-cell span (N) and the line speed (m/s) at time ``t``."""
         tens = {s: v + sum(f(t) for f in self.tension_changes.get(s, ())) for s, v in base_tension.items()}
         return tens, base_speed + sum(f(t) for f in self.speed_changes)
+
+    def positions(self, times: np.ndarray, base: Mapping[str, float]) -> dict[str, np.ndarray]:
+        """Position setpoint of every carriage of ``base`` (its setpoint in the line file, m) at
+        every time of ``times``, m."""
+        t = np.asarray(times, float)
+        out = {}
+        for name, x0 in base.items():
+            acc = np.full_like(t, float(x0))
+            for f in self.position_changes.get(name, ()):
+                acc = acc + f.on(t)
+            out[name] = acc
+        return out
 
     def disturbance(self, t: float, rollers: tuple[str, ...]) -> np.ndarray:
         """Torque disturbance on every roller at ``t``, N m."""
@@ -150,6 +254,7 @@ class ScenarioKind(str, enum.Enum):
     TORQUE_DISTURBANCE = "torque-disturbance"
     RUN_DOWN = "run-down"
     LARGE_STRAIN = "large-strain"
+    ROLL_CHANGE = "roll-change"
 
 
 def builtin_scenario(kind: ScenarioKind | str, line: Line, duration: float | None = None) -> Scenario:
@@ -163,6 +268,9 @@ def builtin_scenario(kind: ScenarioKind | str, line: Line, duration: float | Non
       empties towards the core at the line speed (gain schedules exercised; with thin webs the
       radius changes slowly, so this is a gentle test).
     * ``large-strain``: every setpoint +50 % at 1 s (a large-strain excursion on soft webs).
+    * ``roll-change``: the first accumulator a zone holds at a position supplies the web while
+      its zone's drive ramps to standstill over 1 s from 1 s, holds for half of the stop its
+      stroke allows, and ramps back (:class:`RollChange`); 4 s after.
     * ``default``: the setpoint step, then the speed ramp.
 
     ``duration`` (s) replaces the scenario's own; it must be positive, finite and at most
@@ -187,6 +295,21 @@ def builtin_scenario(kind: ScenarioKind | str, line: Line, duration: float | Non
         u = line.unwind
         start = u.core_radius + 0.1 * (u.full_radius - u.core_radius)
         return Scenario("run-down", _length(20.0), radii={u.name: start})
+    if kind is ScenarioKind.ROLL_CHANGE:
+        held = [c for c in line.carriages if c.position is not None]
+        if not held:
+            raise LineError("scenario", f"line {line.name!r} has no carriage held at a position (an accumulator) to "
+                            "supply the web during a roll change")
+        c = held[0]
+        ramp = 1.0
+        room = c.position - c.stroke[0]
+        zone = next(z for z in line.zones if z.carriage == line.carriages.index(c))
+        if zone.roller > zone.spans[0]:
+            room = c.stroke[1] - c.position
+        rate = roll_change_profile(line, c.name, 1.0, 1e-3, 0.0).rate
+        hold = max(0.5 * (room / rate - ramp), 0.0)
+        prof = roll_change_profile(line, c.name, 1.0, ramp, hold)
+        return Scenario("roll-change", _length(prof.end + 4.0), position_changes={c.name: (prof,)})
     if kind is ScenarioKind.LARGE_STRAIN:
         return Scenario("large-strain", _length(8.0), {s.name: (Ramp(1.0, 3.0, 0.5 * s.tension),) for s in zones})
     dv = 0.2 * line.speed
@@ -238,6 +361,13 @@ class _RollerStep(_S):
     size: _Num
 
 
+class _RollChange(_S):
+    carriage: str
+    start: _NonNeg
+    ramp: _Pos
+    hold: _NonNeg
+
+
 class _Noise(_S):
     tension: _NonNeg = 0.0
     speed: _NonNeg = 0.0
@@ -257,6 +387,7 @@ class ScenarioSchema(_S):
     noise: _Noise = _Noise()
     load_cell_filter: Optional[_Pos] = None
     seed: Annotated[int, Strict(), Field(ge=0)] = 0
+    roll_change: Optional[_RollChange] = None
 
 
 def scenarios_from(raw: Any, line: Line) -> tuple[Scenario, ...]:
@@ -310,6 +441,17 @@ def scenarios_from(raw: Any, line: Line) -> tuple[Scenario, ...]:
         torques: dict[str, tuple] = {}
         for st in sc.torque_steps:
             torques[st.roller] = torques.get(st.roller, ()) + (Step(st.time, st.size),)
+        positions: dict[str, tuple] = {}
+        if sc.roll_change is not None:
+            rc = sc.roll_change
+            try:
+                prof = roll_change_profile(line, rc.carriage, rc.start, rc.ramp, rc.hold)
+            except LineError as exc:
+                raise LineError(f"{path}.roll_change.{exc.path}", exc.problem) from None
+            if prof.end > sc.duration:
+                raise LineError(f"{path}.roll_change", f"the roll change ends at {prof.end:g} s, after the scenario's "
+                                f"duration {sc.duration:g} s")
+            positions[rc.carriage] = (prof,)
         out.append(Scenario(
             name=sc.name,
             duration=sc.duration,
@@ -321,6 +463,7 @@ def scenarios_from(raw: Any, line: Line) -> tuple[Scenario, ...]:
             noise={"t": sc.noise.tension, "v": sc.noise.speed},
             seed=sc.seed,
             load_cell_filter=sc.load_cell_filter,
+            position_changes=positions,
         ))
     return tuple(out)
 

@@ -46,6 +46,7 @@ from ..linear import linearize
 from ..materials import MaterialKind
 from ..operating import operating_point
 from ..plant import NonlinearPlant
+from .carriage_metrics import carriage_metrics
 from .result import Event, SimulationResult, elastodynamic_term, zone_metrics
 from .scenarios import Scenario
 
@@ -222,16 +223,18 @@ def _stiffest_rate(plant: NonlinearPlant) -> float:
     return float(np.abs(np.linalg.eigvals(jac)).max())
 
 
-def _zone_references(line: Line, names: tuple[str, ...], tracked: list[str], r_t: np.ndarray) -> np.ndarray:
+def _zone_references(line: Line, names: tuple[str, ...], tracked: list[str], r_t: np.ndarray,
+                     scenario: Scenario, times: np.ndarray) -> np.ndarray:
     """The controller's zone references (``names`` without ``r_v``) from the tension setpoints of
     the ``tracked`` spans (columns of ``r_t``): a zone holding its carriage gets the carriage's
-    position setpoint (held constant), shape (n_times, len(names))."""
+    position setpoint with the scenario's changes (a roll change), shape (n_times, len(names))."""
     col = {sig.tension_reference(s): k for k, s in enumerate(tracked)}
-    cars = {c.name: c for c in line.carriages}
+    held = {c.name: c.position for c in line.carriages if c.position is not None}
+    x_r = scenario.positions(times, held)
     out = np.empty((r_t.shape[0], len(names)))
     for k, name in enumerate(names):
         s = sig.signal(name)
-        out[:, k] = r_t[:, col[name]] if s.kind is sig.SignalKind.TENSION_REFERENCE else cars[s.element].position
+        out[:, k] = r_t[:, col[name]] if s.kind is sig.SignalKind.TENSION_REFERENCE else x_r[s.element]
     return out
 
 
@@ -369,7 +372,7 @@ def simulate(
                           else 0.0 for k in (sig.signal(m).kind for m in meas_names)])
     times = np.arange(n) * Ts
     r_t, r_v, d = scenario.tables(times, tuple(tracked), base_t, line.speed, rollers)
-    r_t = _zone_references(line, controller.reference_names[:-1], tracked, r_t)
+    r_t = _zone_references(line, controller.reference_names[:-1], tracked, r_t, scenario, times)
     noise = (noise_std * np.random.default_rng(scenario.seed).standard_normal((n, len(meas_names)))
              if np.any(noise_std) else np.zeros((0, len(meas_names))))
     run = _Run(line, plant, Ts, int(substeps), n, list(controller.reference_names[:-1]), kind, index,
@@ -559,13 +562,17 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
         },
     )
     res.metrics = zone_metrics(res, line, controller, scenario)
+    if line.carriages:  # the mass check reads the stretches
+        stretches = {sig.stretch(sp.name): lam[j] for j, sp in enumerate(line.spans)}
+        res.carriages = carriage_metrics(res.time, {**out, **stretches}, line,
+                                         float(plant.law.stretch(line.wound_tension)), scenario)
     return res
 
 
 def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """``(kind, index)`` of each measurement: kind 0 span tension (index the span), 1 roller speed,
-    2 a state read as it is, a roll radius or a carriage position (index the state in the plant's
-    layout)."""
+    2 a state read as it is, a roll radius or a carriage's position or speed (index the state in
+    the plant's layout)."""
     kind, index = [], []
     for nm in names:
         s = sig.signal(nm)
@@ -575,11 +582,12 @@ def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[n
         elif s.kind is sig.SignalKind.SPEED:
             kind.append(1)
             index.append(plant.layout.speed(s.element))
-        elif s.kind in (sig.SignalKind.RADIUS, sig.SignalKind.POSITION):
-            kind.append(2)  # a state read as it is: a roll radius, a carriage position
+        elif s.kind in (sig.SignalKind.RADIUS, sig.SignalKind.POSITION, sig.SignalKind.CARRIAGE_SPEED):
+            kind.append(2)  # a state read as it is: a roll radius, a carriage's position or speed
             index.append(plant.layout.index(s))
         else:
-            raise ValueError(f"{nm!r} is not a measurement (t_<span>, v_<roller>, R_<roll>, x_<carriage>)")
+            raise ValueError(f"{nm!r} is not a measurement (t_<span>, v_<roller>, R_<roll>, x_<carriage>, "
+                             "xdot_<carriage>)")
     return np.array(kind, np.int64), np.array(index, np.int64)
 
 
@@ -609,7 +617,8 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
     col = {s: k for k, s in enumerate(model.states)}
     R = np.array([line.unwind.radius, line.rewind.radius])
     meas = [sig.signal(nm) for nm in names]
-    in_model = [s.kind in (sig.SignalKind.TENSION, sig.SignalKind.SPEED, sig.SignalKind.POSITION) for s in meas]
+    in_model = [s.kind in (sig.SignalKind.TENSION, sig.SignalKind.SPEED, sig.SignalKind.POSITION,
+                           sig.SignalKind.CARRIAGE_SPEED) for s in meas]
     pick = [col[nm] if m else None for nm, m in zip(names, in_model)]
     rolls = [r.name for r in line.rolls]
     radius_of = [rolls.index(s.element) if s.kind is sig.SignalKind.RADIUS else 0 for s in meas]
@@ -640,7 +649,8 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
             y_filt = y.copy() if y_filt is None else np.where(is_t, lc_pole * y_filt + (1 - lc_pole) * y, y)
             y = y_filt
         ref_t, ref_v = scenario.references(t, base_t, line.speed)
-        r = np.append(_zone_references(line, refs, tracked, np.array([[ref_t[s] for s in tracked]]))[0], ref_v)
+        r = np.append(_zone_references(line, refs, tracked, np.array([[ref_t[s] for s in tracked]]), scenario,
+                                       np.array([t]))[0], ref_v)
         u = controller.step(y, r, dt=Ts)
         d = scenario.disturbance(t, rollers)
         tens = np.array([xa[col[sig.tension(s.name)]] for s in line.spans])
