@@ -147,7 +147,7 @@ def roll_change_profile(line: Line, carriage: str, start: float, ramp: float, ho
     if prof.travel >= room:
         most = room / rate - ramp
         raise LineError("hold", f"the stop needs {prof.travel:.4g} m of travel of carriage {carriage!r} but its stroke "
-                        f"leaves {room:.4g} m from its setpoint: at {op.speed[near.name]:.4g} m/s it holds a hold "
+                        f"leaves {room:.4g} m from its setpoint: at {op.speed[near.name]:.4g} m/s it allows a hold "
                         f"of at most {max(most, 0.0):.4g} s with {ramp:g} s ramps")
     return prof
 
