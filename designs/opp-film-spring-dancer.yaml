@@ -58,11 +58,15 @@ line:
     - {name: s2, length: 1.2}                   # takes 14 N + idler drag
     - {name: s3, length: 1.25, tension: 14.0}   # N; rewind-zone setpoint, same 14 N
 
-# Controllers compared on this line (tensionctl design / check / simulate): PI on both laws (LQR and MPC
-# do not take carriage states yet).
+# Controllers compared on this line (tensionctl design / check / simulate): PI on both laws and an LQR
+# (MPC does not take carriage states yet).
 controllers:
   - {name: pi, method: pi, material: neo-hookean, sample_time: 0.001}
   - {name: pi-hookean, method: pi, material: hookean, sample_time: 0.001}   # designed on kappa_bar*
+  # integral_time 0.2 s (default 0.5): with the default the unwind zone's step settles in 3.62 s > 3.5
+  # (tensionctl check, 2026-12-15); 0.2 s settles in 2.12 s with 20 %
+  # overshoot and the same margins (7.57 dB, 49.9 deg)
+  - {name: lqr, method: lqr, sample_time: 0.001, integral_time: 0.2}
 
 # What `tensionctl check designs/` holds every controller to, on both plant laws.
 requirements:

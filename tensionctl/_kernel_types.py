@@ -140,7 +140,8 @@ class LQRParams(NamedTuple):
     """The LQR with integral action (:class:`tensionctl.design.lqr.LQRController`); ``nb``
     blocks, ``P`` schedule points."""
 
-    kind: np.ndarray       #: int (nx,) 0 tension of span ``elem``, 1 speed of roller ``elem``
+    kind: np.ndarray       #: int (nx,) 0 tension of span ``elem``, 1 speed of roller ``elem``, 2 a carriage's
+    #: position (reference ``xbase + xcoef r[elem]``), 3 a carriage's speed (reference 0)
     elem: np.ndarray       #: int (nx,)
     int_state: np.ndarray  #: int (nz,) the integrated states
     bns: np.ndarray        #: int (nb,) states per block
@@ -158,6 +159,8 @@ class LQRParams(NamedTuple):
     mcol: np.ndarray       #: int
     mval: np.ndarray       #: the map's values
     xop: np.ndarray        #: (nx,) operating point of the measured states (empty: no map)
+    xbase: np.ndarray      #: (nx,) m: a carriage position's reference offset (0 for other kinds)
+    xcoef: np.ndarray      #: (nx,) its slope on reference ``elem`` (1 held; -g n / k floating, m/N)
 
 
 class LQRMemory(NamedTuple):

@@ -419,8 +419,17 @@ def lqr_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tu
     v_line = r[r.shape[0] - 1]
     ratio = FF.ratio
     _ff_tensions(FF, r, t_work)
+    xbase, xcoef = C.xbase, C.xcoef
     for i in range(nx):
-        x_ref[i] = t_work[elem[i]] if kind[i] == 0 else ratio[elem[i]] * v_line
+        k = kind[i]
+        if k == 0:
+            x_ref[i] = t_work[elem[i]]
+        elif k == 1:
+            x_ref[i] = ratio[elem[i]] * v_line
+        elif k == 2:  # a carriage's position: its reference, or where a floating one rests
+            x_ref[i] = xbase[i] + xcoef[i] * r[elem[i]]
+        else:  # a carriage's speed
+            x_ref[i] = 0.0
     accel = _acceleration(mem, v_line, dt)
     feedforward_into(FF, r, v_line, accel, R0, Rn, t_work, u)
     if mptr.shape[0] == 0:

@@ -352,7 +352,8 @@ class Controller(ABC):
         """The measurement vector at the operating point (current radii)."""
         vals = []
         steady = {sig.SignalKind.TENSION: self.op.tension, sig.SignalKind.SPEED: self.op.speed,
-                  sig.SignalKind.RADIUS: self.op.radius, sig.SignalKind.POSITION: self.op.position}
+                  sig.SignalKind.RADIUS: self.op.radius, sig.SignalKind.POSITION: self.op.position,
+                  sig.SignalKind.CARRIAGE_SPEED: {c.name: 0.0 for c in self.line.carriages}}  # at rest
         for n in self.measurement_names:
             s = sig.signal(n)
             vals.append(steady[s.kind][s.element])

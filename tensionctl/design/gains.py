@@ -75,10 +75,10 @@ class GainFileError(LineFileError):
 def design_controller(settings: ControllerSettings, line: Line) -> Controller:
     """Design the controller that ``settings`` describes for ``line`` (on the model form its
     ``material`` and ``model`` settings name: :func:`~tensionctl.design.base.design_form`)."""
-    if line.carriages and settings.method.value in ("lqr", "mpc"):
-        raise DesignError(f"controller {settings.name!r}: the {settings.method.value.upper()} design does not take "
-                          f"carriage states yet (line {line.name!r} has carriage(s) "
-                          f"{', '.join(c.name for c in line.carriages)}); design a PI, or a statespace controller")
+    if line.carriages and settings.method is Method.MPC:
+        raise DesignError(f"controller {settings.name!r}: the MPC design does not take carriage states yet (line "
+                          f"{line.name!r} has carriage(s) {', '.join(c.name for c in line.carriages)}); design a PI, "
+                          "an LQR or a statespace controller")
     line = design_line(settings, line)
     return method_entry(settings).design(settings, line)
 
@@ -198,7 +198,7 @@ def _lqr_document(c: LQRController) -> dict[str, Any]:
                 "roll": b.roll,
                 "radius_schedule_m": _f(b.radii),
                 "K": _f(b.K),
-                "K_unit": "input per (N | m/s | N s | m)",
+                "K_unit": "input per N (t_), m/s (v_, xdot_), m (x_); integrals: N s (t_), m s (x_), m (v_)",
             }
             for b in c.blocks
         ],

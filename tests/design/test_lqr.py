@@ -13,9 +13,9 @@ from tensionctl import load_line
 from tensionctl.design import LQRSettings, design_lqr, interconnected_check
 
 DESIGNS = sorted((Path(__file__).resolve().parents[2] / "designs").glob("*.yaml"))
-LQR_LINES = [p for p in DESIGNS if not load_line(p).carriages]
-"""The shipped lines an LQR designs on: it refuses a line with carriages (dancers) by name
-(tests/test_carriage.py::test_lqr_and_mpc_refuse_a_line_with_carriages_by_name)."""
+LQR_LINES = DESIGNS
+"""The shipped lines an LQR designs on: all of them, the dancer lines (a held and a spring-loaded
+carriage, its position and speed in the unwind zone's block) included."""
 STRONGLY_COUPLED = {"foil-5span"}
 """Lines whose web couples the zones strongly: on the stiff foil the decentralised continuous
 LQR's slowest mode decays at under half the rate of its blocks' (continuous: -0.62 against -1.33 1/s)."""

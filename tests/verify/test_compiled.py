@@ -133,7 +133,8 @@ def test_both_engines_give_the_same_run(path, name):
     base = builtin_scenario("default", line, 3.0)
     # noise and a load-cell filter on top of the setpoint step and speed ramp
     sc = Scenario("noisy", 3.0, base.tension_changes, (Ramp(1.5, 2.5, 0.2 * line.speed),),
-                  noise={"t": 0.01 * line.spans[line.zones[0].setpoint_span or 0].tension, "v": 1e-4},
+                  noise={"t": 0.01 * (line.spans[sp].tension if (sp := line.zones[0].setpoint_span) is not None
+                                      else line.reference_tension), "v": 1e-4},  # a held dancer's zone: none
                   seed=11, load_cell_filter=0.005)
     _assert_same_run(*_run_both(line, ctrl, sc))
 

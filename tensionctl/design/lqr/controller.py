@@ -1,11 +1,20 @@
 """LQR with integral action: decentralised (per zone, couplings ignored, then checked on the
 whole interconnected line) or centralised (the whole line).
 
-Per block (a zone, or the line): states ``x`` (its tensions and speeds), integrals ``z`` of
-the tracking errors (the zone's load-cell tension; the master's speed), inputs ``u``.  The
-cost ``∫ x'Qx + z'Q_z z + u'Ru`` has Bryson weights: 1/(allowed deviation)².  Continuous
-designs solve the CARE; sampled designs the DARE of the zero-order-hold model with forward-
-Euler integrators.  The law is ``u = u_ff - K_x (x - x_ref) - K_z z``.
+Per block (a zone, or the line): states ``x`` (its tensions and speeds; a zone with a carriage,
+a dancer or an accumulator, also its position ``x_<c>`` and speed ``xdot_<c>``), integrals ``z``
+of the tracking errors of the regulated outputs (:meth:`Line.zone_output`: the zone's load-cell
+tension, or the position of the carriage a zone holds; the master's speed), inputs ``u``.  The
+cost ``∫ x'Qx + z'Q_z z + u'Ru`` has Bryson weights: 1/(allowed deviation)² (a carriage's
+position: ``position_deviation`` of its half-stroke; its speed: ``speed_deviation`` of the line
+speed).  Continuous designs solve the CARE; sampled designs the DARE of the zero-order-hold model
+with forward-Euler integrators.  The law is ``u = u_ff - K_x (x - x_ref) - K_z z``.
+
+State references: a tension its zone's steady tension at the reference (a held zone keeps its
+steady tensions: the load sets them); a speed the line-speed reference times its roller's
+speed ratio; a held carriage's position its reference ``r_x_<c>``; a floating (spring-loaded)
+carriage's position its steady ``(F0 - g Σ t_j)/k``, which moves with its zone's setpoint by
+``δx = -g n δr_t / k`` (its ``n`` spans all shift with the setpoint); a carriage speed 0.
 
 The states are the linear model's: on a damped web (``web.damping``) its tension states are the
 elastic tensions t_e, while a load cell reads ``t_e + c λ̇/λ``.  The controller recovers the
@@ -18,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import control
 import numpy as np
@@ -101,24 +111,45 @@ class LQRBlock:
     K: np.ndarray
 
 
-def _weights(line: Line, states, integrals, op, settings: LQRSettings, limits: np.ndarray, integral_ref) -> tuple:
-    dev = []
-    span_zone = {}
+def _deviation(line: Line, op, settings: LQRSettings) -> Callable[[str], float]:
+    """Allowed deviation (Bryson) of a state by name: a tension ``tension_deviation`` of its
+    zone's setpoint (a held zone, which has none: of the span's steady tension), a roller's or a
+    carriage's speed ``speed_deviation`` of the line speed, a carriage's position
+    ``position_deviation`` of its half-stroke."""
+    span_scale = {}
     for z in line.zones:
         for j in z.spans:
-            span_zone[line.spans[j].name] = line.spans[z.setpoint_span].tension
-    for s in states:
-        if sig.signal(s).kind is sig.SignalKind.TENSION:
-            dev.append(settings.tension_deviation * span_zone[sig.signal(s).element])
-        else:
-            dev.append(settings.speed_deviation * line.speed)
-    for name in integrals:
-        base = (settings.tension_deviation * integral_ref[name] if sig.signal(name).kind is sig.SignalKind.TENSION
-                else settings.speed_deviation * line.speed)
-        dev.append(base * settings.integral_time)
-    Q = np.diag(1.0 / np.square(dev))
+            span = line.spans[j].name
+            span_scale[span] = (line.spans[z.setpoint_span].tension if z.setpoint_span is not None
+                                else op.tension[span])
+    half_stroke = {c.name: 0.5 * (c.stroke[1] - c.stroke[0]) for c in line.carriages}
+
+    def dev(name: str) -> float:
+        s = sig.signal(name)
+        if s.kind is SignalKind.TENSION:
+            return settings.tension_deviation * span_scale[s.element]
+        if s.kind is SignalKind.POSITION:
+            return settings.position_deviation * half_stroke[s.element]
+        return settings.speed_deviation * line.speed  # v_<roller>, xdot_<carriage>
+
+    return dev
+
+
+def _weights(line: Line, states, integrals, op, settings: LQRSettings, limits: np.ndarray) -> tuple:
+    """Bryson's ``Q`` (states, then integrals: the integrated output's deviation times
+    ``integral_time``) and ``R``."""
+    dev = _deviation(line, op, settings)
+    d = [dev(s) for s in states] + [dev(n) * settings.integral_time for n in integrals]
+    Q = np.diag(1.0 / np.square(d))
     R = np.diag(1.0 / np.square(settings.input_fraction * limits))
     return Q, R
+
+
+def _regulated(line: Line) -> tuple[str, ...]:
+    """What the integrals track, one per zone in zone order: :meth:`Line.zone_output` (a tension,
+    or a held carriage's position), the master's speed for the master zone."""
+    return tuple(line.zone_output(z).name if line.zone_output(z) is not None else sig.speed(line.master)
+                 for z in line.zones)
 
 
 def _solve(A, B, Q, R, discrete: bool, what: str):
@@ -181,8 +212,7 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
     op = operating_point(line, material)
     inputs = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
     limits = dict(zip(inputs, torque_limits(line, op, settings.torque_limits)))
-    setpoint = {sig.tension(line.spans[z.setpoint_span].name): line.spans[z.setpoint_span].tension
-                for z in line.zones if z.setpoint_span is not None}
+    regulated = _regulated(line)
     blocks, designs = [], []
     models = ModelCache(line, material)
     master = sig.speed(line.master)
@@ -191,20 +221,20 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
             model = linearize(line, "exact", material=material)
             A = np.asarray(np.linalg.solve(np.diag(model.M), model.C_full.toarray()))
             B = model.B_u.toarray() / model.M[:, None]
-            integrals = tuple(setpoint) + (master,)
+            # the zones' regulated outputs (tensions, held positions), then the master's speed
+            integrals = tuple(n for n in regulated if n != master) + (master,)
             Ci = np.zeros((len(integrals), model.n_states))
             for k, name in enumerate(integrals):
                 Ci[k, model.states.index(name)] = 1.0
             Aa, Ba = _augment(A, B, Ci, Ts)
-            Q, R = _weights(line, model.states, integrals, op, settings, np.array([limits[u] for u in model.inputs]),
-                            setpoint)
+            Q, R = _weights(line, model.states, integrals, op, settings, np.array([limits[u] for u in model.inputs]))
         with numerics("centralised LQR"):
             P, K = _solve(Aa, Ba, Q, R, bool(Ts), "centralised LQR")
         designs.append(LQRDesign("line", None, Aa, Ba, Q, R, P, K, bool(Ts)))
         blocks.append(LQRBlock("line", model.states, integrals, model.inputs, None,
                                np.array([0.0]), K[None, :, :]))
     else:
-        for z in line.zones:
+        for zi, z in enumerate(line.zones):
             roller = line.rollers[z.roller]
             roll = roller.name if roller.is_roll else None
             radii = schedule_radii(line, z.roller, settings.schedule_points) if roll else np.array([roller.radius])
@@ -216,11 +246,11 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
                     blk = model.zones[z.name]
                     A = np.linalg.solve(blk.M, blk.C)
                     B = np.linalg.solve(blk.M, blk.B)
-                    integ = (sig.tension(line.spans[z.setpoint_span].name),) if z.setpoint_span is not None else (master,)
+                    integ = (regulated[zi],)
                     Ci = np.zeros((1, len(blk.states)))
                     Ci[0, blk.states.index(integ[0])] = 1.0
                     Aa, Ba = _augment(A, B, Ci, Ts)
-                    Q, R = _weights(line, blk.states, integ, op, settings, np.array([limits[blk.inputs[0]]]), setpoint)
+                    Q, R = _weights(line, blk.states, integ, op, settings, np.array([limits[blk.inputs[0]]]))
                     P, K = _solve(Aa, Ba, Q, R, bool(Ts), where)
                 designs.append(LQRDesign(z.name, float(R_) if roll else None, Aa, Ba, Q, R, P, K, bool(Ts)))
                 Ks.append(K)
@@ -283,7 +313,34 @@ class LQRController(Controller):
         self._int_rows = np.array([self._state_index[n] for n in self._integrals], int)
         mapped = measurement_map(line, material, self._layout)
         self._meas_map, self._x_op = (None, None) if mapped is None else mapped
+        self._pos_ref, self._pos_base, self._pos_coef = self._position_references()
         self._reset_state()
+
+    def _position_references(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The carriage states' references, affine in one reference each: ``x_ref[i] = base[i] +
+        coef[i] r[ref[i]]`` for ``x_<c>`` (a held carriage: its ``r_x_<c>``, base 0, coef 1; a
+        floating one: ``(F0 - g Σ t_j)/k`` at its zone's tension reference, base ``x_op + g n t_sp
+        / k``, coef ``-g n / k``, with ``n`` its spans and ``t_sp`` the zone's steady setpoint);
+        ``ref`` -1 elsewhere (``xdot_<c>``: 0; tensions and speeds: the feed-forward's)."""
+        line = self.line
+        ref_at = {name: k for k, name in enumerate(self.reference_names)}
+        zone_of_carriage = {z.carriage: z for z in line.zones if z.carriage is not None}
+        n = len(self._layout)
+        ref, base, coef = np.full(n, -1, np.int64), np.zeros(n), np.zeros(n)
+        for i, name in enumerate(self._layout):
+            s = sig.signal(name)
+            if s.kind is not SignalKind.POSITION:
+                continue
+            k = next(k for k, c in enumerate(line.carriages) if c.name == s.element)
+            c, z = line.carriages[k], zone_of_carriage[k]
+            if c.position_controlled:
+                ref[i], coef[i] = ref_at[sig.position_reference(c.name)], 1.0
+            else:
+                sp = line.spans[z.setpoint_span]
+                slope = c.geometry * len(c.spans) / c.stiffness
+                ref[i], coef[i] = ref_at[sig.tension_reference(sp.name)], -slope
+                base[i] = self.op.position[c.name] + slope * self.op.tension[sp.name]
+        return ref, base, coef
 
     @property
     def measurement_names(self) -> tuple[str, ...]:
@@ -307,8 +364,14 @@ class LQRController(Controller):
         x_ref = np.empty(len(self._layout))
         for i, name in enumerate(self._layout):
             s = sig.signal(name)
-            x_ref[i] = (t_ref[self.line.span_index(s.element)] if s.kind is sig.SignalKind.TENSION
-                        else v_ref[self.line.roller_index(s.element)])
+            if s.kind is SignalKind.TENSION:
+                x_ref[i] = t_ref[self.line.span_index(s.element)]
+            elif s.kind is SignalKind.SPEED:
+                x_ref[i] = v_ref[self.line.roller_index(s.element)]
+            elif s.kind is SignalKind.POSITION:
+                x_ref[i] = self._pos_base[i] + self._pos_coef[i] * r[self._pos_ref[i]]
+            else:  # a carriage's speed: at rest
+                x_ref[i] = 0.0
         return x_ref, np.array([x_ref[self._state_index[n]] for n in self._integrals])
 
     # ------------------------------------------------------ compiled step
@@ -317,9 +380,13 @@ class LQRController(Controller):
         ``dt`` unused: the kernel takes the time step at each call)."""
         line, blocks = self.line, self.blocks
         sigs = [signal(n) for n in self._layout]
-        kind = ints([0 if s.kind is SignalKind.TENSION else 1 for s in sigs])
-        elem = ints([line.span_index(s.element) if s.kind is SignalKind.TENSION else line.roller_index(s.element)
-                     for s in sigs])
+        # kinds: 0 tension of span elem, 1 speed of roller elem, 2 carriage position
+        # (xbase + xcoef r[elem]), 3 carriage speed (reference 0)
+        codes = {SignalKind.TENSION: 0, SignalKind.SPEED: 1, SignalKind.POSITION: 2, SignalKind.CARRIAGE_SPEED: 3}
+        kind = ints([codes[s.kind] for s in sigs])
+        elem = ints([line.span_index(s.element) if s.kind is SignalKind.TENSION else
+                     line.roller_index(s.element) if s.kind is SignalKind.SPEED else
+                     self._pos_ref[i] if s.kind is SignalKind.POSITION else 0 for i, s in enumerate(sigs)])
         int_state = ints([self._state_index[n] for n in self._integrals])
         nb = len(blocks)
         bns, bni, bnu = (ints([len(getattr(b, f)) for b in blocks]) for f in ("states", "integrals", "inputs"))
@@ -349,7 +416,8 @@ class LQRController(Controller):
                            urows=urows, zoff=zoff, col=ints([-1 if c is None else c for c in self._roll_col]),
                            npts=ints([len(b.radii) for b in blocks]),
                            radii=padded([np.asarray(b.radii, float) for b in blocks], width), K=K,
-                           limits=np.asarray(self.limits, float), mptr=mptr, mcol=mcol, mval=mval, xop=xop)
+                           limits=np.asarray(self.limits, float), mptr=mptr, mcol=mcol, mval=mval, xop=xop,
+                           xbase=np.asarray(self._pos_base, float), xcoef=np.asarray(self._pos_coef, float))
         state = LQRMemory(z=self._z.copy(), mem=np.array([math.nan if self._last_v_ref is None else self._last_v_ref]),
                           x_ref=np.zeros(len(kind)), e_int=np.zeros(len(int_state)),
                           push=np.zeros(len(self.input_names)), t_work=np.zeros(line.n_spans), dev=np.zeros(len(kind)))
@@ -430,21 +498,27 @@ class LQRController(Controller):
 
 
     def _reference_map(self, nx: int, nr: int) -> np.ndarray:
-        """``G`` (nx, nr): ``δx_ref = G δr``; a tension follows its zone's setpoint reference, a
-        speed the line-speed reference times its roller's speed ratio (lookups by dict: the
-        name searches were O(n²) on long lines)."""
+        """``G`` (nx, nr): ``δx_ref = G δr``; a tension follows its zone's setpoint reference (a
+        held zone's: none), a speed the line-speed reference times its roller's speed ratio, a
+        carriage's position as :meth:`_position_references` says, its speed none (lookups by
+        dict: the name searches were O(n²) on long lines)."""
         line = self.line
         span_at = {s.name: j for j, s in enumerate(line.spans)}
         roller_at = {r.name: i for i, r in enumerate(line.rollers)}
         ref_at = {name: k for k, name in enumerate(self.reference_names)}
-        setpoint_ref = {j: ref_at[sig.tension_reference(line.spans[z.setpoint_span].name)] for z in line.zones for j in z.spans}
+        # a held zone's tensions follow no reference (its load sets them)
+        setpoint_ref = {j: ref_at[sig.tension_reference(line.spans[z.setpoint_span].name)]
+                        for z in line.zones if z.setpoint_span is not None for j in z.spans}
         G = np.zeros((nx, nr))
         for i, name in enumerate(self._layout):
             s = sig.signal(name)
-            if s.kind is sig.SignalKind.TENSION:
-                G[i, setpoint_ref[span_at[s.element]]] = 1.0
-            else:
+            if s.kind is SignalKind.TENSION:
+                if span_at[s.element] in setpoint_ref:
+                    G[i, setpoint_ref[span_at[s.element]]] = 1.0
+            elif s.kind is SignalKind.SPEED:
                 G[i, -1] = self.ff.speed_ratio[roller_at[s.element]]
+            elif s.kind is SignalKind.POSITION:
+                G[i, self._pos_ref[i]] = self._pos_coef[i]
         return G
 
 

@@ -35,7 +35,11 @@ class LQRSettings(_Settings):
     tension_deviation: Fraction = 0.05
     """Allowed tension deviation, as a fraction of the zone setpoint."""
     speed_deviation: Fraction = 0.01
-    """Allowed speed deviation, as a fraction of the line speed."""
+    """Allowed speed deviation, as a fraction of the line speed (a carriage's speed ``xdot_<c>``
+    too: it changes its spans' stretch rate by ``g ẋ / L``, as a roller's speed by ``δv / L``)."""
+    position_deviation: Fraction = 0.1
+    """Allowed carriage position deviation ``x_<c>`` (a dancer, an accumulator), as a fraction of
+    its half-stroke ``(x_max - x_min)/2`` (lines with carriages only)."""
     integral_time: Positive = 0.5
     """Allowed integral of the tracking error is (allowed deviation) × this time, s."""
     input_fraction: Positive = 0.5
