@@ -27,14 +27,17 @@ from .signals import Signal, SignalKind
 __all__ = ["Carriage"]
 
 
-def _positive(path: str, value: float, *, zero: bool = False, high: float = 1e9) -> None:
+def _in_range(path: str, value: float, low: float, high: float, unit: str, *, zero: bool = False) -> None:
+    """``low <= value <= high`` (``zero``: 0 allowed too), else a :class:`LineError` naming the range:
+    the bounds admit every real dancer and festoon and refuse values whose products overflow or
+    make the carriage's mode far stiffer than any line (a 1e-300 kg carriage)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise LineError(path, f"must be a finite number (got {value!r})")
     if zero and value == 0:
         return
-    if not 0 < value <= high:
-        lo = "0 or" if zero else ""
-        raise LineError(path, f"must be {lo} positive and at most {high:g} (got {value!r})".replace("  ", " "))
+    if not low <= value <= high:
+        span = f"between {low:g} and {high:g} {unit}".rstrip()
+        raise LineError(path, f"must be {'0 or ' if zero else ''}{span} (got {value!r})")
 
 
 @dataclass(frozen=True)
@@ -90,11 +93,11 @@ class Carriage:
             raise LineError("spans", "a carriage carries at least one span")
         if len(set(self.spans)) != len(self.spans):
             raise LineError("spans", f"a span is listed twice ({', '.join(self.spans)})")
-        _positive("mass", self.mass, high=1e7)
-        _positive("damping", self.damping, zero=True, high=1e9)
-        _positive("preload", self.preload, high=1e8)
-        _positive("stiffness", self.stiffness, zero=True, high=1e12)
-        _positive("geometry", self.geometry, high=1.0)
+        _in_range("mass", self.mass, 1e-4, 1e6, "kg")  # a 0.1 g dancer arm to a 1000 t festoon carriage
+        _in_range("damping", self.damping, 1e-9, 1e9, "N s/m", zero=True)
+        _in_range("preload", self.preload, 1e-6, 1e8, "N")  # the spans' strain check bounds it against the web
+        _in_range("stiffness", self.stiffness, 1e-6, 1e10, "N/m", zero=True)
+        _in_range("geometry", self.geometry, 1e-3, 1.0, "")  # cos of the strands' angle to the travel
         stroke = tuple(self.stroke)
         if len(stroke) != 2:
             raise LineError("stroke", f"must be [x_min, x_max] in m (got {len(stroke)} values)")

@@ -75,7 +75,10 @@ def festoon(strands: int = 8, transport: str = "mass-balance", damping: float = 
     (lambda d: d["carriages"].append(dict(d["carriages"][0], name="other")), "line.carriages[1].spans",
      "already on carriage"),
     (lambda d: d["carriages"][0].update(spans=["s2", "s3"]), "line.carriages[0].spans", "beyond tension zone"),
-    (lambda d: d["carriages"][0].update(mass=-1.0), "line.carriages[0].mass", "positive"),
+    (lambda d: d["carriages"][0].update(mass=-1.0), "line.carriages[0].mass", "between 0.0001 and 1e+06 kg"),
+    (lambda d: d["carriages"][0].update(mass=1e-300), "line.carriages[0].mass", "between"),
+    (lambda d: d["carriages"][0].update(geometry=1.5), "line.carriages[0].geometry", "between 0.001 and 1"),
+    (lambda d: d["carriages"][0].update(damping=True), "line.carriages[0].damping", ""),
     (lambda d: d["carriages"][0].update(stroke=[-2.0, 0.05]), "line.carriages[0].stroke", "longer than 0"),
     (lambda d: d["carriages"][0].update(spring=3.0), "line.carriages[0]", "spring"),
 ])
