@@ -92,8 +92,21 @@ def bode_plotly(curves: Sequence[LoopCurve], own: MaterialKind) -> go.Figure:
         fig.update_xaxes(title_text="frequency (rad/s)", row=rows, col=col)
         fig.add_hline(y=0, line=dict(color="black", width=1), row=1, col=col)
         fig.add_hline(y=-180, line=dict(color="black", width=1, dash="dot"), row=2, col=col)
-        fig.update_yaxes(range=list(phase_limits([c for c in curves if c.input == inputs[col - 1] and c.law is own
-                                                  and c.controller in label])), row=2, col=col)
+        mine = [c for c in curves if c.input == inputs[col - 1] and c.law is own and c.controller in label]
+        fig.update_yaxes(range=list(phase_limits(mine)), row=2, col=col)
+        for k, c in enumerate(mine):  # the margins in words in each panel's corner, as the PNG has them
+            colour = _COLOURS[list(label).index(c.controller) % len(_COLOURS)]
+            m = c.margins
+            gm = (f"GM {m.gain_margin_db:.1f} dB at {m.gm_frequency:.3g} rad/s" if math.isfinite(m.gain_margin_db)
+                  else "GM: no phase crossover")
+            pm = (f"PM {m.phase_margin_deg:.1f}° at {m.pm_frequency:.3g} rad/s" if math.isfinite(m.phase_margin_deg)
+                  else "PM: no gain crossover")
+            for r, text in ((1, gm), (2, pm)):
+                n = (r - 1) * len(inputs) + col
+                axis = str(n) if n > 1 else ""
+                fig.add_annotation(text=text, xref=f"x{axis} domain", yref=f"y{axis} domain",
+                                   x=1, y=1 - 0.09 * k, xanchor="right", yanchor="top", showarrow=False,
+                                   font=dict(size=10, color=colour), bgcolor="rgba(255,255,255,0.8)")
     fig.update_yaxes(title_text="|L| (dB)", row=1, col=1)
     fig.update_yaxes(title_text="phase of L (deg)", row=2, col=1)
     if show_diff:
@@ -160,9 +173,17 @@ def step_plotly(traces: Sequence[StepTrace], window: tuple[float, float]) -> go.
     difference, and the input with its limits, on ``window`` (s)."""
     zones = list(dict.fromkeys(t.zone for t in traces))
     names = list(dict.fromkeys(t.controller for t in traces))
-    titles = [f"zone {z}: tension" for z in zones] + ["nonlinear − linear" for _ in zones] + \
+    def residuals(z: str) -> str:  # the residual's size in words, as the PNG's legend has it
+        worst = ", ".join(f"{t.controller} {t.max_residual:.2g}" for t in traces
+                          if t.zone == z and t.linear is not None)
+        return f"nonlinear − linear; largest (N): {worst}" if worst else "nonlinear − linear"
+
+    titles = [f"zone {z}: tension" for z in zones] + [residuals(z) for z in zones] + \
         [f"input {next(t.input_name for t in traces if t.zone == z)}" for z in zones]
     fig = make_subplots(rows=3, cols=len(zones), shared_xaxes=True, vertical_spacing=0.07, subplot_titles=titles)
+    for a in fig.layout.annotations:
+        if a.text.startswith("nonlinear"):
+            a.font = dict(size=11)
     t0, t1 = window
     for tr in traces:
         col, colour = zones.index(tr.zone) + 1, _COLOURS[names.index(tr.controller) % len(_COLOURS)]
