@@ -126,13 +126,18 @@ def _influence(folder: Path, table: dict[str, np.ndarray], summary: dict[str, An
         y = np.asarray(table[first], float)
         meets = np.asarray(table["meets_requirements"], bool)
         ok = np.isfinite(y)
-        ax_s.scatter(x[ok & meets], y[ok & meets], s=8, color=_COLOURS["meets"], label="meets the requirements")
-        ax_s.scatter(x[ok & ~meets], y[ok & ~meets], s=8, color=_COLOURS["diverged"], label="misses one")
-        ax_s.set_xlabel(top, fontsize=8)
+        many = len(x) > 2000  # a cloud: small, translucent points (drawn as an image)
+        kw = {"s": 2, "alpha": 0.25, "rasterized": True, "linewidths": 0} if many else {"s": 8}
+        ax_s.scatter(x[ok & meets], y[ok & meets], color=_COLOURS["meets"], label="meets the requirements", **kw)
+        ax_s.scatter(x[ok & ~meets], y[ok & ~meets], color=_COLOURS["diverged"], label="misses one", **kw)
+        unit = next((p.get("unit", "") for p in summary["sweep"]["parameters"] if p["name"] == top), "")
+        ax_s.set_xlabel(f"{top} ({unit})" if unit else top, fontsize=8)
         ax_s.set_ylabel(f"{first} (N s)", fontsize=8)
         r = rho.get(top, math.nan)
         ax_s.set_title(f"{first} against the most influential parameter (Spearman ρ = {r:.2f})", fontsize=9)
-        ax_s.legend(fontsize=7, loc="best")
+        legend = ax_s.legend(fontsize=7, loc="best", markerscale=4 if many else 1)
+        for handle in legend.legend_handles:  # opaque in the legend however faint the cloud
+            handle.set_alpha(1.0)
         ax_s.grid(alpha=0.3)
         if (~ok).any():
             ax_s.text(0.01, 0.99, f"{int((~ok).sum())} points without a value not drawn", transform=ax_s.transAxes,
