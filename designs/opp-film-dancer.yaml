@@ -58,8 +58,7 @@ line:
     - {name: s2, length: 1.2}                   # takes 14 N + idler drag
     - {name: s3, length: 1.25, tension: 14.0}   # N; rewind-zone setpoint, same 14 N
 
-# Controllers compared on this line (tensionctl design / check / simulate): PI on both laws and an LQR
-# (MPC does not take carriage states yet).
+# Controllers compared on this line (tensionctl design / check / simulate): PI on both laws and an LQR.
 controllers:
   - {name: pi, method: pi, material: neo-hookean, sample_time: 0.001}
   - {name: pi-hookean, method: pi, material: hookean, sample_time: 0.001}   # designed on kappa_bar*

@@ -277,16 +277,6 @@ def test_a_carriage_past_its_stroke_is_an_event_not_a_clip():
     assert np.asarray(run.signals["x_dancer"]).min() < c.stroke[0]  # reported, not clipped
 
 
-def test_mpc_refuses_a_line_with_carriages_by_name():
-    """(The LQR takes them: tests/design/test_carriage_lqr_mpc.py.)"""
-    from tensionctl.design import DesignError
-    from tensionctl.design.settings import MPCSettings
-
-    for design in (tc.load_design(SPRING), tc.load_design(DANCER)):
-        with pytest.raises(DesignError, match="carriage states"):
-            tc.design_controller(MPCSettings(name="mpc"), design.line)
-
-
 # -------------------------------------------------------------- the dancer-position loop
 @pytest.fixture(scope="module")
 def held_runs():

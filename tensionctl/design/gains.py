@@ -75,10 +75,6 @@ class GainFileError(LineFileError):
 def design_controller(settings: ControllerSettings, line: Line) -> Controller:
     """Design the controller that ``settings`` describes for ``line`` (on the model form its
     ``material`` and ``model`` settings name: :func:`~tensionctl.design.base.design_form`)."""
-    if line.carriages and settings.method is Method.MPC:
-        raise DesignError(f"controller {settings.name!r}: the MPC design does not take carriage states yet (line "
-                          f"{line.name!r} has carriage(s) {', '.join(c.name for c in line.carriages)}); design a PI, "
-                          "an LQR or a statespace controller")
     line = design_line(settings, line)
     return method_entry(settings).design(settings, line)
 
@@ -207,15 +203,20 @@ def _lqr_document(c: LQRController) -> dict[str, Any]:
 
 def _mpc_document(c: MPCController) -> dict[str, Any]:
     s = c.settings
+    weights = {"tension": s.tension_weight, "speed": s.speed_weight, "input_rate": s.input_rate_weight,
+               "soft_penalty": s.soft_penalty}
+    units = "N for t_<span>, m/s for v_<roller>"
+    if c.line.carriages:  # only with carriages: the gain files of other lines stay as they were
+        weights["position"] = s.position_weight
+        units += ", m for x_<carriage> (stroke_band of its stroke), m/s for xdot_<carriage>"
     return {
         "horizon": s.horizon,
-        "weights": {"tension": s.tension_weight, "speed": s.speed_weight, "input_rate": s.input_rate_weight,
-                    "soft_penalty": s.soft_penalty},
+        "weights": weights,
         "constraints": {
             "torque_limit": dict(zip(c.input_names, _f(c.limits))),
             "band_low": dict(zip(c._layout, _f(c.band[0] * c.scale))),
             "band_high": dict(zip(c._layout, _f(c.band[1] * c.scale))),
-            "band_units": "N for t_<span>, m/s for v_<roller>",
+            "band_units": units,
         },
         "tracked": list(c.tracked),
     }

@@ -14,7 +14,7 @@ import pytest
 
 import tensionctl as tc
 from tensionctl._kernels import lqr_step
-from tensionctl.design import DesignError, LQRSettings, MPCSettings, design_lqr
+from tensionctl.design import LQRSettings, MPCSettings, design_lqr
 from tensionctl.design.gains import load_gains, write_gains
 from tensionctl.linear import linearize
 from tensionctl.design._kernel_arrays import compiled_step
@@ -243,6 +243,107 @@ def test_a_dancer_lqr_round_trips_through_a_gain_file(tmp_path, held, controller
         np.testing.assert_allclose(back.step(y, r0, dt=1e-3), ctrl.step(y, r0, dt=1e-3), rtol=1e-12, atol=1e-14)
 
 
-def test_mpc_still_refuses_a_line_with_carriages_and_names_what_works(held):
-    with pytest.raises(DesignError, match="MPC design does not take carriage states yet.*LQR"):
-        tc.design_controller(MPCSettings(name="mpc"), held)
+# ------------------------------------------------------------------------------------- MPC
+@pytest.fixture(scope="module")
+def mpcs(held, spring):
+    return {name: tc.design_controller(MPCSettings(name="mpc"), line) for name, line in (("held", held),
+                                                                                         ("spring", spring))}
+
+
+def test_the_mpc_predicts_the_carriage_states_and_tracks_what_each_zone_regulates(mpcs, held):
+    c = mpcs["held"]
+    assert c.tracked == ("x_dancer", "t_s3", "v_lead")  # the held zone's position, not a tension
+    assert c._layout[4:6] == ("x_dancer", "xdot_dancer") and c.n == 9
+    ix = c._layout.index("x_dancer")
+    half = 0.05
+    assert c.scale[ix] == half
+    # the stroke's band: stroke_band (0.9) of the half-stroke either side of its middle, in m
+    np.testing.assert_allclose([c.band[0][ix] * c.scale[ix], c.band[1][ix] * c.scale[ix]], [-0.045, 0.045],
+                               rtol=1e-15)
+    assert c.Qy[0, 0] == pytest.approx(c.settings.position_weight / half ** 2)
+    assert mpcs["spring"].tracked == ("t_s1", "t_s3", "v_lead")
+
+
+CLARABEL = {"solver": "CLARABEL", "tol_gap_abs": 1e-14, "tol_gap_rel": 1e-14, "tol_feas": 1e-14, "max_iter": 500}
+"""As in tests/design/test_mpc_condensed.py."""
+
+
+def test_the_daqp_first_move_equals_clarabels_with_the_stroke_binding(held):
+    """A position reference of 48 mm, beyond the 45 mm band of the 50 mm stroke: every plan runs
+    the dancer into the band (measured: on all of these steps), and holds it there at rest.  The
+    condensed QP (DAQP and its active-set test) against Clarabel on the cvxpy problem, a step at
+    a time on the controller's own model, through the approach and at rest on the band (from step
+    ~130 the active-set test answers: before it checked that the active constraints hold with
+    equality it returned a plan with ε = 2.8e-8 on the band at rest, 2e-8 to 3.5e-8 of the limit
+    off and 4e-5 (relative) above the optimum's cost, which the cost check here catches).
+    Tolerance: 1e-7 of the torque limit, not the 1e-8 of the lines without carriages: with the
+    dancer held at the band at every stage the active constraints are nearly dependent
+    (cond(W_SS) ~ 1e9) and DAQP's own move is up to 6e-8 off (step 114), its plan's cost 1.5e-8
+    (relative) above Clarabel's (measured)."""
+    pytest.importorskip("cvxpy")
+    pytest.importorskip("daqp")
+    from tensionctl.design import cvxpy_problem
+
+    ctrl = tc.design_controller(MPCSettings(name="mpc"), held)
+    ix = ctrl._layout.index("x_dancer")
+    hi = ctrl.band[1][ix] * ctrl.scale[ix]
+    prob, par, (X, U, eps) = cvxpy_problem(ctrl)
+    y_op = ctrl.measurements_at_operating_point()
+    r = ctrl.references_at_operating_point()
+    r[ctrl.reference_names.index("r_x_dancer")] = 0.048
+    x = np.zeros(ctrl.n)
+    binding, checked = 0, 0
+    for k in range(170):
+        u_last = ctrl._u_prev.copy()
+        u = ctrl.step(np.concatenate([y_op[:-2] + x, y_op[-2:]]), r)
+        if k % (8 if k < 128 else 2) == 0:
+            par["x0"].value, par["d"].value, par["u_last"].value, par["y_ref"].value = (
+                ctrl._x_prev, ctrl._d, u_last, ctrl._y_ref(r))
+            prob.solve(**CLARABEL)
+            assert prob.status == "optimal"
+            p = ctrl.prediction
+            np.testing.assert_allclose(p.u[0], U.value[0] * ctrl.limits + ctrl.u0, rtol=0,
+                                       atol=1e-7 * ctrl.limits.max(), err_msg=f"step {k}")
+            best = prob.value
+            U.value, X.value, eps.value = (p.u - ctrl.u0) / ctrl.limits, (p.x - ctrl.x_op) / ctrl.scale, p.slack
+            assert prob.objective.value <= best + 1e-7 * abs(best)  # the plan is as good as the optimum
+            binding += bool(np.any(p.x[:, ix] >= hi - 1e-9))
+            checked += 1
+        x = ctrl.Ad @ x + ctrl.Bd @ (u - ctrl.u0)
+    assert binding == checked
+    assert ctrl.info.failed_steps == 0
+    assert x[ix] + ctrl.x_op[ix] == pytest.approx(hi, abs=1e-9)  # held at the band (the exact penalty)
+
+
+def test_an_mpc_run_keeps_the_dancer_inside_its_stroke_on_the_nonlinear_plant(held, mpcs):
+    ctrl = mpcs["held"]
+    res = simulate(held, ctrl, Scenario("past-the-band", 4.0, position_changes={"dancer": (Step(0.5, 0.048),)}))
+    assert res.status == "ok", res.events
+    assert not [e for e in res.events if e.kind == "end-stop"]
+    x = np.asarray(res["x_dancer"])
+    lo, hi = held.carriages[0].stroke
+    assert lo < x.min() and x.max() < hi
+    assert x.max() < 0.045 + 1e-5 and x[-1] == pytest.approx(0.045, abs=1e-6)  # at the band, not the reference
+
+
+def test_an_mpc_moves_a_held_dancer_and_a_floating_one_as_its_zone_asks(held, spring, mpcs):
+    pos = simulate(held, mpcs["held"], Scenario("dancer-step", 4.0, position_changes={"dancer": (Step(0.5, 0.01),)}))
+    assert pos.status == "ok" and pos["x_dancer"][-1] == pytest.approx(0.01, abs=1e-6)
+    c = spring.carriages[0]
+    step = simulate(spring, mpcs["spring"], builtin_scenario("setpoint-step", spring, 4.0))
+    assert step.status == "ok" and step["t_s1"][-1] == pytest.approx(step["r_t_s1"][-1], rel=1e-5)
+    rest = (c.preload - c.geometry * (step["t_s1"][-1] + step["t_s2"][-1])) / c.stiffness
+    assert step["x_dancer"][-1] == pytest.approx(rest, abs=1e-8)
+
+
+def test_a_dancer_mpc_round_trips_through_a_gain_file(tmp_path, held, mpcs):
+    ctrl = mpcs["held"]
+    path = write_gains([ctrl], held, tmp_path / "g.yaml")
+    back = load_gains(path, held)
+    assert back.tracked == ctrl.tracked
+    np.testing.assert_array_equal(back.band[1], ctrl.band[1])
+
+
+def test_design_controller_takes_carriage_lines_for_every_method(held):
+    for settings in (LQRSettings(name="lqr", sample_time=1e-3), MPCSettings(name="mpc")):
+        assert tc.design_controller(settings, held).line.carriages

@@ -2,11 +2,16 @@
 
 Model: the zero-order-hold discretisation of the exact linear model (design material, current
 roll radii), in deviations ``x̃ = x - x_op``, ``ũ = u - u_op``, scaled so that every variable
-is O(1) (states by their zone setpoint or the line speed, inputs by their torque limit).
+is O(1) (states by their zone setpoint or the line speed, a carriage's position by its half-stroke,
+inputs by their torque limit).
 Offset-free tracking uses a constant state-disturbance model: each step estimates
 ``d̂ ← d̂ + β (x̃_k - A x̃_{k-1} - B ũ_{k-1} - d̂)`` from the measured state and predicts with
 ``x̃_{k+1} = A x̃_k + B ũ_k + d̂``; any constant model error or load is absorbed by ``d̂`` and
-the tracked outputs settle on their references.
+the tracked outputs settle on their references.  The tracked outputs are each zone's regulated
+output (:meth:`Line.zone_output`: its load-cell tension, or the position ``x_<c>`` of the carriage
+it holds) and the master's speed.  A carriage (a dancer, an accumulator) adds its position and
+speed to the model's states (in its zone's place); its stroke (``stroke_band`` of it) is a soft
+band like the tensions'.
 
 On a damped web (``web.damping``) the model's tension states are the elastic tensions t_e and a
 load cell reads ``t_e + c λ̇/λ``: the step maps the measurements to the state by the model's
@@ -20,7 +25,9 @@ QP over the horizon N (decision vector ``[x̃_1..x̃_N, ũ_0..ũ_{N-1}, ε]``)::
     min  Σ_k (C_y x̃_k - ỹ_ref)' Q_y (C_y x̃_k - ỹ_ref) + Σ_k Δũ_k' R_Δ Δũ_k + ρ Σ ε + ρ_2 ε'ε
     s.t. x̃_{k+1} = A x̃_k + B ũ_k + d̂,  x̃_0 measured
          |u| ≤ limit                            (hard, every step)
-         band_lo - ε ≤ x / scale ≤ band_hi + ε   (soft: every span tension and roller speed)
+         band_lo - ε ≤ x / scale ≤ band_hi + ε   (soft: every span tension and roller speed,
+                                                 every carriage's position (``stroke_band`` of its
+                                                 stroke) and speed)
          ε ≥ 0
 
 There are no bounds on the input's rate of change (it is weighed in the cost only).
@@ -167,6 +174,9 @@ def _region_test(MaT, ma, p, rows, bound, side, inv, WT, rlo, rhi, ZuT, zu, HAT,
     for i in range(nr):
         if not (a[i] >= rlo[i] - ptol and a[i] <= rhi[i] + ptol):
             return False
+    for k in range(nS):  # the active constraints hold with equality (not so on an ill-conditioned set)
+        if not abs(a[rows[k]] - bound[k]) <= ptol:
+            return False
     nz = z.shape[0]
     z[:] = zu
     for j in range(n_p):
@@ -220,8 +230,10 @@ class CondensedQP:
     law): its KKT system gives ``λ = W_SS⁻¹ (a_S(p) - b_S)`` and ``z = z_u(p) - (H⁻¹ A')_S λ``
     with ``W = A_all Hc⁻¹ A_all'`` and ``a(p) = A_all z_u(p) + C_all p`` (``z_u`` the
     unconstrained minimiser), all precomputed; when every constraint holds (to
-    :data:`_PRIMAL_TOL`) and every multiplier has its sign (to :data:`_DUAL_TOL`), ``z`` is the
-    QP's solution (the KKT conditions of a strictly convex QP). Otherwise DAQP solves the QP
+    :data:`_PRIMAL_TOL`), the active ones with equality (to the same: an ill-conditioned ``W_SS``
+    can miss them, as a carriage held at its stroke band at every stage does, cond 1e9), and
+    every multiplier has its sign (to :data:`_DUAL_TOL`), ``z`` is the QP's solution (the KKT
+    conditions of a strictly convex QP). Otherwise DAQP solves the QP
     hot-started from its last working set, and its active set becomes the next one tested (its
     KKT matrices kept for the :data:`_REGIONS` most recent sets).
     """
@@ -347,6 +359,8 @@ class CondensedQP:
             return None
         a -= lam @ region.WT
         if not np.all((a >= self.rlo - _PRIMAL_TOL) & (a <= self.rhi + _PRIMAL_TOL)):
+            return None
+        if not np.all(np.abs(a[region.rows] - region.bound) <= _PRIMAL_TOL):  # ill-conditioned: W_SS⁻¹ inexact
             return None
         z = self.Zu @ p
         z += self.zu
@@ -479,31 +493,20 @@ class MPCController(Controller):
         tol = settings.relinearise  # how far each roll's radius may move before the model is rebuilt
         self._radius_tol = None if tol is None else tuple(
             tol * (roll.full_radius - roll.core_radius) for roll in (line.unwind, line.rewind))
-        # tracked outputs: each zone's load cell, the master's speed
-        tracked = [sig.tension(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None]
+        # tracked outputs: each zone's load cell (or the position of the carriage it holds), the
+        # master's speed
+        tracked = [line.zone_output(z).name for z in line.zones if line.zone_output(z) is not None]
         tracked.append(sig.speed(line.master))
         self.tracked = tuple(tracked)
         self.Cy = model.measurement_matrix(tracked)  # a selection of states on an elastic web
         self._y_op_tracked = np.array([self.x_op[model.states.index(name)] for name in tracked])
         mapped = measurement_map(line, material, model.states)
         self._meas_map = None if mapped is None else mapped[0]
-        # scales: tensions by their zone setpoint, speeds by the line speed
-        zone_setpoint = {}
-        for z in line.zones:
-            for j in z.spans:
-                zone_setpoint[line.spans[j].name] = line.spans[z.setpoint_span].tension
-        states = [sig.signal(s) for s in model.states]
-        is_t = [s.kind is sig.SignalKind.TENSION for s in states]
-        self.scale = np.array([zone_setpoint[s.element] if t else line.speed for s, t in zip(states, is_t)])
-        ratio = np.array([self.ff.speed_ratio[line.roller_index(s.element)] if s.kind is sig.SignalKind.SPEED else 1.0
-                          for s in states])
-        lo = np.where(is_t, settings.tension_band[0], settings.speed_band[0] * ratio)
-        hi = np.where(is_t, settings.tension_band[1], settings.speed_band[1] * ratio)
-        self.band = (lo, hi)  # in units of scale (absolute x / scale)
-        self.Qy = np.diag(
-            [settings.tension_weight / self.scale[model.states.index(t)] ** 2 if sig.signal(t).kind is sig.SignalKind.TENSION
-             else settings.speed_weight / line.speed**2 for t in tracked]
-        )
+        self.scale, self.band = _scales_and_bands(line, self.op, settings, model.states,
+                                                  self.ff.speed_ratio)  # band in units of scale
+        weight = {sig.SignalKind.TENSION: settings.tension_weight, sig.SignalKind.SPEED: settings.speed_weight,
+                  sig.SignalKind.POSITION: settings.position_weight}
+        self.Qy = np.diag([weight[sig.signal(t).kind] / self.scale[model.states.index(t)] ** 2 for t in tracked])
         self.Rd = np.diag(settings.input_rate_weight / self.limits**2)
         self.solver_kind = MPCSolver(settings.solver)
         if self.solver_kind is MPCSolver.DAQP:
@@ -871,6 +874,45 @@ class MPCController(Controller):
             outputs=list(self.input_names),
             name=self.name,
         )
+
+
+def _scales_and_bands(line: Line, op, settings: MPCSettings, states: tuple[str, ...],
+                      speed_ratio: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Each state's scale and its soft band (``lo ≤ x / scale ≤ hi``, absolute).
+
+    Tensions scale by their zone's setpoint (a zone that holds its carriage has none: the span's
+    steady tension), band ``tension_band``; roller speeds by the line speed, band ``speed_band``
+    times the roller's speed ratio; a carriage's position by its half-stroke ``h``, band
+    ``stroke_band`` of it either side of the stroke's middle (``stroke_band`` 1: the end stops
+    ``[x_min, x_max]``); a carriage's speed by the line speed, band
+    ``±speed_band[1]`` of it (a loose bound, as the rollers' upper one).
+    """
+    scale_of_span = {}
+    for z in line.zones:
+        for j in z.spans:
+            name = line.spans[j].name
+            scale_of_span[name] = line.spans[z.setpoint_span].tension if z.setpoint_span is not None else op.tension[name]
+    carriage = {c.name: c for c in line.carriages}
+    n = len(states)
+    scale, lo, hi = np.empty(n), np.empty(n), np.empty(n)
+    for i, name in enumerate(states):
+        s = sig.signal(name)
+        if s.kind is sig.SignalKind.TENSION:
+            scale[i] = scale_of_span[s.element]
+            lo[i], hi[i] = settings.tension_band
+        elif s.kind is sig.SignalKind.SPEED:
+            ratio = speed_ratio[line.roller_index(s.element)]
+            scale[i] = line.speed
+            lo[i], hi[i] = settings.speed_band[0] * ratio, settings.speed_band[1] * ratio
+        elif s.kind is sig.SignalKind.POSITION:
+            x_min, x_max = carriage[s.element].stroke
+            half, middle = 0.5 * (x_max - x_min), 0.5 * (x_max + x_min)
+            scale[i] = half
+            lo[i], hi[i] = (middle - settings.stroke_band * half) / half, (middle + settings.stroke_band * half) / half
+        else:  # a carriage's speed
+            scale[i] = line.speed
+            lo[i], hi[i] = -settings.speed_band[1], settings.speed_band[1]
+    return scale, (lo, hi)
 
 
 def _check_condensed(settings: MPCSettings, n: int, m: int) -> None:

@@ -52,14 +52,21 @@ class MPCSettings(_Settings):
     """Weight on (tension error / setpoint)²."""
     speed_weight: Positive = 1.0
     """Weight on (speed error / line speed)²."""
+    position_weight: Positive = 1.0
+    """Weight on (carriage position error / its half-stroke)² in a zone that holds its carriage
+    (a dancer under position control; lines with carriages only)."""
     input_rate_weight: Positive = 1e-2
     """Weight on (input change per step / torque limit)²."""
     tension_band: Annotated[tuple[Fraction, Positive], Field()] = (0.2, 3.0)
     """Allowed tension as fractions of each zone's setpoint (lower > 0: the web never goes slack)."""
     speed_band: Annotated[tuple[NonNegative, Positive], Field()] = (0.0, 1.5)
     """Allowed roller speed as fractions of the line speed."""
+    stroke_band: Annotated[float, Strict(), Field(gt=0, le=1)] = 0.9
+    """Allowed carriage travel, as a fraction of its half-stroke either side of the stroke's
+    middle (1: up to the end stops; the default keeps a tenth of each half clear of them)."""
     soft_penalty: Positive = 100.0
-    """Exact-penalty weight of violations of the tension and speed bands (inputs are hard);
+    """Exact-penalty weight of violations of the tension and speed bands and of a carriage's
+    stroke (inputs are hard);
     larger values enforce the bands harder but slow OSQP down (conditioning)."""
     disturbance_gain: Annotated[float, Strict(), Field(gt=0, le=1)] = 0.5
     """Gain β of the constant-disturbance estimator (1: dead-beat, smaller: filters noise)."""
