@@ -96,7 +96,7 @@ class SpanParameters:
     ----------
     name, zone : str
     gamma : float
-        γ = L / v_ref, s.
+        γ = L / v_ref, s (L at the operating point: on a carriage L + g x).
     t_tilde : float
         Steady scaled tension t / t_ref.
     kappa_bar : float
@@ -228,16 +228,20 @@ def scaled_parameters(line: Line, t_ref: float | None = None, v_ref: float | Non
             zone_of[n] = z.name
 
     spans = {}
-    for s in line.spans:
+    on = line.carriage_of_span
+    for j, s in enumerate(line.spans):
         t = op.tension[s.name]
+        # a span on a carriage is as long as the carriage's steady position makes it
+        length = s.length if j not in on else s.length + line.carriages[on[j]].geometry * op.position[
+            line.carriages[on[j]].name]
         spans[s.name] = SpanParameters(
             name=s.name,
             zone=zone_of[s.name],
-            gamma=s.length / v_ref,
+            gamma=length / v_ref,
             t_tilde=t / t_ref,
             kappa_bar=float(nh.kappa(nh.stretch(t), lam_ref)),
             kappa_bar_star=float(hk.kappa(hk.stretch(t), lam_ref_star)),
-            zeta=line.web.damping * v_ref / (s.length * t_ref),
+            zeta=line.web.damping * v_ref / (length * t_ref),
         )
 
     web = line.web

@@ -12,6 +12,7 @@ import pytest
 
 import tensionctl
 from tensionctl.cli import cli
+from tensionctl.signals import SignalKind
 
 DESIGN_DIR = Path(__file__).parent.parent / "designs"
 DESIGNS = sorted(Path(__file__).parent.parent.glob("designs/*.yaml"))
@@ -77,7 +78,21 @@ def _tolerances(plant: tensionctl.NonlinearPlant) -> np.ndarray:
     b = np.array([r.friction for r in line.rollers])
     J = np.array([op.inertia[r.name] for r in line.rollers])
     L_min = min(s.length for s in line.spans)
-    return np.concatenate((1e-9 * v_max * b / J, np.full(line.n_spans, 1e-12 * v_max / L_min)))
+    tol = [1e-9 * v_max * b / J, np.full(line.n_spans, 1e-12 * v_max / L_min)]
+    return np.concatenate(tol)
+
+
+def _at_rest_rows(plant: tensionctl.NonlinearPlant) -> tuple[np.ndarray, np.ndarray]:
+    """The state rows that are at rest in steady transport (all but the roll-radius rates) and
+    their tolerances: :func:`_tolerances` for speeds and stretches, then per carriage 0 for
+    ``ẋ`` (exactly 0) and ``1e-12 F0/m`` for ``ẍ`` (its load's acceleration; the load balances
+    the spans' tensions to the operating point's root-finding tolerance)."""
+    rows = [k for k, s in enumerate(plant.layout.signals) if s.kind is not SignalKind.RADIUS]
+    tol = list(_tolerances(plant))
+    line = plant.line
+    tol += [0.0] * len(line.carriages)
+    tol += [1e-12 * c.preload / c.mass for c in line.carriages]
+    return np.array(rows), np.array(tol)
 
 
 @pytest.mark.parametrize("transport", TRANSPORTS)
@@ -89,12 +104,13 @@ def test_equilibrium(path: Path, material: str, transport: str) -> None:
     tol = _tolerances(p)
     n_r = line.n_rollers
 
+    rows, tol = _at_rest_rows(p)  # the roll radius rates are non-zero in steady transport
     f = p.rhs(0.0, p.x0, p.u0)
-    residual = f[:-2]  # the last two rows are the roll radius rates, non-zero in steady transport
+    residual = f[rows]
     bad = np.abs(residual) > tol
     assert not bad.any(), (
         f"{path.stem} ({material}, {transport}) not at rest: "
-        + ", ".join(f"{p.state_names[i]}={residual[i]:.3g} (tol {tol[i]:.2g})" for i in np.flatnonzero(bad))
+        + ", ".join(f"{p.state_names[rows[i]]}={residual[i]:.3g} (tol {tol[i]:.2g})" for i in np.flatnonzero(bad))
         + f"; residual vector {residual!r}"
     )
 
@@ -103,7 +119,7 @@ def test_equilibrium(path: Path, material: str, transport: str) -> None:
         u = p.u0.copy()
         assert u[k] != 0.0, f"{p.input_names[k]} is zero at the operating point: a relative error means nothing"
         u[k] *= 1.0 + TORQUE_ERROR
-        g = p.rhs(0.0, p.x0, u)[:-2]
+        g = p.rhs(0.0, p.x0, u)[rows]
         assert abs(g[i]) > 100.0 * tol[i], (
             f"{path.stem} ({material}, {transport}): a {TORQUE_ERROR:g} relative error on {p.input_names[k]} "
             f"gives only {g[i]:.3g} on {p.state_names[i]} (tol {tol[i]:.2g}): the tolerance is too loose"

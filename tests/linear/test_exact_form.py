@@ -27,15 +27,14 @@ def _tv_rhs(plant: NonlinearPlant, model, u0):
     """ż in the model's (tension, speed) coordinates, radius frozen, via the plant's rhs."""
     line = plant.line
     t_idx = {f"t_{s.name}": j for j, s in enumerate(line.spans)}
-    v_idx = {f"v_{r.name}": i for i, r in enumerate(line.rollers)}
 
     def f(z):
         x = plant.x0.copy()
         for k, name in enumerate(model.states):
             if name in t_idx:
                 x[plant.n_rollers + t_idx[name]] = plant.law.stretch(z[k])
-            else:
-                x[v_idx[name]] = z[k]
+            else:  # a speed, or a carriage's position or speed: a plant state as it is
+                x[plant.state_index(name)] = z[k]
         dx = plant.rhs(0.0, x, u0)
         out = np.empty(len(model.states))
         for k, name in enumerate(model.states):
@@ -43,7 +42,7 @@ def _tv_rhs(plant: NonlinearPlant, model, u0):
                 j = t_idx[name]
                 out[k] = plant.law.stiffness(x[plant.n_rollers + j]) * dx[plant.n_rollers + j]  # ṫ = t'(λ) λ̇
             else:
-                out[k] = dx[v_idx[name]]
+                out[k] = dx[plant.state_index(name)]
         return out
 
     return f
