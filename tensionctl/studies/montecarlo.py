@@ -118,7 +118,9 @@ class Engine(str, enum.Enum):
 
 @dataclass(frozen=True)
 class SweepSetup:
-    """Everything a chunk task needs, built once (and sent once to every worker)."""
+    """Everything a chunk task needs, built once (and sent once to every worker): the nominal
+    line, the controller designed on it, the scenarios, the varied parameters, the sample time
+    (s), whether to compute margins, the engine, and the zones and metric names of the table."""
 
     line: Line
     controller: Controller
@@ -151,6 +153,27 @@ def setup_sweep(sd: SweepDesign, controller: str, scenarios: Sequence[str], *, s
     """Design the controller on the nominal line, find the scenarios, check the uncertainty
     section, and run the nominal line once (which names the metrics).
 
+    Parameters
+    ----------
+    sd : SweepDesign
+    controller : str
+        The controller's name in the file.
+    scenarios : names
+        Built-in or the file's scenarios.
+    sample_time : float, optional
+        Controller period, s (default the controller's, 1 ms for a continuous one).
+    margins : bool
+        Whether the chunks compute the linear margins too.
+    engine : Engine
+    duration : float, optional
+        Every scenario's simulated time, s.
+    progress : bool
+        A bar while a ``tune: true`` controller is tuned.
+
+    Returns
+    -------
+    SweepSetup, UncertaintySettings
+
     Raises
     ------
     LineFileError
@@ -178,14 +201,14 @@ def setup_sweep(sd: SweepDesign, controller: str, scenarios: Sequence[str], *, s
         params = parameters(unc, design.line, found[0].noise.get("t", 0.0))
     except LineError as exc:
         raise LineFileError(file, exc.path, exc.problem) from None
+    if not params:
+        raise LineFileError(file, "uncertainty", "varies no parameter: nothing to sweep")
     engine = Engine(engine)
     ctrl, _ = controller_for(design, design.controllers[index], index, file, progress=progress)
     if engine == Engine.BATCHED:
         why = batch_unsupported(design.line, ctrl)
         if why:
             raise LineFileError(file, f"controllers[{index}]", f"the batched kernel cannot run this sweep: {why}")
-    if not params:
-        raise LineFileError(file, "uncertainty", "varies no parameter: nothing to sweep")
     Ts = sample_time or ctrl.sample_time or 1e-3
     nominal = run_one(design.line, ctrl, found[0], Ts)
     zones = tuple(nominal.metrics)
