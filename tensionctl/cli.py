@@ -899,6 +899,11 @@ def sweep_cmd(file: str, name: str, samples: int, seed: int, scenarios: tuple[st
     except SweepError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
+    except KeyboardInterrupt:
+        done = len(list((Path(output) / "chunks").glob("*.parquet"))) if (Path(output) / "chunks").is_dir() else 0
+        click.echo(f"interrupted: {done} chunk(s) written to {output}/chunks; run the same command again to resume",
+                   err=True)
+        sys.exit(130)
     summary = json.loads((Path(output) / "summary.json").read_text())
     lo, hi = summary["yield_95ci"]
     click.echo(f"{summary['samples']} points: yield {100 * summary['yield']:.1f} % (95 % interval {100 * lo:.1f}-"

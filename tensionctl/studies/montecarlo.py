@@ -28,6 +28,7 @@ import enum
 import hashlib
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -475,9 +476,19 @@ def _execute(setup: SweepSetup, values: np.ndarray, todo: list[tuple[int, int]],
         cluster = None
         if scheduler is None:
             import logging
+            import signal
 
-            cluster = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+            # the worker processes start with Ctrl-C ignored (an ignored signal stays ignored in a
+            # child): an interrupt stops this process, which closes the cluster, instead of every
+            # worker printing its own traceback
+            main = threading.current_thread() is threading.main_thread()
+            saved = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+            try:
+                cluster = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1,
+                                       processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+            finally:
+                if main:
+                    signal.signal(signal.SIGINT, saved)
         try:
             try:
                 client = Client(cluster if cluster is not None else scheduler, timeout=SCHEDULER_TIMEOUT)
