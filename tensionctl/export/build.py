@@ -40,7 +40,7 @@ from ..design.pi import PIController
 from ..design.statespace import StateSpaceController
 from ..design._kernel_arrays import compiled_step
 from ..design.registry import method_entry
-from ..signals import SPEED_REFERENCE, signal
+from ..signals import SPEED_REFERENCE, SignalKind, signal
 from . import ir
 from .ir import Assign, Comment, Expr, If, Int, Num, Ref, Signal, Storage, StepProgram, Type, Var
 
@@ -160,6 +160,10 @@ class _Feedforward:
         out = {}
         for j in spans:
             z = int(self.zone_of_span[j])
+            if int(self.setpoint[z]) < 0:  # a zone holding its carriage: its load sets the tension
+                out[j] = b.let(f"tff_{j}", _f(self.t0[j]),
+                               f"steady tension of span {self.line.spans[j].name} (its carriage's load), N")
+                continue
             base = float(self.t0[int(self.setpoint[z])])
             out[j] = b.let(f"tff_{j}", _f(self.t0[j]) + (r_t[z] - _f(base)),
                            f"steady tension of span {self.line.spans[j].name} at the setpoints, N")
@@ -217,6 +221,7 @@ def _signals(ctrl: Controller) -> tuple[tuple[Signal, ...], tuple[Signal, ...], 
     meas = tuple(describe(n) for n in names[:-2])
     radii = tuple(describe(n) for n in names[-2:])
     ref = tuple(Signal(n, "N", f"tension setpoint of the zone of span {signal(n).element}")
+                if signal(n).kind is SignalKind.TENSION_REFERENCE else describe(n)
                 for n in ctrl.reference_names[:-1])
     ref += (Signal(SPEED_REFERENCE, "m/s", f"line speed (surface speed of the master {line.master})"),)
     out = []
@@ -296,14 +301,18 @@ def _pi(ctrl: PIController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
     def zone_of(k: int) -> str:
         return zones[int(tz[k])].zone
 
+    def outer(k: int) -> tuple[str, str, str]:  # what zone k's outer loop measures: its words and unit
+        c = zones[int(tz[k])].carriage
+        return ("tension", "load-cell tension", "N") if c is None else ("position", f"position of carriage {c}", "m")
+
     It = [b.var(f"It_{int(tz[k])}", Storage.STATE, value=0.0,
-                comment=f"tension-loop integrator of zone {zone_of(k)}, m/s") for k in range(nt)]
+                comment=f"{outer(k)[0]}-loop integrator of zone {zone_of(k)}, m/s") for k in range(nt)]
     Iv = [b.var(f"Iv_{a}", Storage.STATE, value=0.0, comment=f"speed-loop integrator of zone {zones[a].zone}, input")
           for a in range(nd)]
     tf = [b.var(f"tf_{int(tz[k])}", Storage.STATE, value=0.0,
-                comment=f"filtered load-cell tension of zone {zone_of(k)}, N") for k in range(nt)]
+                comment=f"filtered {outer(k)[1]} of zone {zone_of(k)}, {outer(k)[2]}") for k in range(nt)]
     rf = [b.var(f"rf_{int(tz[k])}", Storage.STATE, value=0.0,
-                comment=f"prefiltered setpoint of zone {zone_of(k)}, N") for k in range(nt)]
+                comment=f"prefiltered setpoint of zone {zone_of(k)}, {outer(k)[2]}") for k in range(nt)]
     R0, Rn = radii[0], radii[1]
     v_line = ref[nt]
     used_radii = False

@@ -100,7 +100,19 @@ def _pi_loops(ctrl: PIController) -> list[dict[str, Any]]:
                 "unit": "per-unit motor torque per per-unit motor speed error",
                 "formula": "torque_gain * kp * R * rated_speed / (gear_ratio^2 * rated_torque)",
             }
-        if z.tension is not None:
+        if z.tension is not None and z.carriage is not None:  # the dancer-position loop
+            kpt = np.array([g.kp for g in z.tension])
+            kit = np.array([g.ki for g in z.tension])
+            entry["position_sensor"] = z.measured
+            entry["position_loop"] = {
+                "kp_m_s_per_m": _fl(kpt),
+                "ki_m_s_per_m_s": _fl(kit),
+                "Tn_s": _fl(kpt / kit),
+                "output": "correction of the speed reference of the speed loop, m/s (holds the carriage at its "
+                          "position setpoint; its load sets the tension)",
+                **({"ki_per_sample": _fl(kit * Ts)} if Ts else {}),
+            }
+        elif z.tension is not None:
             kpt = np.array([g.kp for g in z.tension])
             kit = np.array([g.ki for g in z.tension])
             entry["load_cell"] = f"t_{z.load_cell}"
@@ -138,7 +150,8 @@ def _feedforward(ctrl: Controller) -> dict[str, Any]:
     t0, ratio, zone_of_span, setpoint, driven, u0 = FF.t0, FF.ratio, FF.zone_of_span, FF.setpoint, FF.driven, FF.u0
     c_h, k_rho, enabled, jdot = FF.c_h, FF.k_rho, FF.enabled, FF.jdot
     line, op = ctrl.line, ctrl.op
-    setpoints = [line.spans[int(j)].name for j in setpoint]
+    # the span whose setpoint each zone's tensions follow; a zone holding its carriage follows its load
+    setpoints = [line.spans[int(j)].name if int(j) >= 0 else None for j in setpoint]
     ns = len(t0)
     rollers = []
     for a, i in enumerate(int(i) for i in driven):
@@ -151,9 +164,11 @@ def _feedforward(ctrl: Controller) -> dict[str, Any]:
         spans_out = [int(i)] if i < ns else []
 
         def steady(j: int) -> dict[str, Any]:
+            follows = setpoints[int(zone_of_span[j])]
             return {"span": line.spans[j].name, "steady_tension_N": float(t0[j]),
-                    "follows_setpoint_of": setpoints[int(zone_of_span[j])],
-                    "rule": "t = steady tension + (setpoint - its steady value)"}
+                    "follows_setpoint_of": follows,
+                    "rule": "t = steady tension + (setpoint - its steady value)" if follows is not None
+                    else "t = steady tension (the load of the carriage its zone holds sets it)"}
 
         t_in = float(t0[spans_in[0]]) if spans_in else 0.0
         t_out = float(t0[spans_out[0]]) if spans_out else 0.0
