@@ -87,7 +87,7 @@ class LoopCurve:
         wc = self.margins.pm_frequency
         if not math.isfinite(wc):
             return None
-        h = complex(response(self._sys, np.array([wc]))[0]) if self._sys is not None else np.interp(wc, self.w, self.L)
+        h = self._at(wc)
         return wc, 20 * math.log10(abs(h)), self._on_branch(wc, math.degrees(np.angle(h)))
 
     def gm_point(self) -> tuple[float, float, float] | None:
@@ -95,11 +95,17 @@ class LoopCurve:
         wp = self.margins.gm_frequency
         if not math.isfinite(wp) or wp <= 0:
             return None
-        h = complex(response(self._sys, np.array([wp]))[0]) if self._sys is not None else np.interp(wp, self.w, self.L)
+        h = self._at(wp)
         return wp, 20 * math.log10(max(abs(h), 1e-300)), self._on_branch(wp, -180.0)
 
-    _sys: object = None
-    """The loop's state-space system (evaluated exactly at the marks)."""
+    system: object = None
+    """The loop's state-space system (``control.StateSpace``), evaluated exactly at the marks."""
+
+    def _at(self, w: float) -> complex:
+        """``L`` at ``w`` (rad/s): exactly from :attr:`system`, else interpolated on the grid."""
+        if self.system is not None:
+            return complex(response(self.system, np.array([w]))[0])
+        return complex(np.interp(w, self.w, self.L.real) + 1j * np.interp(w, self.w, self.L.imag))
 
 
 @dataclass(frozen=True)

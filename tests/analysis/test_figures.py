@@ -88,8 +88,8 @@ def test_law_difference_and_coincident_controllers(film) -> None:
             neo = next(c for c in curves
                        if c.controller == name and c.input == inp and c.law is MaterialKind.NEO_HOOKEAN)
             hk = next(c for c in curves if c.controller == name and c.input == inp and c.law is MaterialKind.HOOKEAN)
-            gaps.append(np.max(np.abs(20 * np.log10(np.abs(response(hk._sys, hk.w)))
-                                      - 20 * np.log10(np.abs(response(neo._sys, neo.w))))))
+            gaps.append(np.max(np.abs(20 * np.log10(np.abs(response(hk.system, hk.w)))
+                                      - 20 * np.log10(np.abs(response(neo.system, neo.w))))))
         assert diffs[name].max_db == pytest.approx(max(gaps), rel=1e-9)
     # pi (Neo-Hookean design) and pi-hookean (Hookean design) at 0.12 % strain: one trace, said so
     groups = coincident_groups(curves, line.web.material)
