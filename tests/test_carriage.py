@@ -340,3 +340,20 @@ def test_a_held_dancer_pi_round_trips_through_a_gain_file(tmp_path, held_runs):
         yk = y * (1 + 1e-3 * rng.standard_normal(len(y)))
         yk[list(ctrl.measurement_names).index("x_dancer")] = 1e-3 * rng.standard_normal()
         assert np.allclose(ctrl.step(yk, r), back.step(yk, r), rtol=1e-12, atol=0)
+
+
+def test_the_position_loop_runs_as_a_generic_state_space_controller(held_runs):
+    """The PI's linear form as a `statespace` controller (measurements x_dancer, t_s3, ...;
+    references r_x_dancer, r_t_s3, r_v) runs the same disturbance to within its gain schedule's
+    frozen radii (the linear form holds the gains at the line's radii)."""
+    from tensionctl.design.statespace import StateSpaceController
+    from tensionctl.verify.scenarios import builtin_scenario
+    from tensionctl.verify.simulate import simulate
+
+    line, ctrl, runs = held_runs
+    ss = StateSpaceController.from_controller(ctrl)
+    assert ss.measurement_names[:1] == ("x_dancer",) and ss.reference_names == ctrl.reference_names
+    run = simulate(line, ss, builtin_scenario("torque-disturbance", line))
+    x, ref = np.asarray(run.signals["x_dancer"]), np.asarray(runs["compiled"].signals["x_dancer"])
+    assert run.status == "ok"
+    assert np.abs(x - ref).max() <= 0.01 * np.abs(ref).max()

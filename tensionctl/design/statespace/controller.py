@@ -96,8 +96,7 @@ class StateSpaceController(Controller):
         super().__init__(settings, line, material)
         s = settings
         n, m, p = len(s.A), len(s.inputs), len(s.outputs)
-        refs = (sig.SignalKind.TENSION_REFERENCE, sig.SignalKind.SPEED_REFERENCE)
-        self._meas = tuple(name for name in s.inputs if sig.signal(name).kind not in refs)
+        self._meas = tuple(name for name in s.inputs if not sig.signal(name).kind.is_reference)
         cols = [s.inputs.index(name) for name in self._meas + self.reference_names]
         rows = [s.outputs.index(name) for name in self.input_names]
         self.A = _matrix(s.A, n, n)

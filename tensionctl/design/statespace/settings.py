@@ -160,10 +160,12 @@ def statespace_shape_problem(s: StateSpaceSettings) -> tuple[str, str] | None:
 
 def line_signals(line: Line) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
     """``(measurements, references, inputs)`` of ``line`` in the controllers' convention: every
-    ``t_<span>`` and ``v_<roller>``; ``r_t_<span>`` of every tension zone and ``r_v``; ``u_<roller>``
-    of every driven roller (:class:`~tensionctl.design.base.Controller`)."""
+    ``t_<span>`` and ``v_<roller>`` (and ``x_<carriage>``, ``xdot_<carriage>`` of every carriage);
+    ``r_t_<span>`` of every tension zone, ``r_x_<carriage>`` of every zone holding its carriage,
+    and ``r_v``; ``u_<roller>`` of every driven roller (:class:`~tensionctl.design.base.Controller`)."""
     meas = tuple(sig.tension(sp.name) for sp in line.spans) + tuple(sig.speed(r.name) for r in line.rollers)
-    refs = tuple(sig.tension_reference(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None)
+    meas += tuple(n for c in line.carriages for n in (sig.position(c.name), sig.carriage_speed(c.name)))
+    refs = tuple(line.zone_reference(z).name for z in line.zones if line.zone_reference(z) is not None)
     return meas, refs + (sig.SPEED_REFERENCE,), tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
 
 
