@@ -180,3 +180,20 @@ def test_one_run_at_a_time_gives_the_batched_table(design_file: Path, in_process
             np.testing.assert_allclose(y, x, rtol=1e-12, atol=0, equal_nan=True, err_msg=c)
         else:
             assert list(x) == list(y), c
+
+
+def test_an_interrupted_command_says_how_to_resume(design_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    import tensionctl.cli as cli_module
+
+    out = tmp_path / "stopped"
+    (out / "chunks").mkdir(parents=True)
+    (out / "chunks" / "000000000-000000008.parquet").write_bytes(b"")
+
+    def stopped(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli_module, "run_sweep", stopped)
+    result = cli_runner().invoke(cli, ["sweep", str(design_file), "--controller", "pi", "-o", str(out), "--quiet"])
+    assert result.exit_code == 130
+    assert stderr_of(result).strip() == (f"interrupted: 1 chunk(s) written to {out}/chunks; run the same command "
+                                         "again to resume")
