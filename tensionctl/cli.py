@@ -759,8 +759,9 @@ def report(file: str, output: str, quick: bool) -> None:
               help="Figure file (format from the extension: .png, .pdf, .svg, ...).")
 @_bad_input
 def bode(file: str, names: tuple[str, ...], output: str) -> None:
-    """Bode comparison: per tension zone L, S, T and disturbance -> tension, controllers
-    overlaid, Neo-Hookean (solid) and Hookean (dashed) plants."""
+    """Bode of every loop at a time (each plant input, others closed): magnitude and phase with
+    the gain and phase crossovers and their margins marked, controllers overlaid on the line's own
+    plant law; the other law's difference plotted where it exceeds 0.1 dB, else written."""
     spec = load_design(file)
     chosen = _design_all(spec, _chosen(spec, names, file), file)
     bode_figure(chosen, spec.line, output)
