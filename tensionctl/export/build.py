@@ -504,7 +504,9 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
                comment=f"integral of the error of {layout[int(int_state[q])]}") for q in range(nz)]
     R0, Rn = radii[0], radii[1]
     v_line = ref[len(ctrl.reference_names) - 1]
-    b.comment("state references: steady tensions at the setpoints, steady speeds at the line speed")
+    b.comment("state references: steady tensions at the setpoints, steady speeds at the line speed"
+              + ("; a carriage's position x_base + x_coef r (held: its reference; floating: where its spring "
+                 "rests at the zone's setpoint), its speed 0" if np.any(kind >= 2) else ""))
     tff = ff.tensions(b, [ref[k] for k in range(len(ctrl.reference_names) - 1)],
                       sorted({int(elem[i]) for i in range(nx) if kind[i] == 0} | set(ff.needed_spans())))
     ratio_all = ff.ratio
@@ -512,9 +514,15 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
     for i in range(nx):
         if kind[i] == 0:
             xrs.append(tff[int(elem[i])])
-        else:
+        elif kind[i] == 1:
             rt = float(ratio_all[int(elem[i])])
             xrs.append(v_line if _is_one(rt) else _f(rt) * v_line)
+        elif kind[i] == 2:  # LQRParams: x_ref = xbase + xcoef r[elem]
+            r_i = ref[int(elem[i])]
+            xrs.append((r_i if _is_one(C.xcoef[i]) else _f(C.xcoef[i]) * r_i) if C.xbase[i] == 0.0
+                       else _f(C.xbase[i]) + _f(C.xcoef[i]) * r_i)
+        else:  # a carriage's speed
+            xrs.append(_f(0.0))
     d = []
     if len(mptr) == 0:
         for i in range(nx):

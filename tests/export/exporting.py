@@ -61,6 +61,8 @@ def controller_cases() -> list:
         ("nonwoven-pi", shipped("nonwoven-large-strain.yaml", "pi")),
         ("dancer-pi", shipped("opp-film-dancer.yaml", "pi")),  # a zone holding its carriage: x_dancer, r_x_dancer
         ("festoon-pi", shipped("festoon-accumulator.yaml", "pi")),
+        ("dancer-lqr", shipped("opp-film-dancer.yaml", "lqr")),  # x_dancer, xdot_dancer states; integrates x
+        ("spring-dancer-lqr", shipped("opp-film-spring-dancer.yaml", "lqr")),  # x_ref moves with r_t_s1
         ("film-pi-no-feedforward", film(PISettings(name="pi-noff", sample_time=1e-3, feedforward=False))),
         ("film-pi-no-filters", film(PISettings(name="pi-nofilt", sample_time=2e-3, load_cell_filter=None,
                                                reference_filter=None, schedule_points=3))),
