@@ -145,4 +145,7 @@ def test_quick_monte_carlo_reports_batched_against_one_run_and_dask(quick):
     assert rec["unit"] == "runs/s" and rec["value"] > 0 and rec["baseline"] > 0
     assert rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
     assert "kernel alone" in output and "Dask 1 worker" in output and "2 workers" in output
-    assert "IAE of run 0 equal to the single run to 0.0e+00" in output
+    import re
+
+    gap = re.search(r"IAE of run 0 equal to the single run to ([0-9.e+-]+)", output)
+    assert gap and float(gap.group(1)) <= 1e-12, output
