@@ -347,3 +347,22 @@ def test_a_dancer_mpc_round_trips_through_a_gain_file(tmp_path, held, mpcs):
 def test_design_controller_takes_carriage_lines_for_every_method(held):
     for settings in (LQRSettings(name="lqr", sample_time=1e-3), MPCSettings(name="mpc")):
         assert tc.design_controller(settings, held).line.carriages
+
+
+@pytest.mark.parametrize("which", ["held", "spring"])
+def test_the_lqr_runs_alike_on_the_nonlinear_plant_and_the_linear_model(which, held, spring):
+    """Small steps (0.1 N on s3, 1 mm on the held dancer's position reference): the linear run
+    (the model's states as the controller's measurements, xdot_<c> included) and the nonlinear one
+    agree to 1e-3 of the tension responses (measured on t_s1: 8e-5 of it on the held line, 5e-5 on
+    the spring-loaded one)."""
+    from tensionctl.verify.simulate import simulate_linear
+
+    line, path = (held, HELD) if which == "held" else (spring, SPRING)
+    ctrl = tc.design_controller(tc.load_design(path).controller("lqr"), line)
+    moves = {"dancer": (Step(0.3, 0.001),)} if which == "held" else {}
+    sc = Scenario("small", 1.5, {"s3": (Step(0.5, 0.1),)}, position_changes=moves)
+    a, b = simulate(line, ctrl, sc), simulate_linear(line, ctrl, sc)
+    assert a.status == b.status == "ok"
+    for name in ("t_s1", "t_s2", "t_s3"):
+        ya, yb = np.asarray(a[name]), np.asarray(b[name])
+        assert np.abs(ya - yb).max() < 1e-3 * np.ptp(ya), name
