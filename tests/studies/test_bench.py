@@ -147,5 +147,5 @@ def test_quick_monte_carlo_reports_batched_against_one_run_and_dask(quick):
     assert "kernel alone" in output and "Dask 1 worker" in output and "2 workers" in output
     import re
 
-    gap = re.search(r"IAE of run 0 equal to the single run to ([0-9.e+-]+)", output)
+    gap = re.search(r"IAE of run 0 equal to the single run to ([0-9.]+e[+-][0-9]+)", output)
     assert gap and float(gap.group(1)) <= 1e-12, output
