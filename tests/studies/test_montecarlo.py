@@ -197,3 +197,12 @@ def test_an_interrupted_command_says_how_to_resume(design_file: Path, tmp_path: 
     assert result.exit_code == 130
     assert stderr_of(result).strip() == (f"interrupted: 1 chunk(s) written to {out}/chunks; run the same command "
                                          "again to resume")
+
+
+def test_the_benchmark_design_file_is_the_benchmarks_line():
+    from tensionctl.studies.bench import generated_line
+
+    sd = load_sweep_design(Path(__file__).resolve().parents[2] / "benchmarks" / "montecarlo-5span.yaml")
+    assert sd.design.line == generated_line(5)
+    assert sd.uncertainty == {"web": {"youngs_modulus": {"relative": 0.2}}, "friction": {"relative": 0.5},
+                              "inertia": {"relative": 0.2}, "span_length": {"relative": 0.05}}
