@@ -38,7 +38,7 @@ from .verify.requirements import requirements_from
 from .verify.envelope import envelope_from, envelope_points
 from .verify.metrics import words
 from .studies.montecarlo import DEFAULT_CHUNK, Engine as SweepEngine, SweepError, load_sweep_design, run_sweep
-from .verify.uncertainty import MAX_SAMPLES as MAX_SWEEP_SAMPLES
+from .verify.uncertainty import MAX_SAMPLES as MAX_SWEEP_SAMPLES, uncertainty_from
 from .studies.tune import DEFAULT_EVALUATIONS, controller_for, tune_design_controller
 from .studies.check import CHECK_HEADERS, check_file, check_table
 from .errors import LineError, LineFileError, OperatingPointError, ScalingError
@@ -316,6 +316,8 @@ def validate(files: tuple[str, ...]) -> None:
             requirements_from(spec)
             envelope_points(line, envelope_from(spec.envelope))
             scenarios = scenarios_from(spec.scenarios, line)
+            if spec.uncertainty is not None:
+                uncertainty_from(spec.uncertainty, line)
         except LineError as exc:
             raise LineFileError(file, exc.path, exc.problem) from None
         parts = [f"{line.n_rollers} rollers, {len(line.zones)} zones"]

@@ -105,6 +105,7 @@ class DesignSchema(_Schema):
     requirements: Any = None
     scenarios: Any = None
     envelope: Any = None
+    uncertainty: Any = None  # the Monte Carlo sweep's spreads (tensionctl.verify.uncertainty)
 
 
 LINE_KEYS = tuple(LineSchema.model_fields)

@@ -477,3 +477,17 @@ def test_every_command_runs_without_runtime_warnings(small_design: Path, tmp_pat
             result = _run(args)
         assert result.exit_code == 0, (args, result.exception, stderr_of(result))
         assert "Warning" not in stderr_of(result), (args, stderr_of(result))
+
+
+def test_validate_reads_a_design_files_uncertainty_section(tmp_path):
+    """A design file with an ``uncertainty`` section (tensionctl sweep) is a design file every
+    command reads; validate checks the section and names a bad field."""
+    good = Path(__file__).resolve().parents[1] / "benchmarks" / "montecarlo-5span.yaml"
+    ok = cli_runner().invoke(cli, ["validate", str(good)])
+    assert ok.exit_code == 0, stderr_of(ok)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(good.read_text().replace("      relative: 0.2\n", "      relative: -5.0\n", 1))
+    res = cli_runner().invoke(cli, ["validate", str(bad)])
+    err = stderr_of(res)
+    assert res.exit_code == 2 and "bad.yaml" in err and "uncertainty.web.youngs_modulus" in err, err
+    assert "Traceback" not in err

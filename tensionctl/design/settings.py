@@ -105,6 +105,8 @@ class Design:
     scenarios: Any = None
     source: str | None = None
     envelope: Any = None
+    uncertainty: Any = None
+    """The ``uncertainty`` section as read (``tensionctl sweep``; :mod:`tensionctl.verify.uncertainty`)."""
 
     def controller(self, name: str) -> ControllerSettings:
         for c in self.controllers:
@@ -146,7 +148,7 @@ def design_from_mapping(data: Any) -> Design:
                     if len(pair & set(given)) == 1:
                         raise LineError(f"controllers[{i}].loops.{zone}", f"give both of {' and '.join(sorted(pair))} or neither")
         if isinstance(c, PISettings):
-            tension_zones = {z.name for z in line.zones if z.setpoint_span is not None}
+            tension_zones = {z.name for z in line.zones if line.zone_output(z) is not None}  # an outer loop
             for key in c.gain_scale:
                 zone, gain = key.split(".")
                 if zone not in zones:
@@ -163,7 +165,8 @@ def design_from_mapping(data: Any) -> Design:
             for band in ("tension_band", "speed_band"):
                 if getattr(c, band)[0] >= getattr(c, band)[1]:
                     raise LineError(f"controllers[{i}].{band}", "lower fraction must be below the upper one")
-    return Design(line, specs, data.get("requirements"), data.get("scenarios"), envelope=data.get("envelope"))
+    return Design(line, specs, data.get("requirements"), data.get("scenarios"), envelope=data.get("envelope"),
+                  uncertainty=data.get("uncertainty"))
 
 
 def load_design(path: str | os.PathLike[str]) -> Design:
@@ -180,4 +183,5 @@ def load_design(path: str | os.PathLike[str]) -> Design:
         design = design_from_mapping(data)
     except LineError as exc:
         raise LineFileError(file, exc.path, exc.problem) from None
-    return Design(design.line, design.controllers, design.requirements, design.scenarios, file, design.envelope)
+    return Design(design.line, design.controllers, design.requirements, design.scenarios, file, design.envelope,
+                  design.uncertainty)
