@@ -168,7 +168,7 @@ def nyquist_figure(controllers: Sequence[Controller], line: Line, path: str | Pa
     law), around -1: the disk that margin keeps L out of, the unit circle, the -1 point."""
     curves = list(loop_curves(controllers, line, (line.web.material,)) if curves is None else curves)
     worst = worst_disk_loops(curves, line.web.material)
-    fig, axes = new_figure(1, len(worst), (4.2 * len(worst), 4.6))
+    fig, axes = new_figure(1, len(worst), (4.2 * len(worst), 5.4))
     th = np.linspace(0, 2 * math.pi, 361)
     for k, (c, alpha, j) in enumerate(worst):
         ax = axes[0, k]
@@ -190,7 +190,10 @@ def nyquist_figure(controllers: Sequence[Controller], line: Line, path: str | Pa
         ax.set_title(f"{c.controller}: loop at {c.input}\ndisk margin {alpha:.3g} at {c.w[j]:.3g} rad/s", fontsize=9)
         ax.text(0.02, 0.02, f"gain {lo:.2f}-{hi:.2f} x, phase ±{math.degrees(2 * math.atan(alpha / 2)):.0f}°",
                 transform=ax.transAxes, fontsize=7.5)
-        ax.legend(fontsize=7, loc="upper right")
+    from matplotlib.lines import Line2D
+
+    fig.legend([Line2D([], [], color="k", lw=1.3), Line2D([], [], color="k", lw=0.8, ls="--")],
+               ["ω > 0", "ω < 0 (the mirror image)"], fontsize=8, loc="outside lower center", ncol=2)
     fig.suptitle(f"{line.name}: Nyquist of each controller's loop with the smallest disk margin "
                  "(shaded: the disk it keeps L out of; x: -1)", fontsize=10)
     path = Path(path)
@@ -274,14 +277,16 @@ def step_figure(runs: dict[str, tuple[object, object]], line: Line, path: str | 
         axes[0, zi].plot(first.time[keep], first.setpoint[keep], ":", color="k", lw=1.0, label="setpoint")
         axes[0, zi].set_title(f"zone {z.name}: {sig.tension(span)}", fontsize=9)
         axes[0, zi].set_ylabel("tension (N)")
-        axes[1, zi].set_title("nonlinear - linear", fontsize=9)
+        worst = ", ".join(f"{tr.controller} {tr.max_residual:.2g}" for tr in data if tr.zone == z.name
+                          and tr.linear is not None)
+        axes[1, zi].set_title(f"nonlinear - linear; largest (N): {worst}" if worst else "nonlinear - linear",
+                              fontsize=8.5)
         axes[1, zi].set_ylabel("tension difference (N)")
         axes[2, zi].set_title(f"input {first.input_name} (dotted: limit, where within 3x of the peak)", fontsize=9)
         axes[2, zi].set_ylabel("input (N m per unit gain)")
         axes[2, zi].set_xlabel("time (s)")
         for r in range(3):
             axes[r, zi].grid(True, alpha=0.3)
-        axes[1, zi].legend(fontsize=7, loc="best")
     fig.legend(*axes[0, 0].get_legend_handles_labels(), fontsize=8, loc="outside lower center",
                ncol=min(4, 2 * len(names) + 1))
     fig.suptitle(f"{line.name}: setpoint step, nonlinear plant against linear model ({t0:.2f}-{t1:.2f} s)", fontsize=11)
