@@ -203,7 +203,7 @@ def gang_curves(controllers: Sequence[Controller], line: Line, w: np.ndarray | N
         lm = loop_model(ctrl, line, None, plant=plants.get(line))
         ww = _grid_for(w, lm.dt)
         meas = [n for n in ctrl.as_statespace().input_labels
-                if sig.signal(n).kind not in (sig.SignalKind.TENSION_REFERENCE, sig.SignalKind.SPEED_REFERENCE)]
+                if not sig.signal(n).kind.is_reference]
         A, _, Cz, _ = closed_matrices(lm, np.zeros(len(lm.inputs), bool))
         for z in tension_zones(line):
             roller, span = line.rollers[z.roller].name, line.spans[z.setpoint_span].name

@@ -208,9 +208,11 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
         sp, note = None, f"no scaled form: {exc}"
     (out / "params.txt").write_text(params_text(line, op, sp, note) + "\n")
     md += ["## Line, zones, operating point, scaled parameters", "", "[params.txt](params.txt)", ""]
-    md += [_md_table(["zone", "kind", "spans", "setpoint span"],
+    md += [_md_table(["zone", "kind", "spans", "setpoint"],
                      [[z.name, z.kind.value, ", ".join(line.spans[j].name for j in z.spans) or "-",
-                       line.spans[z.setpoint_span].name if z.setpoint_span is not None else "(speed)"]
+                       line.spans[z.setpoint_span].name if z.setpoint_span is not None
+                       else (f"x_{line.carriages[z.carriage].name} = {line.carriages[z.carriage].position:g} m "
+                             "(carriage position)" if z.carriage is not None else "(speed)")]
                       for z in line.zones]), ""]
 
     # 2. linear model
