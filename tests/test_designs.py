@@ -129,8 +129,9 @@ def test_equilibrium(path: Path, material: str, transport: str) -> None:
     m = line.master_index
     x = p.x0.copy()
     x[m] *= 1.0 + 1e-9
-    g = p.rhs(0.0, x, p.u0)[:-2]
-    assert np.max(np.abs(g[n_r:]) / tol[n_r:]) > 100.0
+    g = p.rhs(0.0, x, p.u0)[rows]
+    stretch = slice(n_r, n_r + line.n_spans)  # the stretch rows (rows keeps the layout's order)
+    assert np.max(np.abs(g[stretch]) / tol[stretch]) > 100.0
 
 
 def test_nonwoven_is_large_strain() -> None:
