@@ -72,16 +72,16 @@ requirements:
   # kinematic one (tensionctl check, 2026-12-15)
   step: {overshoot_pct: 30, settling_time: 5.0, duration: 8.0}
   # the splice below, on every plant form and envelope point: the rewind zone within 2 % and the
-  # carriage at least 5 cm from its end stops (measured: 0.40 % at the file's radii, 0.73 % at worst
-  # over the roll; the carriage comes down 1.03 m of its 1.6 m and stays 0.1 m below its top stop)
+  # carriage at least 5 cm from its end stops (measured: 0.46 % at the file's radii, 0.66 % at worst
+  # over the roll; the carriage comes down 1.0 m of its 1.6 m and stays 0.1 m below its top stop)
   roll_change: {scenario: splice, tension_band_pct: 2.0, stroke_margin: 0.05}
 
 # A zero-speed splice: the unwind ramps to standstill in 1 s from t = 1 s, holds 3 s while the
 # splice is made, and ramps back in 1 s; the festoon supplies 8 m of web (2 m/s x 4 s,
 # stored on 1 m of carriage travel). Measured (tensionctl simulate ... --scenario splice): the
-# rewind tension within 0.4 %, the carriage down to -1.03 m, the web mass on the strands held to
-# 9e-9; the position loop lets the unwind run backwards at up to 12 % of its speed while it
-# catches the ramp (no feed-forward of the profile's speed yet).
+# rewind tension within 0.46 %, the carriage down to -0.999 m, the web mass on the strands held to
+# about 1e-8; the position loop's speed feed-forward (g N times the setpoint's rate) stops the
+# unwind at 0.1 % of its speed, not past it (without it the unwind ran backwards at 12 %).
 scenarios:
   - name: splice
     duration: 12.0

@@ -114,6 +114,7 @@ class PIParams(NamedTuple):
     tcut: np.ndarray     #: (nt, P) load-cell filter cut-off, rad/s (inf: none)
     rcut: np.ndarray     #: (nt, P) setpoint prefilter cut-off, rad/s (inf: none)
     limits: np.ndarray   #: (nd,) torque limits
+    ffx: np.ndarray      #: (nt,) speed feed-forward per unit rate of the prefiltered reference (±g N on a held carriage's zone, 0 otherwise)
 
 
 class PIMemory(NamedTuple):

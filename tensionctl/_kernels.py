@@ -373,9 +373,12 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
         pole = _pole(poles, k, 0, cut, dt)
         tf[k] = pole * tf[k] + (1.0 - pole) * y[k]
         rpole = _pole(poles, k, 3, rc, dt)
+        rf_old = rf[k]
         rf[k] = rpole * rf[k] + (1.0 - rpole) * r[k]
         e_t[k] = rf[k] - tf[k]
         dv[zi] = kpt[k] * e_t[k] + It[k]
+        if C.ffx[k] != 0.0:  # a held carriage: the speed its moving setpoint asks of the drive
+            dv[zi] = dv[zi] + C.ffx[k] * (rf[k] - rf_old) / dt
     mem[1] = 0.0
     accel = _acceleration(mem, v_line, dt)
     feedforward_into(FF, rf, v_line, accel, R0, Rn, S.t_work, u)

@@ -365,15 +365,22 @@ def _pi(ctrl: PIController, Ts: float) -> tuple[_Builder, tuple[str, ...], str]:
             p = b.let(f"p_{tag.lower()}_{a}", ir.exp(-cut * _f(Ts)), f"{what} pole exp(-wc Ts)")
         b.set(state, p * state.ref + (Num(1.0) - p) * x)
 
+    ffx = [float(x) for x in C.ffx]
+    rf_old: dict[int, Expr] = {}
     for k in range(nt):
         lowpass(tf[k], meas[k], tcut, k, "load-cell filter", "T")
+        if ffx[k] != 0.0:  # a held carriage's zone: the setpoint's rate feeds the drive's speed
+            rf_old[k] = b.let(f"rfo_{int(tz[k])}", rf[k].ref, f"last prefiltered setpoint of zone {zone_of(k)}, m")
         lowpass(rf[k], ref[k], rcut, k, "setpoint prefilter", "R")
     b.comment("tension PI: error of the filtered tension, correction of the zone's speed reference")
     e_t = [b.let(f"et_{int(tz[k])}", rf[k].ref - tf[k].ref, f"tension error of zone {zones[int(tz[k])].zone}, N")
            for k in range(nt)]
     dv: dict[int, Expr] = {}
     for k in range(nt):
-        dv[int(tz[k])] = b.let(f"dv_{int(tz[k])}", kpt[k] * e_t[k] + It[k].ref,
+        corr = kpt[k] * e_t[k] + It[k].ref
+        if k in rf_old:  # g N m/s per m/s of the carriage's setpoint rate
+            corr = corr + _f(ffx[k]) * ((rf[k].ref - rf_old[k]) / _f(Ts))
+        dv[int(tz[k])] = b.let(f"dv_{int(tz[k])}", corr,
                                f"speed-reference correction of zone {zones[int(tz[k])].zone}, m/s")
     accel = _acceleration(b, started, last_v, v_line, Ts, ff.enabled)
     b.comment("feed-forward at the prefiltered setpoints")

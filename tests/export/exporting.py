@@ -85,6 +85,7 @@ def sequence(ctrl: Controller, steps: int = 300, seed: int = 11) -> list[tuple[n
     a moving speed reference (feed-forward of the acceleration)."""
     line = ctrl.line
     rng = np.random.default_rng(seed)
+    extra = np.random.default_rng(seed + 1000)
     y0, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
     lo = np.array([line.rollers[0].core_radius, line.rollers[-1].core_radius])
     hi = np.array([line.rollers[0].full_radius, line.rollers[-1].full_radius])
@@ -96,6 +97,10 @@ def sequence(ctrl: Controller, steps: int = 300, seed: int = 11) -> list[tuple[n
         if k % 17 == 5:  # exactly on a schedule radius or an end
             y[-2:] = [marks[i][rng.integers(0, 5)] for i in range(2)]
         r = r0 * (1 + 2e-3 * rng.standard_normal(len(r0)))
+        # a signal whose operating value is 0 (a carriage's position and its setpoint) moves by
+        # millimetres (a generator of its own: the other signals' sequences stay as they were)
+        y[:-2] += np.where(y0[:-2] == 0.0, 1e-3 * extra.standard_normal(len(y0) - 2), 0.0)
+        r += np.where(r0 == 0.0, 1e-3 * extra.standard_normal(len(r0)), 0.0)
         if 40 <= k % 60 < 48:
             y[:-2] *= 1.0 + (3.0 if k % 120 < 60 else -0.6)  # kicks that saturate, both ways
         out.append((y, r))

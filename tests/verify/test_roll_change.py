@@ -118,3 +118,56 @@ def test_the_roll_change_requirement_fails_a_band_the_run_does_not_hold(festoon,
         assert len(row.failures) == fails, row.failures
         assert row.roll_change_dev_pct == pytest.approx(dev, rel=1e-9)
         assert math.isfinite(row.roll_change_stroke_margin)
+
+
+def test_the_drive_follows_the_stop_without_running_backwards(festoon, splice):
+    """The position loop's speed feed-forward (g N times the prefiltered setpoint's rate) gives
+    the unwind the stop itself: it slows to standstill and not past it (without the feed-forward
+    it ran backwards at 12 % of its speed); both engines alike."""
+    ctrl, sc, run = splice
+    assert list(ctrl._ffx) == [8.0, 0.0]  # +g N on the unwind's zone (it feeds the strands); the rewind's is a tension loop
+    m = run.carriages["festoon"]
+    assert -1e-3 <= m["roll_change_min_speed"] < 0.02
+    py = simulate(festoon.line, ctrl, sc, engine="python")
+    for name in ("v_unwind", "x_festoon", "t_out", "u_unwind"):
+        a, b = np.asarray(run.signals[name]), np.asarray(py.signals[name])
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max(), name
+
+
+def test_the_linear_form_carries_the_position_feedforward(festoon):
+    """as_statespace (discrete) equals step() on random deviations of every measurement and
+    reference, the carriage's position setpoint included (feed-forward of the steady torques
+    off and limits lifted: the linear form has neither)."""
+    from tensionctl.design import PISettings, design_controller
+
+    ctrl = design_controller(PISettings(name="pi", sample_time=0.001, feedforward=False,
+                                        loops={"pull": {"speed_bandwidth": 80.0}}), festoon.line)
+    ctrl.limits = ctrl.limits * 1e6
+    assert ctrl._ffx[0] == 8.0
+    rng = np.random.default_rng(4)
+    y0, r0 = ctrl.measurements_at_operating_point().copy(), ctrl.references_at_operating_point()
+    n_meas = len(ctrl.measurement_names) - 2
+    steps = 150
+    dys = 1e-3 * rng.standard_normal((steps, n_meas)) * np.maximum(np.abs(y0[:n_meas]), 1e-2)
+    drs = 1e-3 * rng.standard_normal((steps, len(r0))) * np.maximum(np.abs(r0), 1.0)
+    runs = []
+    for scale in (1.0, 0.0):
+        ctrl.reset()
+        ctrl.step(y0, r0)
+        runs.append(np.array([ctrl.step(np.concatenate([y0[:n_meas] + scale * dy, y0[-2:]]), r0 + scale * dr)
+                              for dy, dr in zip(dys, drs)]))
+    got = runs[0] - runs[1]
+    np.testing.assert_allclose(got, _linear_of(ctrl.as_statespace(), dys, drs), atol=1e-9 * np.abs(got).max())
+    # without the feed-forward's rows the two differ: the test sees it
+    ctrl._ffx = np.zeros_like(ctrl._ffx)
+    assert np.abs(_linear_of(ctrl.as_statespace(), dys, drs) - got).max() > 1e-3 * np.abs(got).max()
+
+
+def _linear_of(ss, dys, drs):
+    x = np.zeros(ss.nstates)
+    out = []
+    for dy, dr in zip(dys, drs):
+        w = np.concatenate([dy, dr])
+        out.append(ss.C @ x + ss.D @ w)
+        x = ss.A @ x + ss.B @ w
+    return np.array(out)

@@ -353,6 +353,21 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
     return PIController(settings, line, material, tuple(zones), tuple(designs))
 
 
+def _position_feedforward(line: Line, z: "ZoneLoops") -> float:
+    """The speed the zone's drive must add per unit rate of its carriage's position setpoint,
+    ``±g N`` (m/s per m/s): a carriage on N spans stores ``g N`` m of web per m of travel, so the
+    drive feeding it runs ``g N ẋ_r`` faster (the entry of an unwind-side zone) or slower (the exit
+    of a rewind-side zone) than the line.  0 for a tension loop, and for a zone without a setpoint
+    prefilter (the rate of an unfiltered sampled setpoint is not a proper linear form)."""
+    if z.carriage is None or z.reference_filter is None:
+        return 0.0
+    k = next(i for i, c in enumerate(line.carriages) if c.name == z.carriage)
+    c = line.carriages[k]
+    zone = next(zz for zz in line.zones if zz.carriage == k)
+    feeds = zone.roller <= zone.spans[0]  # the drive sits upstream of the carriage's spans
+    return (1.0 if feeds else -1.0) * c.geometry * len(c.spans)
+
+
 GAIN_SCALE_KEYS = ("kp_speed", "ki_speed", "kp_tension", "ki_tension")
 """The gains ``PISettings.gain_scale`` multiplies, per zone (``<zone>.<gain>``)."""
 
@@ -382,6 +397,7 @@ class PIController(Controller):
         if [z.roller for z in zones] != [line.rollers[i].name for i in line.driven]:
             raise ValueError("PI zones must be given in the line's driven-roller order")
         self._tz = [k for k, z in enumerate(zones) if z.measured is not None]  # outer-loop zones, driven index
+        self._ffx = np.array([_position_feedforward(line, zones[k]) for k in self._tz], float)
         self._ratio = self.ff.speed_ratio[list(line.driven)]
         roll_names = (line.unwind.name, line.rewind.name)
         self._roll_col = [None if z.roll is None else roll_names.index(z.roll) for z in zones]
@@ -457,7 +473,7 @@ class PIController(Controller):
                           col=ints([-1 if c is None else c for c in self._roll_col]),
                           npts=ints([len(z.radii) for z in zones]), radii=radii, kv=kv, kt=kt,
                           tcut=cutoffs("tension_filter"), rcut=cutoffs("reference_filter"),
-                          limits=np.asarray(self.limits, float))
+                          limits=np.asarray(self.limits, float), ffx=np.asarray(self._ffx, float))
         nt, nd = len(tz), len(zones)
         first = self._tf is None
         state = PIMemory(It=self._It.copy(), Iv=self._Iv.copy(),
@@ -490,11 +506,14 @@ class PIController(Controller):
         if self._rf is None:
             self._rf = r_t.copy()
         rpole = np.exp(-self.filters_at(R0, Rn, "reference_filter") * dt)
+        rf_old = self._rf
         self._rf = rpole * self._rf + (1.0 - rpole) * r_t
         r_t = self._rf
         e_t = r_t - self._tf
         dv = np.zeros(len(self.zones))
         dv[self._tz] = kpt * e_t + self._It
+        if self._ffx.any():  # a held carriage: the speed its moving setpoint asks of the drive
+            dv[self._tz] = dv[self._tz] + self._ffx * (self._rf - rf_old) / dt
         e_v = self._ratio * v_line + dv - v_meas
         accel = self._acceleration(v_line, dt)
         u_ff = self.ff(r_t, v_line, accel, R0, Rn) if self.settings.feedforward else self.u0
@@ -538,6 +557,16 @@ class PIController(Controller):
         Ev_w[:, nt : nt + nd] -= np.eye(nd)
         Ev_w[:, -1] += self._ratio
         Ev_x = Z @ (np.diag(kpt) @ Et_x + It_x)
+        if self._ffx.any():  # dv += ffx * rate of the prefiltered setpoint (held carriages; a prefilter is required)
+            sel = np.zeros((nt, nr))
+            sel[rz, np.arange(nr)] = 1.0
+            if T:  # (rf[k] - rf[k-1]) / T = ((Cr - sel) xr + Dr r) / T
+                Rd_x, Rd_w = (Cr - sel) / T, (Dr @ sel_r) / T
+            else:  # the filter's own rate, sel (Ar xr + Br r)
+                Rd_x, Rd_w = sel @ Ar, sel @ Br @ sel_r
+            F = Z @ np.diag(self._ffx)
+            Ev_x = Ev_x + F @ np.hstack([np.zeros((nt, nf)), Rd_x, np.zeros((nt, nt + nd))])
+            Ev_w = Ev_w + F @ Rd_w
         Iv_x = np.hstack([np.zeros((nd, nf + nr + nt)), np.eye(nd)])
         # u = kp_v e_v + I_v
         C = np.diag(kpv) @ Ev_x + Iv_x
