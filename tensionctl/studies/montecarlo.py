@@ -39,10 +39,9 @@ import numpy as np
 from .. import _json
 from .. import progress as _progress
 from ..design.base import Controller
-from ..design.settings import Design, design_from_mapping
+from ..design.settings import Design, load_design
 from ..errors import LineError, LineFileError
 from ..line import Line
-from ..linefile import read_yaml
 from ..verify.batch import RunSummary, Status, batch_unsupported, run_batched, run_one, with_noise
 from ..verify.requirements import Requirements, requirements_from
 from ..verify.scenarios import Scenario, find_scenario
@@ -82,29 +81,16 @@ class SweepDesign:
 
 
 def load_sweep_design(path: str | os.PathLike[str]) -> SweepDesign:
-    """Read a design file that may have an ``uncertainty`` section.
-
-    The section is taken out before the rest is read as a design file, so that the design
-    file's own schema (:mod:`tensionctl.linefile`, which does not know the section yet) does not
-    refuse it.
+    """Read a design file with its ``uncertainty`` section (kept as read by
+    :func:`~tensionctl.design.settings.load_design`) and the digest of its bytes.
 
     Raises
     ------
     LineFileError
         Naming the file, the field path and the problem.
     """
-    file = os.fspath(path)
-    data = read_yaml(file)
-    raw = None
-    if isinstance(data, dict) and "uncertainty" in data:
-        data = dict(data)
-        raw = data.pop("uncertainty")
-    try:
-        design = design_from_mapping(data)
-    except LineError as exc:
-        raise LineFileError(file, exc.path, exc.problem) from None
-    design = Design(design.line, design.controllers, design.requirements, design.scenarios, file, design.envelope)
-    return SweepDesign(design, raw, hashlib.sha256(Path(file).read_bytes()).hexdigest())
+    design = load_design(path)
+    return SweepDesign(design, design.uncertainty, hashlib.sha256(Path(os.fspath(path)).read_bytes()).hexdigest())
 
 
 class Engine(str, enum.Enum):

@@ -116,17 +116,11 @@ class RollChange:
         return np.where(t < self.start + self.ramp + self.hold, down, up)
 
 
-def roll_change_profile(line: Line, carriage: str, start: float, ramp: float, hold: float) -> RollChange:
-    """The :class:`RollChange` of ``line``'s accumulator ``carriage`` (a carriage its zone holds
-    at a position): its near end is the zone's drive (the entry when the zone lies upstream of
-    the master, the exit downstream), at its steady speed.
-
-    Raises
-    ------
-    LineError
-        For a carriage that no zone holds, or a stroke too short for the stop (the message says
-        how long a stop the stroke holds).
-    """
+def _accumulator(line: Line, carriage: str) -> tuple[float, float, float, float]:
+    """``(rate, sign, room, v)`` of a roll change on ``carriage``: the carriage's travel speed
+    with its zone's drive stopped (``v / (g N)``, m/s), -1 when it empties (the drive feeds its
+    spans: the entry) or +1 when it fills, the travel its stroke leaves from its setpoint that way
+    (m), and the drive's steady speed ``v`` (m/s).  LineError for a carriage no zone holds."""
     from ..operating import operating_point
 
     names = {c.name: k for k, c in enumerate(line.carriages)}
@@ -138,16 +132,29 @@ def roll_change_profile(line: Line, carriage: str, start: float, ramp: float, ho
     if zone is None or c.position is None:
         raise LineError("carriage", f"carriage {carriage!r} is not held at a position by its zone (give it a "
                         "position): a roll change moves the position setpoint of an accumulator")
-    op = operating_point(line)
-    near = line.rollers[zone.roller]
+    v = operating_point(line).speed[line.rollers[zone.roller].name]
     upstream = zone.roller <= zone.spans[0]  # the drive feeds the carriage's spans: the entry
-    rate = op.speed[near.name] / (c.geometry * len(c.spans))
-    prof = RollChange(float(start), float(ramp), float(hold), rate, -1.0 if upstream else 1.0)
     room = (c.position - c.stroke[0]) if upstream else (c.stroke[1] - c.position)
+    return v / (c.geometry * len(c.spans)), -1.0 if upstream else 1.0, room, v
+
+
+def roll_change_profile(line: Line, carriage: str, start: float, ramp: float, hold: float) -> RollChange:
+    """The :class:`RollChange` of ``line``'s accumulator ``carriage`` (a carriage its zone holds
+    at a position): its near end is the zone's drive (the entry when the zone lies upstream of
+    the master, the exit downstream), at its steady speed.
+
+    Raises
+    ------
+    LineError
+        For a carriage that no zone holds, or a stroke too short for the stop (the message says
+        how long a stop the stroke holds).
+    """
+    rate, sign, room, v = _accumulator(line, carriage)
+    prof = RollChange(float(start), float(ramp), float(hold), rate, sign)
     if prof.travel >= room:
         most = room / rate - ramp
         raise LineError("hold", f"the stop needs {prof.travel:.4g} m of travel of carriage {carriage!r} but its stroke "
-                        f"leaves {room:.4g} m from its setpoint: at {op.speed[near.name]:.4g} m/s it allows a hold "
+                        f"leaves {room:.4g} m from its setpoint: at {v:.4g} m/s it allows a hold "
                         f"of at most {max(most, 0.0):.4g} s with {ramp:g} s ramps")
     return prof
 
@@ -302,11 +309,7 @@ def builtin_scenario(kind: ScenarioKind | str, line: Line, duration: float | Non
                             "supply the web during a roll change")
         c = held[0]
         ramp = 1.0
-        room = c.position - c.stroke[0]
-        zone = next(z for z in line.zones if z.carriage == line.carriages.index(c))
-        if zone.roller > zone.spans[0]:
-            room = c.stroke[1] - c.position
-        rate = roll_change_profile(line, c.name, 1.0, 1e-3, 0.0).rate
+        rate, _, room, _ = _accumulator(line, c.name)
         hold = max(0.5 * (room / rate - ramp), 0.0)
         prof = roll_change_profile(line, c.name, 1.0, ramp, hold)
         return Scenario("roll-change", _length(prof.end + 4.0), position_changes={c.name: (prof,)})
