@@ -77,17 +77,31 @@ class BatchPIMemory(NamedTuple):
 
 
 class BatchMetrics(NamedTuple):
-    """What to record for the metrics (:func:`tensionctl.verify.result.zone_metrics`)."""
+    """Where the kernel measures each tension zone (:func:`tensionctl.verify.result.metric_windows`
+    as masks over the samples, the same for every run of a call)."""
 
-    span: np.ndarray     #: int (nz,) the tension zones' setpoint spans, whose tensions are recorded
+    span: np.ndarray         #: int (nz,) the zones' setpoint spans (their tensions against r_t's columns)
+    regulation: np.ndarray   #: bool (n, nz) sample k is in zone q's regulation windows
+    ramp: np.ndarray         #: bool (n,) sample k is in a line-speed change's window
+    step_first: np.ndarray   #: int (nz,) first sample of the zone's last setpoint change's window (-1: none)
+    step_end: np.ndarray     #: int (nz,) its end (exclusive)
+    step_before: np.ndarray  #: (nz,) the setpoint before that change, N
+    step_size: np.ndarray    #: (nz,) the change's size, N
+    band: float              #: settling band, fraction of the step (tensionctl.verify.metrics.SETTLING_BAND)
 
 
 class BatchOutput(NamedTuple):
-    """The runs' record and events, filled by the kernel."""
+    """The runs' metrics' ingredients and events, filled by the kernel (the runs on the last axis;
+    ``-inf`` where a window held no sample)."""
 
     last: np.ndarray         #: int (B,) samples completed (n: to the end)
-    rec_t: np.ndarray        #: (n, nz, B) tension of each recorded span, N
-    rec_u: np.ndarray        #: (n, n_inputs, B) inputs
+    iae_sum: np.ndarray      #: (nz, B) sum over the samples of |t - r|, N (compensated: add iae_comp)
+    iae_comp: np.ndarray     #: (nz, B) the compensated sum's running correction, N
+    ramp_max: np.ndarray     #: (nz, B) largest |t - r| / |r| on the speed-change windows
+    reg_max: np.ndarray      #: (nz, B) largest |t - r| / |r| on the regulation windows
+    step_peak: np.ndarray    #: (nz, B) largest (t - before) / size on the last setpoint change's window
+    step_out: np.ndarray     #: int (nz, B) last sample of that window outside the settling band (-1: none)
+    peak_u: np.ndarray       #: (n_inputs, B) largest |u| over the run
     sat_steps: np.ndarray    #: int (B,) samples with an input at its limit
     sat_first: np.ndarray    #: int (n_inputs, B) first sample each input was at its limit (-1: never)
     slack_first: np.ndarray  #: int (B,) first sample a span was slack (-1: never)

@@ -10,9 +10,10 @@ and the helpers of :mod:`tensionctl._kernels` (the single-run kernels), inlined,
 order of operations, so that each run equals :func:`tensionctl._kernels.run_pi` on its plant to
 rounding (a test holds the metrics to 1e-12).
 
-What it records is what the sweep needs: the tensions of the zones' setpoint spans and the
-inputs (what :func:`tensionctl.verify.result.zone_metrics` reads), the first slack and
-saturation samples, and where each run stopped; not the whole state.
+What it keeps is what the sweep needs, accumulated as it runs instead of recorded: the
+ingredients of :func:`tensionctl.verify.result.zone_metrics` per zone on windows the caller
+computes once for the batch (:class:`~tensionctl._batch_types.BatchMetrics`), the inputs'
+peaks, the first slack and saturation samples, and where each run stopped; no time series.
 
 Supported: the cascaded PI (any schedule, filters, feed-forward on or off) on an elastic web
 (Neo-Hookean or Hookean, kinematic or mass-balance spans, either roll equation) with rollers,
@@ -131,6 +132,45 @@ def _schedule(radii: np.ndarray, row: int, npts: int, col: int, R0: np.ndarray, 
             ex_out[b] = 0.0
 
 
+@njit(inline=True)
+def _measure(x: np.ndarray, k: int, nr: int, r_t: np.ndarray, law: float, stiff: np.ndarray, M: tuple, out: tuple,
+             y_t: np.ndarray, e_abs: np.ndarray) -> None:
+    """Sample ``k``'s part of :func:`tensionctl.verify.result.zone_metrics` for every zone and run,
+    on the windows ``M`` (:class:`~tensionctl._batch_types.BatchMetrics`): the IAE's sum of
+    |t - r| (Neumaier's compensated sum: within a few roundings of numpy's pairwise sum), the
+    largest |t - r| / |r| on the regulation and speed-change windows, and on the last setpoint
+    change's window the step's peak and its last sample outside the settling band.  ``y_t``,
+    ``e_abs`` (nz, B) scratch."""
+    nz, B = M.span.shape[0], x.shape[1]
+    in_ramp = M.ramp[k]
+    for q in range(nz):
+        js = M.span[q]
+        rq = r_t[k, q]
+        for b in range(B):
+            yv = tension(x[nr + js, b], law, stiff[b])
+            e = abs(yv - rq)
+            s = out.iae_sum[q, b]
+            t = s + e
+            out.iae_comp[q, b] += ((s - t) + e) if s >= e else ((e - t) + s)
+            out.iae_sum[q, b] = t
+            y_t[q, b] = yv
+            e_abs[q, b] = e
+        ar = abs(rq)
+        if M.regulation[k, q]:
+            for b in range(B):
+                out.reg_max[q, b] = max(out.reg_max[q, b], e_abs[q, b] / ar)
+        if in_ramp:
+            for b in range(B):
+                out.ramp_max[q, b] = max(out.ramp_max[q, b], e_abs[q, b] / ar)
+        if M.step_first[q] <= k < M.step_end[q]:
+            before, size, band = M.step_before[q], M.step_size[q], M.band
+            for b in range(B):
+                seg = (y_t[q, b] - before) / size
+                out.step_peak[q, b] = max(out.step_peak[q, b], seg)
+                if not abs(seg - 1.0) <= band:
+                    out.step_out[q, b] = k
+
+
 @njit
 def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: tuple, FF: tuple, M: tuple,
                  out: tuple) -> int:
@@ -138,9 +178,9 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
     :class:`~tensionctl._kernel_types.PIParams`; ``S`` the runs' memory; ``FF`` its
     feed-forward), from the states ``x`` (n_states, B; advanced in place), each as
     :func:`tensionctl._kernels.run_pi` on its plant; the metrics ``M`` asks for go to ``out``.
-    Records into ``out`` (:class:`~tensionctl._batch_types.BatchOutput`) the tensions of the
-    spans ``M.span`` and the inputs; returns the samples advanced (fewer than the tables' when
-    every run stopped early)."""
+    Accumulates into ``out`` (:class:`~tensionctl._batch_types.BatchOutput`) the tension
+    zones' metrics on the windows ``M`` (:func:`_measure`) and each input's peak; returns the
+    samples advanced (fewer than the tables' when every run stopped early)."""
     nr, ns, B = P.radius.shape[0], P.length.shape[0], x.shape[1]
     nx = x.shape[0]
     tz, ratio, col, npts, radii, kv, kt = C.tz, C.ratio, C.col, C.npts, C.radii, C.kv, C.kt
@@ -178,6 +218,8 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
     R0 = np.empty(B)
     Rn = np.empty(B)
     nz = M.span.shape[0]
+    y_t = np.empty((nz, B))
+    e_abs = np.empty((nz, B))
     pole_t, pole_r = np.empty(nt), np.empty(nt)
     for q in range(nt):  # a cut-off that is not scheduled: its pole once (tensionctl._kernels._pole)
         pole_t[q] = math.nan if math.isnan(S.cut_t[q]) else math.exp(-S.cut_t[q] * dt)
@@ -234,10 +276,7 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
         for b in range(B):
             if active[b] and slack[b] and out.slack_first[b] < 0:
                 out.slack_first[b] = k
-        for q in range(nz):
-            js = M.span[q]
-            for b in range(B):
-                out.rec_t[k, q, b] = tension(x[nr + js, b], law, stiff[b])
+        _measure(x, k, nr, tab.r_t, law, stiff, M, out, y_t, e_abs)
         # ---- the cascaded PI (tensionctl._kernels.pi_step), run by run in the innermost loops
         r_t = tab.r_t
         ym_r0, ym_rn = nt + nd, nt + nd + 1
@@ -347,7 +386,7 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
             out.sat_steps[b] += 1 if anyhit[b] else 0
         for a in range(nd):
             for b in range(B):
-                out.rec_u[k, a, b] = u[a, b]
+                out.peak_u[a, b] = max(out.peak_u[a, b], abs(u[a, b]))
         if k == n - 1:
             break
         # ---- advance (tensionctl._kernels._advance)

@@ -21,7 +21,6 @@ no requirement reads and the batched kernel does not record).
 from __future__ import annotations
 
 import enum
-import inspect
 import math
 import time
 from dataclasses import dataclass, field
@@ -34,7 +33,8 @@ from .._batch_types import BatchMetrics, BatchOutput, BatchPIMemory, BatchPlant,
 from ..design.base import Controller
 from ..design.registry import method_entry
 from ..line import Line
-from .result import SimulationResult, zone_metrics
+from .metrics import SETTLING_BAND, changes
+from .result import ZoneWindows, metric_windows
 from .scenarios import Scenario
 from .simulate import _measurement_index, plan_run, simulate
 
@@ -44,6 +44,12 @@ __all__ = ["DROPPED", "Status", "RunSummary", "batch_unsupported", "BatchUnsuppo
 DROPPED = ("elastodynamic_ratio",)
 """:func:`~tensionctl.verify.result.zone_metrics`' metrics a run's summary leaves out (the
 batched kernel does not record the stretch rates the elastodynamic term needs)."""
+
+
+METRICS = ("iae", "overshoot_pct", "step_peak_pct", "settling_time", "ramp_deviation_pct", "peak_deviation_pct",
+           "peak_torque")
+"""The per-zone metrics of a run's summary, in :func:`~tensionctl.verify.result.zone_metrics`' order
+(its metrics but :data:`DROPPED`)."""
 
 
 class Status(str, enum.Enum):
@@ -248,48 +254,124 @@ def _run_group(plans, controller: Controller, scenario: Scenario, Ts: float, sub
                       last_v=np.full(B, S0.mem[0]), first=np.array([S0.mem[1]]), cut_t=cut_t, cut_r=cut_r)
     zones = [z for z in line0.zones if z.setpoint_span is not None]
     nz, nd = len(zones), len(controller.input_names)
-    M = BatchMetrics(span=np.array([z.setpoint_span for z in zones], np.int64))
-    rec = BatchOutput(last=np.zeros(B, np.int64), rec_t=np.zeros((n, nz, B)), rec_u=np.zeros((n, nd, B)),
-                      sat_steps=np.zeros(B, np.int64), sat_first=np.full((nd, B), -1, np.int64),
-                      slack_first=np.full(B, -1, np.int64))
+    spans = np.array([z.setpoint_span for z in zones], np.int64)
     x = np.ascontiguousarray(np.stack([p.plant.x0 for p in plans], axis=-1))
     if not run_pi_batch.signatures:  # first call in the process: one line if numba has no cache of it yet
         _progress.compile_notice(run_pi_batch, "the batched closed-loop kernel", 60.0)
-    t0 = time.perf_counter()
-    run_pi_batch(x, P, run, tables, C, S, cs.feedforward, M, rec)
-    if timings is not None:
-        timings["kernel"] = timings.get("kernel", 0.0) + time.perf_counter() - t0
-    out: list[RunSummary | None] = []
-    span_names = [line0.spans[z.setpoint_span].name for z in zones]
-    for b in range(B):
-        last = int(rec.last[b])
-        if last < n:  # diverged: the one-run path says what happened before the stop
-            out.append(None)
-            continue
-        signals = {sig.tension(s): rec.rec_t[:, q, b] for q, s in enumerate(span_names)}
-        signals.update({nm: rec.rec_u[:, a, b] for a, nm in enumerate(controller.input_names)})
-        signals.update({sig.tension_reference(s): r_t[:, q] for q, s in enumerate(tracked)})
-        signals[sig.SPEED_REFERENCE] = tables.speed[b] + dv
-        res = SimulationResult(times, signals, "slack" if rec.slack_first[b] >= 0 else "ok")
-        metrics = _zone_metrics(res, plans[b].line, controller, scenario)
-        hits = rec.sat_first[:, b]
-        out.append(RunSummary(Status(res.status), _kept(metrics),
-                              rec.slack_first[b] * Ts if rec.slack_first[b] >= 0 else math.nan,
-                              float(hits[hits >= 0].min() * Ts) if np.any(hits >= 0) else math.nan, math.nan,
-                              int(rec.sat_steps[b]), "batched"))
+    refs = {sig.tension_reference(s): r_t[:, q] for q, s in enumerate(tracked)}
+    # the runs' windows differ only where their speed references' changes start at other samples
+    # (a change is relative to the speed): one kernel call per set of windows
+    keys = [_speed_changes(tables.speed[b] + dv) for b in range(B)] if np.any(dv) else [()] * B
+    out: list[RunSummary | None] = [None] * B
+    for key in dict.fromkeys(keys):
+        idx = [b for b in range(B) if keys[b] == key]
+        windows = metric_windows(times, {**refs, sig.SPEED_REFERENCE: tables.speed[idx[0]] + dv}, line0, scenario)
+        M = _metric_masks(windows, spans, n)
+        rec = BatchOutput(last=np.zeros(len(idx), np.int64), iae_sum=np.zeros((nz, len(idx))),
+                          iae_comp=np.zeros((nz, len(idx))), ramp_max=np.full((nz, len(idx)), -np.inf),
+                          reg_max=np.full((nz, len(idx)), -np.inf), step_peak=np.full((nz, len(idx)), -np.inf),
+                          step_out=np.full((nz, len(idx)), -1, np.int64), peak_u=np.zeros((nd, len(idx))),
+                          sat_steps=np.zeros(len(idx), np.int64), sat_first=np.full((nd, len(idx)), -1, np.int64),
+                          slack_first=np.full(len(idx), -1, np.int64))
+        sub = _runs(idx, B)
+        t0 = time.perf_counter()
+        memory = sub(S)._replace(first=S.first.copy())  # the kernel clears its first-step flag
+        run_pi_batch(sub(x), sub(P), sub(run), sub(tables), C, memory, cs.feedforward, M, rec)
+        if timings is not None:
+            timings["kernel"] = timings.get("kernel", 0.0) + time.perf_counter() - t0
+        metrics = _batch_metrics(rec, windows, times, controller.input_names)
+        for k, b in enumerate(idx):
+            if rec.last[k] < n:  # diverged: the one-run path says what happened before the stop
+                continue
+            hits = rec.sat_first[:, k]
+            out[b] = RunSummary(Status.SLACK if rec.slack_first[k] >= 0 else Status.OK, metrics[k],
+                                rec.slack_first[k] * Ts if rec.slack_first[k] >= 0 else math.nan,
+                                float(hits[hits >= 0].min() * Ts) if np.any(hits >= 0) else math.nan, math.nan,
+                                int(rec.sat_steps[k]), "batched")
     return out
+
+
+def _speed_changes(r_v: np.ndarray) -> tuple[int, ...]:
+    """Where the speed reference ``r_v``'s changes start (all its windows depend on)."""
+    return tuple(c.first for c in changes(r_v))
+
+
+_PER_RUN = {"BatchPlant": ("radius", "inertia", "friction", "gain", "length", "c_h", "k_rho", "stiffness", "lam_wound"),
+            "BatchRun": ("speed_limit", "stretch_limit"), "BatchTables": ("speed", "noise_sd"),
+            "BatchPIMemory": ("It", "Iv", "tf", "rf", "last_v")}
+"""The fields of the kernel's arguments that hold one value per run (on their last axis)."""
+
+
+def _runs(idx: list[int], B: int):
+    """A function taking the runs ``idx`` of a batch of ``B``: of the state array, or of the
+    per-run fields (:data:`_PER_RUN`) of a kernel argument; the same object for the whole batch."""
+    cols = np.asarray(idx, np.int64)
+
+    def take(a):
+        if len(idx) == B:
+            return a
+        if isinstance(a, np.ndarray):
+            return np.ascontiguousarray(a[..., cols])
+        return a._replace(**{f: np.ascontiguousarray(getattr(a, f)[..., cols]) for f in _PER_RUN[type(a).__name__]})
+
+    return take
+
+
+def _metric_masks(windows: list[ZoneWindows], spans: np.ndarray, n: int) -> BatchMetrics:
+    """The windows of :func:`~tensionctl.verify.result.metric_windows` as the kernel's masks."""
+    nz = len(windows)
+    reg = np.zeros((n, nz), np.bool_)
+    ramp = np.zeros(n, np.bool_)
+    first, end = np.full(nz, -1, np.int64), np.full(nz, -1, np.int64)
+    before, size = np.zeros(nz), np.ones(nz)
+    for q, w in enumerate(windows):
+        for a, b in w.regulation:
+            reg[a:b, q] = True
+        if w.step is not None:
+            c, e = w.step
+            first[q], end[q], before[q], size[q] = c.first, e, c.before, c.size
+    for a, b in (windows[0].speed if windows else ()):
+        ramp[a:b] = True
+    return BatchMetrics(span=spans, regulation=reg, ramp=ramp, step_first=first, step_end=end, step_before=before,
+                        step_size=size, band=SETTLING_BAND)
+
+
+def _batch_metrics(rec: BatchOutput, windows: list[ZoneWindows], times: np.ndarray,
+                   input_names: tuple[str, ...]) -> list[dict[str, dict[str, float]]]:
+    """Every run's :func:`~tensionctl.verify.result.zone_metrics` (but :data:`DROPPED`) from the
+    kernel's accumulators: the same formulas on the same windows, column by column."""
+    B = rec.last.shape[0]
+    if len(times) < 2:
+        return [{} for _ in range(B)]
+    dt = times[1] - times[0]
+    n = len(times)
+    cols: dict[str, list[np.ndarray]] = {}
+    for q, w in enumerate(windows):
+        m = {"iae": (rec.iae_sum[q] + rec.iae_comp[q]) * dt,
+             "overshoot_pct": np.full(B, math.nan), "step_peak_pct": np.full(B, math.nan),
+             "settling_time": np.full(B, math.nan)}
+        if w.step is not None:
+            c, end = w.step
+            if end > c.first:
+                peak = rec.step_peak[q]
+                m["overshoot_pct"] = np.maximum(0.0, 100.0 * (peak - 1.0))
+                m["step_peak_pct"] = 100.0 * peak
+                last = rec.step_out[q]
+                after = times[np.minimum(last + 1, n - 1)] - times[c.first]
+                m["settling_time"] = np.where(last < 0, 0.0, np.where(last == end - 1, math.inf, after))
+            else:
+                m["settling_time"] = np.full(B, math.inf)
+        for key, acc, wins in (("ramp_deviation_pct", rec.ramp_max[q], w.speed),
+                               ("peak_deviation_pct", rec.reg_max[q], w.regulation)):
+            m[key] = 100.0 * acc if any(b > a for a, b in wins) else np.full(B, math.nan)
+        m["peak_torque"] = rec.peak_u[input_names.index(sig.motor_input(w.roller))]
+        cols[w.zone] = [m[k] for k in METRICS]
+    return [{z: dict(zip(METRICS, (float(v[b]) for v in vals))) for z, vals in cols.items()} for b in range(B)]
 
 
 def _kept(metrics: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
     """The metrics a sweep keeps: all of zone_metrics' but the elastodynamic ratio."""
     return {z: {k: float(v) for k, v in m.items() if k not in DROPPED} for z, m in metrics.items()}
-
-
-def _zone_metrics(res: SimulationResult, line: Line, controller: Controller, scenario: Scenario):
-    """:func:`zone_metrics` called as the simulator calls it (with the scenario where it takes one)."""
-    if "scenario" in inspect.signature(zone_metrics).parameters:
-        return zone_metrics(res, line, controller, scenario=scenario)
-    return zone_metrics(res, line, controller)
 
 
 def _fixed_cut(row: np.ndarray, npts: int) -> float:

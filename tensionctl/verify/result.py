@@ -17,7 +17,8 @@ from ..design.base import Controller
 from ..line import Line
 from .metrics import changes, deviation_pct, step_metrics, window_end
 
-__all__ = ["Event", "SimulationResult", "column_units", "elastodynamic_term", "zone_metrics"]
+__all__ = ["Event", "SimulationResult", "ZoneWindows", "column_units", "elastodynamic_term", "metric_windows",
+           "zone_metrics"]
 
 
 @dataclass(frozen=True)
@@ -148,6 +149,62 @@ def _disturbance_starts(t: np.ndarray, scenario) -> list[int]:
     return out
 
 
+@dataclass(frozen=True)
+class ZoneWindows:
+    """Where :func:`zone_metrics` measures one tension zone (sample index windows ``[a, b)``).
+
+    Attributes
+    ----------
+    zone : str
+    span : str
+        The zone's setpoint span (its tension ``t_<span>`` against ``r_t_<span>``).
+    roller : str
+        The zone's driven roller (its input's peak).
+    own : tuple of (Change, int)
+        The zone's setpoint changes, each with the end of its window.
+    regulation : tuple of (int, int)
+        The windows outside ``own`` (regulation deviation).
+    speed : tuple of (int, int)
+        The windows the line-speed changes open (ramp deviation; the same for every zone).
+    """
+
+    zone: str
+    span: str
+    roller: str
+    own: tuple
+    regulation: tuple
+    speed: tuple
+
+    @property
+    def step(self):
+        """``(change, end)`` of the zone's last setpoint change (the step metrics'), or None."""
+        return self.own[-1] if self.own else None
+
+
+def metric_windows(t: np.ndarray, signals: dict[str, np.ndarray], line: Line, scenario=None) -> list[ZoneWindows]:
+    """The windows of every tension zone of ``line`` (:class:`ZoneWindows`), cut at every change
+    of the reference signals in ``signals`` (``r_t_<span>``, ``r_v``) and, when ``scenario`` is
+    given, of a torque disturbance (:mod:`.metrics`); ``t`` the sample times, s (n,)."""
+    n = len(t)
+    names = [sig.tension_reference(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None]
+    refs = {name: changes(signals[name]) for name in (*names, sig.SPEED_REFERENCE) if name in signals}
+    bounds = sorted({c.first for cs in refs.values() for c in cs} | set(_disturbance_starts(t, scenario)))
+    speed_windows = tuple((c.first, window_end(c.first, bounds, n)) for c in refs.get(sig.SPEED_REFERENCE, []))
+    out = []
+    for z in line.zones:
+        if z.setpoint_span is None:
+            continue
+        s = line.spans[z.setpoint_span].name
+        own = tuple((c, window_end(c.first, bounds, n)) for c in refs.get(sig.tension_reference(s), []))
+        regulation, k = [], 0
+        for c, end in own:
+            regulation.append((k, c.first))
+            k = end
+        regulation.append((k, n))
+        out.append(ZoneWindows(z.name, s, line.rollers[z.roller].name, own, tuple(regulation), speed_windows))
+    return out
+
+
 def zone_metrics(res: SimulationResult, line: Line, controller: Controller,
                  scenario=None) -> dict[str, dict[str, float]]:
     """Per tension zone: IAE, the last setpoint change's overshoot, peak and settling time on its
@@ -156,11 +213,38 @@ def zone_metrics(res: SimulationResult, line: Line, controller: Controller,
 
     The run is cut into windows at every change of a reference signal and, when ``scenario``
     (the :class:`~tensionctl.verify.scenarios.Scenario` run) is given, of a torque disturbance
-    (:mod:`.metrics`)."""
+    (:func:`metric_windows`)."""
     t = res.time
     out = {}
     if len(t) < 2:
         return out
+    dt = t[1] - t[0]
+    zones = {z.name: z for z in line.zones}
+    for w in metric_windows(t, res.signals, line, scenario):
+        z = zones[w.zone]
+        y, r = res.signals[sig.tension(w.span)], res.signals[sig.tension_reference(w.span)]
+        m = {
+            "iae": float(np.sum(np.abs(y - r)) * dt),
+            "overshoot_pct": math.nan,
+            "step_peak_pct": math.nan,
+            "settling_time": math.nan,
+            "ramp_deviation_pct": deviation_pct(y, r, w.speed),
+            "peak_deviation_pct": deviation_pct(y, r, w.regulation),
+        }
+        if w.step is not None:
+            c, end = w.step
+            st = step_metrics(t, y, c, end)
+            m["overshoot_pct"], m["step_peak_pct"], m["settling_time"] = st.overshoot_pct, st.peak_pct, st.settling_time
+        u = res.signals[sig.motor_input(w.roller)]
+        m["peak_torque"] = float(np.max(np.abs(u)))
+        if all(f"e_{line.spans[j].name}" in res.signals for j in z.spans):
+            ratios = [np.max(np.abs(res.signals[f"e_{line.spans[j].name}"])
+                             / np.maximum(res.signals[sig.tension(line.spans[j].name)], 1e-12)) for j in z.spans]
+            m["elastodynamic_ratio"] = float(max(ratios))
+        else:  # linear-model runs carry no elastodynamic term
+            m["elastodynamic_ratio"] = math.nan
+        out[z.name] = m
+    return out
     n = len(t)
     dt = t[1] - t[0]
     names = [sig.tension_reference(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None]
