@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from .. import signals as sig
+from .._blas import one_blas_thread
 from ..design.base import Controller
 from ..line import Line
 from ..linear import LinearModel
@@ -449,12 +449,12 @@ def loop_report(controller: Controller, line: Line | None = None, material: Mate
     the stability boundary is not resolved.
 
     ``plant``: :func:`plant_model` of ``line`` and ``material``, built once for several
-    controllers (:func:`loop_model`).  BLAS runs on one thread here (threadpoolctl).
+    controllers (:func:`loop_model`).  BLAS runs on one thread here (:func:`tensionctl._blas.one_blas_thread`).
     """
     # small dense kernels (blocks of ~18, 101 x 101 mu, one eigenvalue problem of the closed loop):
     # a second BLAS thread gains little and, when the other core is busy, spins (measured at 101
     # zones on 2 cores: 36 s against 2 s with one thread)
-    with threadpool_limits(1, user_api="blas"):
+    with one_blas_thread():
         return _loop_report(controller, line, material, plant, banded)
 
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from .. import signals as sig
 from .. import equations as eq
+from .._blas import one_blas_thread
 from .._kernel_types import FeedforwardArrays, contiguous
 from .._physics import LineArrays
 from ..errors import LineError, LineFileError, OperatingPointError
@@ -97,12 +98,16 @@ def blame(field: str) -> Iterator[None]:
 
 def designs(func: Callable[..., "Controller"]) -> Callable[..., "Controller"]:
     """Decorate a design function ``f(settings, line)``: every :class:`DesignError` leaving it
-    names the controller, and a numerical failure not caught closer to its cause becomes one."""
+    names the controller, and a numerical failure not caught closer to its cause becomes one.
+    The design runs with BLAS on one thread (:func:`tensionctl._blas.one_blas_thread`: per-zone
+    blocks of a few states, where a second thread only costs; measured on 2 cores at 101 zones,
+    the decentralised LQR took 0.16-0.30 s on one thread against 0.48-1.44 s on two, and the
+    centralised one, 500 states, 11.7-18.6 s against 13.8-26.9 s, the machine loaded)."""
 
     @functools.wraps(func)
     def wrapper(settings, line, *args, **kwargs):
         try:
-            with numerics("design"):
+            with numerics("design"), one_blas_thread():
                 return func(settings, line, *args, **kwargs)
         except DesignError as exc:
             raise exc.of(settings.name) from None
