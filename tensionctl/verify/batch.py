@@ -13,9 +13,12 @@ Two ways to run a set of lines, with the same result per run (:class:`RunSummary
   Runs that diverge are run again through :func:`run_one`, whose metrics cover the samples
   before the run stopped.
 
-The metrics are :func:`~tensionctl.verify.result.zone_metrics`' per tension zone, computed by
-it from the record either way, without the elastodynamic ratio (the paper's dropped term, which
-no requirement reads and the batched kernel does not record).
+The metrics are :func:`~tensionctl.verify.result.zone_metrics`' per tension zone, without the
+elastodynamic ratio (the paper's dropped term, which no requirement reads and the batched kernel
+does not compute): the one-run path computes them from the run's record; the batched kernel
+accumulates them as it runs, on the windows :func:`~tensionctl.verify.result.metric_windows`
+cuts (one home for what a metric measures), and :func:`_batch_metrics` finishes them with the
+same formulas.
 """
 
 from __future__ import annotations
@@ -160,8 +163,13 @@ def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
     """
     if not lines:
         return []
-    for ln in lines:
-        why = batch_unsupported(ln, controller)
+    why = batch_unsupported(lines[0], controller)
+    if why:
+        raise BatchUnsupported(why)
+    names = lines[0].layout.names
+    for ln in lines[1:]:  # the others as the first: what batch_unsupported reads of a line
+        why = batch_unsupported(ln, controller) if ln.web.damping != 0.0 or getattr(ln, "carriages", ()) \
+            or ln.layout.names != names else None
         if why:
             raise BatchUnsupported(why)
     noise = list(noise) if noise is not None else [None] * len(lines)

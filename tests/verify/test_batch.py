@@ -149,3 +149,44 @@ def test_refuses_a_line_with_carriages_and_the_one_run_path_takes_it():
     with pytest.raises(BatchUnsupported, match="carriages"):
         run_batched([d.line], pi, sc)
     assert run_one(d.line, pi, sc).status is Status.OK
+
+
+def _far_apart(line, n: int) -> list:
+    """``n`` lines that differ strongly from their neighbours: every other one slow, soft and
+    light, the others fast, stiff and heavy (modulus x0.5 / x2, speed x0.4 / x2.5, friction x0.2 /
+    x3, inertia x0.6 / x1.6, rolls at their cores / near full), each nudged a little further."""
+    out = []
+    for k in range(n):
+        lo = k % 2 == 0
+        f = (0.5 if lo else 2.0) * (1.0 + 0.01 * k)
+        web = dataclasses.replace(line.web, youngs_modulus=line.web.youngs_modulus * f)
+        rollers = []
+        for r in line.rollers:
+            ch = {"friction": r.friction * (0.2 if lo else 3.0), "inertia": r.inertia * (0.6 if lo else 1.6)}
+            if r.is_roll:
+                ch["radius"] = r.core_radius + (0.05 if lo else 0.9) * (r.full_radius - r.core_radius)
+            rollers.append(dataclasses.replace(r, **ch))
+        out.append(line.replace(web=web, rollers=tuple(rollers), speed=line.speed * (0.4 if lo else 2.5)))
+    return out
+
+
+def test_each_run_of_a_mixed_batch_is_its_own_line_in_any_order(film):
+    """A batch of lines far apart from their neighbours: each run equals its own line's single
+    run, whichever order the batch is in (a run given its neighbour's parameters, memory or
+    windows would match the neighbour instead).  The scenario's tiny speed step (1e-9 m/s) is a
+    change on the slow lines and none on the fast ones (changes are relative to the speed), so
+    the batch is split into two kernel calls by its windows, which must go back in place."""
+    line, ctrl = film
+    lines = _far_apart(line, 6)
+    sc = Scenario("mixed", 1.2, {"s1": (Step(0.2, 1.0),)}, speed_changes=(Step(0.7, 1e-9),))
+    singles = [run_one(ln, ctrl, sc) for ln in lines]
+    iae = [s.metrics[z]["iae"] for s in singles for z in s.metrics]
+    assert max(iae) > 1.5 * min(iae)  # the runs differ: a swap would show
+    slow, fast = singles[0], singles[1]  # the speed step is measured on the slow lines only
+    assert not math.isnan(next(iter(slow.metrics.values()))["ramp_deviation_pct"])
+    assert math.isnan(next(iter(fast.metrics.values()))["ramp_deviation_pct"])
+    for order in (list(range(6)), list(range(6))[::-1], [3, 0, 5, 1, 4, 2]):
+        out = run_batched([lines[i] for i in order], ctrl, sc)
+        assert {o.engine for o in out} == {"batched"}
+        for o, i in zip(out, order):
+            _same(o, singles[i])
