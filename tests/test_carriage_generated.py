@@ -91,9 +91,10 @@ def test_the_loops_verdict_is_what_the_nonlinear_plant_does(line):
     """The designed PI's closed loop judged two ways that share no code: the eigenvalues of the
     sampled linear loop (loop_report.stable), and the nonlinear plant after a torque kick: a
     stable loop's dancer settles (and a held one returns to its setpoint), an unstable one's
-    swings grow.  The decentralised PI does not always make a dancer in a process zone stable
-    (2 of these 4 generated lines: spectral radius 1.0001 and 1.0007, the dancer downstream of
-    the master); the check then fails it, which this holds to the plant's own behaviour."""
+    swings grow.  The zone-at-a-time PI left 2 of these 4 lines unstable (spectral radius 1.0001
+    and 1.0007, the dancer downstream of the master); the default design now re-tunes those on the
+    whole line (``coupling: auto``, tests/design/test_pi_sequential.py), and either verdict is held
+    to the plant's own behaviour here."""
     pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3), line)
     rep = loop_report(pi, line)
     if rep.stable:  # the frequency search's margins exist and are positive on both laws

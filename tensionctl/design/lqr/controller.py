@@ -41,6 +41,7 @@ from ...linear import linearize
 from ...linear.build import ModelCache
 from ...linear.model import zoh
 from ...operating import operating_point
+from ..interconnect import LinePlant, close
 from ..base import Controller, DesignError, check_material, designs, interpolate, numerics, schedule_radii, torque_limits
 from .settings import LQRSettings, Structure
 
@@ -532,22 +533,8 @@ def linearize_layout(line: Line) -> tuple[str, ...]:
 def interconnected_check(controller: LQRController, plant_material=None) -> InterconnectedCheck:
     """Close the designed LQR around the whole line's linear model (couplings included)."""
     line = controller.line
-    model = linearize(line, "exact", material=plant_material or controller.material)
-    A = model.A.toarray()
-    B = model.B_u.toarray() / model.M[:, None]
-    K = controller.as_statespace()
-    Ts = controller.sample_time
-    # u = C_k z + D_k [y; r] with r = 0, y = Cm x the measurements (the states on an elastic web)
-    Cm = model.measurement_matrix(controller._layout)
-    Dx = K.D[:, : model.n_states] @ Cm
-    Bx = K.B[:, : model.n_states] @ Cm
-    if Ts:
-        Ad, Bd = zoh(A, B, Ts)
-        Acl = np.block([[Ad + Bd @ Dx, Bd @ K.C], [Bx, K.A]])
-        line_abs = float(np.log(np.abs(np.linalg.eigvals(Acl)).max()) / Ts)
-    else:
-        Acl = np.block([[A + B @ Dx, B @ K.C], [Bx, K.A]])
-        line_abs = float(np.linalg.eigvals(Acl).real.max())
+    plant = LinePlant.of(line, plant_material or controller.material, controller.sample_time)
+    line_abs = close(plant, controller.as_statespace()).abscissa
     current = linearize(line, "exact", material=controller.material)
     block_abs = max(_block_abscissa(controller, k, current) for k in range(len(controller.blocks)))
     return InterconnectedCheck(bool(line_abs < 0), block_abs, line_abs)

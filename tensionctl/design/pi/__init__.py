@@ -2,6 +2,7 @@
 :mod:`tensionctl.design.gains`, compiled step in :mod:`tensionctl._kernels`)."""
 
 from .controller import LoopDesign, PIController, PIGains, ZoneLoops, design_pi, pi_at_crossover, scale_gains
-from .settings import PILoop, PISettings
+from .sequential import LineTuning
+from .settings import Coupling, PILoop, PISettings
 
-__all__ = ["LoopDesign", "PIController", "PIGains", "PILoop", "PISettings", "ZoneLoops", "design_pi", "pi_at_crossover", "scale_gains"]
+__all__ = ["Coupling", "LineTuning", "LoopDesign", "PIController", "PIGains", "PILoop", "PISettings", "ZoneLoops", "design_pi", "pi_at_crossover", "scale_gains"]

@@ -29,7 +29,8 @@ from ...line import Line
 from ...linear.build import ModelCache
 from ...linear.model import zoh
 from ..base import Controller, DesignError, blame, check_material, designs, interpolate, numerics, schedule_radii
-from .settings import PISettings
+from .sequential import LineTuning, OuterLoop, close_sequentially, line_loop_stable
+from .settings import Coupling, PISettings
 
 __all__ = ["PIGains", "LoopDesign", "PIController", "design_pi", "pi_at_crossover"]
 
@@ -282,7 +283,7 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
     material = check_material(line, settings.material)
     Ts = settings.sample_time
     models = ModelCache(line, material)
-    zones, designs = [], []
+    zones, designs, outer = [], [], []
     for z in line.zones:
         roller = line.rollers[z.roller]
         spec = settings.loops.get(z.name)
@@ -332,12 +333,14 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
             hand = spec is not None and spec.kp_tension is not None
             if hand:
                 gt = PIGains(spec.kp_tension, spec.ki_tension)
+            else:  # the sequential stage re-tunes it on the whole line
+                outer.append(OuterLoop(len(zones), len(tension_g), float(wt), not wt_given, wt_field))
             designs.append(LoopDesign(z.name, "tension", float(R) if roll else None, _ss(A, B, C, Ts), gt,
                                       None if hand else wt, None if hand else pm))
             tension_g.append(gt)
             filters.append(settings.load_cell_filter * wt if settings.load_cell_filter else None)
             prefilters.append(settings.reference_filter * wt if settings.reference_filter else None)
-        zones.append(scale_gains(
+        zones.append(
             ZoneLoops(
                 zone=z.name,
                 roller=roller.name,
@@ -349,8 +352,20 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
                 tension_filter=tuple(filters) if (filters and filters[0] is not None) else None,
                 reference_filter=tuple(prefilters) if (prefilters and prefilters[0] is not None) else None,
                 carriage=line.carriages[z.carriage].name if z.setpoint_span is None and z.carriage is not None else None,
-            ), settings.gain_scale))
-    return PIController(settings, line, material, tuple(zones), tuple(designs))
+            ))
+    tuning, stable = (), None
+    if outer and settings.coupling is not Coupling.ZONE:
+        with numerics("the whole line's loop"):
+            stable = line_loop_stable(settings, line, material, zones)
+        if settings.coupling is Coupling.SEQUENTIAL or not stable:
+            retuned, tuning, now = close_sequentially(settings, line, material, models, zones, outer,
+                                                      settings.coupling_passes)
+            if settings.coupling is Coupling.SEQUENTIAL or now:
+                zones, stable = retuned, now
+            else:  # auto: the re-tuning did not help; the zone-at-a-time gains stay (check fails them)
+                tuning = ()
+    zones = [scale_gains(z, settings.gain_scale) for z in zones]
+    return PIController(settings, line, material, tuple(zones), tuple(designs), tuning, stable)
 
 
 def _position_feedforward(line: Line, z: "ZoneLoops") -> float:
@@ -390,10 +405,18 @@ class PIController(Controller):
     """
 
     def __init__(self, settings: PISettings, line: Line, material, zones: tuple[ZoneLoops, ...],
-                 designs: tuple[LoopDesign, ...] = ()) -> None:
+                 designs: tuple[LoopDesign, ...] = (), line_tuning: tuple[LineTuning, ...] = (),
+                 line_stable: bool | None = None) -> None:
         super().__init__(settings, line, material)
         self.zones = zones
         self.designs = designs
+        self.line_tuning = line_tuning
+        """What sequential loop closing did to each outer loop (:mod:`.sequential`; empty with
+        ``coupling: zone``, hand gains or a gain file): the zone-at-a-time ``designs`` hold the
+        first stage, these the gains the controller runs (before ``gain_scale``)."""
+        self.line_stable = line_stable
+        """Whether the whole line's linear loop was stable at the line's radii when the
+        sequential stage finished (None: the stage did not run)."""
         if [z.roller for z in zones] != [line.rollers[i].name for i in line.driven]:
             raise ValueError("PI zones must be given in the line's driven-roller order")
         self._tz = [k for k, z in enumerate(zones) if z.measured is not None]  # outer-loop zones, driven index

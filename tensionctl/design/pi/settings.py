@@ -2,12 +2,26 @@
 
 from __future__ import annotations
 
+import enum
 from typing import Annotated, Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, Strict
 
 
 from ..settings_base import Name, Positive, Gain, Flag, Bandwidth, Method, _Settings
+
+
+class Coupling(str, enum.Enum):
+    """How the outer loops are tuned (``coupling``)."""
+
+    AUTO = "auto"
+    """Zone at a time; re-tuned sequentially on the whole line when the zone-at-a-time gains
+    leave the whole line's loop unstable (and that re-tuning makes it stable)."""
+    SEQUENTIAL = "sequential"
+    """Zone at a time, then always re-tuned on the whole line with every other loop closed
+    (sequential loop closing, :mod:`tensionctl.design.pi.sequential`)."""
+    ZONE = "zone"
+    """Zone at a time only, on the zone's own block (the paper's decomposition: couplings ignored)."""
 
 
 class PILoop(BaseModel):
@@ -34,8 +48,9 @@ class PILoop(BaseModel):
 class PISettings(_Settings):
     """Cascaded PI: per zone an outer tension PI feeding the speed reference of an inner
     speed PI on the owning roller; a speed PI on the master.  Tuned for a crossover and a
-    phase margin on the zone's linear model, with steady-state and inertia feed-forward and
-    anti-windup (conditional integration) against the torque limits."""
+    phase margin on the zone's linear model (and, per ``coupling``, re-tuned on the whole line),
+    with steady-state and inertia feed-forward and anti-windup (conditional integration) against
+    the torque limits."""
 
     method: Literal[Method.PI] = Method.PI
     speed_bandwidth: Bandwidth = 40.0
@@ -62,6 +77,17 @@ class PISettings(_Settings):
     """Radii from core to full roll at which the unwind and rewind zones are designed (1: no schedule)."""
     feedforward: Flag = True
     """Steady-state and inertia (acceleration) torque feed-forward."""
+    coupling: Coupling = Coupling.AUTO
+    """How the zones' couplings enter the outer loops' tuning.  ``sequential``: after the
+    zone-at-a-time design, every outer loop not given by hand is re-tuned at its crossover on the
+    whole line's exact linear model with every other loop closed (passes over all zones; a
+    crossover no PI reaches there is lowered when it was chosen automatically).  ``auto``
+    (default): the same, but only when the zone-at-a-time gains leave the whole line's loop
+    unstable at the line's radii, and kept only when it makes that loop stable (re-tuning a
+    stable loop at one frequency per loop can cost margin elsewhere, for example at the master).
+    ``zone``: the zone-at-a-time design only (the paper's decomposition, couplings ignored)."""
+    coupling_passes: Annotated[int, Strict(), Field(ge=1, le=10)] = 2
+    """Passes of the sequential stage over all outer loops."""
     gain_scale: dict[Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+\.(kp|ki)_(speed|tension)$")],
                      Annotated[float, Strict(), Field(gt=0, le=1e6, allow_inf_nan=False)]] = {}
     """Multipliers on the tuned gains of a zone at every schedule radius, ``<zone>.kp_speed``,

@@ -1,0 +1,191 @@
+"""Sequential loop closing: the PI's outer loops re-tuned on the whole line, every other loop closed.
+
+The paper's decomposition tunes each zone on its own block (neighbouring zones held), which is
+exact only when the couplings ``A_ij`` between zones are weak at the crossovers.  On lines
+where they are not (many short process zones, a dancer in a process zone downstream of the
+master, a spring-loaded dancer beside a stiff zone) the zone-at-a-time gains can leave the whole
+line's loop unstable although every zone is stable on its own block: the benchmark's generated
+9- and 13-span film lines, and two of four generated dancer lines, were (spectral radius 1.0001
+to 1.0007 at 1 kHz).
+
+This stage is the classical remedy for decentralised control, sequential loop closing with
+iteration (Mayne 1973, "The design of linear multivariable systems"; Hovd & Skogestad 1994,
+"Sequential design of decentralized controllers"; Skogestad & Postlethwaite, *Multivariable
+Feedback Control*, 2nd ed., §10.6): starting from the zone-at-a-time gains, each outer loop in
+turn is re-tuned at its own crossover, with the same one-frequency exact PI
+(:func:`~tensionctl.design.pi.controller.pi_at_crossover`), on the plant it really sees: the
+whole line's exact linear model with every other loop closed (inner speed loops included) and
+its own load-cell filter, at each of its schedule radii (the other roll at its current radius).
+Passes repeat over all zones (Gauss-Seidel), so each loop is re-tuned with its neighbours'
+re-tuned gains.  A crossover no PI reaches on the line (the plant's phase there would need a PI
+zero in the right half-plane) is lowered by factors 0.8 when it was chosen automatically, and
+refused naming the setting when the user gave it.  When the whole loop is still unstable at the
+line's radii after the passes, every automatically chosen outer crossover is lowered by 0.8 and
+the passes run again (at most :data:`ROUNDS` times).
+
+``coupling: auto`` (the default) runs this stage only when the zone-at-a-time gains leave the
+whole line unstable at its radii, and keeps its result only when that makes the loop stable
+(otherwise the zone-at-a-time gains stay and ``tensionctl check`` fails them); ``sequential``
+always runs it and keeps its result.  Scheduled roll zones are re-tuned at each schedule radius
+with the other roll at its current radius.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from ...line import Line
+from ...linear.build import ModelCache
+from ..base import DesignError, blame, numerics
+from ..interconnect import LinePlant, close
+from .settings import PISettings
+
+ROUNDS = 4
+"""Rounds of lowering every automatic outer crossover by 0.8 when the passes leave the line unstable."""
+
+_LOWER = 0.8
+_TRIES = 30
+
+
+@dataclass
+class OuterLoop:
+    """One outer loop (a tension or dancer-position loop) at one schedule radius, as the stage tunes it.
+
+    Attributes
+    ----------
+    zone : int
+        Index of the zone in the controller's zone order (the line's driven order).
+    point : int
+        Index of the schedule radius.
+    crossover : float
+        Target crossover, rad/s (lowered in place when no PI reaches it).
+    auto : bool
+        The crossover was chosen by the design (it may be lowered); False: the user's ``tension_bandwidth``.
+    field : str
+        The setting a refusal names.
+    """
+
+    zone: int
+    point: int
+    crossover: float
+    auto: bool
+    field: str
+
+
+@dataclass(frozen=True)
+class LineTuning:
+    """What the stage did to one outer loop (:attr:`PIController.line_tuning`).
+
+    Attributes
+    ----------
+    zone : str
+    radius : float or None
+        Schedule radius, m (None: an unscheduled zone).
+    crossover : float
+        Crossover the loop was tuned at on the whole line, rad/s.
+    zone_crossover : float
+        Crossover the zone-at-a-time design chose, rad/s.
+    response : complex
+        The plant the loop sees at ``crossover`` on the whole line (every other loop closed, its
+        load-cell filter included), from its speed-reference correction (m/s) to its measurement.
+    """
+
+    zone: str
+    radius: float | None
+    crossover: float
+    zone_crossover: float
+    response: complex
+
+
+def close_sequentially(settings: PISettings, line: Line, material, models: ModelCache, zones: list, loops: list[OuterLoop],
+                       passes: int) -> tuple[list, tuple[LineTuning, ...], bool]:
+    """Re-tune the outer loops ``loops`` of ``zones`` (unscaled :class:`ZoneLoops`, the
+    zone-at-a-time design) on the whole line; returns the new zones, a record per loop and
+    whether the whole loop is stable at the line's radii."""
+    from .controller import PIController, PIGains, pi_at_crossover
+
+    Ts = settings.sample_time
+    pm_of = {k: _phase_margin(settings, zones[k].zone) for k in {lp.zone for lp in loops}}
+    first = {(lp.zone, lp.point): lp.crossover for lp in loops}
+    plants: dict[tuple, LinePlant] = {}
+    R_line = (line.unwind.radius, line.rewind.radius)
+    roll_index = {line.unwind.name: 0, line.rewind.name: 1}
+
+    def plant_at(roll: str | None, R: float | None) -> LinePlant:
+        key = (roll, R)
+        if key not in plants:
+            model = models.get({roll: R} if roll is not None else None)
+            plants[key] = LinePlant.of(line, material, Ts, model=model)
+        return plants[key]
+
+    def with_loop(zs: list, lp: OuterLoop, gains, w: float) -> list:
+        z = zs[lp.zone]
+        tension = list(z.tension)
+        tension[lp.point] = gains
+        new = replace(z, tension=tuple(tension))
+        if z.tension_filter is not None:
+            filt = list(z.tension_filter)
+            filt[lp.point] = settings.load_cell_filter * w
+            new = replace(new, tension_filter=tuple(filt))
+        if z.reference_filter is not None:
+            pre = list(z.reference_filter)
+            pre[lp.point] = settings.reference_filter * w
+            new = replace(new, reference_filter=tuple(pre))
+        out = list(zs)
+        out[lp.zone] = new
+        return out
+
+    def whole(zs: list) -> bool:
+        ctrl = PIController(settings, line, material, tuple(zs))
+        return close(plant_at(None, None), ctrl.as_statespace()).stable
+
+    records: dict[tuple[int, int], LineTuning] = {}
+    stable = False
+    for _round in range(ROUNDS + 1):
+        for _pass in range(passes):
+            for lp in loops:
+                z = zones[lp.zone]
+                R = float(z.radii[lp.point]) if z.roll is not None else None
+                radii = R_line if z.roll is None else tuple(R if i == roll_index[z.roll] else R_line[i] for i in (0, 1))
+                what = f"zone {z.zone!r} {'tension' if z.load_cell else 'dancer-position'} loop on the whole line" + (
+                    f" at R = {R:.4g} m" if R is not None else "")
+                with numerics(what), blame(lp.field):
+                    for _ in range(_TRIES):
+                        trial = with_loop(zones, lp, PIGains(1.0, 0.0), lp.crossover)
+                        K = PIController(settings, line, material, tuple(trial)).as_statespace(radii=radii)
+                        P = close(plant_at(z.roll, R), K).broken_at(z.measured, lp.crossover)
+                        try:
+                            g = pi_at_crossover(P, lp.crossover, pm_of[lp.zone], Ts, what)
+                            break
+                        except DesignError:
+                            if not lp.auto:
+                                raise
+                            lp.crossover *= _LOWER
+                    else:
+                        raise DesignError(f"{what}: no PI reaches a crossover down to {lp.crossover:.3g} rad/s; "
+                                          "give tension_bandwidth or coupling: zone")
+                zones = with_loop(zones, lp, g, lp.crossover)
+                records[(lp.zone, lp.point)] = LineTuning(z.zone, R, lp.crossover, first[(lp.zone, lp.point)], P)
+        with numerics("the whole line's loop"):
+            stable = whole(zones)
+        if stable or not any(lp.auto for lp in loops):
+            break
+        for lp in loops:
+            if lp.auto:
+                lp.crossover *= _LOWER
+    return zones, tuple(records[k] for k in sorted(records)), stable
+
+
+def line_loop_stable(settings: PISettings, line: Line, material, zones: list) -> bool:
+    """Whether the PI of ``zones`` (unscaled) closes the whole line's exact linear loop stably at
+    the line's radii (closed-loop eigenvalues)."""
+    from .controller import PIController
+
+    ctrl = PIController(settings, line, material, tuple(zones))
+    return close(LinePlant.of(line, material, settings.sample_time), ctrl.as_statespace()).stable
+
+
+def _phase_margin(settings: PISettings, zone: str) -> float:
+    spec = settings.loops.get(zone)
+    return spec.phase_margin if spec and spec.phase_margin else settings.phase_margin
+

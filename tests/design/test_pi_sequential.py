@@ -1,0 +1,163 @@
+"""The PI's sequential loop closing on the whole line (``coupling``), and the design layer's closed
+loop it stands on (:mod:`tensionctl.design.interconnect`).
+
+Second methods: the closed loop's poles against the analysis layer's loop model (separate code),
+the loop broken at a measurement against python-control's ``interconnect`` of the plant's named
+state space and the controller's (a third implementation), and the verdict on lines nobody tuned
+for: the benchmark's generated film lines, on which the zone-at-a-time PI leaves the whole loop
+unstable, judged by ``loop_report`` (frequency search and eigenvalues of the scaled loop)."""
+
+from __future__ import annotations
+
+import cmath
+import math
+import sys
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+import tensionctl as tc
+from tensionctl.analysis.loop_model import loop_model
+from tensionctl.analysis.loops import closed_loop_poles, loop_report
+from tensionctl.design.base import DesignError
+from tensionctl.design.interconnect import LinePlant, close
+from tensionctl.design.pi import Coupling, PILoop
+from tensionctl.design.settings import LQRSettings, PISettings
+from tensionctl.linefile import load_line
+from tensionctl.studies.bench import generated_line
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from test_carriage_generated import _dancer_line  # noqa: E402  (the generated dancer lines)
+
+DESIGNS = Path(__file__).resolve().parents[2] / "designs"
+
+UNSTABLE_ZONE_AT_A_TIME = {
+    "gen9": lambda: generated_line(9),
+    "gen13": lambda: generated_line(13),
+    "dancer-held-5": lambda: _dancer_line(5, 0, True),
+    "dancer-spring-7": lambda: _dancer_line(7, 1, False),
+}
+"""Lines on which the zone-at-a-time PI (1 kHz, the defaults) leaves the whole loop unstable."""
+
+
+def _interconnect_break(line, ctrl, measurement: str, w: float) -> complex:
+    """``-(measured / injected)`` at ``w`` with ``measurement`` cut, through python-control:
+    the plant's named discrete state space and the controller's, connected by signal name."""
+    model = tc.linearize(line, "exact", material=ctrl.material).discretize(ctrl.sample_time)
+    P = model.ss
+    K = ctrl.as_statespace()
+    K = control.ss(K.A, K.B, K.C, K.D, K.dt, inputs=[("cut" if n == measurement else n) for n in K.input_labels],
+                   outputs=list(K.output_labels), name="k")
+    P = control.ss(P.A, P.B, P.C, P.D, P.dt, inputs=list(P.input_labels), outputs=list(P.output_labels), name="p")
+    sys_ = control.interconnect([P, K], inplist=["cut"], outlist=[measurement], check_unused=False)
+    return complex(-sys_(cmath.exp(1j * w * ctrl.sample_time)).item())
+
+
+@pytest.fixture(scope="module")
+def film():
+    return load_line(DESIGNS / "opp-film-4roll.yaml")
+
+
+def test_the_closed_loop_has_the_analysis_layers_poles(film):
+    for ctrl in (tc.design_controller(PISettings(name="pi", sample_time=1e-3), film),
+                 tc.design_controller(LQRSettings(name="lqr", sample_time=1e-3), film)):
+        mine = np.linalg.eigvals(close(LinePlant.of(film, ctrl.material, 1e-3), ctrl.as_statespace()).A)
+        theirs = closed_loop_poles(loop_model(ctrl, film))
+        assert mine.shape == theirs.shape
+        d = np.abs(mine[:, None] - theirs[None, :]).min(axis=1)
+        assert d.max() <= 1e-9 * max(1.0, np.abs(theirs).max())
+
+
+@pytest.mark.parametrize("which", ["film", "dancer"])
+def test_the_broken_loop_equals_python_controls_interconnect(film, which):
+    line = film if which == "film" else _dancer_line(5, 0, True)
+    ctrl = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
+    cl = close(LinePlant.of(line, ctrl.material, 1e-3), ctrl.as_statespace())
+    for z in ctrl.zones:
+        if z.measured is None:
+            continue
+        for w in (0.7, 3.0, 20.0):
+            mine = cl.broken_at(z.measured, w)
+            ref = _interconnect_break(line, ctrl, z.measured, w)
+            assert abs(mine - ref) <= 1e-8 * abs(ref), (z.measured, w, mine, ref)
+
+
+@pytest.mark.parametrize("name", sorted(UNSTABLE_ZONE_AT_A_TIME))
+def test_the_default_pi_is_stable_where_the_zone_at_a_time_design_is_not(name):
+    """The finding this stage answers: on these lines the zone-at-a-time PI is unstable on the
+    whole line (loop_report, which shares no code with the design's closed loop); the default
+    (``coupling: auto``) re-tunes it and the whole loop is stable with positive margins at every
+    actuator on both laws."""
+    line = UNSTABLE_ZONE_AT_A_TIME[name]()
+    zone = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
+    assert not loop_report(zone, line).stable
+    pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3), line)
+    assert pi.line_tuning and pi.line_stable
+    for law in ("neo-hookean", "hookean"):
+        rep = loop_report(pi, line, law)
+        assert rep.stable, law
+        for a in rep.actuators:
+            assert a.margins.gain_margin_db > 3.0 and a.margins.phase_margin_deg > 15.0, (law, a.input)
+
+
+def test_a_stable_zone_at_a_time_design_is_left_as_it_is(film):
+    auto = tc.design_controller(PISettings(name="pi", sample_time=1e-3), film)
+    zone = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), film)
+    assert auto.line_stable and not auto.line_tuning and zone.line_stable is None
+    assert [z.tension for z in auto.zones] == [z.tension for z in zone.zones]
+
+
+def test_the_last_loop_tuned_crosses_over_where_it_was_tuned_on_the_whole_line():
+    """Sequential closing is exact for the loop tuned last (its neighbours do not move after it):
+    its loop, broken at its measurement on the whole line (python-control's interconnect), has
+    ``|L| = 1`` and the phase margin asked at the recorded crossover; and every record's ``response``
+    times its PI gives that target (the one-frequency PI).  One schedule point, so that every
+    loop is tuned at the line's radii, where the interconnect is built."""
+    line = generated_line(9)
+    settings = PISettings(name="pi", sample_time=1e-3, coupling="sequential", coupling_passes=2, schedule_points=1)
+    pi = tc.design_controller(settings, line)
+    last = pi.line_tuning[-1]
+    z = next(z for z in pi.zones if z.zone == last.zone)
+    L = _interconnect_break(line, pi, z.measured, last.crossover)
+    assert abs(L) == pytest.approx(1.0, rel=1e-6)
+    assert math.degrees(cmath.phase(L)) + 180.0 == pytest.approx(settings.phase_margin, abs=1e-4)
+    # an earlier loop is exact only for the gains its neighbours had when it was tuned
+    first = pi.line_tuning[0]
+    z0 = next(z for z in pi.zones if z.zone == first.zone)
+    assert abs(_interconnect_break(line, pi, z0.measured, first.crossover) - L) > 1e-6
+    Ts = settings.sample_time
+    for rec in pi.line_tuning:
+        g = next(x for x in pi.zones if x.zone == rec.zone).tension[0]
+        C = g.kp + g.ki * Ts / (cmath.exp(1j * rec.crossover * Ts) - 1.0)
+        assert abs(C * rec.response - cmath.exp(1j * (math.radians(settings.phase_margin) - math.pi))) <= 1e-9
+
+
+def test_hand_gains_and_zone_coupling_are_not_retuned():
+    line = generated_line(9)
+    base = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
+    hand = {z.zone: PILoop(kp_tension=z.tension[0].kp, ki_tension=z.tension[0].ki)
+            for z in base.zones if z.tension is not None}
+    pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3, loops=hand), line)
+    assert not pi.line_tuning
+    assert [z.tension[0] for z in pi.zones if z.tension] == [z.tension[0] for z in base.zones if z.tension]
+
+
+def test_a_given_bandwidth_is_never_lowered():
+    """A user's tension_bandwidth is the crossover on the whole line too: the stage re-tunes at
+    it (or refuses naming the field), it never lowers it."""
+    line = generated_line(9)
+    try:
+        pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3, tension_bandwidth=4.0,
+                                             coupling="sequential"), line)
+    except DesignError as err:
+        assert err.field == "tension_bandwidth"
+        return
+    assert pi.line_tuning and {rec.crossover for rec in pi.line_tuning} == {4.0}
+
+
+def test_coupling_is_a_typed_setting():
+    assert PISettings(name="pi").coupling is Coupling.AUTO
+    with pytest.raises(ValueError):
+        PISettings.model_validate({"name": "pi", "coupling": "both"})
