@@ -130,9 +130,10 @@ class ClosedLoop:
         return complex(-(c @ x))
 
 
-def close(plant: LinePlant, K: control.StateSpace) -> ClosedLoop:
+def close(plant: LinePlant, K: control.StateSpace, input_gain: float = 1.0) -> ClosedLoop:
     """Close ``K`` (a controller's :meth:`~tensionctl.design.base.Controller.as_statespace`, on
-    the plant's time base; references held at zero) around ``plant``."""
+    the plant's time base; references held at zero) around ``plant``; ``input_gain`` multiplies
+    every plant input at once (a simultaneous gain change at the actuators, 1: none)."""
     if (K.dt if K.isdtime(strict=True) else None) != plant.dt:
         raise ValueError(f"controller sample time {K.dt} is not the plant's {plant.dt}")
     model = plant.model
@@ -140,7 +141,7 @@ def close(plant: LinePlant, K: control.StateSpace) -> ClosedLoop:
     ny = len(meas)
     Cm = model.measurement_matrix(meas)
     order = [model.inputs.index(u) for u in K.output_labels]
-    B = plant.B[:, order]
+    B = input_gain * plant.B[:, order]
     Ak, Bk = np.asarray(K.A, float), np.asarray(K.B, float)[:, :ny]
     Ck, Dk = np.asarray(K.C, float), np.asarray(K.D, float)[:, :ny]
     A = np.block([[plant.A + B @ Dk @ Cm, B @ Ck], [Bk @ Cm, Ak]])

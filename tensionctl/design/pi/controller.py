@@ -29,7 +29,7 @@ from ...line import Line
 from ...linear.build import ModelCache
 from ...linear.model import zoh
 from ..base import Controller, DesignError, blame, check_material, designs, interpolate, numerics, schedule_radii
-from .sequential import LineTuning, OuterLoop, close_sequentially, line_loop_stable
+from .sequential import ROBUST_GAINS, LineTuning, OuterLoop, close_sequentially, line_loop_stable
 from .settings import Coupling, PISettings
 
 __all__ = ["PIGains", "LoopDesign", "PIController", "design_pi", "pi_at_crossover"]
@@ -354,18 +354,33 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
                 carriage=line.carriages[z.carriage].name if z.setpoint_span is None and z.carriage is not None else None,
             ))
     tuning, stable = (), None
-    if outer and settings.coupling is not Coupling.ZONE:
-        with numerics("the whole line's loop"):
-            stable = line_loop_stable(settings, line, material, zones)
-        if settings.coupling is Coupling.SEQUENTIAL or not stable:
-            retuned, tuning, now = close_sequentially(settings, line, material, models, zones, outer,
-                                                      settings.coupling_passes)
-            if settings.coupling is Coupling.SEQUENTIAL or now:
-                zones, stable = retuned, now
-            else:  # auto: the re-tuning did not help; the zone-at-a-time gains stay (check fails them)
-                tuning = ()
+    if outer and settings.coupling is Coupling.SEQUENTIAL:
+        zones, tuning, stable = close_sequentially(settings, line, material, models, zones, outer,
+                                                   settings.coupling_passes)
+    elif outer and settings.coupling is Coupling.AUTO:
+        zones, tuning, stable = _auto_coupling(settings, line, material, models, zones, outer)
     zones = [scale_gains(z, settings.gain_scale) for z in zones]
     return PIController(settings, line, material, tuple(zones), tuple(designs), tuning, stable)
+
+
+def _auto_coupling(settings: PISettings, line: Line, material, models: ModelCache, zones: list,
+                   outer: list) -> tuple[list, tuple, bool]:
+    """``coupling: auto``: keep the zone-at-a-time gains when the whole line stays stable under a
+    simultaneous 6 dB gain change at every actuator; else re-tune sequentially and keep that when
+    it passes the same test, or when it is stable where the zone-at-a-time gains are not."""
+    with numerics("the whole line's loop"):
+        if line_loop_stable(settings, line, material, zones, ROBUST_GAINS):
+            return zones, (), True
+        stable = line_loop_stable(settings, line, material, zones)
+    try:
+        retuned, tuning, now = close_sequentially(settings, line, material, models, zones, outer,
+                                                  settings.coupling_passes)
+    except DesignError:  # no PI on the whole line at a crossover the user gave: theirs stays
+        return zones, (), stable
+    with numerics("the whole line's loop"):
+        if now and (not stable or line_loop_stable(settings, line, material, retuned, ROBUST_GAINS)):
+            return retuned, tuning, now
+    return zones, (), stable
 
 
 def _position_feedforward(line: Line, z: "ZoneLoops") -> float:

@@ -23,10 +23,11 @@ refused naming the setting when the user gave it.  When the whole loop is still 
 line's radii after the passes, every automatically chosen outer crossover is lowered by 0.8 and
 the passes run again (at most :data:`ROUNDS` times).
 
-``coupling: auto`` (the default) runs this stage only when the zone-at-a-time gains leave the
-whole line unstable at its radii, and keeps its result only when that makes the loop stable
-(otherwise the zone-at-a-time gains stay and ``tensionctl check`` fails them); ``sequential``
-always runs it and keeps its result.  Scheduled roll zones are re-tuned at each schedule radius
+``coupling: auto`` (the default) runs this stage only when the zone-at-a-time gains do not keep
+the whole line stable at its radii under a simultaneous 6 dB gain change at every actuator
+(:data:`ROBUST_GAINS`), and keeps its result when it does, or when it is stable where the
+zone-at-a-time gains are not (otherwise the zone-at-a-time gains stay, and ``tensionctl check``
+judges them); ``sequential`` always runs it and keeps its result.  Scheduled roll zones are re-tuned at each schedule radius
 with the other roll at its current radius.
 """
 
@@ -176,13 +177,21 @@ def close_sequentially(settings: PISettings, line: Line, material, models: Model
     return zones, tuple(records[k] for k in sorted(records)), stable
 
 
-def line_loop_stable(settings: PISettings, line: Line, material, zones: list) -> bool:
+ROBUST_GAINS = (0.5, 1.0, 2.0)
+"""Simultaneous gain changes at every actuator under which ``coupling: auto`` wants the whole
+line stable (6 dB up and down at once): a zone-at-a-time design that passes is kept."""
+
+
+def line_loop_stable(settings: PISettings, line: Line, material, zones: list,
+                     gains: tuple[float, ...] = (1.0,)) -> bool:
     """Whether the PI of ``zones`` (unscaled) closes the whole line's exact linear loop stably at
-    the line's radii (closed-loop eigenvalues)."""
+    the line's radii (closed-loop eigenvalues), with every actuator's gain multiplied at once by
+    each of ``gains``."""
     from .controller import PIController
 
-    ctrl = PIController(settings, line, material, tuple(zones))
-    return close(LinePlant.of(line, material, settings.sample_time), ctrl.as_statespace()).stable
+    K = PIController(settings, line, material, tuple(zones)).as_statespace()
+    plant = LinePlant.of(line, material, settings.sample_time)
+    return all(close(plant, K, k).stable for k in gains)
 
 
 def _phase_margin(settings: PISettings, zone: str) -> float:
