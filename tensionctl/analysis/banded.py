@@ -47,8 +47,8 @@ _CHECK_RTOL = 1e-9
 ``max(1, |S|)``; and of each ``S_ii`` relative to ``|S_ii|``)."""
 _CHUNK = 32
 """Frequencies per batched diagonal sweep (the N × chunk × b × b work arrays stay a few MB)."""
-_CHUNK_FULL = 4
-"""Frequencies per batched solve for the full ``S`` (N × chunk × b × m: in cache)."""
+_CHUNK_FULL = 16
+"""Frequencies per batched sweep for the full ``S`` (its chains N × chunk × b × m: a few MB)."""
 
 
 class BandedSensitivity:
@@ -120,6 +120,15 @@ class BandedSensitivity:
         self._wpos = np.argsort(perm)[n + nk:]  # position of plant input i in the blocked order
         self._Ew = np.zeros((size, m))
         self._Ew[self._wpos, np.arange(m)] = 1.0
+        blk, loc = np.divmod(self._wpos, b)
+        mw = int(np.bincount(blk, minlength=N).max(initial=0))
+        self._wloc = np.zeros((N, mw), int)  # local rows of each block's plant inputs (padded with 0)
+        slot = np.empty(m, int)
+        for k in range(N):
+            at = np.nonzero(blk == k)[0]
+            slot[at] = np.arange(at.size)
+            self._wloc[k, :at.size] = loc[at]
+        self._wslot = blk * mw + slot  # plant input i in the (N mw) stack of the blocks' input rows
         self._N, self.block = N, b
         if not check:
             self.usable = True
@@ -181,8 +190,34 @@ class BandedSensitivity:
         return np.moveaxis(x, 1, 0).reshape(F, N * b, r)
 
     def _full(self, z: np.ndarray) -> np.ndarray:
-        """``S`` at the points ``z`` (F,), shape (F, m, m): ``M⁻¹ E_w`` on the ``w`` rows."""
-        return self._solve(z, self._Ew)[:, self._wpos, :]
+        """``S`` at the points ``z`` (F,), shape (F, m, m): the ``w`` rows and columns of ``M⁻¹``.
+
+        The backward sweep of :meth:`_diagonal` gives each ``G_kk`` (``G = M⁻¹``); the blocks off
+        the diagonal follow from ``G_kl = -g_k M_k,k+1 G_k+1,l`` (k < l) and ``G_kl = -G_k,l+1
+        M_l+1,l g_l`` (k > l), carried along the chain only on the columns (rows) of the plant
+        inputs: ``U_k = [G_kl W_l]_(l >= k)``, shape (b, mw (N - k)), and ``L_l = [W_kᵀ G_kl]_(k >=
+        l)``, shape (mw (N - l), b) (``W_k``: the unit columns of block ``k``'s inputs, ``mw`` at
+        most).  About N² b² mw / 2 multiply-adds for each chain, against N b² m twice for block
+        substitution with the ``m`` unit columns (:meth:`_solve`)."""
+        N, b, F = self._N, self.block, len(z)
+        mw = self._wloc.shape[1]
+        out = np.empty((F, N, mw, N, mw), complex)
+        with np.errstate(invalid="ignore", over="ignore"):
+            g, Y = self._forward(z)  # Y_k = M_k+1,k g_k
+            G = g[N - 1]
+            up = G[:, :, self._wloc[N - 1]]  # (F, b, mw): G_kk W_k, then [G_kl W_l]_(l >= k)
+            lo = G[:, self._wloc[N - 1], :]  # (F, mw, b)
+            out[:, N - 1, :, N - 1, :] = up[:, self._wloc[N - 1], :]
+            for k in range(N - 2, -1, -1):
+                gM = g[k] @ self._Mu[k]
+                G = g[k] + gM @ (G @ Y[k])
+                wk = self._wloc[k]
+                up = np.concatenate([G[:, :, wk], -(gM @ up)], axis=2)
+                lo = np.concatenate([G[:, wk, :], -(lo @ Y[k])], axis=1)
+                out[:, k, :, k:, :] = up[:, wk, :].reshape(F, mw, N - k, mw)
+                out[:, k + 1:, :, k, :] = lo[:, mw:, wk].reshape(F, N - k - 1, mw, mw)
+        flat = out.reshape(F, N * mw, N * mw)
+        return flat[:, self._wslot][:, :, self._wslot]
 
     def _chunked(self, fn, w: np.ndarray, shape: tuple[int, ...], chunk: int = _CHUNK) -> np.ndarray:
         z = self._z(w)
