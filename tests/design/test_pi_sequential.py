@@ -102,6 +102,27 @@ def test_the_default_pi_is_stable_where_the_zone_at_a_time_design_is_not(name):
             assert a.margins.gain_margin_db > 3.0 and a.margins.phase_margin_deg > 15.0, (law, a.input)
 
 
+FRAGILE_ZONE_AT_A_TIME = {
+    "gen7": lambda: generated_line(7),  # 4.1 dB / 9.2 deg at the zone-at-a-time gains
+    "dancer-held-9": lambda: _dancer_line(9, 2, True),  # 1.3 dB / 6.9 deg
+}
+
+
+@pytest.mark.parametrize("name", sorted(FRAGILE_ZONE_AT_A_TIME))
+def test_a_stable_but_fragile_zone_at_a_time_design_is_retuned(name):
+    """Stable, but not under a simultaneous 6 dB change at every actuator: the default re-tunes
+    it, and every actuator's loop-at-a-time margins (loop_report, a frequency search) improve to
+    at least 6 dB and 25 deg."""
+    line = FRAGILE_ZONE_AT_A_TIME[name]()
+    zone = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
+    before = loop_report(zone, line)
+    assert before.stable and (before.gain_margin_db < 6.0 or before.phase_margin_deg < 25.0)
+    pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3), line)
+    after = loop_report(pi, line)
+    assert pi.line_tuning and after.stable
+    assert after.gain_margin_db >= 6.0 and after.phase_margin_deg >= 25.0
+
+
 def test_a_stable_zone_at_a_time_design_is_left_as_it_is(film):
     auto = tc.design_controller(PISettings(name="pi", sample_time=1e-3), film)
     zone = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), film)
