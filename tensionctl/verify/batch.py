@@ -36,10 +36,11 @@ from .._batch_types import BatchMetrics, BatchOutput, BatchPIMemory, BatchPlant,
 from ..design.base import Controller
 from ..design.registry import method_entry
 from ..line import Line
+from ..plant import NonlinearPlant
 from .metrics import SETTLING_BAND, changes
 from .result import ZoneWindows, metric_windows
 from .scenarios import Scenario
-from .simulate import _measurement_index, plan_run, simulate
+from .simulate import MAX_STEPS, _measurement_index, plan_run, simulate
 
 __all__ = ["DROPPED", "Status", "RunSummary", "batch_unsupported", "BatchUnsupported", "run_one", "run_batched",
            "summary_of", "with_noise"]
@@ -174,14 +175,14 @@ def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
             raise BatchUnsupported(why)
     noise = list(noise) if noise is not None else [None] * len(lines)
     Ts = sample_time or controller.sample_time or 1e-3
-    plans = [plan_run(ln, scenario, Ts) for ln in lines]
+    plants = _plants(lines, scenario, Ts)
     out: list[RunSummary | None] = [None] * len(lines)
     groups: dict[int, list[int]] = {}
-    for i, p in enumerate(plans):
-        groups.setdefault(p.substeps, []).append(i)
+    for i, k in enumerate(plants.substeps):
+        groups.setdefault(int(k), []).append(i)
     for substeps, idx in groups.items():
-        for i, summary in zip(idx, _run_group([plans[i] for i in idx], controller, scenario, Ts, substeps,
-                                              [noise[i] for i in idx], timings)):
+        for i, summary in zip(idx, _run_group([lines[i] for i in idx], plants.take(idx), controller, scenario, Ts,
+                                              substeps, [noise[i] for i in idx], timings)):
             out[i] = summary
     for i, s in enumerate(out):
         if s is None:  # diverged (or too short to judge): the one-run path's metrics up to the stop
@@ -190,45 +191,104 @@ def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
     return out  # type: ignore[return-value]
 
 
+@dataclass(frozen=True)
+class _Plants:
+    """The plants of a batch's lines as the kernel takes them: ``plant`` (a
+    :class:`~tensionctl._batch_types.BatchPlant`), the operating points ``x0`` (n_states, B),
+    the stretch beyond which a run has diverged (B,), RK4 steps per sample (B,), samples, and the
+    first line's :class:`~tensionctl.plant.NonlinearPlant` (the structure's: its layout)."""
+
+    plant: BatchPlant
+    x0: np.ndarray
+    stretch_limit: np.ndarray
+    substeps: np.ndarray
+    samples: int
+    first: NonlinearPlant
+
+    def take(self, idx: list[int]) -> "_Plants":
+        """The lines ``idx`` only."""
+        take = _runs(idx, self.x0.shape[1])
+        return _Plants(take(self.plant), take(self.x0), take(self.stretch_limit), take(self.substeps), self.samples,
+                       self.first)
+
+
+def _plants(lines: list[Line], scenario: Scenario, Ts: float) -> _Plants:
+    """The plants of ``lines`` (one structure): all at once by :func:`~.batch_setup.bulk_plans`
+    where its equations allow, else (and for the lines it leaves) one :func:`plan_run` a line.
+
+    Raises
+    ------
+    BatchUnsupported
+        When the lines differ in their plant form (law, span model, roll equation, rolls).
+    """
+    from .batch_setup import bulk_plans, bulk_unsupported
+
+    line0 = lines[0]
+    first = plan_run(line0, scenario, Ts)  # the run's size and caps (the same for every line)
+    a0 = first.plant.kernel_arrays()
+    for ln in lines[1:]:
+        if ln.web.material != line0.web.material or ln.transport != line0.transport \
+                or ln.roll_equation != line0.roll_equation:
+            raise BatchUnsupported("the lines of one batch differ in their plant form (law, span model, roll "
+                                   "equation or rolls)")
+    B = len(lines)
+    top = 100 * max([s.tension for s in line0.spans if s.tension is not None], default=1.0)
+    if bulk_unsupported(line0, scenario) is None:
+        bp = bulk_plans(lines, scenario, Ts, first.samples, MAX_STEPS)
+        cols = {f: np.array(getattr(bp, f)) for f in ("radius", "inertia", "friction", "gain", "length", "c_h",
+                                                      "k_rho", "stiffness", "lam_wound", "x0", "stretch_limit",
+                                                      "substeps")}
+        one = np.flatnonzero(bp.fallback)
+    else:
+        cols = {f: np.zeros(np.shape(getattr(a0, f)) + (B,)) for f in ("radius", "inertia", "friction", "gain",
+                                                                       "length", "c_h", "k_rho", "stiffness",
+                                                                       "lam_wound")}
+        cols.update(x0=np.zeros((len(first.plant.x0), B)), stretch_limit=np.zeros(B), substeps=np.zeros(B, np.int64))
+        one = np.arange(B)
+    for b in one:  # the one-line path (which raises what it raises for a line it cannot run)
+        p = first if b == 0 else plan_run(lines[b], scenario, Ts)
+        a = p.plant.kernel_arrays()
+        if not np.array_equal(a.roll_sign, a0.roll_sign) or not np.array_equal(a.roll_state, a0.roll_state):
+            raise BatchUnsupported("the lines of one batch differ in their plant form (law, span model, roll "
+                                   "equation or rolls)")
+        for f in ("radius", "inertia", "friction", "gain", "length", "c_h", "k_rho", "stiffness", "lam_wound"):
+            cols[f][..., b] = getattr(a, f)
+        cols["x0"][:, b] = p.plant.x0
+        cols["stretch_limit"][b] = float(p.plant.law.stretch(top))
+        cols["substeps"][b] = p.substeps
+    c = {f: np.ascontiguousarray(v) for f, v in cols.items()}
+    plant = BatchPlant(radius=c["radius"], inertia=c["inertia"], friction=c["friction"], gain=c["gain"],
+                       roll_sign=a0.roll_sign, core=a0.core, length=c["length"], c_h=c["c_h"], k_rho=c["k_rho"],
+                       stiffness=c["stiffness"], lam_wound=c["lam_wound"], law=_law_code(first.plant),
+                       transport=a0.transport, jdot=a0.jdot, roll_state=a0.roll_state)
+    return _Plants(plant, c["x0"], c["stretch_limit"], c["substeps"], first.samples, first.plant)
+
+
 def with_noise(scenario: Scenario, sd: float) -> Scenario:
     """``scenario`` with the load cells' noise sd ``sd`` (N) instead of its own."""
     return Scenario(**{**scenario.__dict__, "noise": {**dict(scenario.noise), "t": float(sd)}})
 
 
-def _run_group(plans, controller: Controller, scenario: Scenario, Ts: float, substeps: int,
-               noise: list[float | None], timings: dict[str, float] | None = None) -> list[RunSummary | None]:
+def _run_group(lines: list[Line], plants: _Plants, controller: Controller, scenario: Scenario, Ts: float,
+               substeps: int, noise: list[float | None], timings: dict[str, float] | None = None
+               ) -> list[RunSummary | None]:
     from .._kernels_batch import run_pi_batch
     from ..design._kernel_arrays import compiled_step
 
-    B = len(plans)
-    line0, plant0 = plans[0].line, plans[0].plant
-    n = plans[0].samples
-    arrays = [p.plant.kernel_arrays() for p in plans]
-    A0 = arrays[0]
-    for a in arrays[1:]:
-        if a.law != A0.law or a.transport != A0.transport or a.jdot != A0.jdot \
-                or not np.array_equal(a.roll_sign, A0.roll_sign) or not np.array_equal(a.roll_state, A0.roll_state):
-            raise BatchUnsupported("the lines of one batch differ in their plant form (law, span model, roll "
-                                   "equation or rolls)")
-
-    def stack(name: str) -> np.ndarray:
-        return np.ascontiguousarray(np.stack([getattr(a, name) for a in arrays], axis=-1))
-
-    P = BatchPlant(radius=stack("radius"), inertia=stack("inertia"), friction=stack("friction"), gain=stack("gain"),
-                   roll_sign=A0.roll_sign, core=A0.core, length=stack("length"),
-                   c_h=np.array([a.c_h for a in arrays]), k_rho=np.array([a.k_rho for a in arrays]),
-                   stiffness=np.array([a.stiffness for a in arrays]), lam_wound=np.array([a.lam_wound for a in arrays]),
-                   law=_law_code(plant0), transport=A0.transport, jdot=A0.jdot, roll_state=A0.roll_state)
+    B = len(lines)
+    line0 = lines[0]
+    n = plants.samples
+    P = plants.plant
     tracked = [line0.spans[z.setpoint_span].name for z in line0.zones if z.setpoint_span is not None]
     base_t = {s: line0.spans[line0.span_index(s)].tension for s in tracked}
-    for p in plans[1:]:
-        if any(p.line.spans[p.line.span_index(s)].tension != base_t[s] for s in tracked):
+    for ln in lines[1:]:
+        if any(ln.spans[ln.span_index(s)].tension != base_t[s] for s in tracked):
             raise BatchUnsupported("the lines of one batch differ in their tension setpoints")
     rollers = tuple(r.name for r in line0.rollers)
     times = np.arange(n) * Ts
     r_t, dv, d = scenario.tables(times, tuple(tracked), base_t, 0.0, rollers)
     names = controller.measurement_names
-    kind, index = _measurement_index(plant0, names)
+    kind, index = _measurement_index(plants.first, names)
     kinds = [sig.signal(m).kind for m in names]
     sd = np.zeros((len(names), B))
     for b in range(B):
@@ -240,13 +300,11 @@ def _run_group(plans, controller: Controller, scenario: Scenario, Ts: float, sub
     z = np.random.default_rng(scenario.seed).standard_normal((n, len(names))) if np.any(sd) \
         else np.zeros((0, len(names)))
     tables = BatchTables(r_t=np.ascontiguousarray(r_t), dv=np.ascontiguousarray(dv),
-                         speed=np.array([p.line.speed for p in plans]), d=np.ascontiguousarray(d), z=z,
+                         speed=np.array([ln.speed for ln in lines]), d=np.ascontiguousarray(d), z=z,
                          noise_sd=sd, meas_kind=kind, meas_index=index,
                          is_tension=np.array([k is sig.SignalKind.TENSION for k in kinds]))
-    stretch_limit = np.array([float(p.plant.law.stretch(100 * (max(base_t.values()) if base_t else 1.0)))
-                              for p in plans])
     run = BatchRun(h=Ts / substeps, substeps=np.int64(substeps), Ts=Ts,
-                   speed_limit=np.array([10 * p.line.speed + 10 for p in plans]), stretch_limit=stretch_limit,
+                   speed_limit=10 * tables.speed + 10, stretch_limit=plants.stretch_limit,
                    lc_pole=math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0,
                    driven=np.asarray(line0.driven, np.int64))
     controller.reset()
@@ -263,7 +321,7 @@ def _run_group(plans, controller: Controller, scenario: Scenario, Ts: float, sub
     zones = [z for z in line0.zones if z.setpoint_span is not None]
     nz, nd = len(zones), len(controller.input_names)
     spans = np.array([z.setpoint_span for z in zones], np.int64)
-    x = np.ascontiguousarray(np.stack([p.plant.x0 for p in plans], axis=-1))
+    x = plants.x0.copy()  # advanced in place
     if not run_pi_batch.signatures:  # first call in the process: one line if numba has no cache of it yet
         _progress.compile_notice(run_pi_batch, "the batched closed-loop kernel", 60.0)
     refs = {sig.tension_reference(s): r_t[:, q] for q, s in enumerate(tracked)}
