@@ -10,12 +10,15 @@ Jacobian at the operating point).
 * inputs: ``u_<roller>`` of every driven roller (motor input; torque = torque_gain × u, start
   the steady input) and ``d_<roller>`` of every roller (torque disturbance, N m, start 0);
 * outputs: ``v_<roller>`` (m/s), ``t_<span>`` (N, the damping's ``c λ̇/λ`` included),
-  ``lambda_<span>`` (stretch), ``R_<unwind>``, ``R_<rewind>`` (m);
+  ``lambda_<span>`` (stretch), ``R_<unwind>``, ``R_<rewind>`` (m); on a line with carriages
+  (dancers, festoons: :mod:`tensionctl.carriage`) also ``x_<carriage>`` (m), ``xdot_<carriage>``
+  (m/s) and ``F_<carriage>`` (N, its load), the spans on a carriage at their length now with
+  Eq. 12's moving-roller term, as the plant and the kernels;
 * model exchange: the states ``x_<state>`` and their derivatives ``der(x_<state>)``, the
   importer's integrator advancing them;
 * parameters (fixed): every number the model uses (radii, inertias, frictions, torque gains,
-  core radii, span lengths, the web's stiffness, damping, ``h/2π`` and ``2πρb``, the wound-in
-  stretch, the RK4 substep) and the initial state (``start_<state>``, default the operating
+  core radii, span lengths, each carriage's mass, damping, spring rate, preload and geometry, the
+  web's stiffness, damping, ``h/2π`` and ``2πρb``, the wound-in stretch, the RK4 substep) and the initial state (``start_<state>``, default the operating
   point at the line's current radii).
 
 The FMU's C needs nothing beyond ``<math.h>``, ``<stdlib.h>`` and ``<string.h>``; it declares
@@ -126,6 +129,15 @@ def _variables(plant: NonlinearPlant, P: PlantArrays, h: float) -> tuple[list[_V
     for r in line.rolls:
         add("R", _Var(sig.radius(r.name), "output", float(plant.x0[plant.layout.radius(r.name)]), "m",
                       f"radius of roll {r.name}"))
+    for c in line.carriages:
+        add("xc", _Var(sig.position(c.name), "output", float(plant.x0[plant.layout.position(c.name)]), "m",
+                       f"position of carriage {c.name} (0 at the line file's span lengths)"))
+    for c in line.carriages:
+        add("xdc", _Var(sig.carriage_speed(c.name), "output", float(plant.x0[plant.layout.carriage_speed(c.name)]),
+                        "m/s", f"speed of carriage {c.name}"))
+    for c in line.carriages:
+        add("fc", _Var(sig.carriage_force(c.name), "output", float(c.preload), "N",
+                       f"load force on carriage {c.name} (its preload)"))
     # parameters: the kernel arrays, then the initial state
     for i, r in enumerate(line.rollers):
         add("p_radius", _Var(f"radius_{r.name}", "parameter", float(radius[i]), "m",
@@ -145,6 +157,14 @@ def _variables(plant: NonlinearPlant, P: PlantArrays, h: float) -> tuple[list[_V
                            f"core radius of {r.name} (0: not a roll)"))
     for j, s in enumerate(line.spans):
         add("p_length", _Var(f"length_{s.name}", "parameter", float(length[j]), "m", f"length of span {s.name}"))
+    for name, unit, what, values in (("mass", "kg", "moving mass", P.car_mass),
+                                     ("damping", "N.s/m", "viscous damping", P.car_damping),
+                                     ("stiffness", "N/m", "spring rate", P.car_stiffness),
+                                     ("preload", "N", "load force F0", P.car_preload),
+                                     ("geometry", "1", "span lengthening per unit of travel g", P.car_geometry)):
+        for k, c in enumerate(line.carriages):
+            add(f"p_car_{name}", _Var(f"carriage_{name}_{c.name}", "parameter", float(values[k]), unit,
+                                      f"{what} of carriage {c.name}"))
     c_h, k_rho, law, stiff, lam_wound, damping = P.c_h, P.k_rho, P.law, P.stiffness, P.lam_wound, P.damping
     law_name = ("G A (Neo-Hookean: t = G A (lambda - 1/lambda^2))" if law == 0.0
                 else "E A (Hookean: t = E A (lambda - 1))")
@@ -320,17 +340,28 @@ def _c_equations() -> dict[str, str]:
         "kinematic": str(eq.kinematic_relative_rate(C("x[j]"), C("x[j + 1]"), C("p[VR_LENGTH + j]"))),
         "mass_balance": str(eq.mass_balance_relative_rate(C("lam"), C("lam_in"), C("x[j]"), C("x[j + 1]"),
                                                           C("p[VR_LENGTH + j]"))),
+        "span_length": str(eq.span_length(C("p[VR_LENGTH + j]"), C("geom"), C("x[NX0 + k]"))),
+        "kinematic_moving": str(eq.kinematic_relative_rate(C("x[j]"), C("x[j + 1]"), C("L_t"))),
+        "mass_balance_moving": str(eq.mass_balance_relative_rate(C("lam"), C("lam_in"), C("x[j]"), C("x[j + 1]"),
+                                                                 C("L_t"))),
+        "moving_rate": str(eq.moving_length_relative_rate(C("geom"), C("x[NX0 + NC + k]"), C("L_t"))),
+        "carriage_acceleration": str(eq.carriage_acceleration(
+            C("p[VR_CAR_PRELOAD + k]"), C("total"), C("x[NX0 + k]"), C("x[NX0 + NC + k]"), C("p[VR_CAR_MASS + k]"),
+            C("p[VR_CAR_DAMPING + k]"), C("p[VR_CAR_STIFFNESS + k]"), C("p[VR_CAR_GEOMETRY + k]"))),
         "unwind_radius": str(eq.radius_rate(-1.0, C("c_h"), C("x[0]"), C("R0"))),
         "rewind_radius": str(eq.radius_rate(1.0, C("c_h"), C("x[NR - 1]"), C("Rn"))),
     }
 
 
 def _c_source(ident: str, guid: str, variables: list[_Var], where: dict[str, int], nr: int, ns: int,
-              law: float, transport: float, jdot: float, roll_sign: np.ndarray) -> str:
+              law: float, transport: float, jdot: float, roll_sign: np.ndarray, span_carriage: np.ndarray) -> str:
     nv = len(variables)
     starts = ", ".join(_lit(v.start) for v in variables)
-    W = where
+    W = {"xc": 0, "xdc": 0, "fc": 0, **{f"p_car_{n}": 0 for n in ("mass", "damping", "stiffness", "preload",
+                                                                  "geometry")}, **where}
+    nc = int(span_carriage.max()) + 1 if span_carriage.size and span_carriage.max() >= 0 else 0
     signs = ", ".join(_lit(x) for x in roll_sign)
+    cars = ", ".join(str(int(k)) for k in span_carriage) if ns else "-1"
     E = _c_equations()
     return f'''/*
  * FMI 2.0 co-simulation FMU of a tensionctl line (generated by tensionctl {__version__}).
@@ -344,7 +375,9 @@ def _c_source(ident: str, guid: str, variables: list[_Var], where: dict[str, int
 #define NV {nv}        /* variables (value references 0..NV-1) */
 #define NR {nr}        /* rollers */
 #define NS {ns}        /* spans */
-#define NX (NR + NS + 2) /* states: speeds, stretches, the two roll radii */
+#define NC {nc}        /* carriages (moving rollers) */
+#define NX0 (NR + NS + 2) /* states: speeds, stretches, the two roll radii, */
+#define NX (NX0 + 2 * NC) /* then the carriages' positions and speeds */
 #define LAW {_lit(law)}         /* 0 Neo-Hookean, 1 Hookean */
 #define TRANSPORT {_lit(transport)}   /* 0 kinematic, 1 mass balance */
 #define JDOT {_lit(jdot)}        /* 1: the roll equation keeps J' w (paper), 0: momentum */
@@ -371,9 +404,18 @@ def _c_source(ident: str, guid: str, variables: list[_Var], where: dict[str, int
 #define VR_XS {W["xs"]}
 #define VR_DER {W["der"]}
 #define N_DRIVEN {W["d"] - W["u"]}
+#define VR_XC {W["xc"]}
+#define VR_XDC {W["xdc"]}
+#define VR_FC {W["fc"]}
+#define VR_CAR_MASS {W["p_car_mass"]}
+#define VR_CAR_DAMPING {W["p_car_damping"]}
+#define VR_CAR_STIFFNESS {W["p_car_stiffness"]}
+#define VR_CAR_PRELOAD {W["p_car_preload"]}
+#define VR_CAR_GEOMETRY {W["p_car_geometry"]}
 
 static const double START[NV] = {{{starts}}};
 static const double ROLL_SIGN[NR] = {{{signs}}};
+static const int SPAN_CARRIAGE[NS > 0 ? NS : 1] = {{{cars}}}; /* the carriage carrying each span, -1: fixed */
 static const char *GUID = "{guid}";
 
 typedef struct {{
@@ -392,6 +434,22 @@ static double law_tension(double lam, double stiff)
     return {E['hookean']};
 }}
 
+/* lambda'/lambda of span j on carriage k at its length now L + g x, with the moving-roller
+   term g x'/L (paper Eq. 12), as tensionctl._kernels._moving_span_rate */
+static double moving_span_rate(const Instance *m, const double *x, int j, int k)
+{{
+    const double *p = m->v;
+    double geom = p[VR_CAR_GEOMETRY + k], lam = x[NR + j], g;
+    double L_t = {E['span_length']};
+    if (TRANSPORT == 0.0) {{
+        g = {E['kinematic_moving']};
+    }} else {{
+        double lam_in = j == 0 ? p[VR_LAMW] : x[NR + j - 1];
+        g = {E['mass_balance_moving']};
+    }}
+    return g + {E['moving_rate']};
+}}
+
 /* span tensions at state x (damping included, clipped at 0) */
 static void tensions(const Instance *m, const double *x, double *t)
 {{
@@ -402,7 +460,9 @@ static void tensions(const Instance *m, const double *x, double *t)
         t[j] = law_tension(lam, p[VR_STIFF]);
         if (p[VR_DAMPING] != 0.0 && lam > 1.0) {{
             double g;
-            if (TRANSPORT == 0.0) {{
+            if (SPAN_CARRIAGE[j] >= 0) {{
+                g = moving_span_rate(m, x, j, SPAN_CARRIAGE[j]);
+            }} else if (TRANSPORT == 0.0) {{
                 g = {E['kinematic']};
             }} else {{
                 double lam_in = j == 0 ? p[VR_LAMW] : x[NR + j - 1];
@@ -451,7 +511,9 @@ static void rhs(const Instance *m, const double *x, const double *tau, double *d
     }}
     for (j = 0; j < NS; ++j) {{
         double lam = x[NR + j];
-        if (TRANSPORT == 0.0) {{
+        if (SPAN_CARRIAGE[j] >= 0) {{
+            dx[NR + j] = lam * moving_span_rate(m, x, j, SPAN_CARRIAGE[j]);
+        }} else if (TRANSPORT == 0.0) {{
             dx[NR + j] = lam * {E['kinematic']};
         }} else {{
             double lam_in = j == 0 ? p[VR_LAMW] : x[NR + j - 1];
@@ -460,6 +522,15 @@ static void rhs(const Instance *m, const double *x, const double *tau, double *d
     }}
     dx[NR + NS] = {E['unwind_radius']};
     dx[NR + NS + 1] = {E['rewind_radius']};
+    for (i = 0; i < NC; ++i) {{  /* carriages: x' = v, m v' = F0 - g sum t_j - c v - k x */
+        int k = i;
+        double total = 0.0;
+        for (j = 0; j < NS; ++j) {{
+            if (SPAN_CARRIAGE[j] == k) total += t[j];
+        }}
+        dx[NX0 + k] = x[NX0 + NC + k];
+        dx[NX0 + NC + k] = {E['carriage_acceleration']};
+    }}
 }}
 
 static void rk4(const Instance *m, double *x, const double *tau, double h)
@@ -495,6 +566,11 @@ static void outputs(Instance *m)
     }}
     m->v[VR_R] = m->x[NR + NS];
     m->v[VR_R + 1] = m->x[NR + NS + 1];
+    for (i = 0; i < NC; ++i) {{
+        m->v[VR_XC + i] = m->x[NX0 + i];
+        m->v[VR_XDC + i] = m->x[NX0 + NC + i];
+        m->v[VR_FC + i] = m->v[VR_CAR_PRELOAD + i];
+    }}
 }}
 
 static int finite_state(const Instance *m)
@@ -772,15 +848,10 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
     -------
     FMUResult
     """
-    if line.carriages:
-        raise ExportError(f"line {line.name!r} has carriage(s) ({', '.join(c.name for c in line.carriages)}): the FMU "
-                          "writer does not write moving rollers yet (their states and Eq. 12's moving-roller term); "
-                          "export a line without carriages")
     plant = NonlinearPlant(line, material=material, transport=transport)
     P = plant.kernel_arrays()
     known = ("radius", "inertia", "friction", "gain", "roll_sign", "core", "length", "c_h", "k_rho", "law",
              "stiffness", "transport", "lam_wound", "jdot", "damping", "roll_state")
-    # the carriages' arrays are empty on a line without carriages (refused above)
     carriage_fields = ("span_carriage", "span_geometry", "car_mass", "car_damping", "car_stiffness", "car_preload",
                        "car_geometry", "car_x", "car_v")
     if P._fields != known + carriage_fields:  # a plant parameter the C source below would not carry
@@ -791,6 +862,13 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
         # the C source below holds the two roll radii after the speeds and stretches
         raise ExportError("the FMU writer knows plants whose last two states are the unwind and rewind radii; "
                           "update tensionctl/export/fmu.py for this layout")
+    nc = len(line.carriages)
+    if list(P.car_x) != list(range(nr + ns + 2, nr + ns + 2 + nc)) or \
+            list(P.car_v) != list(range(nr + ns + 2 + nc, nr + ns + 2 + 2 * nc)) or \
+            not np.array_equal(P.span_geometry[P.span_carriage >= 0], P.car_geometry[P.span_carriage[P.span_carriage >= 0]]):
+        # the C source holds the carriages' positions, then their speeds, after the radii; a span's g its carriage's
+        raise ExportError("the FMU writer knows plants whose carriage positions and then speeds follow the radii; "
+                          "update tensionctl/export/fmu.py for this layout")
     ident = _identifier(line.name)
     numbers = repr(tuple(np.concatenate([np.ravel(a) for a in P]).tolist()))
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"tensionctl:{line.name}:{numbers}")) + "}"
@@ -798,7 +876,7 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
     variables, where = _variables(plant, P, h)
     law = plant.law.kind.value
     source = _c_source(ident, guid, variables, where, len(P.radius), len(P.length), P.law, P.transport,
-                       P.jdot, P.roll_sign)
+                       P.jdot, P.roll_sign, np.asarray(P.span_carriage))
     xml = _model_description(line, ident, guid, variables, where, h, plant.transport.value, law)
     path = Path(path)
     with tempfile.TemporaryDirectory() as tmp:

@@ -5,6 +5,7 @@ model exchange (fmpy's CVode) against a DOP853 integration at rtol 1e-12."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -24,6 +25,12 @@ from fmpy.validation import validate_fmu  # noqa: E402
 STEP_AT = 0.5005  # s, between two communication points: fmpy steps to it
 
 
+def _damped(line):
+    """``line`` on a damped web (c = 300 N s) and the mass-balance span model: the moving-roller
+    term then enters the tensions too."""
+    return line.replace(web=dataclasses.replace(line.web, damping=300.0), transport="mass-balance")
+
+
 def _lines():
     return [
         pytest.param(lambda: load_design(DESIGNS / "opp-film-4roll.yaml").line, id="opp"),
@@ -32,6 +39,10 @@ def _lines():
                      id="winder-paper-roll"),
         pytest.param(lambda: build(FILM, web={**FILM["web"], "damping": 600.0}, transport="mass-balance"),
                      id="film-damped"),
+        pytest.param(lambda: load_design(DESIGNS / "opp-film-dancer.yaml").line, id="dancer-held"),
+        pytest.param(lambda: _damped(load_design(DESIGNS / "opp-film-spring-dancer.yaml").line),
+                     id="spring-dancer-damped-mass-balance"),
+        pytest.param(lambda: load_design(DESIGNS / "festoon-accumulator.yaml").line, id="festoon"),
     ]
 
 
@@ -47,7 +58,8 @@ def _simulate(path, line, plant, substep=None, fmi_type="CoSimulation"):
     dtype = np.dtype([("time", float)] + [(n, float) for n in un + dn])
     signals = np.array([(0.0, *u0, *d0), (STEP_AT, *u0, *d0), (STEP_AT, *u1, *d1), (1.0, *u1, *d1)], dtype=dtype)
     outs = [f"t_{s.name}" for s in line.spans] + [f"v_{r.name}" for r in line.rollers] + \
-        [f"lambda_{s.name}" for s in line.spans] + [f"R_{line.rollers[0].name}", f"R_{line.rollers[-1].name}"]
+        [f"lambda_{s.name}" for s in line.spans] + [f"R_{line.rollers[0].name}", f"R_{line.rollers[-1].name}"] + \
+        [f"{k}_{c.name}" for k in ("x", "xdot", "F") for c in line.carriages]
     extra = {"relative_tolerance": 1e-12} if fmi_type == "ModelExchange" else {"step_size": 1e-3}
     res = fmpy.simulate_fmu(str(path), start_time=0.0, stop_time=1.0, output_interval=1e-3,
                             input=signals, output=outs, fmi_type=fmi_type,
@@ -57,7 +69,8 @@ def _simulate(path, line, plant, substep=None, fmi_type="CoSimulation"):
 
 def _states(res, line) -> np.ndarray:
     names = [f"v_{r.name}" for r in line.rollers] + [f"lambda_{s.name}" for s in line.spans] + \
-        [f"R_{line.rollers[0].name}", f"R_{line.rollers[-1].name}"]
+        [f"R_{line.rollers[0].name}", f"R_{line.rollers[-1].name}"] + \
+        [f"x_{c.name}" for c in line.carriages] + [f"xdot_{c.name}" for c in line.carriages]
     return np.stack([res[n] for n in names], axis=1)
 
 
@@ -110,6 +123,9 @@ def test_fmu_validates_and_matches_the_plant(make, tmp_path, compiler):
     for j, s in enumerate(line.spans):
         np.testing.assert_allclose(res[f"t_{s.name}"], tens[:, j], rtol=1e-9, atol=1e-9 * np.abs(tens).max())
     assert np.abs(tens[-1] - tens[0]).max() > 1e-3 * np.abs(tens).max()  # the step moved the tensions
+    for c in line.carriages:  # and the carriages, whose load is an output
+        assert np.ptp(res[f"x_{c.name}"]) > 1e-6 and np.ptp(res[f"xdot_{c.name}"]) > 0.0
+        np.testing.assert_array_equal(res[f"F_{c.name}"], c.preload)
 
 
 @pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
