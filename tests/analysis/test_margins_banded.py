@@ -19,7 +19,7 @@ import pytest
 from tensionctl import design_controller
 from tensionctl.analysis import banded
 from tensionctl.analysis.banded import BandedSensitivity
-from tensionctl.analysis.loops import InputSensitivity, _closed, loop_model, loop_report
+from tensionctl.analysis.loops import InputSensitivity, _closed, actuator_loop, loop_model, loop_report
 from tensionctl.analysis.sensitivity import PlantModalSensitivity
 from tensionctl.design.settings import LQRSettings, PISettings
 from tensionctl.studies.bench import generated_line
@@ -88,6 +88,29 @@ def test_short_lines_are_not_banded_and_pi_loops_are_refused_by_the_check():
     # off by ~1e-6; the check sees it and the report takes the open-loop modal path
     pi = BandedSensitivity(loop_model(design_controller(_settings("pi"), generated_line(59)), disturbances=False))
     assert not pi.usable and RTOL < pi.error < math.inf
+
+
+@pytest.mark.parametrize("kind", ["pi", "lqr"])
+def test_the_banded_self_check_estimates_its_true_error(kind):
+    # the self-check's estimate (one step of refinement on the full loop matrix) against the true
+    # error of the unchecked sweeps' S_ii at its low check frequency, 1e-3 rad/s, where the error
+    # is largest: the reference is each input's loop broken with every other loop closed
+    # (actuator_loop, a dense solve), S_ii = 1 / (1 + L_i).  Measured: PI 1.37e-6 both ways
+    # (refused: its leading blocks' inverses grow like 1/w^2 towards z = 1, 2.4e11 at 1e-3 rad/s,
+    # against 1/w for the LQR, 1.1e7; no pivoting between blocks keeps that growth), LQR 4.12e-10
+    # both ways (accepted).  A sweep that went wrong unseen would fail the factor 2 here.
+    lm = loop_model(design_controller(_settings(kind), generated_line(59)), disturbances=False)
+    checked = BandedSensitivity(lm, InputSensitivity(lm, try_modal=False).poles)
+    d = BandedSensitivity(lm, check=False).sensitivity_diagonal(np.array([1e-3]))[0]
+    z = np.exp(1j * 1e-3 * lm.dt)
+    ref = []
+    for i in range(len(lm.inputs)):
+        L = actuator_loop(lm, i)
+        A, B, C, D = (np.asarray(x) for x in (L.A, L.B, L.C, L.D))
+        ref.append(1.0 / (1.0 + (C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B) + D)[0, 0]))
+    true = float(np.max(np.abs(d - np.array(ref)) / np.abs(ref)))
+    assert 0.5 * true <= checked.error <= 2.0 * true + 1e-13
+    assert checked.usable == (kind == "lqr") and checked.usable == (checked.error <= banded._CHECK_RTOL)
 
 
 def test_banded_check_refuses_a_loop_matrix_with_too_much_dropped(monkeypatch):
