@@ -199,7 +199,7 @@ class BandedSensitivity:
         l)``, shape (mw (N - l), b) (``W_k``: the unit columns of block ``k``'s inputs, ``mw`` at
         most).  About N² b² mw / 2 multiply-adds for each chain, against N b² m twice for block
         substitution with the ``m`` unit columns (:meth:`_solve`)."""
-        N, b, F = self._N, self.block, len(z)
+        N, F = self._N, len(z)
         mw = self._wloc.shape[1]
         out = np.empty((F, N, mw, N, mw), complex)
         with np.errstate(invalid="ignore", over="ignore"):
