@@ -50,25 +50,37 @@ def rhs_batch(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: n
         sign = roll_sign[i]
         has_down, has_up = i < ns, i >= 1
         jd, ju = min(i, ns - 1), max(i - 1, 0)
-        for b in range(B):
-            R = radius[i, b]
-            J = inertia[i, b]
-            if rs >= 0:
+        if rs >= 0:  # a roll: its radius is a state and its inertia grows with it
+            ci = core[i]
+            for b in range(B):
                 R = x[rs, b]
-                J = _roll_inertia(J, k_rho[b], R, core[i])
-            t_down = tens[jd, b] if has_down else 0.0
-            t_up = tens[ju, b] if has_up else 0.0
-            load = _roller_load(x[i, b], t_down, t_up, R, _winding(J, R, k_rho[b], jdot), friction[i, b], sign,
-                                c_h[b])
-            out[i, b] = _speed_rate(load, tau[i, b], R, J)
+                J = _roll_inertia(inertia[i, b], k_rho[b], R, ci)
+                t_down = tens[jd, b] if has_down else 0.0
+                t_up = tens[ju, b] if has_up else 0.0
+                load = _roller_load(x[i, b], t_down, t_up, R, _winding(J, R, k_rho[b], jdot), friction[i, b], sign,
+                                    c_h[b])
+                out[i, b] = _speed_rate(load, tau[i, b], R, J)
+        else:
+            for b in range(B):
+                R = radius[i, b]
+                J = inertia[i, b]
+                t_down = tens[jd, b] if has_down else 0.0
+                t_up = tens[ju, b] if has_up else 0.0
+                load = _roller_load(x[i, b], t_down, t_up, R, _winding(J, R, k_rho[b], jdot), friction[i, b], sign,
+                                    c_h[b])
+                out[i, b] = _speed_rate(load, tau[i, b], R, J)
     for j in range(ns):  # stretches: Eq. 12 (kinematic) or the mass balance
-        for b in range(B):
-            lam = x[nr + j, b]
-            if transport == 0.0:
-                out[nr + j, b] = lam * _kinematic(x[j, b], x[j + 1, b], length[j, b])
-            else:
-                lam_in = lam_wound[b] if j == 0 else x[nr + j - 1, b]
-                out[nr + j, b] = lam * _mass_balance(lam, lam_in, x[j, b], x[j + 1, b], length[j, b])
+        if transport == 0.0:
+            for b in range(B):
+                out[nr + j, b] = x[nr + j, b] * _kinematic(x[j, b], x[j + 1, b], length[j, b])
+        elif j == 0:
+            for b in range(B):
+                lam = x[nr, b]
+                out[nr, b] = lam * _mass_balance(lam, lam_wound[b], x[0, b], x[1, b], length[0, b])
+        else:
+            for b in range(B):
+                lam = x[nr + j, b]
+                out[nr + j, b] = lam * _mass_balance(lam, x[nr + j - 1, b], x[j, b], x[j + 1, b], length[j, b])
     for i in range(nr):  # roll radii, Eqs. 2, 5
         rs = roll_state[i]
         if rs >= 0:
@@ -233,27 +245,28 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
             ok[b] = True
         for i in range(nx):
             for b in range(B):
-                ok[b] = ok[b] and math.isfinite(x[i, b])
+                ok[b] = ok[b] & math.isfinite(x[i, b])
         for i in range(nr):
             for b in range(B):
-                ok[b] = ok[b] and abs(x[i, b]) < run.speed_limit[b]
+                ok[b] = ok[b] & (abs(x[i, b]) < run.speed_limit[b])
         for j in range(ns):
             for b in range(B):
-                ok[b] = ok[b] and x[nr + j, b] < run.stretch_limit[b]
+                ok[b] = ok[b] & (x[nr + j, b] < run.stretch_limit[b])
         alive = 0
         for b in range(B):
-            if active[b] and not ok[b]:
-                active[b] = False
-                out.last[b] = k
+            stop = active[b] & ~ok[b]
+            out.last[b] = k if stop else out.last[b]
+            active[b] = active[b] & ok[b]
             alive += 1 if active[b] else 0
         if alive == 0:
             return k
         for m in range(nm):
             km, im = kind[m], index[m]
-            for b in range(B):
-                if km == 0:
+            if km == 0:
+                for b in range(B):
                     y[m, b] = tension(x[nr + im, b], law, stiff[b])
-                else:
+            else:
+                for b in range(B):
                     y[m, b] = x[im, b]
             if z.shape[0] > 0:
                 zk = z[k, m]
@@ -272,10 +285,9 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
             slack[b] = False
         for j in range(ns):
             for b in range(B):
-                slack[b] = slack[b] or x[nr + j, b] < 1.0
+                slack[b] = slack[b] | (x[nr + j, b] < 1.0)
         for b in range(B):
-            if active[b] and slack[b] and out.slack_first[b] < 0:
-                out.slack_first[b] = k
+            out.slack_first[b] = k if active[b] & slack[b] & (out.slack_first[b] < 0) else out.slack_first[b]
         _measure(x, k, nr, tab.r_t, law, stiff, M, out, y_t, e_abs)
         # ---- the cascaded PI (tensionctl._kernels.pi_step), run by run in the innermost loops
         r_t = tab.r_t
@@ -290,11 +302,25 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
         first = S.first[0] != 0.0
         for q in range(nt):
             zi = tz[q]
-            _schedule(radii, zi, npts[zi], col[zi], R0, Rn, kj, kw, kex, cnt)
             n_ = npts[zi]
-            t_inf, r_inf = math.isinf(tcut[q, 0]), math.isinf(rcut[q, 0])
             pt, pr = pole_t[q], pole_r[q]
             rq = r_t[k, q]
+            if (n_ == 1 or col[zi] < 0) and not math.isnan(pt) and not math.isnan(pr):
+                # not scheduled: the gains and poles of the first point for every run (_where's exact case)
+                kp0, ki0 = kt[q, 0, 0], kt[q, 0, 1]
+                for b in range(B):
+                    kpt[q, b] = kp0
+                    kit[q, b] = ki0
+                    if first:
+                        tf[q, b] = y[q, b]
+                        rf[q, b] = rq
+                    tf[q, b] = pt * tf[q, b] + (1.0 - pt) * y[q, b]
+                    rf[q, b] = pr * rf[q, b] + (1.0 - pr) * rq
+                    e_t[q, b] = rf[q, b] - tf[q, b]
+                    dvz[zi, b] = kp0 * e_t[q, b] + It[q, b]
+                continue
+            _schedule(radii, zi, npts[zi], col[zi], R0, Rn, kj, kw, kex, cnt)
+            t_inf, r_inf = math.isinf(tcut[q, 0]), math.isinf(rcut[q, 0])
             for b in range(B):
                 j = kj[b]
                 j1 = min(j + 1, n_ - 1)
@@ -349,9 +375,22 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
                                         FF.c_h)
                     u[a, b] = _feedforward_input(load, J, FF.ratio[i], accel[b], R, FF.gain[i])
         for a in range(nd):
-            _schedule(radii, a, npts[a], col[a], R0, Rn, kj, kw, kex, cnt)
             n_ = npts[a]
             lim = limits[a]
+            ra = ratio[a]
+            if n_ == 1 or col[a] < 0:  # not scheduled
+                kp0, ki0 = kv[a, 0, 0], kv[a, 0, 1]
+                for b in range(B):
+                    kpv[a, b] = kp0
+                    kiv[a, b] = ki0
+                    e_v[a, b] = ra * v_line[b] + dvz[a, b] - y[nt + a, b]
+                    ua = u[a, b] + kp0 * e_v[a, b] + Iv[a, b]
+                    s = min(max(ua, -lim), lim)
+                    hit[a, b] = s != ua
+                    push[a, b] = _sign(ua - s)
+                    u[a, b] = s
+                continue
+            _schedule(radii, a, npts[a], col[a], R0, Rn, kj, kw, kex, cnt)
             for b in range(B):
                 j = kj[b]
                 j1 = min(j + 1, n_ - 1)
@@ -366,22 +405,23 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
                 u[a, b] = s
         for a in range(nd):  # anti-windup: hold an integrator that would push a clipped input further
             for b in range(B):
-                if not (hit[a, b] and _sign(kiv[a, b] * e_v[a, b]) == push[a, b]):
-                    Iv[a, b] += dt * kiv[a, b] * e_v[a, b]
+                held = hit[a, b] and _sign(kiv[a, b] * e_v[a, b]) == push[a, b]
+                grown = Iv[a, b] + dt * kiv[a, b] * e_v[a, b]
+                Iv[a, b] = Iv[a, b] if held else grown
         for q in range(nt):
             zi = tz[q]
             for b in range(B):
-                if not (hit[zi, b] and _sign(kit[q, b] * e_t[q, b] * kpv[zi, b]) == push[zi, b]):
-                    It[q, b] += dt * kit[q, b] * e_t[q, b]
+                held = hit[zi, b] and _sign(kit[q, b] * e_t[q, b] * kpv[zi, b]) == push[zi, b]
+                grown = It[q, b] + dt * kit[q, b] * e_t[q, b]
+                It[q, b] = It[q, b] if held else grown
         # ---- the inputs' record and events
         for b in range(B):
             anyhit[b] = False
         for a in range(nd):
             for b in range(B):
-                h = active[b] and hit[a, b]
-                anyhit[b] = anyhit[b] or h
-                if h and out.sat_first[a, b] < 0:
-                    out.sat_first[a, b] = k
+                h = active[b] & hit[a, b]
+                anyhit[b] = anyhit[b] | h
+                out.sat_first[a, b] = k if h & (out.sat_first[a, b] < 0) else out.sat_first[a, b]
         for b in range(B):
             out.sat_steps[b] += 1 if anyhit[b] else 0
         for a in range(nd):
