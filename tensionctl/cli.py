@@ -920,7 +920,7 @@ def sweep_cmd(file: str, name: str, samples: int, seed: int, scenarios: tuple[st
 @cli.command("export")
 @FILE
 @click.option("--controller", "name", default=None,
-              help="Controller to export (PI, LQR or state-space); required for --format c and st.")
+              help="Controller to export (PI, LQR, state-space or MPC); required for --format c and st.")
 @click.option("--format", "fmt", type=click.Choice(["c", "st", "fmu"]), required=True,
               help="c: C99 header and source (<prefix>.h, <prefix>.c); st: IEC 61131-3 Structured Text, "
                    "one FUNCTION_BLOCK (<prefix>.st); fmu: the line's nonlinear plant as an FMI 2.0 FMU, "
@@ -932,20 +932,26 @@ def sweep_cmd(file: str, name: str, samples: int, seed: int, scenarios: tuple[st
                    "(default tc_<controller>).")
 @click.option("--real-type", type=click.Choice(["LREAL", "REAL"]), default=None,
               help="Structured Text only: floating-point type (default LREAL, the C code's double).")
+@click.option("--qp-iterations", type=click.IntRange(min=1, max=1_000_000), default=None,
+              help="MPC only: the QP solver's cap of active-set changes per step (default twice the QP's "
+                   "variables, at most the design's max_iter); at the cap the step holds the last input.")
 @click.option("-o", "--output", type=OutputDir(), required=True,
               help="Folder for the code and its drive parameter list <prefix>_params.yaml, or for the FMU "
                    "(created if missing).")
 @_bad_input
 def export_cmd(file: str, name: str | None, fmt: str, gains: str | None, prefix: str | None,
-               real_type: str | None, output: str) -> None:
+               real_type: str | None, qp_iterations: int | None, output: str) -> None:
     """Write a controller of FILE as code for the drive (C99 or Structured Text) with the same
     arithmetic as its step, and its parameters in drive units (Kp, Tn, the feed-forward's
-    torques) next to it; or FILE's line as an FMU.  PI, LQR and state-space controllers export; an MPC,
-    whose step solves a QP online, is refused."""
+    torques) next to it; or FILE's line as an FMU.  PI, LQR, state-space and MPC controllers
+    export; the MPC's step solves its condensed QP exactly (a dual active-set method, at most
+    --qp-iterations active-set changes per step)."""
     from .export import export_controller, refusal
 
     if real_type is not None and fmt != "st":
         raise click.BadParameter("applies to --format st only", param_hint="--real-type")
+    if qp_iterations is not None and fmt == "fmu":
+        raise click.BadParameter("applies to --format c and st only (an MPC's code)", param_hint="--qp-iterations")
     if fmt == "fmu":
         for given, option in ((name, "--controller"), (gains, "--gains"), (prefix, "--prefix")):
             if given is not None:
@@ -967,8 +973,18 @@ def export_cmd(file: str, name: str | None, fmt: str, gains: str | None, prefix:
     why = refusal(settings.method.value, settings.sample_time, name)
     if why is not None:  # known from the settings: refused before anything is designed
         raise why
+    is_mpc = settings.method.value == "mpc"
+    if qp_iterations is not None and not is_mpc:
+        raise click.BadParameter(f"applies to an MPC only (controller {name!r} is {settings.method.value})",
+                                 param_hint="--qp-iterations")
+    if gains and is_mpc:
+        raise click.BadParameter(
+            f"an MPC cannot be exported from a gain file: {gains} holds its settings, not the condensed QP's "
+            "matrices the generated code is made of; export it from the design file (without --gains)",
+            param_hint="--gains")
     ctrl = load_gains(gains, spec.line, name) if gains else controller_for(spec, settings, k, file)[0]
-    res = export_controller(ctrl, fmt, output, prefix=prefix, real_type=real_type or "LREAL")
+    res = export_controller(ctrl, fmt, output, prefix=prefix, real_type=real_type or "LREAL",
+                            qp_iterations=qp_iterations)
     for path in res.files:
         click.echo(f"wrote {path}")
 

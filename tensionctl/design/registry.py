@@ -66,7 +66,7 @@ METHODS: Mapping[Method, MethodEntry] = MappingProxyType({
                            tuning_knobs=()),
     Method.LQR: MethodEntry(Method.LQR, LQRSettings, LQRController, design_lqr, compiled=True, exportable=True,
                             tuning_knobs=LQR_KNOBS),
-    Method.MPC: MethodEntry(Method.MPC, MPCSettings, MPCController, design_mpc, compiled=False, exportable=False,
+    Method.MPC: MethodEntry(Method.MPC, MPCSettings, MPCController, design_mpc, compiled=False, exportable=True,
                             tuning_knobs=MPC_KNOBS),
     Method.STATESPACE: MethodEntry(Method.STATESPACE, StateSpaceSettings, StateSpaceController, design_statespace,
                                    compiled=True, exportable=True),

@@ -5,8 +5,9 @@ that a drive or PLC runs, with the same arithmetic as :meth:`Controller.step` (c
 schedule interpolation over the roll radii, anti-windup, filters, feed-forward), and a
 parameter list in drive units next to it.  Both formats are printed from one intermediate form
 (:mod:`tensionctl.export.ir`), built from the controller's arrays at export time
-(:mod:`tensionctl.export.build`).  PI, LQR and state-space controllers export; an MPC is refused
-(:class:`ExportError`): its step solves a quadratic program online.
+(:mod:`tensionctl.export.build`).  PI, LQR, state-space and MPC controllers export; the MPC's
+step (:mod:`tensionctl.export.mpc`) solves its condensed QP exactly with a dual active-set
+method (Goldfarb-Idnani) under a fixed cap of active-set changes per step.
 
 ``export_fmu(line, "line.fmu")`` writes the line's nonlinear plant as an FMI 2.0
 co-simulation FMU (:mod:`tensionctl.export.fmu`).
@@ -103,13 +104,15 @@ def check_prefix(prefix: str) -> str | None:
 
 
 def export_controller(controller: Controller, format: str, directory: str | os.PathLike[str],
-                      prefix: str | None = None, real_type: str = "LREAL") -> ExportResult:
+                      prefix: str | None = None, real_type: str = "LREAL",
+                      qp_iterations: int | None = None) -> ExportResult:
     """Write ``controller``'s step as C99 or Structured Text, with its drive parameter list.
 
     Parameters
     ----------
     controller : Controller
-        A designed (or loaded) PI, LQR or state-space controller with a sample time.
+        A designed (or loaded) PI, LQR, state-space or MPC (``solver: daqp``) controller with a
+        sample time.
     format : {"c", "st"}
         ``c``: ``<prefix>.h`` and ``<prefix>.c``; ``st``: ``<prefix>.st`` (one FUNCTION_BLOCK).
     directory : path-like
@@ -119,6 +122,9 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
         :func:`default_prefix` of the controller's name).
     real_type : {"LREAL", "REAL"}
         Structured Text only: the floating-point type.
+    qp_iterations : int, optional
+        MPC only: the QP solver's cap of active-set changes per step (default twice the QP's
+        variables, at most the design's ``max_iter``).
 
     Returns
     -------
@@ -128,9 +134,11 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
     Raises
     ------
     ExportError
-        (a :class:`~tensionctl.design.DesignError`) for an MPC or a continuous design.
+        (a :class:`~tensionctl.design.DesignError`) for a continuous design or an MPC with
+        ``solver: osqp``.
     ValueError
-        For an unknown format or real type, or a prefix that is no identifier.
+        For an unknown format or real type, a prefix that is no identifier, or a bad
+        ``qp_iterations``.
     """
     if format not in FORMATS:
         raise ValueError(f"format must be one of {', '.join(FORMATS)} (got {format!r})")
@@ -140,7 +148,7 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
     why = check_prefix(prefix)
     if why:
         raise ValueError(f"prefix {why}")
-    program = build_program(controller)
+    program = build_program(controller, qp_iterations)
     if format == "c":
         texts = c_sources(program, prefix, __version__)
     else:

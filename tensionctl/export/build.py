@@ -36,6 +36,8 @@ from .. import equations as eq
 from .._kernel_types import FeedforwardArrays
 from ..design.base import Controller, DesignError
 from ..design.lqr import LQRController
+from ..design.mpc import MPCController
+from ..design.mpc.settings import MPCSolver
 from ..design.pi import PIController
 from ..design.statespace import StateSpaceController
 from ..design._kernel_arrays import compiled_step
@@ -608,7 +610,7 @@ def _lqr(ctrl: LQRController, Ts: float) -> tuple[_Builder, tuple[str, ...], str
     return b, desc, _radii_use(scheduled, ff.enabled)
 
 
-EXPORTS = "PI, LQR and state-space controllers export (methods pi, lqr, statespace)"
+EXPORTS = "PI, LQR, state-space and MPC controllers export (methods pi, lqr, statespace, mpc)"
 """What can be exported, for the refusals' messages."""
 
 
@@ -634,11 +636,6 @@ def refusal(method: str, sample_time: float | None, name: str) -> ExportError | 
         entry = method_entry(method)
     except KeyError as exc:
         return ExportError(f"{exc.args[0]}; {EXPORTS}", "method", name)
-    if entry.method.value == "mpc":
-        return ExportError(
-            "an MPC cannot be exported to C or Structured Text: its step solves a quadratic program online "
-            "(OSQP, warm-started, with soft constraints), and the generated code would need a QP solver on the "
-            f"drive; {EXPORTS}", "method", name)
     if not entry.exportable:
         return ExportError(f"method {method!r} cannot be exported; {EXPORTS}", "method", name)
     if sample_time is None:
@@ -654,13 +651,16 @@ def refusal(method: str, sample_time: float | None, name: str) -> ExportError | 
 _MAKERS = ((PIController, _pi), (LQRController, _lqr), (StateSpaceController, _statespace))
 
 
-def build_program(ctrl: Controller) -> StepProgram:
+def build_program(ctrl: Controller, qp_iterations: int | None = None) -> StepProgram:
     """The intermediate form of ``ctrl``'s step.
 
     Parameters
     ----------
     ctrl : Controller
-        A designed PI, LQR or state-space controller with a sample time.
+        A designed PI, LQR, state-space or MPC controller with a sample time.
+    qp_iterations : int, optional
+        MPC only: the exported QP solver's cap of active-set changes per step (default
+        :func:`tensionctl.export.mpc.default_iterations`).
 
     Returns
     -------
@@ -669,18 +669,31 @@ def build_program(ctrl: Controller) -> StepProgram:
     Raises
     ------
     ExportError
-        For an MPC (its step solves a QP online), a continuous design, or any other controller
-        without a compiled step.
+        For a continuous design, an MPC with ``solver: osqp`` (the exported step solves the
+        condensed QP of ``solver: daqp``), or any other controller without a compiled step.
+    ValueError
+        For ``qp_iterations`` not a positive integer, or given for a controller other than an MPC.
     """
     method = ctrl.settings.method.value
     why = refusal(method, ctrl.sample_time, ctrl.name)
     if why is not None:
         raise why
-    maker = next((fn for cls, fn in _MAKERS if isinstance(ctrl, cls)), None)
-    if maker is None:
-        raise ExportError(f"a {type(ctrl).__name__} cannot be exported; {EXPORTS}", "method", ctrl.name)
     Ts = ctrl.sample_time
-    b, desc, radii_use = maker(ctrl, float(Ts))
+    if isinstance(ctrl, MPCController):
+        if ctrl.solver_kind is not MPCSolver.DAQP:
+            raise ExportError(f"an MPC with solver: {ctrl.solver_kind.value} cannot be exported: the exported step "
+                              "solves the condensed QP exactly, as solver: daqp does (set solver: daqp)", "solver",
+                              ctrl.name)
+        from .mpc import mpc_program
+
+        b, desc, radii_use = mpc_program(ctrl, float(Ts), qp_iterations)
+    else:
+        if qp_iterations is not None:
+            raise ValueError(f"qp_iterations applies to an MPC only (controller {ctrl.name!r} is {method})")
+        maker = next((fn for cls, fn in _MAKERS if isinstance(ctrl, cls)), None)
+        if maker is None:
+            raise ExportError(f"a {type(ctrl).__name__} cannot be exported; {EXPORTS}", "method", ctrl.name)
+        b, desc, radii_use = maker(ctrl, float(Ts))
     meas, ref, radii, out = _signals(ctrl)
     return StepProgram(ctrl.name, method, ctrl.line.name, float(Ts), desc, meas, ref, radii, out, radii_use,
                        tuple(b.variables), tuple(b.body))

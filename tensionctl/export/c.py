@@ -2,14 +2,16 @@
 
 The header declares the state struct ``<prefix>_state``, ``<prefix>_init`` and
 ``<prefix>_step`` and lists the signals of each array in order with their units; the source
-holds the gains as ``static const double`` tables and the step as straight-line code printed
-from the :class:`~tensionctl.export.ir.StepProgram`.
+holds the gains as ``static const`` tables and the step printed from the
+:class:`~tensionctl.export.ir.StepProgram`.  The state struct holds the memory, the work arrays
+(:attr:`~tensionctl.export.ir.Storage.WORK`) and the reported outputs other than ``u``, the
+``saturated`` flags last.  Integers are ``long`` (at least 32 bits, as IEC's ``DINT``).
 """
 
 from __future__ import annotations
 
-from .ir import (Assign, Bin, Bool, Call, Cmp, Comment, Expr, If, Int, Logic, Neg, Not, Num, Ref, StepProgram,
-                 Storage, Type, Var, precedence)
+from .ir import (FUNCTIONS, Assign, Bin, Bool, Call, Cmp, Comment, Exit, Expr, For, If, Int, Logic, Neg, Not, Num,
+                 Ref, StepProgram, Storage, Type, Var, precedence)
 from .text import header_lines, real_literal
 
 __all__ = ["c_sources"]
@@ -18,7 +20,7 @@ _IN_PARAMS = ("meas", "ref", "radii")
 
 
 def _ctype(t: Type) -> str:
-    return {Type.REAL: "double", Type.INT: "int", Type.BOOL: "int"}[t]
+    return {Type.REAL: "double", Type.INT: "long", Type.BOOL: "int"}[t]
 
 
 def _literal(x: float) -> str:
@@ -30,7 +32,7 @@ class _Printer:
         self.prog = prog
 
     def name(self, v: Var) -> str:
-        if v.storage is Storage.STATE or v.name == "saturated":
+        if v.storage in (Storage.STATE, Storage.WORK) or (v.storage is Storage.OUTPUT and v.name != "u"):
             return f"s->{v.name}"
         return v.name
 
@@ -58,7 +60,7 @@ class _Printer:
         if isinstance(e, Neg):
             return f"-{self.expr(e.operand, 30)}"
         if isinstance(e, Call):
-            return f"{e.fn}({', '.join(self.expr(a) for a in e.args)})"
+            return f"{FUNCTIONS[e.fn][0]}({', '.join(self.expr(a) for a in e.args)})"
         if isinstance(e, Cmp):
             return f"{self.expr(e.left, 6)} {e.op} {self.expr(e.right, 6)}"
         if isinstance(e, Logic):
@@ -90,6 +92,13 @@ class _Printer:
                     out.append(f"{pad}}} else {{")
                     out += self.stmts(s.orelse, indent + 1)
                 out.append(f"{pad}}}")
+            elif isinstance(s, For):
+                i = self.expr(s.var)
+                out.append(f"{pad}for ({i} = {self.expr(s.start)}; {i} < {self.expr(s.stop, 6)}; ++{i}) {{")
+                out += self.stmts(s.body, indent + 1)
+                out.append(f"{pad}}}")
+            elif isinstance(s, Exit):
+                out.append(f"{pad}break;")
             else:
                 raise TypeError(f"unknown statement {s!r}")
         return out
@@ -130,8 +139,10 @@ def c_sources(prog: StepProgram, prefix: str, version: str) -> dict[str, str]:
     for arr, sigs in (("MEAS", prog.meas), ("REF", prog.ref), ("RADII", prog.radii), ("U", prog.out)):
         h.append(f"#define {prefix.upper()}_N_{arr} {len(sigs)}")
     h += ["", "typedef struct {"]
-    for v in prog.of(Storage.STATE):
-        h.append(f"    {_ctype(v.type)} {v.name};  /* {v.comment} */")
+    for v in prog.of(Storage.STATE) + prog.of(Storage.WORK) + [o for o in prog.of(Storage.OUTPUT)
+                                                               if o.name not in ("u", "saturated")]:
+        dim = "" if v.size is None else f"[{v.size}]"
+        h.append(f"    {_ctype(v.type)} {v.name}{dim};  /* {v.comment} */")
     h.append(f"    int saturated[{len(prog.out)}];  /* 1 where u was clipped at its limit in the last step */")
     h += [f"}} {state_t};", "",
           f"void {prefix}_init({state_t} *s);",
@@ -140,18 +151,22 @@ def c_sources(prog: StepProgram, prefix: str, version: str) -> dict[str, str]:
     c = ["/*"] + [f" * {x}".rstrip() for x in header_lines(prog, version)] + [" */",
          "#include <math.h>", f'#include "{prefix}.h"', ""]
     for v in prog.of(Storage.CONST):
-        vals = ", ".join(_literal(x) for x in v.value)
+        vals = ", ".join(str(int(x)) if v.type is Type.INT else _literal(x) for x in v.value)
         c.append(f"/* {v.comment} */")
-        c.append(f"static const double {v.name}[{v.size}] = {{{vals}}};")
+        c.append(f"static const {_ctype(v.type)} {v.name}[{v.size}] = {{{vals}}};")
     c += ["", f"void {prefix}_init({state_t} *s)", "{"]
     for v in prog.of(Storage.STATE):
-        init = v.value
-        c.append(f"    s->{v.name} = {('1' if init else '0') if v.type is Type.BOOL else _literal(float(init))};")
+        values = [v.value] if v.size is None else list(v.value)
+        for k, init in enumerate(values):
+            target = f"s->{v.name}" if v.size is None else f"s->{v.name}[{k}]"
+            c.append(f"    {target} = {_init_literal(v.type, init)};")
     c.append(f"    {{ int i; for (i = 0; i < {len(prog.out)}; ++i) s->saturated[i] = 0; }}")
     c += ["}", "",
           f"void {prefix}_step({state_t} *s, const double *meas, const double *ref, const double *radii, double *u)",
           "{"]
     for v in prog.of(Storage.TEMP):
+        if v.size is not None:
+            raise ValueError(f"temporary {v.name} is an array: declare it Storage.WORK (the state struct)")
         zero = "0" if v.type is not Type.REAL else "0.0"
         c.append(f"    {_ctype(v.type)} {v.name} = {zero};  /* {v.comment} */")
     used = _used_inputs(prog)
@@ -161,6 +176,14 @@ def c_sources(prog: StepProgram, prefix: str, version: str) -> dict[str, str]:
     c += P.stmts(prog.body, 1)
     c += ["}", ""]
     return {f"{prefix}.h": "\n".join(h), f"{prefix}.c": "\n".join(c)}
+
+
+def _init_literal(t: Type, value) -> str:
+    if t is Type.BOOL:
+        return "1" if value else "0"
+    if t is Type.INT:
+        return str(int(value))
+    return _literal(float(value))
 
 
 def _used_inputs(prog: StepProgram) -> set[str]:
@@ -187,6 +210,10 @@ def _used_inputs(prog: StepProgram) -> set[str]:
                     walk_e(cond)
                     walk(block)
                 walk(s.orelse)
+            elif isinstance(s, For):
+                walk_e(s.start)
+                walk_e(s.stop)
+                walk(s.body)
 
     walk(prog.body)
     return used

@@ -1,11 +1,14 @@
 """The intermediate form of one controller step, from which every back-end writes its code.
 
-A :class:`StepProgram` is straight-line code over scalar variables and one-dimensional arrays:
-assignments and ``if``/``elif``/``else`` over arithmetic (``+ - * /``, negation, ``exp``),
-comparisons and logic.  The builders (:mod:`tensionctl.export.build`) unroll every loop of
-the controller's step over its zones, blocks and signals when the program is made, so the
-back-ends (:mod:`tensionctl.export.c`, :mod:`tensionctl.export.st`) only print it: the C and
-the Structured Text of one controller are the same tree and cannot drift apart.
+A :class:`StepProgram` is code over scalar variables and one-dimensional arrays: assignments
+and ``if``/``elif``/``else`` over arithmetic (``+ - * /``, negation, ``exp``, ``sqrt``, ``abs``),
+comparisons and logic, and counted loops (:class:`For`, left early with :class:`Exit`) whose
+bounds the loop's body cannot change.  The PI, LQR and state-space builders
+(:mod:`tensionctl.export.build`) unroll every loop of the controller's step over its zones,
+blocks and signals when the program is made (straight-line code); the MPC's
+(:mod:`tensionctl.export.mpc`) runs its QP solver in loops indexing arrays with integer
+variables.  The back-ends (:mod:`tensionctl.export.c`, :mod:`tensionctl.export.st`) only
+print the tree: the C and the Structured Text of one controller cannot drift apart.
 
 An expression tree keeps the order of evaluation of the numpy step it mirrors (``a * b * c``
 is ``(a * b) * c``); the back-ends print it with only the parentheses that order needs.
@@ -19,8 +22,8 @@ from dataclasses import dataclass, field
 from typing import Union
 
 __all__ = ["Type", "Storage", "Var", "Expr", "Num", "Int", "Bool", "Ref", "Bin", "Neg", "Call", "Cmp", "Logic",
-           "Not", "Stmt", "Assign", "If", "Comment", "Signal", "StepProgram", "num", "lt", "le", "gt", "ge",
-           "and_", "or_", "not_", "exp", "precedence"]
+           "Not", "Stmt", "Assign", "If", "For", "Exit", "Comment", "Signal", "StepProgram", "num", "lt", "le", "gt",
+           "ge", "eq", "ne", "and_", "or_", "not_", "exp", "sqrt", "abs_", "precedence", "FUNCTIONS", "assigned"]
 
 
 class Type(enum.Enum):
@@ -37,7 +40,10 @@ class Storage(enum.Enum):
     ``INPUT`` and ``OUTPUT`` are the step's signal arrays (``meas``, ``ref``, ``radii`` in;
     ``u`` and the ``saturated`` flags out), ``STATE`` the controller's memory between steps
     (the C state struct, the function block's ``VAR``), ``TEMP`` values of one step, ``CONST``
-    gains, tables and limits.
+    gains, tables and limits, ``WORK`` arrays of one step too large for the stack (the C state
+    struct, the function block's ``VAR``), which the step writes before it reads them and which
+    neither ``init`` nor ``reset`` touches.  An ``OUTPUT`` other than the arrays ``u`` and
+    ``saturated`` is a scalar the step reports (the C state struct, the block's ``VAR_OUTPUT``).
     """
 
     INPUT = "input"
@@ -45,6 +51,7 @@ class Storage(enum.Enum):
     STATE = "state"
     TEMP = "temp"
     CONST = "const"
+    WORK = "work"
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,17 +184,25 @@ class Neg(Expr):
     operand: Expr
 
 
+FUNCTIONS = {"exp": ("exp", "EXP"), "sqrt": ("sqrt", "SQRT"), "abs": ("fabs", "ABS")}
+"""The mathematical functions of :class:`Call`: name -> (``<math.h>``'s, IEC 61131-3's)."""
+
+
 @dataclass(frozen=True, eq=False)
 class Call(Expr):
-    """A call of a mathematical function: only ``exp`` (``<math.h>``'s, IEC's ``EXP``)."""
+    """A call of a mathematical function of one real argument (:data:`FUNCTIONS`)."""
 
     fn: str
     args: tuple[Expr, ...]
 
+    def __post_init__(self) -> None:
+        if self.fn not in FUNCTIONS:
+            raise ValueError(f"unknown function {self.fn!r} (known: {', '.join(FUNCTIONS)})")
+
 
 @dataclass(frozen=True, eq=False)
 class Cmp(Expr):
-    """``left op right`` with ``op`` one of ``< <= > >=`` (boolean)."""
+    """``left op right`` with ``op`` one of ``< <= > >= == !=`` (boolean; IEC's ``=`` and ``<>``)."""
 
     op: str
     left: Expr
@@ -272,6 +287,14 @@ def ge(a: Expr | float, b: Expr | float) -> Cmp:
     return Cmp(">=", num(a), num(b))
 
 
+def eq(a: Expr | float, b: Expr | float) -> Cmp:
+    return Cmp("==", num(a), num(b))
+
+
+def ne(a: Expr | float, b: Expr | float) -> Cmp:
+    return Cmp("!=", num(a), num(b))
+
+
 def and_(*terms: Expr) -> Expr:
     """``terms[0] and terms[1] and ...`` (left to right)."""
     out = terms[0]
@@ -296,6 +319,14 @@ def exp(a: Expr) -> Call:
     return Call("exp", (a,))
 
 
+def sqrt(a: Expr) -> Call:
+    return Call("sqrt", (a,))
+
+
+def abs_(a: Expr) -> Call:
+    return Call("abs", (a,))
+
+
 def precedence(e: Expr) -> int:
     """Binding strength of an expression's top node (higher binds tighter)."""
     if isinstance(e, Bin):
@@ -311,7 +342,7 @@ def precedence(e: Expr) -> int:
     return 40
 
 
-Stmt = Union["Assign", "If", "Comment"]
+Stmt = Union["Assign", "If", "For", "Exit", "Comment"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -328,6 +359,67 @@ class If:
 
     branches: tuple[tuple[Expr, tuple], ...]
     orelse: tuple = ()
+
+
+def _refs(e: Expr, out: set) -> set:
+    """The variables an expression reads (added to ``out``)."""
+    if isinstance(e, Ref):
+        out.add(e.var)
+        if e.index is not None:
+            _refs(e.index, out)
+    for attr in ("left", "right", "operand"):
+        if hasattr(e, attr):
+            _refs(getattr(e, attr), out)
+    if isinstance(e, Call):
+        for a in e.args:
+            _refs(a, out)
+    return out
+
+
+def assigned(body) -> set:
+    """The variables the statements ``body`` assign (arrays by their variable), nested blocks included."""
+    out: set = set()
+    for s in body:
+        if isinstance(s, Assign):
+            out.add(s.target.var)
+        elif isinstance(s, If):
+            for _, block in s.branches:
+                out |= assigned(block)
+            out |= assigned(s.orelse)
+        elif isinstance(s, For):
+            out.add(s.var.var)
+            out |= assigned(s.body)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class For:
+    """``for var in range(start, stop): body`` (``var`` an integer scalar; no iteration when
+    ``stop <= start``).
+
+    The bounds are evaluated once, before the first iteration (IEC 61131-3's ``FOR``), so the
+    body must not assign the loop variable or any variable the bounds read (C's ``for`` would
+    read them again): refused with :class:`ValueError`.
+    """
+
+    var: Ref
+    start: Expr
+    stop: Expr
+    body: tuple
+
+    def __post_init__(self) -> None:
+        if self.var.index is not None or self.var.var.type is not Type.INT:
+            raise ValueError(f"loop variable {self.var.var.name} must be an integer scalar")
+        bound_vars = _refs(self.start, set()) | _refs(self.stop, set()) | {self.var.var}
+        changed = assigned(self.body) & bound_vars
+        if changed:
+            raise ValueError(f"loop over {self.var.var.name}: the body assigns {', '.join(sorted(v.name for v in changed))},"
+                             " which the loop's bounds or counter read")
+
+
+@dataclass(frozen=True, eq=False)
+class Exit:
+    """Leave the innermost :class:`For` (C's ``break``, IEC's ``EXIT``)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -3,16 +3,17 @@
 The block's ``VAR_INPUT`` holds the arrays ``meas``, ``refs`` (the C code's ``ref``; ``REF``
 is an operator in IEC 61131-3, 3rd edition) and ``radii`` and a ``reset`` flag; its
 ``VAR_OUTPUT`` the inputs ``u`` and the ``saturated`` flags; its ``VAR`` the memory (with the
-initial values that ``reset`` restores), ``VAR_TEMP`` the values of one step and
-``VAR CONSTANT`` the gains.  Arrays are indexed from 0, as in the C code.  The arithmetic is
+initial values that ``reset`` restores) and the work arrays (``reset`` leaves them: the step
+writes them before it reads them), ``VAR_TEMP`` the values of one step and ``VAR CONSTANT`` the
+gains.  Scalars the step reports (an MPC's QP status and iterations) are outputs too.  Arrays are indexed from 0, as in the C code.  The arithmetic is
 ``LREAL`` (64-bit, the same as the C code's ``double``) or ``REAL`` (32-bit; the gains are
 then rounded to single precision).
 """
 
 from __future__ import annotations
 
-from .ir import (Assign, Bin, Bool, Call, Cmp, Comment, Expr, If, Int, Logic, Neg, Not, Num, Ref, StepProgram,
-                 Storage, Type, Var, precedence)
+from .ir import (FUNCTIONS, Assign, Bin, Bool, Call, Cmp, Comment, Exit, Expr, For, If, Int, Logic, Neg, Not, Num,
+                 Ref, StepProgram, Storage, Type, Var, precedence)
 from .text import header_lines, real_literal
 
 __all__ = ["st_source", "REAL_TYPES", "ST_NAMES"]
@@ -58,9 +59,10 @@ class _Printer:
         if isinstance(e, Neg):
             return f"-{self.expr(e.operand, 30)}"
         if isinstance(e, Call):
-            return f"{e.fn.upper()}({', '.join(self.expr(a) for a in e.args)})"
+            return f"{FUNCTIONS[e.fn][1]}({', '.join(self.expr(a) for a in e.args)})"
         if isinstance(e, Cmp):
-            return f"{self.expr(e.left, 6)} {e.op} {self.expr(e.right, 6)}"
+            op = {"==": "=", "!=": "<>"}.get(e.op, e.op)
+            return f"{self.expr(e.left, 6)} {op} {self.expr(e.right, 6)}"
         if isinstance(e, Logic):
             return f"{self._operand(e.left)} {e.op.upper()} {self._operand(e.right)}"
         if isinstance(e, Not):
@@ -88,16 +90,32 @@ class _Printer:
                     out.append(f"{pad}ELSE")
                     out += self.stmts(s.orelse, indent + 1)
                 out.append(f"{pad}END_IF;")
+            elif isinstance(s, For):
+                last = Int(s.stop.value - 1) if isinstance(s.stop, Int) else s.stop - Int(1)
+                out.append(f"{pad}FOR {self.expr(s.var)} := {self.expr(s.start)} TO {self.expr(last)} DO")
+                out += self.stmts(s.body, indent + 1)
+                out.append(f"{pad}END_FOR;")
+            elif isinstance(s, Exit):
+                out.append(f"{pad}EXIT;")
             else:
                 raise TypeError(f"unknown statement {s!r}")
         return out
 
     def init(self, v: Var) -> str:
-        if v.type is Type.BOOL:
-            return "TRUE" if v.value else "FALSE"
-        if v.type is Type.INT:
-            return str(int(v.value))
-        return _literal(float(v.value))
+        if v.size is not None:
+            return "[" + ", ".join(self.literal(v.type, x) for x in v.value) + "]"
+        return self.literal(v.type, v.value)
+
+    @staticmethod
+    def literal(t: Type, value) -> str:
+        if t is Type.BOOL:
+            return "TRUE" if value else "FALSE"
+        if t is Type.INT:
+            return str(int(value))
+        return _literal(float(value))
+
+    def decl_type(self, v: Var) -> str:
+        return self.type(v.type) if v.size is None else f"ARRAY[0..{v.size - 1}] OF {self.type(v.type)}"
 
 
 def _signal_comment(prog: StepProgram, arr: str) -> str:
@@ -138,22 +156,35 @@ def st_source(prog: StepProgram, name: str, version: str, real: str = "LREAL") -
     out.append("    reset : BOOL;  (* TRUE: clear the memory before this step *)")
     out += ["END_VAR", "VAR_OUTPUT"]
     for v in prog.of(Storage.OUTPUT):
-        what = _signal_comment(prog, "u") if v.name == "u" else "TRUE where u was clipped at its limit in this step"
-        out.append(f"    {v.name} : ARRAY[0..{v.size - 1}] OF {P.type(v.type)};  (* {what} *)")
+        what = {"u": _signal_comment(prog, "u"),
+                "saturated": "TRUE where u was clipped at its limit in this step"}.get(v.name, v.comment)
+        out.append(f"    {v.name} : {P.decl_type(v)};  (* {what} *)")
     out += ["END_VAR", "VAR"]
     for v in prog.of(Storage.STATE):
-        out.append(f"    {v.name} : {P.type(v.type)} := {P.init(v)};  (* {v.comment} *)")
+        out.append(f"    {v.name} : {P.decl_type(v)} := {P.init(v)};  (* {v.comment} *)")
+    for v in prog.of(Storage.WORK):
+        out.append(f"    {v.name} : {P.decl_type(v)};  (* {v.comment} *)")
     out += ["END_VAR", "VAR_TEMP"]
     for v in prog.of(Storage.TEMP):
+        if v.size is not None:
+            raise ValueError(f"temporary {v.name} is an array: declare it Storage.WORK (the block's VAR)")
         out.append(f"    {v.name} : {P.type(v.type)};  (* {v.comment} *)")
     out += ["END_VAR", "VAR CONSTANT"]
     for v in prog.of(Storage.CONST):
-        vals = ", ".join(_literal(x) for x in v.value)
+        vals = ", ".join(P.literal(v.type, x) for x in v.value)
         out.append(f"    (* {v.comment} *)")
-        out.append(f"    {v.name} : ARRAY[0..{v.size - 1}] OF {real} := [{vals}];")
+        out.append(f"    {v.name} : {P.decl_type(v)} := [{vals}];")
     out.append("END_VAR")
-    reset = [Assign(Ref(v), Bool(v.value) if v.type is Type.BOOL else Num(float(v.value)))
-             for v in prog.of(Storage.STATE)]
+
+    def initial(t: Type, x) -> Expr:
+        return Bool(bool(x)) if t is Type.BOOL else Int(int(x)) if t is Type.INT else Num(float(x))
+
+    reset = []
+    for v in prog.of(Storage.STATE):
+        if v.size is None:
+            reset.append(Assign(Ref(v), initial(v.type, v.value)))
+        else:
+            reset += [Assign(v[k], initial(v.type, x)) for k, x in enumerate(v.value)]
     body = [If(((Ref(Var("reset", Storage.INPUT, Type.BOOL)), tuple(reset)),))] + list(prog.body)
     out += P.stmts(body, 0)
     out += ["END_FUNCTION_BLOCK", ""]

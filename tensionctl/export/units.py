@@ -47,6 +47,7 @@ from .. import equations as eq
 from .._version import __version__
 from ..design.base import Controller
 from ..design.gains import fingerprint
+from ..design.mpc import MPCController
 from ..design.pi import PIController
 from ..design.statespace import StateSpaceController
 from ..line import Roller
@@ -294,7 +295,7 @@ def drive_parameters(ctrl: Controller, files: list[str]) -> dict[str, Any]:
     Parameters
     ----------
     ctrl : Controller
-        A PI, LQR or state-space controller.
+        A PI, LQR, state-space or MPC controller.
     files : list of str
         The generated code files this list belongs to.
 
@@ -322,6 +323,14 @@ def drive_parameters(ctrl: Controller, files: list[str]) -> dict[str, Any]:
         by_input = {motor_input(name): b["input_base"] for name, b in bases.items()}
         doc["torque_limits_pu"] = {n: float(x) / by_input[n] for n, x in zip(ctrl.input_names, ctrl.limits)
                                    if n in by_input}
+    if isinstance(ctrl, MPCController):  # no feed-forward: its inputs are deviations from the steady ones
+        st = ctrl.settings
+        doc["mpc"] = {"note": "the condensed QP's matrices are in the generated code; the model is held at the "
+                              "design radii",
+                      "horizon": st.horizon, "design_radii_m": [float(r) for r in ctrl._built_radii],
+                      "relinearise": st.relinearise, "disturbance_gain": st.disturbance_gain,
+                      "steady_inputs": {n: float(u) for n, u in zip(ctrl.input_names, ctrl.u0)}}
+        return doc
     if isinstance(ctrl, PIController):
         doc["pi_loops"] = _pi_loops(ctrl)
     elif isinstance(ctrl, StateSpaceController):

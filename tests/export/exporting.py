@@ -138,7 +138,9 @@ class CStep:
         if proc.returncode != 0:
             raise AssertionError(f"{' '.join(cmd)} failed:\n{proc.stderr}")
         self.lib = ctypes.CDLL(str(lib))
-        self.state = ctypes.create_string_buffer(1 << 16)  # larger than any state struct here
+        self.header = (folder / f"{prefix}.h").read_text()
+        self._struct = _state_struct(self.header)
+        self.state = ctypes.create_string_buffer(max(1 << 16, ctypes.sizeof(self._struct)))
         dp = ctypes.POINTER(ctypes.c_double)
         self._init = getattr(self.lib, f"{prefix}_init")
         self._init.argtypes = [ctypes.c_void_p]
@@ -147,22 +149,15 @@ class CStep:
         self.n_u = n_u
         self.n_meas, self.n_ref = n_meas, n_ref
         self._init(self.state)
-        self.header = (folder / f"{prefix}.h").read_text()
+
+    def field(self, name: str):
+        """A member of the state struct (a number, or a list for an array)."""
+        value = getattr(self._struct.from_buffer(self.state), name)
+        return list(value) if isinstance(value, ctypes.Array) else value
 
     def saturated(self) -> np.ndarray:
         """The state struct's ``saturated`` flags (its last member)."""
-        m = re.search(r"typedef struct \{(.*?)\}", self.header, re.S)
-        fields = [ln.split("/*")[0].strip().rstrip(";") for ln in m.group(1).splitlines() if ln.strip()]
-        fields = [f for f in fields if f]
-
-        class S(ctypes.Structure):
-            _fields_ = [(f.split()[1].split("[")[0],
-                         (ctypes.c_int * self.n_u) if "[" in f else (ctypes.c_double if f.startswith("double")
-                                                                      else ctypes.c_int))
-                        for f in fields]
-
-        s = S.from_buffer(self.state)
-        return np.array(list(s.saturated), bool)
+        return np.array(self.field("saturated"), bool)
 
     def __call__(self, meas: np.ndarray, ref: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = np.ascontiguousarray(meas, float)
@@ -176,6 +171,25 @@ class CStep:
         return u, self.saturated()
 
 
+_CTYPES = {"double": ctypes.c_double, "long": ctypes.c_long, "int": ctypes.c_int}
+
+
+def _state_struct(header: str) -> type:
+    """The header's state struct as a ctypes Structure (members ``type name;`` or ``type name[size];``)."""
+    m = re.search(r"typedef struct \{(.*?)\}", header, re.S)
+    fields = []
+    for ln in m.group(1).splitlines():
+        decl = ln.split("/*")[0].strip().rstrip(";")
+        if not decl:
+            continue
+        f = re.fullmatch(r"(double|long|int) (\w+)(?:\[(\d+)\])?", decl)
+        if f is None:
+            raise AssertionError(f"state struct member not understood: {decl!r}")
+        t = _CTYPES[f.group(1)]
+        fields.append((f.group(2), t * int(f.group(3)) if f.group(3) else t))
+    return type("State", (ctypes.Structure,), {"_fields_": fields})
+
+
 # ------------------------------------------------------------------ Structured Text back to Python
 _DECL = re.compile(r"^\s*(\w+)\s*:\s*(ARRAY\[0\.\.(\d+)\]\s+OF\s+)?(\w+)\s*(?::=\s*(.+?))?;")
 
@@ -183,11 +197,12 @@ _DECL = re.compile(r"^\s*(\w+)\s*:\s*(ARRAY\[0\.\.(\d+)\]\s+OF\s+)?(\w+)\s*(?::=
 class STStep:
     """The generated function block run in Python: its declarations become variables (the
     ``VAR`` block persists between calls, as a function block instance's memory does) and its
-    statements are translated line by line (``:=`` to ``=``, ``IF/ELSIF/ELSE/END_IF`` to
-    Python blocks, ``AND OR NOT``, ``EXP``, ``TRUE/FALSE``); anything else fails the test."""
+    statements are translated line by line (``:=`` to ``=``, ``IF/ELSIF/ELSE/END_IF`` and
+    ``FOR i := a TO b DO/END_FOR`` to Python blocks, ``EXIT`` to ``break``, ``AND OR NOT``,
+    ``= <>``, ``EXP SQRT ABS``, ``TRUE/FALSE``); anything else fails the test."""
 
     def __init__(self, text: str) -> None:
-        self.ns: dict = {"EXP": math.exp}
+        self.ns: dict = {"EXP": math.exp, "SQRT": math.sqrt, "ABS": abs}
         self.io: dict[str, str] = {}
         lines = text.splitlines()
         start = next(i for i, ln in enumerate(lines) if ln.startswith("FUNCTION_BLOCK"))
@@ -239,7 +254,9 @@ def _expr(text: str) -> str:
     out = re.sub(r"\bNOT\b", "not", out)
     out = re.sub(r"\bTRUE\b", "True", out)
     out = re.sub(r"\bFALSE\b", "False", out)
-    if re.search(r"(?<![<>:])=|<>|\*\*|\bMOD\b|\bXOR\b", out):
+    out = out.replace("<>", "!=")
+    out = re.sub(r"(?<![<>:!=])=(?!=)", "==", out)
+    if re.search(r"\*\*|\bMOD\b|\bXOR\b|\bDIV\b", out):
         raise AssertionError(f"operator the translation does not know in {text!r}")
     return out
 
@@ -260,10 +277,18 @@ def _translate(lines: list[str]) -> str:
         elif ln == "END_IF;":
             py.append("    " * depth + "pass")
             depth -= 1
-        elif m := re.fullmatch(r"([\w\[\]]+) := (.+);", ln):
+        elif m := re.fullmatch(r"FOR (\w+) := (.+) TO (.+) DO", ln):  # the bounds are evaluated once, as in IEC
+            py.append("    " * depth + f"for {m.group(1)} in range({_expr(m.group(2))}, ({_expr(m.group(3))}) + 1):")
+            depth += 1
+        elif ln == "END_FOR;":
+            py.append("    " * depth + "pass")
+            depth -= 1
+        elif ln == "EXIT;":
+            py.append("    " * depth + "break")
+        elif m := re.fullmatch(r"(\w+|\w+\[[\w\[\]() +*-]+\]) := (.+);", ln):
             py.append("    " * depth + f"{m.group(1)} = {_expr(m.group(2))}")
         else:
             raise AssertionError(f"statement not understood: {ln!r}")
     if depth != 0:
-        raise AssertionError("unbalanced IF/END_IF")
+        raise AssertionError("unbalanced IF/END_IF or FOR/END_FOR")
     return "\n".join(py) + "\n"

@@ -48,24 +48,53 @@ def test_export_from_a_gain_file_writes_the_same_code(name, tmp_path):
             assert (b / f.name).read_text() == f.read_text(), f.name
 
 
-def test_mpc_is_refused_cleanly(tmp_path):
+def test_mpc_exports_from_the_cli(tmp_path):
+    """An MPC exports as C and ST; the code says what the step solves and its cap."""
+    for fmt, names in (("c", ["tc_mpc.h", "tc_mpc.c", "tc_mpc_params.yaml"]), ("st", ["tc_mpc.st", "tc_mpc_params.yaml"])):
+        out = tmp_path / fmt
+        res = _run("export", OPP, "--controller", "mpc", "--format", fmt, "--qp-iterations", "50", "-o", str(out))
+        assert res.exit_code == 0, stderr_of(res)
+        assert sorted(p.name for p in out.iterdir()) == sorted(names)
+        code = (out / names[0]).read_text()
+        assert "dual active-set method" in code and "at most 50 active-set changes per step" in code
+        params = yaml.safe_load((out / "tc_mpc_params.yaml").read_text())
+        assert params["method"] == "mpc" and params["mpc"]["horizon"] == 20
+
+
+def test_mpc_from_a_gain_file_is_refused(tmp_path):
+    """A gain file holds an MPC's settings, not its QP's matrices: refused, exit status 2."""
+    gains = tmp_path / "gains.yaml"
+    assert _run("design", OPP, "--controller", "mpc", "-o", str(gains)).exit_code == 0
     out = tmp_path / "mpc"
-    res = _run("export", OPP, "--controller", "mpc", "--format", "c", "-o", str(out))
+    res = _run("export", OPP, "--controller", "mpc", "--format", "c", "--gains", str(gains), "-o", str(out))
     assert res.exit_code == 2
     err = stderr_of(res)
-    assert err.startswith(f"error: {OPP}: controllers[3].method: controller 'mpc': an MPC cannot be exported")
-    assert "quadratic program online" in err and "PI, LQR and state-space controllers export" in err
-    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
-    assert not out.exists()
+    assert "Invalid value for --gains: an MPC cannot be exported from a gain file" in err
+    assert "Traceback" not in err and not out.exists()
 
 
-def test_mpc_refused_by_the_api(tmp_path):
+@pytest.mark.parametrize("args,message", [
+    (["--controller", "pi", "--qp-iterations", "10"], "applies to an MPC only (controller 'pi' is pi)"),
+    (["--controller", "mpc", "--qp-iterations", "0"], "0 is not in the range"),
+])
+def test_qp_iterations_misuse_is_refused(args, message, tmp_path):
+    res = _run("export", OPP, "--format", "c", "-o", str(tmp_path / "o"), *args)
+    assert res.exit_code == 2 and message in stderr_of(res), stderr_of(res)
+    assert not (tmp_path / "o").exists()
+
+
+def test_mpc_with_osqp_refused_by_the_api(tmp_path):
+    """The exported step solves the condensed QP of solver: daqp; an OSQP design is refused."""
     design = load_design(OPP)
-    mpc = design_controller(design.controller("mpc"), design.line)
-    with pytest.raises(ExportError, match="QP solver on the drive") as info:
+    settings = design.controller("mpc").model_copy(update={"solver": "osqp"})
+    mpc = design_controller(settings, design.line)
+    with pytest.raises(ExportError, match="set solver: daqp") as info:
         export_controller(mpc, "st", tmp_path / "x")
-    assert isinstance(info.value, DesignError) and info.value.field == "method"
+    assert isinstance(info.value, DesignError) and info.value.field == "solver"
     assert not (tmp_path / "x").exists()
+    pi = design_controller(design.controller("pi"), design.line)
+    with pytest.raises(ValueError, match="applies to an MPC only"):
+        export_controller(pi, "c", tmp_path / "y", qp_iterations=5)
 
 
 def test_continuous_design_refused_before_designing(tmp_path):
