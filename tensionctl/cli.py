@@ -499,22 +499,38 @@ EXIT_SHORT = 1
 @click.option("--max-evaluations", type=click.IntRange(min=1, max=100_000), default=DEFAULT_EVALUATIONS,
               show_default=True, help="Largest number of candidate controllers evaluated.")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
+@click.option("--sweep", "sweep_dir", type=click.Path(file_okay=False), default=None,
+              help="A Monte Carlo sweep's folder of FILE (tensionctl sweep -o DIR): its worst points are held as "
+                   "envelope points too.")
+@click.option("--worst", type=click.IntRange(min=1, max=1000), default=5, show_default=True,
+              help="How many of the sweep's worst points (with --sweep).")
 @_quiet_option
 @_bad_input
-def tune(file: str, name: str, output: str | None, max_evaluations: int, fmt: str) -> None:
+def tune(file: str, name: str, output: str | None, max_evaluations: int, fmt: str, sweep_dir: str | None,
+         worst: int) -> None:
     """Tune a controller of FILE to the file's requirements over its envelope and plant forms.
 
     Hard goals: stability, gain, phase, disk and delay margins, closed-loop tension bandwidth and
     the nonlinear setpoint step, at every envelope point and plant form; soft goal: the smallest
     closed-loop tension bandwidth.  Prints the recipe's and the tuned worst goal, which goal
     binds and where, and the controller entry that reproduces the tuned design (paste it into
-    FILE).  Exit 0 when every hard goal is met, 1 when not (the best gains are still written).
+    FILE).  With --sweep DIR the sweep's worst points (by status, then those missing a requirement,
+    then IAE) are envelope points too.  Exit 0 when every hard goal is met, 1 when not (the best
+    gains are still written).
     """
     import yaml
 
     spec = load_design(file)
     _chosen(spec, (name,), file)
-    res = tune_design_controller(spec, name, max_evaluations=max_evaluations, progress=_progress.active())
+    extra = []
+    if sweep_dir is not None:
+        from .studies.montecarlo import load_sweep_design
+        from .studies.montecarlo_folder import read_sweep_folder, worst_envelope_points
+
+        sd = load_sweep_design(file)
+        extra = worst_envelope_points(read_sweep_folder(sweep_dir, sd), sd, worst)
+    res = tune_design_controller(spec, name, max_evaluations=max_evaluations, progress=_progress.active(),
+                                 extra_points=extra)
     entry = res.settings.model_dump(mode="json", exclude_defaults=True)
     entry = {"name": res.settings.name, "method": res.settings.method.value, **entry}
     if output:
@@ -525,6 +541,9 @@ def tune(file: str, name: str, output: str | None, max_evaluations: int, fmt: st
         click.echo(f"{spec.line.name} / {name}: {'every hard goal met' if res.met else 'NOT every hard goal met'} "
                    f"over {res.points} envelope point(s) x {res.forms} plant form(s), {res.evaluations} evaluations, "
                    f"{res.wall_time:.1f} s")
+        if extra:
+            click.echo(f"  {len(extra)} of the envelope points are the sweep's worst ({sweep_dir}): "
+                       + "; ".join(p.label for p in extra))
         click.echo(f"  recipe: worst goal {res.recipe.value:+.3f}, {res.recipe.what}: {res.recipe.detail}")
         click.echo(f"  tuned:  worst goal {res.worst.value:+.3f}, {res.worst.what}: {res.worst.detail}")
         if res.soft == res.soft:
@@ -745,12 +764,16 @@ def show(file: str, fmt: str) -> None:
 @click.option("-o", "--output", type=OutputDir(), required=True,
               help="Folder to write the report into (index.md and its files; created if missing).")
 @click.option("--quick", is_flag=True, help="Shorter runs and a 3-point sweep.")
+@click.option("--sweep", "sweep_dir", type=click.Path(file_okay=False), default=None,
+              help="A Monte Carlo sweep's folder of FILE (tensionctl sweep -o DIR) to report on too: yield, worst "
+                   "points, the parameters that matter, its figures.")
 @_quiet_option
 @_bad_input
-def report(file: str, output: str, quick: bool) -> None:
+def report(file: str, output: str, quick: bool, sweep_dir: str | None) -> None:
     """The main job: parameters, linear model, gains, margins, Bode and step comparisons,
-    nonlinear verification and the strain sweep of FILE, tied together by OUTPUT/index.md."""
-    index = make_report(file, output, quick=quick, progress=_progress.active())
+    nonlinear verification and the strain sweep of FILE, tied together by OUTPUT/index.md;
+    with --sweep DIR a section on that Monte Carlo sweep of FILE."""
+    index = make_report(file, output, quick=quick, progress=_progress.active(), sweep=sweep_dir)
     click.echo(f"wrote {index}")
 
 

@@ -22,7 +22,7 @@ from .. import progress as _progress
 from ..verify.requirements import Requirements
 from ._table import write_csv, write_parquet
 
-__all__ = ["judge", "spearman_table", "write_summary", "wilson_interval", "WORST"]
+__all__ = ["judge", "spearman_table", "worst_order", "write_summary", "wilson_interval", "WORST"]
 
 WORST = 5
 """Worst points listed in the summary."""
@@ -100,6 +100,15 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def worst_order(table: dict[str, np.ndarray], metric: str) -> list[int]:
+    """The rows of a sweep's table (with its ``meets_requirements`` column), worst first: by
+    status (invalid, diverged, slack, ok), then those that miss a requirement, then the largest
+    ``metric`` (nan counted as the largest)."""
+    status, meets = table["status"], table["meets_requirements"]
+    return sorted(range(len(meets)), key=lambda i: (-{"invalid": 3, "diverged": 2, "slack": 1}.get(str(status[i]), 0),
+                                                    bool(meets[i]), -np.nan_to_num(float(table[metric][i]), nan=np.inf)))
+
+
 def write_summary(result, setup, manifest: dict[str, Any], req: Requirements, progress: bool = False) -> dict[str, Any]:
     """Write ``samples.parquet``, ``samples.csv``, ``summary.json``, ``summary.md`` and the
     figures into the sweep's folder; returns the summary."""
@@ -123,8 +132,7 @@ def write_summary(result, setup, manifest: dict[str, Any], req: Requirements, pr
         metrics += ["margins.gain_margin_db", "margins.phase_margin_deg", "margins.disk_margin"]
     rho = spearman_table(table, params, metrics) if params else {}
     first = metrics[0]
-    order = sorted(range(n), key=lambda i: (-{"invalid": 3, "diverged": 2, "slack": 1}.get(str(table["status"][i]), 0),
-                                            bool(meets[i]), -np.nan_to_num(float(table[first][i]), nan=np.inf)))
+    order = worst_order(table, first)
     worst = [{"sample": int(table["sample"][i]), "status": str(table["status"][i]), first: float(table[first][i]),
               "failure": why[i], "parameters": {p: float(table[p][i]) for p in params}} for i in order[:WORST]]
     ranked = sorted(params, key=lambda p: -abs(np.nan_to_num(rho.get(first, {}).get(p, math.nan))))

@@ -173,13 +173,22 @@ def _form_section(design, built, out: Path, *, duration: float) -> list[str]:
 
 
 def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
-                progress: bool | Callable[[str, int, int], None] | None = None) -> Path:
+                progress: bool | Callable[[str, int, int], None] | None = None,
+                sweep: str | Path | None = None) -> Path:
     """Write the report of the design file ``path`` into the folder ``out``; returns index.md.
 
     ``quick`` shortens the runs and the sweep (for tests).  ``progress(stage, done, total)`` is
     called as the sweep advances; ``True``: bars and a line per stage on standard error instead
-    (:mod:`tensionctl.progress`).
+    (:mod:`tensionctl.progress`).  ``sweep``: a Monte Carlo sweep's folder of this file
+    (``tensionctl sweep -o DIR``), reported in a section of its own
+    (:func:`~.montecarlo_folder.sweep_section`).
     """
+    mc = None
+    if sweep is not None:  # a folder that is not this file's sweep is an input error: before any work
+        from .montecarlo import load_sweep_design
+        from .montecarlo_folder import read_sweep_folder
+
+        mc = read_sweep_folder(sweep, load_sweep_design(path))
     design = load_design(path)
     if not design.controllers:
         raise LineFileError(str(path), "controllers", "the design file has no controllers to report on")
@@ -303,6 +312,10 @@ def make_report(path: str | Path, out: str | Path, *, quick: bool = False,
                        p.phase_margin_deg, p.disk_margin,
                        _overshoot({"overshoot_pct": p.overshoot_pct, "step_peak_pct": p.step_peak_pct}),
                        _settle(p.settling_time), p.iae] for p in pts]), ""]
+    if mc is not None:
+        from .montecarlo_folder import sweep_section
+
+        md += sweep_section(mc, out)
     md += ["## What the metrics mean", ""] + [f"- {text}" for text in DEFINITIONS.values()] + [""]
     index = out / "index.md"
     index.write_text("\n".join(md) + "\n")
@@ -340,8 +353,10 @@ def _write_page(out: Path, path, design, controllers, rows, runs, curves, gang, 
         Figure("step", "Setpoint step", "+5 % on every tension setpoint; nonlinear plant (solid) against the linear model "
                "(dashed), their difference, and the inputs with their limits.", plot=step_plotly(traces, window)),
     ]
+    from .montecarlo_folder import SWEEP_FIGURES
+
     for name, title in (("envelope", "Margins over the operating envelope"), ("kappa", "κ̄ against κ̄*"),
-                        ("sweep", "Strain sweep")):
+                        ("sweep", "Strain sweep"), *((f"montecarlo-{n}", t) for n, t in SWEEP_FIGURES)):
         if (out / f"{name}.png").exists():
             figures.append(Figure(name, title, f"Static figure ({name}.png); see index.md for its table.", png=f"{name}.png"))
     note = ("Worst margins over every plant form (law and span model) and the envelope's points; the step columns are "

@@ -396,12 +396,15 @@ def _roller_of(ctrl: Controller, knob: str) -> str:
 
 
 def tune_design_controller(design: Design, name: str, *, max_evaluations: int = DEFAULT_EVALUATIONS,
-                           progress: bool | Callable[[int, float], None] | None = None) -> TuneResult:
+                           progress: bool | Callable[[int, float], None] | None = None,
+                           extra_points: list[EnvelopePoint] = ()) -> TuneResult:
     """:func:`tune_controller` for the controller ``name`` of ``design``, on the file's
-    requirements (with that controller's overrides), envelope and plant forms."""
+    requirements (with that controller's overrides), envelope and plant forms; ``extra_points``
+    are held too, after the envelope's (a Monte Carlo sweep's worst points:
+    :func:`~.montecarlo_folder.worst_envelope_points`)."""
     settings = design.controller(name)
     req = requirements_from(design).for_controller(name)
-    points = envelope_points(design.line, envelope_from(design.envelope))
+    points = envelope_points(design.line, envelope_from(design.envelope)) + list(extra_points)
     return tune_controller(settings, design.line, req, points, req.forms(design.line),
                            max_evaluations=max_evaluations, progress=progress)
 
