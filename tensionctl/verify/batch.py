@@ -121,6 +121,11 @@ def batch_unsupported(line: Line, controller: Controller) -> str | None:
         method = type(controller).__name__
     if method != "pi":
         return f"controller {controller.name!r} is {method}: the batched kernel runs the cascaded PI only"
+    from .batch_setup import unmodelled
+
+    field = unmodelled(line)
+    if field:
+        return f"the line sets {field}, which the batched kernel does not model"
     if line.web.damping != 0.0:
         return "the web is damped (web.damping > 0): the batched kernel models elastic webs only"
     if getattr(line, "carriages", ()):
@@ -167,9 +172,12 @@ def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
     why = batch_unsupported(lines[0], controller)
     if why:
         raise BatchUnsupported(why)
+    from .batch_setup import has_unmodelled_fields
+
     names = lines[0].layout.names
+    fields = any(has_unmodelled_fields(ln) for ln in lines)  # by class: False unless the model gained a field
     for ln in lines[1:]:  # the others as the first: what batch_unsupported reads of a line
-        why = batch_unsupported(ln, controller) if ln.web.damping != 0.0 or getattr(ln, "carriages", ()) \
+        why = batch_unsupported(ln, controller) if fields or ln.web.damping != 0.0 or getattr(ln, "carriages", ()) \
             or ln.layout.names != names else None
         if why:
             raise BatchUnsupported(why)

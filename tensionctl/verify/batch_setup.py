@@ -31,7 +31,7 @@ from ..materials import MaterialKind, material_law
 from ..signals import SignalKind
 from .scenarios import Scenario
 
-__all__ = ["BulkPlans", "bulk_plans", "bulk_unsupported", "bulk_jacobians"]
+__all__ = ["BulkPlans", "bulk_plans", "bulk_unsupported", "bulk_jacobians", "unmodelled", "has_unmodelled_fields", "MODELLED"]
 
 _SETTLE = 4e-16
 """The mass-balance flow's fixed point has settled when a step moves it by less than this
@@ -89,8 +89,56 @@ class BulkPlans:
     fallback: np.ndarray
 
 
+MODELLED = {
+    "Line": {"name", "web", "speed", "rollers", "spans", "transport", "wound_tension", "master", "roll_equation",
+             "carriages"},
+    "Web": {"material", "youngs_modulus", "width", "thickness", "density", "damping"},
+    "Roller": {"name", "kind", "radius", "inertia", "friction", "torque_gain", "core_radius", "full_radius",
+               "rated_torque", "rated_speed", "gear_ratio"},
+    "Span": {"name", "length", "tension"},
+}
+"""The fields of a line's elements that the batched kernel and this module know (carriages and a
+damped web are refused on their own).  A field added to the model later (an eccentric unwind, an
+actuated carriage) is not modelled here until it is added: :func:`unmodelled` names it."""
+
+
+def unmodelled(line: Line) -> str | None:
+    """The first field of ``line``'s elements that is set (not its default) and not in
+    :data:`MODELLED`, as ``rollers[2].eccentricity``; None when there is none."""
+    import dataclasses
+
+    items = [("line", line), ("web", line.web), *((f"rollers[{i}]", r) for i, r in enumerate(line.rollers)),
+             *((f"spans[{j}]", s) for j, s in enumerate(line.spans))]
+    for path, obj in items:
+        known = next((MODELLED[c.__name__] for c in type(obj).__mro__ if c.__name__ in MODELLED), set())
+        for f in dataclasses.fields(obj):
+            if not f.init or f.name in known:
+                continue
+            default = f.default if f.default is not dataclasses.MISSING else \
+                f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING
+            if default is dataclasses.MISSING or getattr(obj, f.name) != default:
+                return f"{path}.{f.name}"
+    return None
+
+
+def has_unmodelled_fields(line: Line) -> bool:
+    """Whether the classes of ``line``'s elements have any field outside :data:`MODELLED` (set or
+    not): when not, no line of these classes needs :func:`unmodelled`'s check."""
+    import dataclasses
+
+    objs = [line, line.web, *line.rollers, *line.spans]
+    for cls in {type(o) for o in objs}:
+        known = next((MODELLED[c.__name__] for c in cls.__mro__ if c.__name__ in MODELLED), set())
+        if any(f.init and f.name not in known for f in dataclasses.fields(cls)):
+            return True
+    return False
+
+
 def bulk_unsupported(line: Line, scenario: Scenario | None = None) -> str | None:
     """Why :func:`bulk_plans` cannot set up lines of ``line``'s structure (None: it can)."""
+    field = unmodelled(line)
+    if field:
+        return f"{field} (not modelled here)"
     if line.carriages:
         return "carriages"
     if line.web.damping != 0.0:

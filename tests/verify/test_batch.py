@@ -190,3 +190,28 @@ def test_each_run_of_a_mixed_batch_is_its_own_line_in_any_order(film):
         assert {o.engine for o in out} == {"batched"}
         for o, i in zip(out, order):
             _same(o, singles[i])
+
+
+def test_refuses_a_line_element_with_a_field_it_does_not_model(film):
+    """A field the model gains later (here an eccentric unwind, a roller class with one more
+    field) is refused by name when it is set, on any line of a batch, and batched when left at
+    its default."""
+    from tensionctl.line import Roller
+    from tensionctl.verify.batch_setup import bulk_unsupported, unmodelled
+
+    @dataclasses.dataclass(frozen=True)
+    class EccentricRoller(Roller):
+        eccentricity: float = 0.0
+
+    line, ctrl = film
+    unwind = line.rollers[0]
+    fields = {f.name: getattr(unwind, f.name) for f in dataclasses.fields(Roller)}
+    off = line.replace(rollers=(EccentricRoller(**fields, eccentricity=1e-3),) + line.rollers[1:])
+    centred = line.replace(rollers=(EccentricRoller(**fields),) + line.rollers[1:])
+    assert unmodelled(off) == "rollers[0].eccentricity" and unmodelled(centred) is None
+    assert "rollers[0].eccentricity" in batch_unsupported(off, ctrl)
+    assert "rollers[0].eccentricity" in bulk_unsupported(off)
+    sc = builtin_scenario("default", line, 0.2)
+    with pytest.raises(BatchUnsupported, match="eccentricity"):
+        run_batched([centred, off], ctrl, sc)
+    assert run_batched([centred], ctrl, sc)[0].engine == "batched"
