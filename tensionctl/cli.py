@@ -956,8 +956,8 @@ def sweep_cmd(file: str, name: str, samples: int, seed: int, scenarios: tuple[st
 @click.option("--real-type", type=click.Choice(["LREAL", "REAL"]), default=None,
               help="Structured Text only: floating-point type (default LREAL, the C code's double).")
 @click.option("--qp-iterations", type=click.IntRange(min=1, max=1_000_000), default=None,
-              help="MPC only: the QP solver's cap of active-set changes per step (default twice the QP's "
-                   "variables, at most the design's max_iter); at the cap the step holds the last input.")
+              help="MPC only: the QP solver's cap of active-set changes per step (default four times the "
+                   "QP's variables, at most the design's max_iter); at the cap the step holds the last input.")
 @click.option("-o", "--output", type=OutputDir(), required=True,
               help="Folder for the code and its drive parameter list <prefix>_params.yaml, or for the FMU "
                    "(created if missing).")

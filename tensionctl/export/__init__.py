@@ -123,8 +123,8 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
     real_type : {"LREAL", "REAL"}
         Structured Text only: the floating-point type.
     qp_iterations : int, optional
-        MPC only: the QP solver's cap of active-set changes per step (default twice the QP's
-        variables, at most the design's ``max_iter``).
+        MPC only: the QP solver's cap of active-set changes per step (default four times the
+        QP's variables, at most the design's ``max_iter``).
 
     Returns
     -------

@@ -60,9 +60,11 @@ class QPStatus:
 
 
 def default_iterations(ctrl: MPCController) -> int:
-    """Default cap of active-set changes per step: twice the QP's variables (at most that
-    many constraints are active at once), at most the design's ``max_iter``."""
-    return int(min(ctrl.settings.max_iter, 2 * ctrl.qp.nz))
+    """Default cap of active-set changes per step: four times the QP's variables (no more than
+    that many constraints are active at once), at most the design's ``max_iter``.  The shipped
+    designs' MPCs, driven far past their bands and limits (tests/export/test_export_mpc.py),
+    needed at most 3.1 times their variables (the nonwoven line's, 539 for 173 variables)."""
+    return int(min(ctrl.settings.max_iter, 4 * ctrl.qp.nz))
 
 
 def _i(x: Expr | int) -> Expr:

@@ -17,6 +17,7 @@ active set's conditioning, and the worst difference measured is printed by each 
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import re
 from pathlib import Path
@@ -24,7 +25,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exporting import DESIGNS, CStep, STStep
+from exporting import DAMPED_WEB, DESIGNS, CStep, STStep
+from lines import FILM, build
 from tensionctl.design import MPCSettings, design_controller, load_design
 from tensionctl.design.base import Controller
 from tensionctl.export import build_program, export_controller
@@ -54,19 +56,30 @@ def _dancer() -> Controller:
                                          disturbance_gain=0.2), design.line)
 
 
+def _damped() -> Controller:
+    """A damped web (the measurement map C_y^-1 to the state) and a model never re-linearised
+    (the radii unused by the code)."""
+    return design_controller(MPCSettings(name="mpc-damped", sample_time=0.01, horizon=10, input_rate_weight=1.0,
+                                         relinearise=None), build(FILM, web=DAMPED_WEB))
+
+
 CASES = [pytest.param(_shipped("opp-film-4roll.yaml"), id="opp-film-4roll"),
          pytest.param(_shipped("winder-3motor.yaml"), id="winder-3motor"),
+         pytest.param(_shipped("process-line-6span.yaml"), id="process-line-6span"),
          pytest.param(_generated, id="generated-5"),
-         pytest.param(_dancer, id="opp-film-dancer")]
+         pytest.param(_dancer, id="opp-film-dancer"),
+         pytest.param(_damped, id="film-damped")]
+CASE = {p.id: p.values[0] for p in CASES}
 
 
 def sequence(ctrl: Controller, steps: int = 240, seed: int = 3) -> list[tuple[np.ndarray, np.ndarray]]:
     """Measurements (radii last, held at the design radii: the exported model does not
     re-linearise) and references: noise around the operating point, then per 80 steps the
     tension setpoints at 2.5 times theirs (the inputs run into their limits), the measured
-    tensions kicked to 4 times their operating values (far past the band), the line speed up
-    by 30 %, the setpoints at 0.3 times theirs; a carriage's position and its setpoint move by
-    a tenth of its half-stroke."""
+    tensions kicked to 4 times their operating values (far past the band), a carriage's
+    position to 0.97 of its half-stroke (past its stroke band), the line speed up by 30 %, the
+    setpoints at 0.3 times theirs; a carriage's position setpoint moves by a tenth of its
+    half-stroke."""
     rng = np.random.default_rng(seed)
     y0, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
     tension = np.array([n.startswith("t_") for n in ctrl.measurement_names[:-2]])
@@ -89,6 +102,9 @@ def sequence(ctrl: Controller, steps: int = 240, seed: int = 3) -> list[tuple[np
                     r[i] = r0[i] + 0.1 * half[n[4:]]
         if 30 <= phase < 36:
             y[:-2][tension] = 4.0 * y0[:-2][tension]
+        if 36 <= phase < 40:  # a carriage measured near its end stop, past its stroke band
+            y[:-2][position] = [y0[i] + 0.97 * half[n[2:]] for i, n in enumerate(ctrl.measurement_names[:-2])
+                                if position[i]]
         if 50 <= phase < 60:
             r[-1] = 1.3 * r0[-1]
         if 60 <= phase < 70:
@@ -97,24 +113,25 @@ def sequence(ctrl: Controller, steps: int = 240, seed: int = 3) -> list[tuple[np
     return out
 
 
-def _binding(ctrl) -> tuple[bool, bool]:
-    """Whether the controller's last solution has a first move at a torque limit, and a soft
-    band active (a band constraint at equality or a slack above zero)."""
+def _binding(ctrl) -> tuple[bool, bool, bool]:
+    """Whether the controller's last solution has a first move at a torque limit, a soft band
+    active (a band constraint at equality or a slack above zero), and a carriage's stroke band
+    active."""
     qp, sol = ctrl.qp, ctrl._solution
     m, nU = ctrl.m, ctrl.qp.N * ctrl.m
     z = sol.z
     at_limit = bool(np.any(np.abs(z[:m] - qp.z_hi[:m]) < 1e-9) or np.any(np.abs(z[:m] - qp.z_lo[:m]) < 1e-9))
     X, E = qp.states(sol.p, z), np.tile(z[nU:], qp.N)
-    band = bool(np.any(np.abs(X + E - qp.band_lo) < 1e-9) or np.any(np.abs(X - E - qp.band_hi) < 1e-9)
-                or z[nU:].max() > 1e-9)
-    return at_limit, band
+    active = (np.abs(X + E - qp.band_lo) < 1e-9) | (np.abs(X - E - qp.band_hi) < 1e-9) | (E > 1e-9)
+    stroke = np.tile([name.startswith("x_") for name in ctrl.measurement_names[:-2]], qp.N)
+    return at_limit, bool(active.any()), bool(active[stroke].any())
 
 
 def drive(ctrl, run, steps: int = 240, seed: int = 3, fields=None) -> dict:
     """Drive ``ctrl.step`` and ``run(meas, ref, radii) -> (u, saturated)`` alike; returns the
     worst difference (fraction of the torque limit) and how often limits and bands bound."""
     ctrl.reset()
-    worst, limits, bands = 0.0, 0, 0
+    worst, limits, bands, strokes = 0.0, 0, 0, 0
     for k, (y, r) in enumerate(sequence(ctrl, steps, seed)):
         want = ctrl.step(y, r)
         assert ctrl.info.status == "solved", (k, ctrl.info.status)
@@ -129,15 +146,22 @@ def drive(ctrl, run, steps: int = 240, seed: int = 3, fields=None) -> dict:
         clear = np.abs(np.abs(want) - ctrl.limits) > TOL * ctrl.limits
         got = np.array([n in ctrl.info.saturated for n in ctrl.input_names])
         assert np.array_equal(sat[clear], got[clear]), (k, sat, got)
-        at_limit, band = _binding(ctrl)
+        at_limit, band, stroke = _binding(ctrl)
         limits += at_limit
         bands += band
-    return {"worst": worst, "limits": limits, "bands": bands}
+        strokes += stroke
+    return {"worst": worst, "limits": limits, "bands": bands, "strokes": strokes}
 
 
 def _c_step(ctrl, folder: Path, **kw) -> CStep:
+    """The compiled step, its state struct filled with garbage (0xA5 bytes, NaN as doubles) before
+    init: a step that read a work array before writing it would show."""
     res = export_controller(ctrl, "c", folder, **kw)
-    return CStep(folder, res.prefix, len(ctrl.measurement_names) - 2, len(ctrl.reference_names), len(ctrl.input_names))
+    step = CStep(folder, res.prefix, len(ctrl.measurement_names) - 2, len(ctrl.reference_names),
+                 len(ctrl.input_names))
+    ctypes.memset(step.state, 0xA5, len(step.state))
+    step._init(step.state)
+    return step
 
 
 @pytest.mark.parametrize("make", CASES)
@@ -146,12 +170,32 @@ def test_c_mpc_step_equals_the_controllers_own(make, tmp_path):
     step = _c_step(ctrl, tmp_path)
     got = drive(ctrl, step, fields=step.field)
     print(f"{ctrl.line.name}/{ctrl.name}: worst first-move difference {got['worst']:.3g} of the torque limit; "
-          f"torque limit bound in {got['limits']}, a band in {got['bands']} of 240 steps")
+          f"torque limit bound in {got['limits']}, a band in {got['bands']} (a stroke band in {got['strokes']}) "
+          "of 240 steps")
     assert got["limits"] >= 10 and got["bands"] >= 10, got  # the sequence made both bind
+    assert got["strokes"] >= (5 if ctrl.line.carriages else 0), got  # and a carriage's stroke band
+
+
+def test_model_stale_says_when_a_radius_moved(tmp_path):
+    """model_stale is TRUE exactly where the controller would re-linearise (a radius moved past
+    relinearise of its core-to-full range); without relinearise the code reads no radius."""
+    ctrl = CASE["opp-film-4roll"]()
+    step = _c_step(ctrl, tmp_path / "a")
+    y, r = sequence(ctrl, steps=1)[0]
+    tol = ctrl._radius_tol[0]
+    for dR, stale in ((0.0, 0), (0.5 * tol, 0), (1.5 * tol, 1), (-1.5 * tol, 1)):
+        radii = y[-2:] + np.array([dR, 0.0])
+        step(y[:-2], r, radii)
+        assert step.field("model_stale") == stale, dR
+        assert ctrl._radii_moved(*radii) == bool(stale)
+    damped = CASE["film-damped"]()
+    export_controller(damped, "c", tmp_path / "b")
+    assert "(void)radii;" in (tmp_path / "b" / "tc_mpc_damped.c").read_text()
+    assert "MMAP" in (tmp_path / "b" / "tc_mpc_damped.c").read_text()
 
 
 def test_c_mpc_init_clears_the_memory(tmp_path):
-    ctrl = CASES[0].values[0]()
+    ctrl = CASE["opp-film-4roll"]()
     step = _c_step(ctrl, tmp_path)
     drive(ctrl, step, steps=40, seed=1)
     step._init(step.state)
@@ -162,7 +206,7 @@ def test_iteration_cap_holds_the_last_input(tmp_path):
     """With a cap of 8 active-set changes (uncapped, this sequence needs up to 35) the steps that
     need more say so (qp_status 2, qp_iter 8), hold the last applied input and leave no warm
     start; the others report solved within the cap."""
-    ctrl = CASES[0].values[0]()
+    ctrl = CASE["opp-film-4roll"]()
     step = _c_step(ctrl, tmp_path, qp_iterations=8)
     assert "at most 8 active-set changes per step" in (tmp_path / "tc_mpc.h").read_text()
     capped = solved = 0
@@ -216,7 +260,7 @@ def _givens_of_drop(s) -> bool:
 def test_a_wrong_active_set_update_is_caught(what, tmp_path):
     """The comparison is a real check: the same program without one kind of constraint in the
     selection, or without the Givens rotations of a drop, disagrees with the controller."""
-    ctrl = CASES[0].values[0]()
+    ctrl = CASE["opp-film-4roll"]()
     prog = build_program(ctrl)
     nU, n, nX = ctrl.qp.N * ctrl.m, ctrl.n, ctrl.qp.N * ctrl.n
     drop = _picks(2 * nU + n + nX) if what == "upper band ignored" else _givens_of_drop
@@ -231,7 +275,7 @@ def test_a_wrong_active_set_update_is_caught(what, tmp_path):
 
 
 def test_st_mpc_statements_equal_the_controllers_own(tmp_path):
-    ctrl = CASES[3].values[0]()  # the dancer line's MPC: the smallest QP here with every kind of band
+    ctrl = CASE["opp-film-dancer"]()  # the dancer line's MPC: the smallest QP here with every kind of band
     res = export_controller(ctrl, "st", tmp_path)
     st = STStep(res.files[0].read_text())
     got = drive(ctrl, st, steps=100, fields=lambda name: st.ns[name])
@@ -247,7 +291,7 @@ def test_blark_parses_the_mpc_block(tmp_path):
     initial values are cut to their first four here; the list syntax itself is the same as the
     other controllers' constants, which the PI and LQR test parses whole."""
     blark = pytest.importorskip("blark", reason="blark (test extra) parses the generated Structured Text")
-    ctrl = CASES[3].values[0]()
+    ctrl = CASE["opp-film-dancer"]()
     text = export_controller(ctrl, "st", tmp_path).files[0].read_text()
 
     def cut(m: re.Match) -> str:
@@ -270,7 +314,7 @@ def test_blark_parses_the_mpc_block(tmp_path):
 
 def test_st_and_c_of_the_mpc_come_from_the_same_program(tmp_path):
     """The same constants, in the same order, with the same values, in both formats."""
-    ctrl = CASES[2].values[0]()
+    ctrl = CASE["generated-5"]()
     c = export_controller(ctrl, "c", tmp_path / "c").files[1].read_text()
     st = export_controller(ctrl, "st", tmp_path / "st").files[0].read_text()
     c_consts = re.findall(r"static const (?:double|long) (\w+)\[(\d+)\] = \{(.*?)\};", c)
