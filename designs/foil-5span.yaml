@@ -49,8 +49,13 @@ controllers:
   # The recipe PI (40 rad/s speed loops, automatic tension crossovers) with the multipliers that
   # `tensionctl tune` found on its gains at every schedule radius (rounded to 4 digits): 400
   # evaluations in two runs of 200, the second started from the first's result.
+  # The multipliers were found on the zone-at-a-time gains, so the file keeps that stage alone
+  # (`coupling: zone`); the default `auto` would re-tune this PI on the whole line first (its
+  # zone-at-a-time loops keep less than 6 dB and 30 deg at an actuator there) and the
+  # multipliers would then scale other gains.
   - name: pi
     method: pi
+    coupling: zone
     gain_scale: {proc1.ki_speed: 2.0, proc1.ki_tension: 3.364, proc1.kp_speed: 0.8409,
                  proc1.kp_tension: 4.0, proc2.ki_speed: 2.0, proc2.ki_tension: 0.5,
                  proc2.kp_speed: 2.0, proc2.kp_tension: 0.5, pull.ki_speed: 4.757,

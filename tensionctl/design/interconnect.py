@@ -16,6 +16,7 @@ its sensors read it (:meth:`LinearModel.measurement_matrix`).  Controller: its l
 from __future__ import annotations
 
 import cmath
+import math
 from dataclasses import dataclass
 
 import control
@@ -29,7 +30,17 @@ from ..linear import LinearModel, linearize
 from ..linear.model import zoh
 from ..materials import MaterialKind
 
-__all__ = ["LinePlant", "ClosedLoop", "close"]
+__all__ = ["LinePlant", "ClosedLoop", "close", "GUARD_GAINS", "stable_under", "fragile_inputs"]
+
+GUARD_GAINS: tuple[complex, ...] = (2.0, 0.5, cmath.exp(1j * math.pi / 6), cmath.exp(-1j * math.pi / 6))
+"""Gains at an actuator under which a loop should stay stable: 2 and 1/2 (a gain margin of 6 dB
+up and down) and ``e^{±j30°}`` (a phase margin of 30°).  By the Nyquist criterion with a constant
+complex gain ``k``, the loop broken at that actuator (``L``, every other loop closed) keeps its
+stability for ``k`` on the path from 1 unless ``1 + k L`` vanishes on the way, that is unless the
+Nyquist plot of ``L`` passes through ``-1/k``: stable at ``k = 2, 1/2`` and at ``e^{±j30°}`` means
+no crossing of the real axis between -2 and -1/2 and no unit-circle crossover within 30° of -1
+that changes the encirclements.  Eigenvalues only, no frequency grid; the analysis layer's
+margins (a frequency search) are the second method that tests hold these to."""
 
 _SPARSE_FROM = 300
 """Closed loops of at least this many states are solved as sparse matrices (a line's loop is
@@ -130,10 +141,11 @@ class ClosedLoop:
         return complex(-(c @ x))
 
 
-def close(plant: LinePlant, K: control.StateSpace, input_gain: float = 1.0) -> ClosedLoop:
+def close(plant: LinePlant, K: control.StateSpace, input_gain: complex | np.ndarray = 1.0) -> ClosedLoop:
     """Close ``K`` (a controller's :meth:`~tensionctl.design.base.Controller.as_statespace`, on
-    the plant's time base; references held at zero) around ``plant``; ``input_gain`` multiplies
-    every plant input at once (a simultaneous gain change at the actuators, 1: none)."""
+    the plant's time base; references held at zero) around ``plant``; ``input_gain`` (a number,
+    or one per controller output) multiplies the plant inputs (a gain change at the actuators,
+    possibly complex, as :data:`GUARD_GAINS`; 1: none)."""
     if (K.dt if K.isdtime(strict=True) else None) != plant.dt:
         raise ValueError(f"controller sample time {K.dt} is not the plant's {plant.dt}")
     model = plant.model
@@ -141,7 +153,7 @@ def close(plant: LinePlant, K: control.StateSpace, input_gain: float = 1.0) -> C
     ny = len(meas)
     Cm = model.measurement_matrix(meas)
     order = [model.inputs.index(u) for u in K.output_labels]
-    B = input_gain * plant.B[:, order]
+    B = plant.B[:, order] * np.broadcast_to(np.asarray(input_gain), (len(order),))[None, :]
     Ak, Bk = np.asarray(K.A, float), np.asarray(K.B, float)[:, :ny]
     Ck, Dk = np.asarray(K.C, float), np.asarray(K.D, float)[:, :ny]
     A = np.block([[plant.A + B @ Dk @ Cm, B @ Ck], [Bk @ Cm, Ak]])
@@ -150,3 +162,30 @@ def close(plant: LinePlant, K: control.StateSpace, input_gain: float = 1.0) -> C
         raise FloatingPointError("the closed loop has non-finite entries")
     return ClosedLoop(A, plant.A.shape[0], plant.dt, meas, Cm, inject)
 
+
+
+def stable_under(A: np.ndarray, B: np.ndarray, K: np.ndarray, discrete: bool, gains: np.ndarray) -> bool:
+    """Whether the state feedback ``u = -K x`` on ``x⁺ = A x + B u`` (or ``ẋ``) is stable with the
+    inputs multiplied by ``gains`` (one per input, possibly complex): eigenvalues of
+    ``A - B diag(gains) K``."""
+    ev = np.linalg.eigvals(A - (B * gains[None, :]) @ K)
+    return bool(np.abs(ev).max() < 1.0) if discrete else bool(ev.real.max() < 0.0)
+
+
+def fragile_inputs(A: np.ndarray, B: np.ndarray, K: np.ndarray, discrete: bool,
+                   gains: tuple[complex, ...] = GUARD_GAINS) -> tuple[int, ...]:
+    """The inputs of the state feedback ``u = -K x`` whose loop (every other input nominal) does
+    not stay stable under each of ``gains`` (:data:`GUARD_GAINS`); with several inputs, all of
+    them when the inputs changed together fail (an empty tuple: the loop passes)."""
+    m = B.shape[1]
+    bad = []
+    for j in range(m):
+        for k in gains:
+            g = np.ones(m, complex)
+            g[j] = k
+            if not stable_under(A, B, K, discrete, g):
+                bad.append(j)
+                break
+    if not bad and m > 1 and not all(stable_under(A, B, K, discrete, np.full(m, k, complex)) for k in gains):
+        bad = list(range(m))
+    return tuple(bad)

@@ -182,3 +182,57 @@ def test_coupling_is_a_typed_setting():
     assert PISettings(name="pi").coupling is Coupling.AUTO
     with pytest.raises(ValueError):
         PISettings.model_validate({"name": "pi", "coupling": "both"})
+
+
+@pytest.mark.parametrize("make", [lambda: generated_line(5), lambda: generated_line(7),
+                                  lambda: _dancer_line(9, 2, True)], ids=["gen5", "gen7", "dancer-held-9"])
+def test_the_guard_ladder_is_the_rung_of_the_frequency_search_margins(make):
+    """Two methods that share nothing: the eigenvalues of the loop with a complex gain at one
+    actuator (the ladder, :func:`fragility`) and loop_report's frequency search of the loop
+    broken there.  Rung r needs 20 log10 2^(r/4) dB and 7.5 r degrees; on these lines the
+    downward gain margin never binds, so the rung is the one read off the two margins."""
+    from tensionctl.design.pi.sequential import RUNGS, fragility
+
+    line = make()
+    pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
+    fr = fragility(pi.settings, line, pi.material, list(pi.zones))
+    assert fr.stable
+    for a in loop_report(pi, line).actuators:
+        gm, pm = a.margins.gain_margin_db, a.margins.phase_margin_deg
+        rung = min(RUNGS, math.floor(4 * gm / (20 * math.log10(2.0))), math.floor(pm / 7.5))
+        assert fr.levels[a.input] == rung, (a.input, gm, pm)
+
+
+def _foil(n: int):
+    import dataclasses
+
+    line = generated_line(n)
+    return line.replace(web=dataclasses.replace(line.web, youngs_modulus=70e9, density=2700.0))
+
+
+@pytest.mark.parametrize("n", [4, 8])
+def test_the_sampled_lqr_guards_its_margins_on_a_stiff_foil(n):
+    """A 20 µm aluminium foil (E = 70 GPa) at 1 kHz: Bryson's weights alone leave the roll drives
+    below 6 dB and 30 deg (their crossover near 2000 rad/s, ωT ≈ 2); with ``guard_margins`` (the
+    default) the raised input weights give at least 6 dB and 25 deg at every actuator of the whole
+    line (loop_report), and every block's own loop passes the guard gains."""
+    from tensionctl.design.interconnect import fragile_inputs
+
+    line = _foil(n)
+    bare = tc.design_controller(LQRSettings(name="lqr", sample_time=1e-3, guard_margins=False), line)
+    before = loop_report(bare, line)
+    assert before.gain_margin_db < 6.0 and before.phase_margin_deg < 30.0
+    lqr = tc.design_controller(LQRSettings(name="lqr", sample_time=1e-3), line)
+    after = loop_report(lqr, line)
+    assert after.stable and after.gain_margin_db >= 6.0 and after.phase_margin_deg >= 25.0
+    for d in lqr.designs:
+        assert fragile_inputs(d.A, d.B, d.K, True) == ()
+    raised = [d for d, b in zip(lqr.designs, bare.designs) if not np.array_equal(d.R, b.R)]
+    assert raised and all(np.all(np.diag(d.R) >= np.diag(b.R)) for d, b in zip(lqr.designs, bare.designs))
+
+
+def test_a_continuous_lqr_is_not_guarded():
+    line = _foil(4)
+    a = tc.design_controller(LQRSettings(name="lqr", sample_time=None), line)
+    b = tc.design_controller(LQRSettings(name="lqr", sample_time=None, guard_margins=False), line)
+    assert all(np.array_equal(x.K, y.K) for x, y in zip(a.designs, b.designs))

@@ -41,7 +41,7 @@ from ...linear import linearize
 from ...linear.build import ModelCache
 from ...linear.model import zoh
 from ...operating import operating_point
-from ..interconnect import LinePlant, close
+from ..interconnect import LinePlant, close, fragile_inputs
 from ..base import Controller, DesignError, check_material, designs, interpolate, numerics, schedule_radii, torque_limits
 from .settings import LQRSettings, Structure
 
@@ -169,6 +169,28 @@ def _solve(A, B, Q, R, discrete: bool, what: str):
     return P, K
 
 
+GUARD_STEPS = 8
+"""At most this many ×4 raises of a fragile input's weight (:attr:`LQRSettings.guard_margins`)."""
+
+
+def _guarded(A, B, Q, R, Ts, what: str, guard: bool):
+    """:func:`_solve`, then for a sampled design with ``guard`` the weight of every input whose
+    loop fails :data:`~tensionctl.design.interconnect.GUARD_GAINS` raised ×4 and solved again, up
+    to :data:`GUARD_STEPS` times; returns ``(P, K, R)`` (R as used).  A loop still fragile after
+    that is returned as it is (``tensionctl check`` judges it)."""
+    P, K = _solve(A, B, Q, R, bool(Ts), what)
+    if not (guard and Ts):
+        return P, K, R
+    for _ in range(GUARD_STEPS):
+        bad = fragile_inputs(A, B, K, True)
+        if not bad:
+            break
+        R = R.copy()
+        R[bad, bad] *= 4.0
+        P, K = _solve(A, B, Q, R, True, what)
+    return P, K, R
+
+
 def _augment(A, B, Ci, Ts):
     n, ni, m = A.shape[0], Ci.shape[0], B.shape[1]
     if Ts:
@@ -230,7 +252,7 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
             Aa, Ba = _augment(A, B, Ci, Ts)
             Q, R = _weights(line, model.states, integrals, op, settings, np.array([limits[u] for u in model.inputs]))
         with numerics("centralised LQR"):
-            P, K = _solve(Aa, Ba, Q, R, bool(Ts), "centralised LQR")
+            P, K, R = _guarded(Aa, Ba, Q, R, Ts, "centralised LQR", settings.guard_margins)
         designs.append(LQRDesign("line", None, Aa, Ba, Q, R, P, K, bool(Ts)))
         blocks.append(LQRBlock("line", model.states, integrals, model.inputs, None,
                                np.array([0.0]), K[None, :, :]))
@@ -252,7 +274,7 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
                     Ci[0, blk.states.index(integ[0])] = 1.0
                     Aa, Ba = _augment(A, B, Ci, Ts)
                     Q, R = _weights(line, blk.states, integ, op, settings, np.array([limits[blk.inputs[0]]]))
-                    P, K = _solve(Aa, Ba, Q, R, bool(Ts), where)
+                    P, K, R = _guarded(Aa, Ba, Q, R, Ts, where, settings.guard_margins)
                 designs.append(LQRDesign(z.name, float(R_) if roll else None, Aa, Ba, Q, R, P, K, bool(Ts)))
                 Ks.append(K)
             blocks.append(LQRBlock(z.name, blk.states, integ, blk.inputs, roll, np.asarray(radii, float), np.array(Ks)))

@@ -48,3 +48,10 @@ class LQRSettings(_Settings):
     """Radii from core to full roll for the unwind and rewind zones (decentralised only)."""
     feedforward: Flag = True
     """Steady-state and inertia torque feed-forward."""
+    guard_margins: Flag = True
+    """Sampled designs: raise an input's weight (×4 at a time, at most 8 times) until the loop at
+    that input, on the model it is designed on, stays stable with its gain ×2, ×½ and ×e^{±j30°}
+    (6 dB and 30°: :data:`tensionctl.design.interconnect.GUARD_GAINS`).  A discrete LQR has no
+    guaranteed margins: Bryson's weights on a stiff web at 1 kHz put the roll drives' crossover
+    at 1600-2000 rad/s (ωT ≈ 2), with 1.8 dB and 16° left.  A continuous LQR keeps 60° and
+    [-6 dB, ∞) by itself and is not changed."""

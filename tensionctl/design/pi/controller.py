@@ -29,7 +29,7 @@ from ...line import Line
 from ...linear.build import ModelCache
 from ...linear.model import zoh
 from ..base import Controller, DesignError, blame, check_material, designs, interpolate, numerics, schedule_radii
-from .sequential import ROBUST_GAINS, LineTuning, OuterLoop, close_sequentially, line_loop_stable
+from .sequential import LineTuning, OuterLoop, close_sequentially, fragility
 from .settings import Coupling, PISettings
 
 __all__ = ["PIGains", "LoopDesign", "PIController", "design_pi", "pi_at_crossover"]
@@ -365,22 +365,24 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
 
 def _auto_coupling(settings: PISettings, line: Line, material, models: ModelCache, zones: list,
                    outer: list) -> tuple[list, tuple, bool]:
-    """``coupling: auto``: keep the zone-at-a-time gains when the whole line stays stable under a
-    simultaneous 6 dB gain change at every actuator; else re-tune sequentially and keep that when
-    it passes the same test, or when it is stable where the zone-at-a-time gains are not."""
+    """``coupling: auto``: keep the zone-at-a-time gains when the whole line's loop stays stable
+    under a gain ×2, ×½ or ×e^{±j30°} at each actuator; else re-tune sequentially and keep that
+    when it fares better (:attr:`.sequential.Fragility.score`)."""
     with numerics("the whole line's loop"):
-        if line_loop_stable(settings, line, material, zones, ROBUST_GAINS):
-            return zones, (), True
-        stable = line_loop_stable(settings, line, material, zones)
+        before = fragility(settings, line, material, zones)
+    if before.robust:
+        return zones, (), True
     try:
         retuned, tuning, now = close_sequentially(settings, line, material, models, zones, outer,
                                                   settings.coupling_passes)
     except DesignError:  # no PI on the whole line at a crossover the user gave: theirs stays
-        return zones, (), stable
-    with numerics("the whole line's loop"):
-        if now and (not stable or line_loop_stable(settings, line, material, retuned, ROBUST_GAINS)):
-            return retuned, tuning, now
-    return zones, (), stable
+        return zones, (), before.stable
+    if now:
+        with numerics("the whole line's loop"):
+            after = fragility(settings, line, material, retuned)
+        if after.score > before.score:
+            return retuned, tuning, True
+    return zones, (), before.stable
 
 
 def _position_feedforward(line: Line, z: "ZoneLoops") -> float:

@@ -19,30 +19,37 @@ its own load-cell filter, at each of its schedule radii (the other roll at its c
 Passes repeat over all zones (Gauss-Seidel), so each loop is re-tuned with its neighbours'
 re-tuned gains.  A crossover no PI reaches on the line (the plant's phase there would need a PI
 zero in the right half-plane) is lowered by factors 0.8 when it was chosen automatically, and
-refused naming the setting when the user gave it.  When the whole loop is still unstable at the
-line's radii after the passes, every automatically chosen outer crossover is lowered by 0.8 and
-the passes run again (at most :data:`ROUNDS` times).
+refused naming the setting when the user gave it.  When the whole loop at the line's radii is
+still unstable, or below 6 dB and 30° at an actuator (:func:`fragility`), after the passes, every
+automatically chosen outer crossover is lowered by 0.8 and the passes run again (at most
+:data:`ROUNDS` times); the round that fares best (:attr:`Fragility.score`) is kept.
 
 ``coupling: auto`` (the default) runs this stage only when the zone-at-a-time gains do not keep
-the whole line stable at its radii under a simultaneous 6 dB gain change at every actuator
-(:data:`ROBUST_GAINS`), and keeps its result when it does, or when it is stable where the
-zone-at-a-time gains are not (otherwise the zone-at-a-time gains stay, and ``tensionctl check``
-judges them); ``sequential`` always runs it and keeps its result.  Scheduled roll zones are re-tuned at each schedule radius
+the whole line stable at its radii under a gain ×2, ×½ or ×e^{±j30°} at some actuator
+(:func:`fragility`: 6 dB and 30° loop-at-a-time), and keeps its result only when it fares better
+(:attr:`Fragility.score`: the worst actuator's rung on the guard ladder, then all at once);
+otherwise the zone-at-a-time gains stay, and ``tensionctl check`` judges them.  ``sequential``
+always runs it and keeps its result.  Scheduled roll zones are re-tuned at each schedule radius
 with the other roll at its current radius.
 """
 
 from __future__ import annotations
 
+import cmath
+import math
 from dataclasses import dataclass, replace
 
 from ...line import Line
 from ...linear.build import ModelCache
 from ..base import DesignError, blame, numerics
+import numpy as np
+
 from ..interconnect import LinePlant, close
 from .settings import PISettings
 
 ROUNDS = 4
-"""Rounds of lowering every automatic outer crossover by 0.8 when the passes leave the line unstable."""
+"""Rounds of lowering every automatic outer crossover by 0.8 when the passes leave the line
+unstable or fragile."""
 
 _LOWER = 0.8
 _TRIES = 30
@@ -136,12 +143,8 @@ def close_sequentially(settings: PISettings, line: Line, material, models: Model
         out[lp.zone] = new
         return out
 
-    def whole(zs: list) -> bool:
-        ctrl = PIController(settings, line, material, tuple(zs))
-        return close(plant_at(None, None), ctrl.as_statespace()).stable
-
     records: dict[tuple[int, int], LineTuning] = {}
-    stable = False
+    best = None
     for _round in range(ROUNDS + 1):
         for _pass in range(passes):
             for lp in loops:
@@ -168,30 +171,103 @@ def close_sequentially(settings: PISettings, line: Line, material, models: Model
                 zones = with_loop(zones, lp, g, lp.crossover)
                 records[(lp.zone, lp.point)] = LineTuning(z.zone, R, lp.crossover, first[(lp.zone, lp.point)], P)
         with numerics("the whole line's loop"):
-            stable = whole(zones)
-        if stable or not any(lp.auto for lp in loops):
+            now = fragility(settings, line, material, zones)
+        if best is None or now.score > best[0].score:
+            best = (now, zones, tuple(records[k] for k in sorted(records)))
+        if now.robust or not any(lp.auto for lp in loops):
             break
         for lp in loops:
             if lp.auto:
                 lp.crossover *= _LOWER
-    return zones, tuple(records[k] for k in sorted(records)), stable
+    return best[1], best[2], best[0].stable
 
 
-ROBUST_GAINS = (0.5, 1.0, 2.0)
-"""Simultaneous gain changes at every actuator under which ``coupling: auto`` wants the whole
-line stable (6 dB up and down at once): a zone-at-a-time design that passes is kept."""
+RUNGS = 6
+"""Rungs of the guard ladder: rung ``r`` is a gain ``2^(r/4)`` up and down and a phase ``±7.5° r``
+(rung 4: 6 dB and 30°, :data:`~tensionctl.design.interconnect.GUARD_GAINS`; rung 6: 9 dB and 45°)."""
+
+WANTED = 4
+"""The rung every actuator should reach for ``coupling: auto`` to keep a design (6 dB and 30°)."""
 
 
-def line_loop_stable(settings: PISettings, line: Line, material, zones: list,
-                     gains: tuple[float, ...] = (1.0,)) -> bool:
-    """Whether the PI of ``zones`` (unscaled) closes the whole line's exact linear loop stably at
-    the line's radii (closed-loop eigenvalues), with every actuator's gain multiplied at once by
-    each of ``gains``."""
+def _rung_gains(r: int) -> tuple[complex, ...]:
+    k, th = 2.0 ** (r / 4.0), math.radians(7.5 * r)
+    return (k, 1.0 / k, cmath.exp(1j * th), cmath.exp(-1j * th))
+
+
+@dataclass(frozen=True)
+class Fragility:
+    """How the PI's whole-line loop (at the line's radii) fares under gain and phase changes at
+    its actuators (the guard ladder, :data:`RUNGS`).
+
+    Attributes
+    ----------
+    stable : bool
+        The nominal loop is stable.
+    levels : dict str -> int
+        Per actuator, the highest rung (0 to :data:`RUNGS`) at which every gain of that rung at
+        that actuator alone (every other loop nominal) keeps the loop stable: by the Nyquist
+        criterion with a constant complex gain, rung ``r`` means loop-at-a-time margins of at
+        least ``20 log10 2^(r/4)`` dB up and down and ``7.5 r`` degrees (up to the ladder's
+        resolution).  Empty when the nominal loop is unstable.
+    together : int
+        The same rung with the gain at every actuator at once.
+    """
+
+    stable: bool
+    levels: dict
+    together: int
+
+    @property
+    def worst(self) -> int:
+        """The lowest rung over the actuators (-1: the nominal loop is unstable)."""
+        return min(self.levels.values()) if self.stable else -1
+
+    @property
+    def score(self) -> tuple[int, int]:
+        """Larger is better: the worst actuator's rung, then the rung all at once."""
+        return (self.worst, self.together if self.stable else -1)
+
+    @property
+    def robust(self) -> bool:
+        """Every actuator reaches rung :data:`WANTED` (6 dB and 30°)."""
+        return self.worst >= WANTED
+
+
+def fragility(settings: PISettings, line: Line, material, zones: list) -> Fragility:
+    """:class:`Fragility` of the PI of ``zones`` (unscaled) on the whole line's exact linear loop
+    (eigenvalues of the loop with each rung's gains; a bisection over the rungs per actuator)."""
     from .controller import PIController
 
     K = PIController(settings, line, material, tuple(zones)).as_statespace()
     plant = LinePlant.of(line, material, settings.sample_time)
-    return all(close(plant, K, k).stable for k in gains)
+    if not close(plant, K).stable:
+        return Fragility(False, {}, -1)
+    m = len(K.output_labels)
+
+    def holds(j: int | None, r: int) -> bool:
+        for k in _rung_gains(r):
+            if j is None:
+                g = np.full(m, k, complex)
+            else:
+                g = np.ones(m, complex)
+                g[j] = k
+            if not close(plant, K, g).stable:
+                return False
+        return True
+
+    def highest(j: int | None) -> int:
+        lo, hi = 0, RUNGS  # holds at lo (rung 0: nominal), find the highest rung that holds
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if holds(j, mid):
+                lo = mid
+            else:
+                hi = mid - 1
+        return lo
+
+    levels = {name: highest(j) for j, name in enumerate(K.output_labels)}
+    return Fragility(True, levels, highest(None))
 
 
 def _phase_margin(settings: PISettings, zone: str) -> float:
