@@ -1000,6 +1000,9 @@ def export_cmd(file: str, name: str | None, fmt: str, gains: str | None, prefix:
     if qp_iterations is not None and not is_mpc:
         raise click.BadParameter(f"applies to an MPC only (controller {name!r} is {settings.method.value})",
                                  param_hint="--qp-iterations")
+    if is_mpc and real_type == "REAL":
+        raise click.BadParameter("an MPC exports in LREAL only (its QP solver's tolerances are far below REAL's "
+                                 "precision)", param_hint="--real-type")
     if gains and is_mpc:
         raise click.BadParameter(
             f"an MPC cannot be exported from a gain file: {gains} holds its settings, not the condensed QP's "

@@ -28,6 +28,7 @@ from .build import ExportError, build_program, refusal
 from .c import c_sources
 from .fmu import FMUResult, export_fmu
 from .ir import StepProgram
+from .mpc import DEPENDENT_TOL
 from .st import REAL_TYPES, st_source
 from .units import drive_parameters
 
@@ -121,7 +122,7 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
         Prefix of the C struct, functions and files, or the function block's name (default
         :func:`default_prefix` of the controller's name).
     real_type : {"LREAL", "REAL"}
-        Structured Text only: the floating-point type.
+        Structured Text only: the floating-point type (an MPC: LREAL only).
     qp_iterations : int, optional
         MPC only: the QP solver's cap of active-set changes per step (default four times the
         QP's variables, at most the design's ``max_iter``).
@@ -137,8 +138,8 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
         (a :class:`~tensionctl.design.DesignError`) for a continuous design or an MPC with
         ``solver: osqp``.
     ValueError
-        For an unknown format or real type, a prefix that is no identifier, or a bad
-        ``qp_iterations``.
+        For an unknown format or real type, a prefix that is no identifier, a bad
+        ``qp_iterations``, or an MPC in REAL.
     """
     if format not in FORMATS:
         raise ValueError(f"format must be one of {', '.join(FORMATS)} (got {format!r})")
@@ -148,6 +149,9 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
     why = check_prefix(prefix)
     if why:
         raise ValueError(f"prefix {why}")
+    if real_type != "LREAL" and controller.settings.method.value == "mpc":
+        raise ValueError(f"an MPC exports in LREAL only: its QP solver's tolerances (down to "
+                         f"{DEPENDENT_TOL:g}) are far below {real_type}'s precision")
     program = build_program(controller, qp_iterations)
     if format == "c":
         texts = c_sources(program, prefix, __version__)

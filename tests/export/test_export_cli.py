@@ -76,9 +76,11 @@ def test_mpc_from_a_gain_file_is_refused(tmp_path):
 @pytest.mark.parametrize("args,message", [
     (["--controller", "pi", "--qp-iterations", "10"], "applies to an MPC only (controller 'pi' is pi)"),
     (["--controller", "mpc", "--qp-iterations", "0"], "0 is not in the range"),
+    (["--controller", "mpc", "--format", "st", "--real-type", "REAL"], "an MPC exports in LREAL only"),
 ])
-def test_qp_iterations_misuse_is_refused(args, message, tmp_path):
-    res = _run("export", OPP, "--format", "c", "-o", str(tmp_path / "o"), *args)
+def test_mpc_option_misuse_is_refused(args, message, tmp_path):
+    fmt = [] if "--format" in args else ["--format", "c"]
+    res = _run("export", OPP, *fmt, "-o", str(tmp_path / "o"), *args)
     assert res.exit_code == 2 and message in stderr_of(res), stderr_of(res)
     assert not (tmp_path / "o").exists()
 
@@ -95,6 +97,10 @@ def test_mpc_with_osqp_refused_by_the_api(tmp_path):
     pi = design_controller(design.controller("pi"), design.line)
     with pytest.raises(ValueError, match="applies to an MPC only"):
         export_controller(pi, "c", tmp_path / "y", qp_iterations=5)
+    daqp = design_controller(design.controller("mpc"), design.line)
+    with pytest.raises(ValueError, match="LREAL only"):
+        export_controller(daqp, "st", tmp_path / "z", real_type="REAL")
+    assert not (tmp_path / "y").exists() and not (tmp_path / "z").exists()
 
 
 def test_continuous_design_refused_before_designing(tmp_path):
