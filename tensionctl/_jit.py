@@ -9,6 +9,13 @@ numba keys a cached function on its own source file only, so a change in an inli
 another file (an equation) would leave a stale compiled kernel in the cache.  :func:`njit`
 therefore points numba's cache at a folder named after a digest of every kernel source file
 (:func:`cache_dir`): an edit anywhere in them starts a fresh cache.
+
+The closed loops are compiled without numba's reference counting (``njit(refcount=False)``):
+they allocate nothing (their caller passes every array, scratch included), so counting the
+references of arrays their caller owns is pure overhead, and it was most of a sample's cost:
+every named tuple of arrays handed to an inlined helper counts each array in it, 5-11x the
+loop's arithmetic on the 5-span line (issue 16; measured against numba structrefs and flat
+arguments in ``benchmarks/bench_kernel_calls.py``).
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from typing import Callable, TypeVar
 
 F = TypeVar("F", bound=Callable)
 
-__all__ = ["available", "cache_dir", "kernel_sources", "njit"]
+__all__ = ["available", "cache_dir", "kernel_sources", "njit", "refcount_off_supported"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -61,14 +68,33 @@ def cache_dir() -> Path:
     return Path.home() / ".cache" / "tensionctl" / name
 
 
-def njit(fn: F | None = None, *, inline: bool = False):
+@functools.cache
+def refcount_off_supported() -> bool:
+    """Whether the installed numba compiles a function without its reference counting (the
+    ``_nrt`` target option, there since numba 0.49): :func:`njit` ``refcount=False`` needs it,
+    and without it compiles with the counting (the same results, slower)."""
+    from numba.core.cpu import CPUTargetOptions
+
+    return hasattr(CPUTargetOptions, "_nrt")
+
+
+def njit(fn: F | None = None, *, inline: bool = False, refcount: bool = True):
     """Compile ``fn`` in nopython mode with an on-disk cache (numba must be importable).
 
     ``inline=True`` inlines it into its jitted callers at numba's IR level: for the small
     functions called every sample with tuples of arrays, whose call overhead (reference counts
     of every array passed) would otherwise cost as much as their arithmetic.
+
+    ``refcount=False`` compiles it without numba's runtime (reference counts and allocation):
+    for a function that allocates nothing (``np.empty`` in it fails to compile) and keeps no
+    array beyond its call, whose arguments the Python caller holds meanwhile.  The helpers it
+    inlines are compiled with it; called from Python on their own they keep the counting.
     """
     import numba
+
+    options = dict(cache=True, nogil=True, error_model="numpy", inline="always" if inline else "never")
+    if not refcount and refcount_off_supported():
+        options["_nrt"] = False
 
     def wrap(f: F) -> F:
         # numba reads CACHE_DIR when the decorator sets up the function's cache (not later), so
@@ -76,7 +102,7 @@ def njit(fn: F | None = None, *, inline: bool = False):
         saved = numba.config.CACHE_DIR
         numba.config.CACHE_DIR = str(cache_dir())
         try:
-            return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always" if inline else "never")(f)
+            return numba.njit(**options)(f)
         finally:
             numba.config.CACHE_DIR = saved
 
