@@ -569,7 +569,9 @@ def bench_monte_carlo(batch: int, single: int, dask_samples: int, chunk: int, du
     t_one, _ = _timed(lambda: [simulate(ln, ctrl, sc, sample_time=1e-3) for ln in lines[:single]])
     one_rate = single / t_one
     timings: dict[str, float] = {}
+    cpu0 = time.process_time()
     t_batch, out = _timed(lambda: run_batched(lines[:batch], ctrl, sc, 1e-3, timings=timings))
+    cpu_batch = time.process_time() - cpu0  # this process's CPU seconds: the per-core rate on a shared machine
     kernel_time = timings["kernel"]
     if not all(o.engine == "batched" for o in out):
         raise RuntimeError("the benchmark's lines should all run on the batched kernel")
@@ -581,8 +583,10 @@ def bench_monte_carlo(batch: int, single: int, dask_samples: int, chunk: int, du
     setup = SweepSetup(line, ctrl, (sc,), params, 1e-3, False, Engine.AUTO, tuple(summary.metrics),
                        tuple(next(iter(summary.metrics.values()))))
     cuts = [(a, min(a + chunk, dask_samples)) for a in range(0, dask_samples, chunk)]
+    cpu0 = time.process_time()
     t_direct, _ = _timed(lambda: [run_chunk(setup, a, values[a:b]) for a, b in cuts], repeat=2)
-    dask_rates, startup = {}, {}
+    cpu_direct = (time.process_time() - cpu0) / 2
+    dask_rates, dask_cpu, startup = {}, {}, {}
     from dask.distributed import Client, LocalCluster
 
     for workers in (1, 2):
@@ -590,14 +594,21 @@ def bench_monte_carlo(batch: int, single: int, dask_samples: int, chunk: int, du
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                           silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
             shared = client.scatter(setup, broadcast=True)
-            client.submit(run_chunk, shared, 0, values[:1], pure=False).result()  # workers load the kernels
+            for addr in client.scheduler_info()["workers"]:  # every worker loads the kernels before the clock
+                client.submit(run_chunk, shared, 0, values[:1], pure=False, workers=[addr],
+                              allow_other_workers=False).result()
             startup[workers] = time.perf_counter() - t0
 
             def job():
                 futs = [client.submit(run_chunk, shared, a, values[a:b], pure=False) for a, b in cuts]
                 return client.gather(futs)
 
+            def worker_cpu() -> float:  # the workers' CPU seconds so far
+                return sum(client.run(time.process_time).values())
+
+            c0 = worker_cpu()
             t, _ = _timed(job, repeat=2)  # best of two: the least disturbed by the machine's other work
+            dask_cpu[workers] = 2 * dask_samples / (worker_cpu() - c0)
             dask_rates[workers] = dask_samples / t
     direct_rate = dask_samples / t_direct
     load = os.getloadavg()[0]
@@ -606,12 +617,15 @@ def bench_monte_carlo(batch: int, single: int, dask_samples: int, chunk: int, du
         f"Monte Carlo: {duration:g} s runs of the 5-span PI line at 1 kHz, batched kernel (whole path, one core)",
         batch_rate,
         "runs/s", one_rate, batch_rate / one_rate, ">= 1000 runs/s per core in the batched kernel", bool(goal_met),
-        f"one core: batched {batch_rate:.0f} runs/s (kernel alone {kernel_rate:.0f} runs/s, {batch} runs), one "
+        f"one core: batched {batch_rate:.0f} runs/s, {batch / cpu_batch:.0f} per CPU second of this process "
+        f"(kernel alone {kernel_rate:.0f} runs/s, {batch} runs), one "
         f"simulate() at a time {one_rate:.0f} runs/s ({single} runs): {batch_rate / one_rate:.1f}x; IAE of run 0 "
         f"equal to the single run to {iae_gap:.1e}. {dask_samples} runs in chunks of {chunk}: directly "
-        f"{direct_rate:.0f} runs/s, Dask 1 worker {dask_rates[1]:.0f} runs/s (overhead "
-        f"{100 * (direct_rate / dask_rates[1] - 1):+.0f} %), 2 workers {dask_rates[2]:.0f} runs/s "
-        f"({dask_rates[2] / dask_rates[1]:.2f}x 1 worker); cluster start-up {startup[1]:.1f} s / {startup[2]:.1f} s, "
+        f"{direct_rate:.0f} runs/s ({dask_samples / cpu_direct:.0f} per CPU second), Dask 1 worker "
+        f"{dask_rates[1]:.0f} runs/s (overhead {100 * (direct_rate / dask_rates[1] - 1):+.0f} %; "
+        f"{dask_cpu[1]:.0f} per worker CPU second), 2 workers {dask_rates[2]:.0f} runs/s "
+        f"({dask_rates[2] / dask_rates[1]:.2f}x 1 worker; {dask_cpu[2]:.0f} per worker CPU second); cluster start-up "
+        f"{startup[1]:.1f} s / {startup[2]:.1f} s, "
         f"not counted; load average {load:.2f} on {os.cpu_count()} cores",
     )
 

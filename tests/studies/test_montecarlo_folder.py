@@ -21,6 +21,7 @@ from tensionctl.studies.montecarlo import load_sweep_design, run_sweep
 from tensionctl.studies.montecarlo_folder import read_sweep_folder, sweep_section, worst_envelope_points
 from tensionctl.studies.montecarlo_summary import worst_order
 from tensionctl.studies.tune import tune_design_controller
+from tensionctl.verify.envelope import envelope_from, envelope_points
 from tensionctl.verify.uncertainty import apply_point
 
 SHIPPED = Path(__file__).resolve().parents[2] / "designs" / "opp-film-4roll.yaml"
@@ -73,13 +74,13 @@ def test_tune_holds_them_as_envelope_points(swept):
     path, folder = swept
     sd = load_sweep_design(path)
     extra = worst_envelope_points(read_sweep_folder(folder, sd), sd, 3)
-    base = tune_design_controller(sd.design, "pi", max_evaluations=1)
+    base = len(envelope_points(sd.design.line, envelope_from(sd.design.envelope)))
     res = tune_design_controller(sd.design, "pi", max_evaluations=1, extra_points=extra)
-    assert res.points == base.points + 3
+    assert res.points == base + 3
     r = cli_runner().invoke(cli, ["tune", str(path), "--controller", "pi", "--sweep", str(folder), "--worst", "2",
                                   "--max-evaluations", "1", "--format", "json", "--quiet"])
     assert r.exit_code in (0, 1), stderr_of(r)
-    assert json.loads(stdout_of(r))["envelope_points"] == base.points + 2
+    assert json.loads(stdout_of(r))["envelope_points"] == base + 2
 
 
 def test_the_report_section_says_what_the_folder_says(swept, tmp_path: Path):
