@@ -118,10 +118,15 @@ def test_first_move_is_exact_without_active_constraints(line4):
     assert sources.count("region") >= 30  # the unconstrained law's region held (the test is exercised)
 
 
-def test_first_move_is_exact_with_torque_limits_binding(line4):
+@pytest.mark.parametrize("path", ["dual", "daqp"])
+def test_first_move_is_exact_with_torque_limits_binding(line4, path):
+    # "dual": the compiled dual active-set solve where the last active set's test fails (the
+    # default); "daqp": without it, DAQP solves those steps (as where the dual solve fails)
     base = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15), line4)
     ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, torque_limits=_tight_limits(base)), line4)
     r0 = ctrl.references_at_operating_point()
+    if path == "daqp":
+        ctrl.qp._dual = None
 
     def refs(k):  # a square wave on two zones: the limits bind while the tensions move
         r = r0.copy()
@@ -131,7 +136,64 @@ def test_first_move_is_exact_with_torque_limits_binding(line4):
 
     binding, sources = _check_against_clarabel(ctrl, refs, 60)
     assert binding >= 0.5  # the sequence binds the limits
-    assert "daqp" in sources and "region" in sources  # both ways of solving are checked
+    assert path in sources and "region" in sources  # both ways of solving are checked
+    assert ({"dual", "daqp"} - {path}).isdisjoint(sources)
+
+
+def test_a_failed_dual_solve_falls_back_to_daqp(line4):
+    from tensionctl.design.mpc import _dual
+
+    base = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15), line4)
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, torque_limits=_tight_limits(base)), line4)
+    r0 = ctrl.references_at_operating_point()
+    calls = []
+
+    def failing(*args):
+        calls.append(1)
+        return _dual.FAILED, 0, 0
+
+    ctrl.qp._dual = failing
+    binding, sources = _check_against_clarabel(ctrl, lambda k: r0 * (1.1 if k % 20 < 10 else 0.9), 30, every=3)
+    assert binding > 0 and calls and sources.count("daqp") == len(calls) and "dual" not in sources
+
+
+def test_the_compiled_dual_solve_equals_its_python_form(line4):
+    # the kernel as plain Python (its loops run by the interpreter) on the data of steps where the
+    # last active set's test failed, from the active set the compiled solve started from
+    from tensionctl.design.mpc import _dual
+
+    base = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15), line4)
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, torque_limits=_tight_limits(base)), line4)
+    r0 = ctrl.references_at_operating_point()
+    qp = ctrl.qp
+    compiled, seen = qp._dual, []
+
+    def both(*args):
+        out = compiled(*args)
+        S = args[9]
+        if len(seen) < 3 and out[0] == _dual.OK:
+            args2 = list(args)
+            args2[9], args2[10] = seen_start[0].copy(), seen_start[1].copy()
+            args2[12] = False  # fresh work arrays: no factor kept
+            work = [np.zeros_like(w) for w in args[16:]]
+            res = _dual.dual_active_set(*args2[:16], *work)
+            seen.append((out, S[: out[1]].copy(), args[-1].copy(), res, args2[9][: res[1]], work[-1]))
+        return out
+
+    def start(*args):
+        seen_start[:] = [args[9].copy(), args[10].copy()]
+        return both(*args)
+
+    seen_start = [None, None]
+    qp._dual = start
+    for _ in _closed_loop(ctrl, lambda k: r0 * (1.1 if k % 20 < 10 else 0.9), 40):
+        if len(seen) >= 3:
+            break
+    assert len(seen) == 3
+    for (code, n, its), rows, z, (code2, n2, its2), rows2, z2 in seen:
+        assert (code, n, its) == (code2, n2, its2)
+        np.testing.assert_array_equal(rows, rows2)
+        np.testing.assert_allclose(z, z2, rtol=0, atol=1e-12)  # the kept factor against a fresh one
 
 
 def test_first_move_is_exact_on_the_nonwoven_design():
@@ -204,8 +266,10 @@ def test_first_move_is_exact_on_a_generated_line_with_binding_limits():
     from tensionctl.studies.bench import generated_line
 
     line = generated_line(7)
-    base = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12), line)
-    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12, torque_limits=_tight_limits(base)), line)
+    # the weights as given (guard_margins off): this holds the solver, on a law whose limits bind often
+    base = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12, guard_margins=False), line)
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12, torque_limits=_tight_limits(base),
+                                  guard_margins=False), line)
     r0 = ctrl.references_at_operating_point()
 
     def refs(k):
@@ -215,4 +279,4 @@ def test_first_move_is_exact_on_a_generated_line_with_binding_limits():
 
     binding, sources = _check_against_clarabel(ctrl, refs, 48)
     assert binding > 0.2, binding  # the limits bind in a good share of the steps
-    assert "daqp" in sources
+    assert "dual" in sources or "daqp" in sources

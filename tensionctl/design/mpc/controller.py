@@ -39,9 +39,12 @@ Two solvers (``solver``), the same QP:
   as variables (:class:`CondensedQP`). Each step first tests whether the last step's active set
   is still optimal (its KKT system, affine in the step's data, solved with precomputed matrices:
   every inactive constraint holds and every active one's multiplier has the right sign; without
-  an active band or torque limit this is the unconstrained law's region); if not, DAQP (a dual
-  active-set solver) solves the condensed QP hot-started from its last active set. Either way
-  the answer is a KKT point of the QP, exact to rounding.
+  an active band or torque limit this is the unconstrained law's region); if not, a compiled
+  dual active-set solver (:mod:`._dual`, Goldfarb-Idnani on the precomputed ``W = A H⁻¹ A'``)
+  starts from that active set and verifies its answer as the test does; where it gives none
+  (an ill-conditioned or dependent active set, no numba), DAQP (a dual active-set solver)
+  solves the condensed QP hot-started from its last active set. Either way the answer is a KKT
+  point of the QP, exact to rounding.
 * ``osqp``: the sparse QP above, solved by OSQP (ADMM) to its tolerance ``eps``. The constraint
   matrix and Hessian are built once; each step writes only the vectors that change into
   preallocated buffers (the equality right-hand side from x̃_0 and d̂, the linear cost from the
@@ -198,6 +201,15 @@ def _region_kernel():
     return _jit.njit(_region_test) if _jit.available() else None
 
 
+@functools.cache
+def _dual_kernel():
+    """:func:`._dual.dual_active_set` compiled (numba, cached on disk), or None without numba."""
+    from ... import _jit
+    from . import _dual
+
+    return _dual.compiled(_jit.njit) if _jit.available() else None
+
+
 @dataclass(frozen=True)
 class _Region:
     """An active set's KKT system in the step's data ``p`` (see :class:`CondensedQP`)."""
@@ -233,9 +245,11 @@ class CondensedQP:
     :data:`_PRIMAL_TOL`), the active ones with equality (to the same: an ill-conditioned ``W_SS``
     can miss them, as a carriage held at its stroke band at every stage does, cond 1e9), and
     every multiplier has its sign (to :data:`_DUAL_TOL`), ``z`` is the QP's solution (the KKT
-    conditions of a strictly convex QP). Otherwise DAQP solves the QP
-    hot-started from its last working set, and its active set becomes the next one tested (its
-    KKT matrices kept for the :data:`_REGIONS` most recent sets).
+    conditions of a strictly convex QP). Otherwise the compiled dual active-set solver
+    (:func:`._dual.dual_active_set`) solves it from ``S`` (its answer verified the same way),
+    and where that gives no answer DAQP solves the QP hot-started from its last working set;
+    the active set found becomes the next one tested (its KKT matrices kept for the
+    :data:`_REGIONS` most recent sets) and the next dual solve's start.
     """
 
     def __init__(self, ctrl: "MPCController") -> None:
@@ -312,10 +326,21 @@ class CondensedQP:
             self._regions[self._key(rows, -np.ones(nE))] = self._region
         self._last_key = b""  # the active set of DAQP's last solve
         self._kernel = _region_kernel()
+        # the compiled dual active-set solver (_dual.py), hot-started from the last active set
+        self._dual = _dual_kernel() if self.regions_enabled else None
+        if self._dual is not None:
+            cap = min(nr, self.nz)
+            self._as_rows, self._as_side = np.zeros(cap, np.int64), np.zeros(cap)
+            self._as_n = nE
+            self._as_rows[:nE], self._as_side[:nE] = np.arange(nU, self.nz), -1.0
+            self._dual_work = (np.zeros((cap, cap)), np.zeros(cap), np.zeros(cap), np.zeros(cap), np.zeros(cap),
+                               np.zeros(nr), np.zeros(nr), np.zeros(nr, np.int64))
+            self._as_factored = False  # the work array L holds the factor of the kept set's W_SS
+        self._kept_region: _Region | None = None  # the region whose active set the dual solve starts from
         self._a = np.empty(nr)
         self._r, self._lam = np.empty(nr), np.empty(nr)
-        self.last_source = ""  # "region" or "daqp": how the last solve was found
-        self.iterations = 0  # DAQP's iterations in the last solve (0: the active-set test held)
+        self.last_source = ""  # "region", "dual" or "daqp": how the last solve was found
+        self.iterations = 0  # the dual solve's or DAQP's iterations in the last solve (0: the active-set test held)
 
     def _fill(self, p: np.ndarray) -> None:
         """DAQP's linear cost and bounds for data ``p``."""
@@ -377,10 +402,16 @@ class CondensedQP:
             z = self._test(self._region, p)  # fails on non-finite data
             if z is not None:
                 self.last_source = "region"
+                if self._dual is not None and self._region is not self._kept_region:
+                    self._keep_region_set(self._region)
                 return z, "solved"
         if not np.all(np.isfinite(p)):
             self.last_source = ""
             return None, "non-finite data"
+        if hot and self._dual is not None:
+            z = self._solve_dual(p)
+            if z is not None:
+                return z, "solved"
         self._fill(p)
         if hot:
             self.model.update(f=self._f, bupper=self._bu, blower=self._bl)
@@ -392,8 +423,55 @@ class CondensedQP:
         if flag < 1 or not np.all(np.isfinite(x)):
             return None, _DAQP_STATUS.get(flag, f"daqp exit flag {flag}")
         if self.regions_enabled:
-            self._next_region(info["lam"], p, x)
+            lam = info["lam"]
+            self._next_region(lam, p, x)
+            if self._dual is not None:
+                self._keep_active_set(np.flatnonzero(lam), lam)
         return np.array(x), "solved"
+
+    def _keep_region_set(self, region: _Region) -> None:
+        """Start the next dual solve from ``region``'s active set."""
+        k = len(region.rows)
+        self._kept_region = region
+        if k <= len(self._as_rows):
+            if not (k == self._as_n and np.array_equal(self._as_rows[:k], region.rows)
+                    and np.array_equal(self._as_side[:k], region.side)):
+                self._as_factored = False
+            self._as_n = k
+            self._as_rows[:k], self._as_side[:k] = region.rows, region.side
+
+    def _keep_active_set(self, rows: np.ndarray, lam: np.ndarray) -> None:
+        """Start the next dual solve from active set ``rows`` (signed multipliers ``lam`` on
+        all rows); a set larger than the solver's room is not kept (the last one stays)."""
+        self._kept_region = None
+        if len(rows) <= len(self._as_rows):
+            self._as_factored = False
+            self._as_n = len(rows)
+            self._as_rows[: len(rows)] = rows
+            self._as_side[: len(rows)] = np.where(lam[rows] > 0, 1.0, -1.0)
+
+    def _solve_dual(self, p: np.ndarray) -> np.ndarray | None:
+        """The compiled dual active-set solve (:mod:`._dual`) from the last active set; None
+        when it gives no verified KKT point (DAQP then solves)."""
+        from . import _dual
+
+        L, lam, d, y, rhs, au, a, inS = self._dual_work
+        S, side = self._as_rows.copy(), self._as_side.copy()
+        z = np.empty(self.nz)
+        code, n_act, its = self._dual(self.W, self.MaT, self.ma, self.AH, self.ZuT, self.zu, self.rlo,
+                                      self.rhi, p, S, side, self._as_n, self._as_factored, _PRIMAL_TOL, _DUAL_TOL,
+                                      4 * len(self.rlo), L, lam, d, y, rhs, au, a, inS, z)
+        self._as_factored = code == _dual.OK  # else L is spoilt (the kept set stays)
+        if code != _dual.OK:
+            return None
+        self._kept_region = None
+        self.last_source, self.iterations = "dual", int(its)
+        full = np.zeros(len(self.rlo))
+        full[S[:n_act]] = lam[:n_act]
+        self._as_n = int(n_act)
+        self._as_rows[:], self._as_side[:] = S, side
+        self._next_region(full, p, z)
+        return z
 
     @staticmethod
     def _key(rows: np.ndarray, side: np.ndarray) -> bytes:
