@@ -17,8 +17,8 @@ from ..design.base import Controller
 from ..line import Line
 from .metrics import changes, deviation_pct, step_metrics, window_end
 
-__all__ = ["Event", "SimulationResult", "ZoneWindows", "column_units", "elastodynamic_term", "metric_windows",
-           "zone_metrics"]
+__all__ = ["Event", "SimulationResult", "ZoneWindows", "column_units", "elastodynamic_coefficient",
+           "elastodynamic_term", "metric_windows", "zone_metrics"]
 
 
 @dataclass(frozen=True)
@@ -129,11 +129,17 @@ def elastodynamic_term(line: Line, lam: np.ndarray, lam_dot: np.ndarray, dt: flo
     lam, lam_dot = np.asarray(lam, float), np.asarray(lam_dot, float)
     if lam.shape[-1] < 3:
         return np.zeros_like(lam)
-    w = line.web
     lam_ddot = np.gradient(lam_dot, dt, axis=-1)
     lam2 = lam * lam
     f = 0.75 * lam_dot * lam_dot / lam - 0.5 * lam_ddot
-    return -(w.density / 12.0) * w.area * (w.thickness**2 + w.width**2) * f / (lam2 * lam2)
+    return elastodynamic_coefficient(line) * f / (lam2 * lam2)
+
+
+def elastodynamic_coefficient(line: Line) -> float:
+    """``-(ρ/12) A (h² + b²)`` of the line's web, kg m: the factor of :func:`elastodynamic_term`
+    (and of the compiled :func:`tensionctl._kernels_post.elastodynamic_into`)."""
+    w = line.web
+    return -(w.density / 12.0) * w.area * (w.thickness**2 + w.width**2)
 
 
 def _disturbance_starts(t: np.ndarray, scenario) -> list[int]:

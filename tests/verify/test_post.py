@@ -12,7 +12,7 @@ import pytest
 
 from tensionctl import NonlinearPlant
 from tensionctl.design import load_design
-from tensionctl.verify.result import elastodynamic_term
+from tensionctl.verify.result import elastodynamic_coefficient, elastodynamic_term
 
 pytest.importorskip("numba")  # a dependency; this names the failure if it is missing
 from tensionctl._kernels_post import elastodynamic_into, rows_into, tensions_into  # noqa: E402
@@ -60,10 +60,8 @@ def test_elastodynamic_term_equals_numpy(path, last):
     lam = np.ascontiguousarray(X[:, nr:nr + ns].T)
     dlam = np.random.default_rng(2).standard_normal((last + 5, ns))
     dt = 1e-3
-    w = line.web
-    coef = -(w.density / 12.0) * w.area * (w.thickness**2 + w.width**2)
     out = np.empty((ns, last))
-    elastodynamic_into(lam, dlam, last, dt, coef, out)
+    elastodynamic_into(lam, dlam, last, dt, elastodynamic_coefficient(line), out)
     ref = elastodynamic_term(line, lam[:, :last], dlam[:last].T, dt)
     np.testing.assert_array_equal(out, ref)
     assert np.abs(ref).max() > 0
