@@ -328,6 +328,7 @@ CASES: list[tuple[str, str, str, str]] = [
     ("report_output_is_a_file", "report {D} -o {FILE}", "is a file", USAGE),
     ("report_output_under_a_file", "report {D} -o {FILE}/report", "its parent folder '{FILE}' is a file", USAGE),
     ("report_no_controllers", "report {NO_CONTROLLERS} -o {O}/r", "the design file has no controllers", FILE_ERROR),
+    ("report_sweep_not_a_sweep", "report {D} -o {O}/r --sweep {EMPTY}", "{EMPTY}/sweep.json: missing", FILE_ERROR),
     ("report_nyquist", "report {NYQUIST} -o {O}/r --quick", "{NYQUIST}: " + NYQ, FILE_ERROR),
     # -------------------------------------------------------------- tune
     ("tune_no_controller", "tune {D}", "Missing option '--controller'", USAGE),
@@ -335,6 +336,10 @@ CASES: list[tuple[str, str, str, str]] = [
     ("tune_output_under_a_file", "tune {D} --controller pi -o {FILE}/g.yaml", "is a file, not a folder", USAGE),
     ("tune_output_is_a_folder", "tune {D} --controller pi -o {O}", "is a directory", USAGE),
     ("tune_max_evaluations", "tune {D} --controller pi --max-evaluations 0", "0 is not in the range", USAGE),
+    ("tune_sweep_not_a_sweep", "tune {D} --controller pi --sweep {EMPTY}",
+     "{EMPTY}/sweep.json: missing: not a finished sweep's folder", FILE_ERROR),
+    ("tune_sweep_is_a_file", "tune {D} --controller pi --sweep {FILE}", "is a file", USAGE),
+    ("tune_worst_zero", "tune {D} --controller pi --sweep {EMPTY} --worst 0", "0 is not in the range", USAGE),
     ("tune_format", "tune {D} --controller pi --format xml", "'xml' is not one of", USAGE),
     ("tune_nyquist", "tune {NYQUIST} --controller fast", "{NYQUIST}: " + NYQ, FILE_ERROR),
     # -------------------------------------------------------------- export
