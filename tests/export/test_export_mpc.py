@@ -324,3 +324,36 @@ def test_st_and_c_of_the_mpc_come_from_the_same_program(tmp_path):
     for (_, nc, vc), (_, ns, vs) in zip(c_consts, st_consts):
         assert int(nc) == int(ns) + 1
         np.testing.assert_array_equal([float(x) for x in vc.split(",")], [float(x) for x in vs.split(",")])
+
+
+def test_a_loop_whose_body_moves_its_bounds_is_refused():
+    """C reads a for loop's bound every iteration, IEC 61131-3 once: the intermediate form refuses
+    a body that assigns the counter or a variable of the bounds, so both mean the same."""
+    i = ir.Var("i", ir.Storage.TEMP, ir.Type.INT)
+    n = ir.Var("n", ir.Storage.TEMP, ir.Type.INT)
+    x = ir.Var("x", ir.Storage.WORK, size=4)
+    ok = ir.For(i.ref, ir.Int(0), n.ref, (ir.Assign(x[i.ref], ir.Num(1.0)),))
+    assert ok.stop is not None
+    with pytest.raises(ValueError, match="the body assigns n"):
+        ir.For(i.ref, ir.Int(0), n.ref, (ir.If(((ir.Bool(True), (ir.Assign(n.ref, ir.Int(2)),)),)),))
+    with pytest.raises(ValueError, match="the body assigns i"):
+        ir.For(i.ref, ir.Int(0), ir.Int(4), (ir.Assign(i.ref, ir.Int(2)),))
+    with pytest.raises(ValueError, match="integer scalar"):
+        ir.For(x[0], ir.Int(0), ir.Int(4), ())
+    with pytest.raises(ValueError, match="unknown function"):
+        ir.Call("log", (ir.Num(1.0),))
+
+
+def test_st_mpc_reset_clears_the_memory(tmp_path):
+    ctrl = CASE["opp-film-dancer"]()
+    st = STStep(export_controller(ctrl, "st", tmp_path).files[0].read_text())
+    drive(ctrl, st, steps=40, seed=1)
+    first = True
+
+    def run(meas, ref, radii):
+        nonlocal first
+        out = st(meas, ref, radii, reset=first)
+        first = False
+        return out
+
+    drive(ctrl, run, steps=40, seed=2)  # drive resets the controller; reset = TRUE the block
