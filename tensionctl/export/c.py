@@ -18,6 +18,9 @@ __all__ = ["c_sources"]
 
 _IN_PARAMS = ("meas", "ref", "radii")
 
+_MEMORY = {"mpc": "disturbance estimate, last state and input, warm start", "": "integrators, filters"}
+"""What a controller's memory holds, for the header's words on init."""
+
 
 def _ctype(t: Type) -> str:
     return {Type.REAL: "double", Type.INT: "long", Type.BOOL: "int"}[t]
@@ -108,7 +111,9 @@ def _signal_table(prog: StepProgram) -> list[str]:
     lines = []
     for arr, sigs, what in (("meas", prog.meas, "measurements"), ("ref", prog.ref, "references"),
                             ("radii", prog.radii, f"measured roll radii (used by: {prog.radii_use})"),
-                            ("u", prog.out, "outputs: motor inputs, absolute (feed-forward included), saturated")):
+                            ("u", prog.out, "outputs: motor inputs, absolute ("
+                             + ("the steady inputs included" if prog.method == "mpc" else "feed-forward included")
+                             + "), saturated")):
         lines.append(f"{arr}[{len(sigs)}]: {what}")
         for k, s in enumerate(sigs):
             lines.append(f"  [{k}] {s.name:<20} {s.unit:<6} {s.meaning}")
@@ -133,7 +138,7 @@ def c_sources(prog: StepProgram, prefix: str, version: str) -> dict[str, str]:
         "",
         f"Use: {state_t} s; {prefix}_init(&s); then once per sample ({prog.sample_time:g} s)",
         f"{prefix}_step(&s, meas, ref, radii, u). s.saturated[i] is 1 where u[i] was clipped this step.",
-        f"Call {prefix}_init again to clear the memory (integrators, filters).",
+        f"Call {prefix}_init again to clear the memory ({_MEMORY.get(prog.method, _MEMORY[''])}).",
     ]
     h = ["/*"] + [f" * {x}".rstrip() for x in head] + [" */", f"#ifndef {guard}", f"#define {guard}", ""]
     for arr, sigs in (("MEAS", prog.meas), ("REF", prog.ref), ("RADII", prog.radii), ("U", prog.out)):

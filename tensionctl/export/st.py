@@ -141,7 +141,9 @@ def st_source(prog: StepProgram, name: str, version: str, real: str = "LREAL") -
     P = _Printer(real)
     head = header_lines(prog, version) + [
         f"Arithmetic in {real}. Arrays are indexed from 0. Call once per sample ({prog.sample_time:g} s);",
-        "reset = TRUE clears the memory (integrators, filters) before the step, as at start-up.",
+        "reset = TRUE clears the memory (" + ("disturbance estimate, last state and input, warm start"
+                                              if prog.method == "mpc" else "integrators, filters")
+        + ") before the step, as at start-up.",
         "",
     ]
     for arr, what in (("meas", "measurements"), ("ref", "references"), ("radii", f"roll radii ({prog.radii_use})"),
