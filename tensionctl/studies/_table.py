@@ -46,11 +46,18 @@ def write_csv(path: str | os.PathLike[str], table: dict[str, np.ndarray]) -> Non
     import csv
 
     names = list(table)
-    n = len(next(iter(table.values()))) if table else 0
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(names)
-        for k in range(n):
-            w.writerow([repr(float(v)) if isinstance(v, (float, np.floating)) else
-                        (int(v) if isinstance(v, (np.integer, np.bool_)) else v)
-                        for v in (table[c][k] for c in names)])
+        w.writerows(zip(*(_csv_cells(np.asarray(table[c])) for c in names)))
+
+
+def _csv_cells(col: np.ndarray) -> list:
+    """A column's CSV cells, a column at a time: floats as their repr, integers and booleans as
+    integers, anything else (an object column) value by value the same way."""
+    if col.dtype.kind == "f":
+        return [repr(v) for v in col.tolist()]
+    if col.dtype.kind in "iub":
+        return [int(v) for v in col.tolist()]
+    return [repr(float(v)) if isinstance(v, (float, np.floating)) else
+            (int(v) if isinstance(v, (np.integer, np.bool_, bool)) else v) for v in col]

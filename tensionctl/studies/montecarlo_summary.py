@@ -104,9 +104,11 @@ def worst_order(table: dict[str, np.ndarray], metric: str) -> list[int]:
     """The rows of a sweep's table (with its ``meets_requirements`` column), worst first: by
     status (invalid, diverged, slack, ok), then those that miss a requirement, then the largest
     ``metric`` (nan counted as the largest)."""
-    status, meets = table["status"], table["meets_requirements"]
-    return sorted(range(len(meets)), key=lambda i: (-{"invalid": 3, "diverged": 2, "slack": 1}.get(str(status[i]), 0),
-                                                    bool(meets[i]), -np.nan_to_num(float(table[metric][i]), nan=np.inf)))
+    rank = {"invalid": 3, "diverged": 2, "slack": 1}
+    status = np.array([-rank.get(str(s), 0) for s in table["status"]])
+    meets = np.asarray(table["meets_requirements"], bool)
+    value = -np.nan_to_num(np.asarray(table[metric], float), nan=np.inf)
+    return np.lexsort((value, meets, status)).tolist()  # stable: ties keep the rows' order
 
 
 def write_summary(result, setup, manifest: dict[str, Any], req: Requirements, progress: bool = False) -> dict[str, Any]:
