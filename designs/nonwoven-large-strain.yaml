@@ -76,9 +76,11 @@ controllers:
   - {name: lqr-hookean, method: lqr, material: hookean, sample_time: 0.001, input_fraction: 0.1}
   # MPC designed on the Hookean kappa_bar* with a 40-step (0.4 s) horizon.  Held over the whole
   # roll (check's default envelope) on all four plant forms, the one designed on the Neo-Hookean
-  # kappa_bar is unstable on the kinematic Neo-Hookean plant with the unwind half empty (horizon
-  # 20 or 40 alike); the kappa_bar* design keeps at worst 2.06 dB / 23.7 deg / disk 0.22 over
-  # the roll and the four forms (horizon 20: 1.82 dB / 23.6 deg / 0.19).
+  # kappa_bar was unstable on the kinematic Neo-Hookean plant with the unwind half empty (horizon
+  # 20 or 40 alike, before the margin guard); the kappa_bar* design kept at worst 2.06 dB /
+  # 23.7 deg / disk 0.22 with the file's input-change weight 0.01.  The margin guard
+  # (guard_margins, default) raises that weight to 0.64 (6 dB / 30 deg at the design point), and
+  # over the roll and the four forms it keeps 3.76 dB / 28.9 deg / disk 0.354.
   - {name: mpc, method: mpc, material: hookean, sample_time: 0.01, horizon: 40}
 
 requirements:
@@ -87,12 +89,12 @@ requirements:
   disk_margin: 0.1
   controllers:
     # The soft web's idler modes (14-23 rad/s, lightly damped) leave the offset-free MPC at
-    # 100 Hz, over the roll, with 4.4 dB / 34.8 deg / disk 0.46 on the Neo-Hookean mass-balance
-    # plant, 3.6 dB / 23.7 deg / 0.35 on the Hookean one, 2.1 dB / 39.9 deg / 0.22 and 2.4 dB /
-    # 23.9 deg / 0.25 on the kinematic plants: at 30-80 % strain the model law and the span model
+    # 100 Hz, over the roll, with 7.2 dB / 41.2 deg / disk 0.61 on the Neo-Hookean mass-balance
+    # plant, 5.6 dB / 30.2 deg / 0.45 on the Hookean one, 4.5 dB / 45.1 deg / 0.47 and 3.8 dB /
+    # 28.9 deg / 0.35 on the kinematic plants: at 30-80 % strain the model law and the span model
     # matter.  These floors, 10-15 % below what it keeps, guard against erosion; they are not a
     # recommendation.
-    mpc: {gain_margin_db: 1.8, phase_margin_deg: 20, disk_margin: 0.2}
+    mpc: {gain_margin_db: 3.3, phase_margin_deg: 25, disk_margin: 0.3}
 
 # Line-speed change at large strain: 2 -> 2.4 m/s over 2 s.
 scenarios:

@@ -30,7 +30,8 @@ from ..linear import LinearModel, linearize
 from ..linear.model import zoh
 from ..materials import MaterialKind
 
-__all__ = ["LinePlant", "ClosedLoop", "close", "GUARD_GAINS", "stable_under", "fragile_inputs"]
+__all__ = ["LinePlant", "ClosedLoop", "close", "GUARD_GAINS", "stable_under", "fragile_inputs", "Fragility",
+           "ladder", "RUNGS", "WANTED"]
 
 GUARD_GAINS: tuple[complex, ...] = (2.0, 0.5, cmath.exp(1j * math.pi / 6), cmath.exp(-1j * math.pi / 6))
 """Gains at an actuator under which a loop should stay stable: 2 and 1/2 (a gain margin of 6 dB
@@ -189,3 +190,86 @@ def fragile_inputs(A: np.ndarray, B: np.ndarray, K: np.ndarray, discrete: bool,
     if not bad and m > 1 and not all(stable_under(A, B, K, discrete, np.full(m, k, complex)) for k in gains):
         bad = list(range(m))
     return tuple(bad)
+
+
+RUNGS = 6
+"""Rungs of the guard ladder: rung ``r`` is a gain ``2^(r/4)`` up and down and a phase ``±7.5° r``
+(rung 4: 6 dB and 30°, :data:`GUARD_GAINS`; rung 6: 9 dB and 45°)."""
+
+WANTED = 4
+"""The rung every actuator should reach (6 dB and 30°)."""
+
+
+def _rung_gains(r: int) -> tuple[complex, ...]:
+    k, th = 2.0 ** (r / 4.0), math.radians(7.5 * r)
+    return (k, 1.0 / k, cmath.exp(1j * th), cmath.exp(-1j * th))
+
+
+@dataclass(frozen=True)
+class Fragility:
+    """How a whole-line loop fares under gain and phase changes at its actuators (the guard
+    ladder, :data:`RUNGS`).
+
+    Attributes
+    ----------
+    stable : bool
+        The nominal loop is stable.
+    levels : dict str -> int
+        Per actuator, the highest rung (0 to :data:`RUNGS`) at which every gain of that rung at
+        that actuator alone (every other loop nominal) keeps the loop stable: by the Nyquist
+        criterion with a constant complex gain, rung ``r`` means loop-at-a-time margins of at
+        least ``20 log10 2^(r/4)`` dB up and down and ``7.5 r`` degrees (to the ladder's
+        resolution).  Empty when the nominal loop is unstable.
+    together : int
+        The same rung with the gain at every actuator at once (-1: unstable).
+    """
+
+    stable: bool
+    levels: dict
+    together: int
+
+    @property
+    def worst(self) -> int:
+        """The lowest rung over the actuators (-1: the nominal loop is unstable)."""
+        return min(self.levels.values()) if self.stable and self.levels else -1
+
+    @property
+    def score(self) -> tuple[int, int]:
+        """Larger is better: the worst actuator's rung, then the rung all at once."""
+        return (self.worst, self.together)
+
+    @property
+    def robust(self) -> bool:
+        """Every actuator reaches rung :data:`WANTED` (6 dB and 30°)."""
+        return self.worst >= WANTED
+
+
+def ladder(plant: LinePlant, K: control.StateSpace) -> Fragility:
+    """:class:`Fragility` of ``K`` closed around ``plant``: eigenvalues of the loop with each
+    rung's gains at one actuator (a bisection over the rungs per actuator), then at all."""
+    if not close(plant, K).stable:
+        return Fragility(False, {}, -1)
+    m = len(K.output_labels)
+
+    def holds(j: int | None, r: int) -> bool:
+        for k in _rung_gains(r):
+            if j is None:
+                g = np.full(m, k, complex)
+            else:
+                g = np.ones(m, complex)
+                g[j] = k
+            if not close(plant, K, g).stable:
+                return False
+        return True
+
+    def highest(j: int | None) -> int:
+        lo, hi = 0, RUNGS  # rung 0 (nominal) holds; the highest rung that holds
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if holds(j, mid):
+                lo = mid
+            else:
+                hi = mid - 1
+        return lo
+
+    return Fragility(True, {name: highest(j) for j, name in enumerate(K.output_labels)}, highest(None))

@@ -284,7 +284,8 @@ def test_the_daqp_first_move_equals_clarabels_with_the_stroke_binding(held):
     pytest.importorskip("daqp")
     from tensionctl.design import cvxpy_problem
 
-    ctrl = tc.design_controller(MPCSettings(name="mpc"), held)
+    # the weights as given (guard_margins off): the measurements above are of this law
+    ctrl = tc.design_controller(MPCSettings(name="mpc", guard_margins=False), held)
     ix = ctrl._layout.index("x_dancer")
     hi = ctrl.band[1][ix] * ctrl.scale[ix]
     prob, par, (X, U, eps) = cvxpy_problem(ctrl)

@@ -95,8 +95,9 @@ def test_closed_loop_first_move_agrees_with_cvxpy(line4):
     import cvxpy as cp
 
     eps = 1e-6
-    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, eps=eps, max_iter=200000, solver="osqp"),
-                      line4)
+    # the weights as given (guard_margins off): the tolerance below is measured at input_rate_weight 1e-2
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, eps=eps, max_iter=200000, solver="osqp",
+                                  guard_margins=False), line4)
     prob, par, (X, U, _) = cvxpy_problem(ctrl)
     y_op, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
     # OSQP stops on residuals relative to the largest cost terms: the soft-band penalty (100)

@@ -191,7 +191,8 @@ def test_the_guard_ladder_is_the_rung_of_the_frequency_search_margins(make):
     actuator (the ladder, :func:`fragility`) and loop_report's frequency search of the loop
     broken there.  Rung r needs 20 log10 2^(r/4) dB and 7.5 r degrees; on these lines the
     downward gain margin never binds, so the rung is the one read off the two margins."""
-    from tensionctl.design.pi.sequential import RUNGS, fragility
+    from tensionctl.design.interconnect import RUNGS
+    from tensionctl.design.pi.sequential import fragility
 
     line = make()
     pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)

@@ -38,11 +38,22 @@ def test_shipped_designs_pass():
 
 
 def test_sign_flipped_speed_loop_fails(tmp_path):
-    path = _design(tmp_path, [{"name": "flipped", "method": "pi",
+    # coupling: zone, the zone-at-a-time stage alone: the default (auto) re-tunes the other zones'
+    # outer loops around the flipped loop on the whole line, which it then keeps stable at 23 deg,
+    # and check fails it on its phase margin instead (test below)
+    path = _design(tmp_path, [{"name": "flipped", "method": "pi", "coupling": "zone",
                                "loops": {"lead": {"kp_speed": -0.05, "ki_speed": -0.5}}}])
     res = CliRunner().invoke(cli, ["check", str(path)])
     assert res.exit_code == 1
     assert "closed loop unstable" in res.output
+
+
+def test_sign_flipped_speed_loop_fails_with_the_default_coupling_too(tmp_path):
+    path = _design(tmp_path, [{"name": "flipped", "method": "pi",
+                               "loops": {"lead": {"kp_speed": -0.05, "ki_speed": -0.5}}}])
+    res = CliRunner().invoke(cli, ["check", str(path)])
+    assert res.exit_code == 1
+    assert "FAIL" in res.output and "pass" not in res.output.split("\n", 2)[2]
 
 
 def test_gains_times_ten_fail_through_a_gain_file(tmp_path):

@@ -1009,8 +1009,12 @@ def _check_condensed(settings: MPCSettings, n: int, m: int) -> None:
 
 @designs
 def design_mpc(settings: MPCSettings, line: Line) -> MPCController:
-    """Build the MPC (its QP is set up once here)."""
-    return MPCController(settings, line, check_material(line, settings.material))
+    """Build the MPC (its QP is set up once here), with ``guard_margins`` raising its input-change
+    weight until its unconstrained law keeps 6 dB and 30° at every actuator (:mod:`.guard`)."""
+    from .guard import guarded
+
+    material = check_material(line, settings.material)
+    return guarded(settings, line, material, lambda s: MPCController(s, line, material))
 
 
 def cvxpy_problem(controller: MPCController):

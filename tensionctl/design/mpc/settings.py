@@ -8,7 +8,7 @@ from typing import Annotated, Literal, Optional
 from pydantic import Field, Strict
 
 
-from ..settings_base import Positive, NonNegative, Fraction, SampleTime, MAX_ITER_LIMIT, Method, _Settings
+from ..settings_base import Positive, NonNegative, Fraction, Flag, SampleTime, MAX_ITER_LIMIT, Method, _Settings
 
 
 class MPCSolver(str, enum.Enum):
@@ -68,6 +68,11 @@ class MPCSettings(_Settings):
     """Exact-penalty weight of violations of the tension and speed bands and of a carriage's
     stroke (inputs are hard);
     larger values enforce the bands harder but slow OSQP down (conditioning)."""
+    guard_margins: Flag = True
+    """Raise ``input_rate_weight`` (×4 at a time, at most 8 times) until the unconstrained law
+    keeps 6 dB and 30° at every actuator of the whole line's linear loop
+    (:mod:`tensionctl.design.mpc.guard`); the weight used is the controller's setting.  False: the
+    weights as given."""
     disturbance_gain: Annotated[float, Strict(), Field(gt=0, le=1)] = 0.5
     """Gain β of the constant-disturbance estimator (1: dead-beat, smaller: filters noise)."""
     solver: MPCSolver = DEFAULT_MPC_SOLVER

@@ -35,16 +35,12 @@ with the other roll at its current radius.
 
 from __future__ import annotations
 
-import cmath
-import math
 from dataclasses import dataclass, replace
 
 from ...line import Line
 from ...linear.build import ModelCache
 from ..base import DesignError, blame, numerics
-import numpy as np
-
-from ..interconnect import LinePlant, close
+from ..interconnect import Fragility, LinePlant, close, ladder
 from .settings import PISettings
 
 ROUNDS = 4
@@ -182,92 +178,13 @@ def close_sequentially(settings: PISettings, line: Line, material, models: Model
     return best[1], best[2], best[0].stable
 
 
-RUNGS = 6
-"""Rungs of the guard ladder: rung ``r`` is a gain ``2^(r/4)`` up and down and a phase ``±7.5° r``
-(rung 4: 6 dB and 30°, :data:`~tensionctl.design.interconnect.GUARD_GAINS`; rung 6: 9 dB and 45°)."""
-
-WANTED = 4
-"""The rung every actuator should reach for ``coupling: auto`` to keep a design (6 dB and 30°)."""
-
-
-def _rung_gains(r: int) -> tuple[complex, ...]:
-    k, th = 2.0 ** (r / 4.0), math.radians(7.5 * r)
-    return (k, 1.0 / k, cmath.exp(1j * th), cmath.exp(-1j * th))
-
-
-@dataclass(frozen=True)
-class Fragility:
-    """How the PI's whole-line loop (at the line's radii) fares under gain and phase changes at
-    its actuators (the guard ladder, :data:`RUNGS`).
-
-    Attributes
-    ----------
-    stable : bool
-        The nominal loop is stable.
-    levels : dict str -> int
-        Per actuator, the highest rung (0 to :data:`RUNGS`) at which every gain of that rung at
-        that actuator alone (every other loop nominal) keeps the loop stable: by the Nyquist
-        criterion with a constant complex gain, rung ``r`` means loop-at-a-time margins of at
-        least ``20 log10 2^(r/4)`` dB up and down and ``7.5 r`` degrees (up to the ladder's
-        resolution).  Empty when the nominal loop is unstable.
-    together : int
-        The same rung with the gain at every actuator at once.
-    """
-
-    stable: bool
-    levels: dict
-    together: int
-
-    @property
-    def worst(self) -> int:
-        """The lowest rung over the actuators (-1: the nominal loop is unstable)."""
-        return min(self.levels.values()) if self.stable else -1
-
-    @property
-    def score(self) -> tuple[int, int]:
-        """Larger is better: the worst actuator's rung, then the rung all at once."""
-        return (self.worst, self.together if self.stable else -1)
-
-    @property
-    def robust(self) -> bool:
-        """Every actuator reaches rung :data:`WANTED` (6 dB and 30°)."""
-        return self.worst >= WANTED
-
-
 def fragility(settings: PISettings, line: Line, material, zones: list) -> Fragility:
-    """:class:`Fragility` of the PI of ``zones`` (unscaled) on the whole line's exact linear loop
-    (eigenvalues of the loop with each rung's gains; a bisection over the rungs per actuator)."""
+    """:class:`~tensionctl.design.interconnect.Fragility` of the PI of ``zones`` (unscaled) on the
+    whole line's exact linear loop at the line's radii."""
     from .controller import PIController
 
     K = PIController(settings, line, material, tuple(zones)).as_statespace()
-    plant = LinePlant.of(line, material, settings.sample_time)
-    if not close(plant, K).stable:
-        return Fragility(False, {}, -1)
-    m = len(K.output_labels)
-
-    def holds(j: int | None, r: int) -> bool:
-        for k in _rung_gains(r):
-            if j is None:
-                g = np.full(m, k, complex)
-            else:
-                g = np.ones(m, complex)
-                g[j] = k
-            if not close(plant, K, g).stable:
-                return False
-        return True
-
-    def highest(j: int | None) -> int:
-        lo, hi = 0, RUNGS  # holds at lo (rung 0: nominal), find the highest rung that holds
-        while lo < hi:
-            mid = (lo + hi + 1) // 2
-            if holds(j, mid):
-                lo = mid
-            else:
-                hi = mid - 1
-        return lo
-
-    levels = {name: highest(j) for j, name in enumerate(K.output_labels)}
-    return Fragility(True, levels, highest(None))
+    return ladder(LinePlant.of(line, material, settings.sample_time), K)
 
 
 def _phase_margin(settings: PISettings, zone: str) -> float:
