@@ -201,6 +201,7 @@ def dual_active_set(W, MaT, ma, HAT, ZuT, zu, rlo, rhi, p, S, side, n_in, have_f
     for i in range(nS):
         inS[S[i]] = 1
     _values(W, au, S, nS, lam, a)
+    it_start = it
     # Goldfarb-Idnani: add the most violated row until none is
     while True:
         j, viol = -1, ptol
@@ -277,18 +278,20 @@ def dual_active_set(W, MaT, ma, HAT, ZuT, zu, rlo, rhi, p, S, side, n_in, have_f
             _drop_factor(L, nS, block)
             nS = _drop(S, side, lam, nS, block)
     # verify from scratch: S's KKT point (not the accumulated one), on its factor (rows appended
-    # by the update, which is the factorisation's own arithmetic); its pivots as _factor's
+    # by the update, which is the factorisation's own arithmetic); its pivots as _factor's (the
+    # start's KKT point as it is when no row was added or dropped after it)
     big, small = 0.0, math.inf
     for i in range(nS):
         big = max(big, L[i, i])
         small = min(small, L[i, i])
     if nS and not small >= _PIVOT * big:
         return FAILED, 0, it
-    _kkt(W, au, rlo, rhi, S, side, nS, L, lam, rhs)
+    if it > it_start:  # else lam and a are the start's, from scratch already
+        _kkt(W, au, rlo, rhi, S, side, nS, L, lam, rhs)
+        _values(W, au, S, nS, lam, a)
     for i in range(nS):
         if not side[i] * lam[i] >= -dtol:
             return FAILED, 0, it
-    _values(W, au, S, nS, lam, a)
     for r in range(nr):
         if not (a[r] >= rlo[r] - ptol and a[r] <= rhi[r] + ptol):
             return FAILED, 0, it
