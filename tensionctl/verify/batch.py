@@ -159,7 +159,9 @@ def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
     kernel; one summary per line, each equal to :func:`run_one`'s (the metrics to rounding).
 
     ``noise``: per line, the load cells' noise sd (N) instead of the scenario's (None: the
-    scenario's).  Lines whose RK4 step count per sample differs run in separate kernel calls.
+    scenario's).  The lines are set up all at once (:mod:`.batch_setup`) where its equations
+    allow, else one :func:`plan_run` a line.  Lines whose RK4 step count per sample differs, or
+    whose speed-change windows start at other samples, run in separate kernel calls.
     ``timings``: where to add the seconds spent in the kernel (``kernel``), for the benchmark.
 
     Raises
