@@ -236,11 +236,14 @@ def _plants(lines: list[Line], scenario: Scenario, Ts: float) -> _Plants:
     line0 = lines[0]
     first = plan_run(line0, scenario, Ts)  # the run's size and caps (the same for every line)
     a0 = first.plant.kernel_arrays()
-    for ln in lines[1:]:
+    cores = [r.core_radius for r in line0.rollers]
+    for ln in lines[1:]:  # what the kernel and the set-up share between the runs of a call
         if ln.web.material != line0.web.material or ln.transport != line0.transport \
                 or ln.roll_equation != line0.roll_equation:
             raise BatchUnsupported("the lines of one batch differ in their plant form (law, span model, roll "
                                    "equation or rolls)")
+        if ln.master != line0.master or [r.core_radius for r in ln.rollers] != cores:
+            raise BatchUnsupported("the lines of one batch differ in their master roller or their rolls' cores")
     B = len(lines)
     top = 100 * max([s.tension for s in line0.spans if s.tension is not None], default=1.0)
     if bulk_unsupported(line0, scenario) is None:

@@ -215,3 +215,15 @@ def test_refuses_a_line_element_with_a_field_it_does_not_model(film):
     with pytest.raises(BatchUnsupported, match="eccentricity"):
         run_batched([centred, off], ctrl, sc)
     assert run_batched([centred], ctrl, sc)[0].engine == "batched"
+
+
+def test_refuses_lines_that_differ_in_what_the_runs_of_a_call_share(film):
+    line, ctrl = film
+    sc = builtin_scenario("default", line, 0.2)
+    cored = line.replace(rollers=(dataclasses.replace(line.rollers[0], core_radius=line.rollers[0].core_radius * 0.9),)
+                         + line.rollers[1:])
+    with pytest.raises(BatchUnsupported, match="cores"):
+        run_batched([line, cored], ctrl, sc)
+    hookean = line.replace(web=dataclasses.replace(line.web, material=MaterialKind.HOOKEAN))
+    with pytest.raises(BatchUnsupported, match="plant form"):
+        run_batched([line, hookean], ctrl, sc)
