@@ -266,8 +266,10 @@ def test_first_move_is_exact_on_a_generated_line_with_binding_limits():
     from tensionctl.studies.bench import generated_line
 
     line = generated_line(7)
-    base = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12), line)
-    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12, torque_limits=_tight_limits(base)), line)
+    # the weights as given (guard_margins off): this holds the solver, on a law whose limits bind often
+    base = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12, guard_margins=False), line)
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.005, horizon=12, torque_limits=_tight_limits(base),
+                                  guard_margins=False), line)
     r0 = ctrl.references_at_operating_point()
 
     def refs(k):
