@@ -188,15 +188,14 @@ def test_coupling_is_a_typed_setting():
                                   lambda: _dancer_line(9, 2, True)], ids=["gen5", "gen7", "dancer-held-9"])
 def test_the_guard_ladder_is_the_rung_of_the_frequency_search_margins(make):
     """Two methods that share nothing: the eigenvalues of the loop with a complex gain at one
-    actuator (the ladder, :func:`fragility`) and loop_report's frequency search of the loop
+    actuator (the ladder, :func:`~tensionctl.design.interconnect.ladder`) and loop_report's frequency search of the loop
     broken there.  Rung r needs 20 log10 2^(r/4) dB and 7.5 r degrees; on these lines the
     downward gain margin never binds, so the rung is the one read off the two margins."""
-    from tensionctl.design.interconnect import RUNGS
-    from tensionctl.design.pi.sequential import fragility
+    from tensionctl.design.interconnect import RUNGS, ladder
 
     line = make()
     pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
-    fr = fragility(pi.settings, line, pi.material, list(pi.zones))
+    fr = ladder(LinePlant.of(line, pi.material, 1e-3), pi.as_statespace())
     assert fr.stable
     for a in loop_report(pi, line).actuators:
         gm, pm = a.margins.gain_margin_db, a.margins.phase_margin_deg
@@ -237,3 +236,27 @@ def test_a_continuous_lqr_is_not_guarded():
     a = tc.design_controller(LQRSettings(name="lqr", sample_time=None), line)
     b = tc.design_controller(LQRSettings(name="lqr", sample_time=None, guard_margins=False), line)
     assert all(np.array_equal(x.K, y.K) for x, y in zip(a.designs, b.designs))
+
+
+def _at_radii(line, R0: float, Rn: float):
+    import dataclasses
+
+    return line.replace(rollers=tuple(
+        dataclasses.replace(r, radius=R0) if r.name == line.unwind.name
+        else dataclasses.replace(r, radius=Rn) if r.name == line.rewind.name else r for r in line.rollers))
+
+
+def test_the_default_pi_is_judged_over_the_roll():
+    """The generated 7-span film line's zone-at-a-time PI is stable at the file's radii but
+    unstable at an end of the roll; the default judges the ends of the roll too
+    (:func:`roll_points`) and its PI is stable at each (loop_report at those radii)."""
+    from tensionctl.design.pi.sequential import roll_points
+
+    line = generated_line(7)
+    zone = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
+    assert loop_report(zone, line).stable
+    assert not all(loop_report(zone, _at_radii(line, *p)).stable for p in roll_points(line))
+    pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3), line)
+    for p in roll_points(line):
+        rep = loop_report(pi, _at_radii(line, *p))
+        assert rep.stable and rep.gain_margin_db >= 6.0 and rep.phase_margin_deg >= 25.0, p

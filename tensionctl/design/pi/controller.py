@@ -369,7 +369,7 @@ def _auto_coupling(settings: PISettings, line: Line, material, models: ModelCach
     under a gain ×2, ×½ or ×e^{±j30°} at each actuator; else re-tune sequentially and keep that
     when it fares better (:attr:`.sequential.Fragility.score`)."""
     with numerics("the whole line's loop"):
-        before = fragility(settings, line, material, zones)
+        before = fragility(settings, line, material, zones, models)
     if before.robust:
         return zones, (), True
     try:
@@ -379,7 +379,7 @@ def _auto_coupling(settings: PISettings, line: Line, material, models: ModelCach
         return zones, (), before.stable
     if now:
         with numerics("the whole line's loop"):
-            after = fragility(settings, line, material, retuned)
+            after = fragility(settings, line, material, retuned, models)
         if after.score > before.score:
             return retuned, tuning, True
     return zones, (), before.stable

@@ -25,7 +25,7 @@ automatically chosen outer crossover is lowered by 0.8 and the passes run again 
 :data:`ROUNDS` times); the round that fares best (:attr:`Fragility.score`) is kept.
 
 ``coupling: auto`` (the default) runs this stage only when the zone-at-a-time gains do not keep
-the whole line stable at its radii under a gain ×2, ×½ or ×e^{±j30°} at some actuator
+the whole line stable at its radii and at both ends of the roll (:func:`roll_points`) under a gain ×2, ×½ or ×e^{±j30°} at some actuator
 (:func:`fragility`: 6 dB and 30° loop-at-a-time), and keeps its result only when it fares better
 (:attr:`Fragility.score`: the worst actuator's rung on the guard ladder, then all at once);
 otherwise the zone-at-a-time gains stay, and ``tensionctl check`` judges them.  ``sequential``
@@ -167,7 +167,7 @@ def close_sequentially(settings: PISettings, line: Line, material, models: Model
                 zones = with_loop(zones, lp, g, lp.crossover)
                 records[(lp.zone, lp.point)] = LineTuning(z.zone, R, lp.crossover, first[(lp.zone, lp.point)], P)
         with numerics("the whole line's loop"):
-            now = fragility(settings, line, material, zones)
+            now = fragility(settings, line, material, zones, models)
         if best is None or now.score > best[0].score:
             best = (now, zones, tuple(records[k] for k in sorted(records)))
         if now.robust or not any(lp.auto for lp in loops):
@@ -178,13 +178,34 @@ def close_sequentially(settings: PISettings, line: Line, material, models: Model
     return best[1], best[2], best[0].stable
 
 
-def fragility(settings: PISettings, line: Line, material, zones: list) -> Fragility:
+def roll_points(line: Line) -> tuple[tuple[float, float], ...]:
+    """The roll radii ``(R_unwind, R_rewind)`` at which a PI is judged: the line's own, then the
+    ends of a roll (unwind full with the rewind at its core, and the reverse), where the rolls'
+    inertia and radius are furthest apart."""
+    un, re = line.unwind, line.rewind
+    pts = [(un.radius, re.radius), (un.full_radius, re.core_radius), (un.core_radius, re.full_radius)]
+    return tuple(dict.fromkeys(pts))
+
+
+def fragility(settings: PISettings, line: Line, material, zones: list, models: ModelCache) -> Fragility:
     """:class:`~tensionctl.design.interconnect.Fragility` of the PI of ``zones`` (unscaled) on the
-    whole line's exact linear loop at the line's radii."""
+    whole line's exact linear loop, the worst over :func:`roll_points` (the gains scheduled there;
+    an actuator's rung is its lowest, the loop stable only when stable at every point)."""
     from .controller import PIController
 
-    K = PIController(settings, line, material, tuple(zones)).as_statespace()
-    return ladder(LinePlant.of(line, material, settings.sample_time), K)
+    ctrl = PIController(settings, line, material, tuple(zones))
+    worst: Fragility | None = None
+    for R0, Rn in roll_points(line):
+        model = models.get({line.unwind.name: R0, line.rewind.name: Rn})
+        fr = ladder(LinePlant.of(line, material, settings.sample_time, model=model), ctrl.as_statespace(radii=(R0, Rn)))
+        if not fr.stable:
+            return fr
+        if worst is None:
+            worst = fr
+        else:
+            worst = Fragility(True, {k: min(v, fr.levels[k]) for k, v in worst.levels.items()},
+                              min(worst.together, fr.together))
+    return worst
 
 
 def _phase_margin(settings: PISettings, zone: str) -> float:
