@@ -1003,11 +1003,6 @@ def export_cmd(file: str, name: str | None, fmt: str, gains: str | None, prefix:
     if is_mpc and real_type == "REAL":
         raise click.BadParameter("an MPC exports in LREAL only (its QP solver's tolerances are far below REAL's "
                                  "precision)", param_hint="--real-type")
-    if gains and is_mpc:
-        raise click.BadParameter(
-            f"an MPC cannot be exported from a gain file: {gains} holds its settings, not the condensed QP's "
-            "matrices the generated code is made of; export it from the design file (without --gains)",
-            param_hint="--gains")
     ctrl = load_gains(gains, spec.line, name) if gains else controller_for(spec, settings, k, file)[0]
     res = export_controller(ctrl, fmt, output, prefix=prefix, real_type=real_type or "LREAL",
                             qp_iterations=qp_iterations)

@@ -352,7 +352,7 @@ CASES: list[tuple[str, str, str, str]] = [
      "applies to --format c and st only", USAGE),
     ("export_unknown_controller", "export {D} --controller nope --format c -o {O}/x", "no controller 'nope'", USAGE),
     ("export_mpc_gains", "export {D} --controller mpc --format st --gains {MISSING} -o {O}/x",
-     "Invalid value for --gains: an MPC cannot be exported from a gain file", USAGE),
+     "{MISSING}: no such file", FILE_ERROR),
     ("export_qp_iterations", "export {D} --controller pi --format c --qp-iterations 5 -o {O}/x",
      "applies to an MPC only (controller 'pi' is pi)", USAGE),
     ("export_prefix", "export {D} --controller pi --format c --prefix 9lives -o {O}/x", "must start with a letter",

@@ -61,16 +61,20 @@ def test_mpc_exports_from_the_cli(tmp_path):
         assert params["method"] == "mpc" and params["mpc"]["horizon"] == 20
 
 
-def test_mpc_from_a_gain_file_is_refused(tmp_path):
-    """A gain file holds an MPC's settings, not its QP's matrices: refused, exit status 2."""
+def test_mpc_from_a_gain_file_is_the_design_files_mpc(tmp_path):
+    """A gain file holds an MPC's settings (its guarded input-change weight among them), from
+    which load_gains rebuilds the same controller: the code exported from it is the code exported
+    from the design file, byte for byte."""
     gains = tmp_path / "gains.yaml"
     assert _run("design", OPP, "--controller", "mpc", "-o", str(gains)).exit_code == 0
-    out = tmp_path / "mpc"
-    res = _run("export", OPP, "--controller", "mpc", "--format", "c", "--gains", str(gains), "-o", str(out))
-    assert res.exit_code == 2
-    err = stderr_of(res)
-    assert "Invalid value for --gains: an MPC cannot be exported from a gain file" in err
-    assert "Traceback" not in err and not out.exists()
+    a, b = tmp_path / "from-gains", tmp_path / "from-design"
+    res = _run("export", OPP, "--controller", "mpc", "--format", "c", "--gains", str(gains), "-o", str(a))
+    assert res.exit_code == 0, stderr_of(res)
+    assert _run("export", OPP, "--controller", "mpc", "--format", "c", "-o", str(b)).exit_code == 0
+    names = sorted(p.name for p in b.iterdir())
+    assert sorted(p.name for p in a.iterdir()) == names and names
+    for n in names:
+        assert (a / n).read_bytes() == (b / n).read_bytes(), n
 
 
 @pytest.mark.parametrize("args,message", [
