@@ -260,3 +260,35 @@ def test_the_default_pi_is_judged_over_the_roll():
     for p in roll_points(line):
         rep = loop_report(pi, _at_radii(line, *p))
         assert rep.stable and rep.gain_margin_db >= 6.0 and rep.phase_margin_deg >= 25.0, p
+
+
+from hypothesis import HealthCheck, assume, given, settings as hyp_settings  # noqa: E402
+
+from test_properties import random_lines  # noqa: E402
+
+
+@hyp_settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(random_lines())
+def test_on_random_lines_the_default_pi_fares_no_worse_and_the_two_verdicts_agree(line):
+    """Over random lines (1-9 spans, strains 1e-5 to 1, any roller mix): the default PI's guard
+    score over the roll is never below the zone-at-a-time PI's, it keeps the zone-at-a-time gains
+    exactly when those pass the guard, and the ladder's verdict on the nominal loop's stability
+    (eigenvalues of the design layer's closed loop) is loop_report's (the analysis layer's)."""
+    from tensionctl.design.interconnect import ladder
+    from tensionctl.design.pi.sequential import fragility
+    from tensionctl.linear.build import ModelCache
+
+    try:
+        zone = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
+        auto = tc.design_controller(PISettings(name="pi", sample_time=1e-3), line)
+    except DesignError:
+        assume(False)
+    models = ModelCache(line, zone.material)
+    f_zone = fragility(zone.settings, line, zone.material, list(zone.zones), models)
+    f_auto = fragility(auto.settings, line, auto.material, list(auto.zones), models)
+    assert f_auto.score >= f_zone.score
+    if f_zone.robust:
+        assert not auto.line_tuning and [z.tension for z in auto.zones] == [z.tension for z in zone.zones]
+    for ctrl in (zone, auto):
+        nominal = ladder(LinePlant.of(line, ctrl.material, 1e-3), ctrl.as_statespace())
+        assert nominal.stable == loop_report(ctrl, line).stable
