@@ -913,7 +913,8 @@ def sweep_cmd(file: str, name: str, samples: int, seed: int, scenarios: tuple[st
     Each point runs every --scenario; DIR gets samples.parquet and samples.csv (a row per point:
     parameters, status, events, per-zone metrics, margins, whether it meets FILE's
     requirements), summary.json and summary.md (yield, worst points, Spearman rank correlations)
-    and yield.png, ecdf.png, influence.png.
+    and yield.png, ecdf.png, influence.png.  `tensionctl report FILE --sweep DIR` reports on it,
+    `tensionctl tune FILE --sweep DIR` holds its worst points as envelope points.
     """
     if workers is not None and scheduler is not None:
         raise click.UsageError("give --workers (a local cluster) or --scheduler (an existing one), not both")
