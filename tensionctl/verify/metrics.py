@@ -99,8 +99,11 @@ def changes(r: np.ndarray, rel_tol: float = 1e-9) -> list[Change]:
     r = np.asarray(r, float)
     if r.size < 2:
         return []
-    scale = np.maximum(np.abs(r[:-1]), 1e-300)
-    jumps = np.nonzero(np.abs(np.diff(r)) > rel_tol * scale)[0]
+    d = np.diff(r)
+    # only a sample that differs can change by more than rel_tol x |r| (at least rel_tol x 1e-300):
+    # the test on those alone finds the same jumps without four passes over a long constant signal
+    moved = np.flatnonzero(d)
+    jumps = moved[np.abs(d[moved]) > rel_tol * np.maximum(np.abs(r[moved]), 1e-300)]
     out: list[Change] = []
     k = 0
     while k < jumps.size:
