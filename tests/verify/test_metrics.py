@@ -34,6 +34,28 @@ def test_changes_groups_a_ramp_and_finds_a_step() -> None:
     assert cs[1].size == pytest.approx(2.0)
 
 
+def test_changes_finds_every_jump_a_sample_by_sample_test_finds() -> None:
+    """``changes`` against the definition sample by sample (|r[k+1] - r[k]| > 1e-9 max(|r[k]|, 1e-300)),
+    runs of jumps grouped, on random signals: zeros, moves below the tolerance, scales 1e-300 to 1e300."""
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        n = int(rng.integers(2, 120))
+        r = np.round(rng.standard_normal(n), int(rng.integers(0, 3))) * 10.0 ** int(rng.integers(-300, 300))
+        r[rng.random(n) < 0.3] = 0.0
+        if rng.random() < 0.3:
+            r = r + rng.standard_normal(n) * 1e-12 * np.abs(r).max()
+        jumps = [k for k in range(n - 1) if abs(r[k + 1] - r[k]) > 1e-9 * max(abs(r[k]), 1e-300)]
+        expected = []
+        for k in jumps:
+            if expected and expected[-1][1] == k:  # the run goes on
+                expected[-1][1] = k + 1
+            else:
+                expected.append([k + 1, k + 1])
+        got = changes(r)
+        assert [(c.first, c.last) for c in got] == [tuple(e) for e in expected]
+        assert all(c.before == r[c.first - 1] and c.after == r[c.last] for c in got)
+
+
 def test_first_order_step_settles_at_tau_ln_50() -> None:
     t = np.arange(0, 4, DT)
     tau = 0.25
