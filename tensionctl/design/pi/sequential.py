@@ -104,8 +104,9 @@ class LineTuning:
 def close_sequentially(settings: PISettings, line: Line, material, models: ModelCache, zones: list, loops: list[OuterLoop],
                        passes: int) -> tuple[list, tuple[LineTuning, ...], bool]:
     """Re-tune the outer loops ``loops`` of ``zones`` (unscaled :class:`ZoneLoops`, the
-    zone-at-a-time design) on the whole line; returns the new zones, a record per loop and
-    whether the whole loop is stable at the line's radii."""
+    zone-at-a-time design) on the whole line; returns the new zones (the round that fared best
+    under the guard, :func:`fragility`), a record per loop and whether that round's whole loop is
+    stable at every :func:`roll_points` point."""
     from .controller import PIController, PIGains, pi_at_crossover
 
     Ts = settings.sample_time
