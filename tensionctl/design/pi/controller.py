@@ -432,8 +432,9 @@ class PIController(Controller):
         ``coupling: zone``, hand gains or a gain file): the zone-at-a-time ``designs`` hold the
         first stage, these the gains the controller runs (before ``gain_scale``)."""
         self.line_stable = line_stable
-        """Whether the whole line's linear loop was stable at the line's radii when the
-        sequential stage finished (None: the stage did not run)."""
+        """Whether the whole line's linear loop is stable at the line's radii and both ends of the
+        roll (:func:`.sequential.roll_points`), as the ``coupling`` stage judged it (None:
+        ``coupling: zone``, or no outer loop to judge)."""
         if [z.roller for z in zones] != [line.rollers[i].name for i in line.driven]:
             raise ValueError("PI zones must be given in the line's driven-roller order")
         self._tz = [k for k, z in enumerate(zones) if z.measured is not None]  # outer-loop zones, driven index
