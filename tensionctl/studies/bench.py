@@ -640,7 +640,7 @@ def run_benchmarks(quick: bool = False, only: str | None = None, progress: bool 
         "design-at-scale": lambda: bench_design(5 if quick else 100),
         "tuning": lambda: bench_tuning(3 if quick else None),  # None: the tuner's default budget
         "tuning-corpus": lambda: bench_tuning_corpus(2 if quick else 20, 2 if quick else 80),
-        "monte-carlo": lambda: bench_monte_carlo(16 if quick else 256, 4 if quick else 32, 16 if quick else 512,
+        "monte-carlo": lambda: bench_monte_carlo(16 if quick else 256, 4 if quick else 32, 16 if quick else 2048,
                                                  8 if quick else 128, 1.0 if quick else 10.0),
     }
     # a full run leaves the 15-minute corpus out (``--only tuning-corpus``); a quick one smokes all
