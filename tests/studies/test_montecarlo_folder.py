@@ -36,6 +36,7 @@ def swept(tmp_path_factory: pytest.TempPathFactory):
     data = yaml.safe_load(SHIPPED.read_text(encoding="utf-8"))
     data["uncertainty"] = UNCERTAINTY
     data["requirements"]["step"] = {"overshoot_pct": 6.0, "settling_time": 0.9}  # some points miss it
+    data["controllers"] = [c for c in data["controllers"] if c["name"] == "pi"]  # a report of one controller
     path = tmp / "film-uncertain.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False, allow_unicode=True), encoding="utf-8")
     folder = tmp / "sweep"
