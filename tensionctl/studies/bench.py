@@ -1,9 +1,10 @@
 """Benchmarks: tensionctl against the tools a user would pick instead, measured side by side in
 one process (ratios, not absolute times, are what transfer between machines).
 
-1. ``nonlinear-closed-loop``: a 5-span line under PI loops, tensionctl's simulator against the
-   same closed loop as one python-control ``nlsys`` run with ``input_output_response``; the
-   two trajectories are compared first (agreement is reported with the timing).
+1. ``nonlinear-closed-loop``: a 5-span line under PI loops and under LQR, tensionctl's
+   simulator against the same closed loop as one python-control ``nlsys`` run with
+   ``input_output_response``; the two trajectories are compared (agreement is reported with the
+   timing); the record's figures are the PI's, the LQR's are in the detail and in ``met``.
 2. ``scaling``: cost per simulated second for lines of 5 to 200 spans.
 3. ``mpc-step``: MPC steps on three sequences (no constraint binding, torque limits binding, the
    nonwoven design): the condensed QP with DAQP, the sparse one with OSQP and cvxpy side by side.
@@ -105,24 +106,30 @@ def _timed(fn: Callable[[], object], repeat: int = 1) -> tuple[float, object]:
     return best, out
 
 
-def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
+def _closed_loop_case(line: Line, ctrl, duration: float) -> dict[str, float]:
+    """tensionctl's run of ``ctrl`` on ``line`` (a 1 N step of the first zone's setpoint at 0.5 s,
+    ``duration`` s at 1 kHz) against the same closed loop as one python-control ``nlsys``
+    (plant + the controller's continuous linear form, RK45 at rtol 1e-7): best wall time of each
+    (3 and 2 repeats), the CPU time of tensionctl's run (the calling thread's, best of the same
+    repeats: less disturbed than wall time by other work on the machine) and the largest tension
+    difference, N."""
     import control
 
-    from ..design.gains import design_controller
     from ..plant import NonlinearPlant
     from ..verify.scenarios import Scenario, Step
     from ..verify.simulate import simulate
 
-    line = generated_line(5)
-    settings = PISettings(name="pi", sample_time=None, feedforward=False, schedule_points=1,
-                          torque_limits={line.rollers[i].name: 1e6 for i in line.driven})
-    ctrl = design_controller(settings, line)
     span = line.spans[line.zones[0].setpoint_span].name
     sc = Scenario("step", duration, {span: (Step(0.5, 1.0),)})
     # the first call in a process compiles the loop (or loads it from numba's cache): timed apart
     t_first, _ = _timed(lambda: simulate(line, ctrl, Scenario("warm-up", 0.01), sample_time=1e-3))
-    t_ours, res = _timed(lambda: simulate(line, ctrl, sc, sample_time=1e-3), repeat=3)
-    # the same closed loop as one python-control nlsys: plant + continuous PI (linear form)
+    cpu = math.inf
+    wall = math.inf
+    res = None
+    for _ in range(3):
+        c0, w0 = time.thread_time(), time.perf_counter()
+        res = simulate(line, ctrl, sc, sample_time=1e-3)
+        cpu, wall = min(cpu, time.thread_time() - c0), min(wall, time.perf_counter() - w0)
     plant = NonlinearPlant(line)
     K = ctrl.as_statespace(discrete=False)
     Ak, Bk, Ck, Dk = (np.asarray(m, float) for m in (K.A, K.B, K.C, K.D))
@@ -147,22 +154,41 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
         return np.concatenate([plant.rhs(t, x, uu), Ak @ xi + Bk @ w])
 
     sys = control.nlsys(update, None, states=n + Ak.shape[0], inputs=0, outputs=n + Ak.shape[0], name="closed-loop")
-    T = res.time
     X0 = np.concatenate([plant.x0, np.zeros(Ak.shape[0])])
     t_pc, resp = _timed(lambda: control.input_output_response(
-        sys, T, 0.0, X0, solve_ivp_kwargs={"rtol": 1e-7, "atol": 1e-10, "method": "RK45"}), repeat=2)
-    j = line.span_index(span)
-    t_nl = plant.tensions(resp.states[: plant.n_states].T)[:, j]
-    agree = float(np.max(np.abs(t_nl - res[sig.tension(span)])))
-    ratio = t_pc / t_ours
-    rtf = duration / t_ours
+        sys, res.time, 0.0, X0, solve_ivp_kwargs={"rtol": 1e-7, "atol": 1e-10, "method": "RK45"}), repeat=2)
+    t_nl = plant.tensions(resp.states[: plant.n_states].T)[:, line.span_index(span)]
+    return {"wall": wall, "cpu": cpu, "python_control": t_pc, "first": t_first,
+            "agree": float(np.max(np.abs(t_nl - res[sig.tension(span)]))), "engine": res.meta["engine"]}
+
+
+def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
+    from ..design.gains import design_controller
+
+    line = generated_line(5)
+    limits = {line.rollers[i].name: 1e6 for i in line.driven}
+    pi = _closed_loop_case(line, design_controller(
+        PISettings(name="pi", sample_time=None, feedforward=False, schedule_points=1, torque_limits=limits), line),
+        duration)
+    # the LQR without feed-forward too (python-control runs the controller's linear form, which has
+    # none), at its default torque limits: they weigh its inputs, and the 1 N step does not reach them
+    lqr = _closed_loop_case(line, design_controller(
+        LQRSettings(name="lqr", schedule_points=1, feedforward=False), line), duration)
+    met = all(c["python_control"] / c["wall"] >= 150 and duration / c["wall"] >= 4000 for c in (pi, lqr))
+
+    def words(c: dict[str, float]) -> str:
+        return (f"{c['wall'] * 1e3:.1f} ms wall ({c['cpu'] * 1e3:.1f} ms CPU), real-time factor "
+                f"{duration / c['wall']:.0f}, {c['python_control'] / c['wall']:.0f}x python-control "
+                f"({c['python_control']:.2f} s), trajectories agree to {c['agree']:.2e} N")
+
     return BenchResult(
-        "nonlinear closed loop, 5 spans, PI, 1 kHz", t_ours, "s", t_pc, ratio,
-        ">= 20x faster than python-control and real-time factor >= 1000",
-        bool(ratio >= 20 and rtf >= 1000),
-        f"{duration:g} s simulated; real-time factor {rtf:.0f}; trajectories agree to {agree:.2e} N "
-        f"(step 1 N; sampled-data PI at 1 kHz against the continuous PI); {res.meta['engine']} engine, "
-        f"first call in the process (compile or cache load) {t_first:.2f} s, not counted",
+        "nonlinear closed loop, 5 spans, PI, 1 kHz", pi["wall"], "s", pi["python_control"],
+        pi["python_control"] / pi["wall"],
+        ">= 150x faster than python-control and real-time factor >= 4000, PI and LQR",
+        bool(met),
+        f"{duration:g} s simulated, end to end (kernel and post-processing). PI: {words(pi)}; LQR: {words(lqr)} "
+        f"(step 1 N; sampled-data control at 1 kHz against the continuous linear form); {pi['engine']} engine, "
+        f"first call in the process (compile or cache load) {pi['first']:.2f} s and {lqr['first']:.2f} s, not counted",
     )
 
 
