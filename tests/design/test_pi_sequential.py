@@ -275,7 +275,7 @@ def test_on_random_lines_the_default_pi_fares_no_worse_and_the_two_verdicts_agre
     exactly when those pass the guard, and the ladder's verdict on the nominal loop's stability
     (eigenvalues of the design layer's closed loop) is loop_report's (the analysis layer's)."""
     from tensionctl.design.interconnect import ladder
-    from tensionctl.design.pi.sequential import fragility
+    from tensionctl.design.pi.sequential import LinePlants, fragility
     from tensionctl.linear.build import ModelCache
 
     try:
@@ -283,9 +283,9 @@ def test_on_random_lines_the_default_pi_fares_no_worse_and_the_two_verdicts_agre
         auto = tc.design_controller(PISettings(name="pi", sample_time=1e-3), line)
     except DesignError:
         assume(False)
-    models = ModelCache(line, zone.material)
-    f_zone = fragility(zone.settings, line, zone.material, list(zone.zones), models)
-    f_auto = fragility(auto.settings, line, auto.material, list(auto.zones), models)
+    plants = LinePlants(ModelCache(line, zone.material), line, zone.material, 1e-3)
+    f_zone = fragility(zone.settings, line, zone.material, list(zone.zones), plants)
+    f_auto = fragility(auto.settings, line, auto.material, list(auto.zones), plants)
     assert f_auto.score >= f_zone.score
     if f_zone.robust:
         assert not auto.line_tuning and [z.tension for z in auto.zones] == [z.tension for z in zone.zones]

@@ -95,9 +95,11 @@ def test_one_pi_design(counts):
     design = tc.load_design(FILM)
     settings = design.controller("pi")
     tc.design_controller(settings, design.line)
-    # 11 schedule radii: one linear model and one operating point at each (25 points before)
-    assert 0 < counts.op <= 11
-    assert 0 < counts.lin <= 11
+    # 11 schedule radii: one linear model and one operating point at each (25 points before),
+    # and the end of the roll the coupling guard judges that the schedules do not hold (unwind
+    # full with the rewind at its core, and the reverse: one new point on this line)
+    assert 0 < counts.op <= 12
+    assert 0 < counts.lin <= 13
 
 
 def test_one_check(counts):
@@ -105,7 +107,9 @@ def test_one_check(counts):
     assert report.passed
     assert len(counts.designs) == 4 and max(counts.designs.values()) == 1  # each controller designed once
     assert 0 < counts.op <= 40  # 502 before the cache
-    assert 0 < counts.lin <= 89  # 149 before the plants were shared between the controllers
+    # 149 before the plants were shared between the controllers; 89 before the PI's coupling guard
+    # judged the two ends of the roll (its two PIs' design models there)
+    assert 0 < counts.lin <= 93
 
 
 def test_one_report_designs_each_controller_once(counts, tmp_path):
@@ -115,5 +119,7 @@ def test_one_report_designs_each_controller_once(counts, tmp_path):
     # the file's 4; the form table's 3 methods x 4 forms less the 4 that are the file's own (pi on
     # the Hookean form is pi-hookean); the sweep's 3 strains x 3 distinct settings x 2 laws: 34 before
     assert sum(counts.designs.values()) <= 4 + 8 + 18
-    assert 0 < counts.op <= 127  # 1350 before
-    assert 0 < counts.lin <= 309  # 463 before
+    assert 0 < counts.op <= 134  # 1350 before; 127 before the PI's coupling guard judged the ends of the roll
+    # 463 before; 309 before the PI's coupling guard judged the ends of the roll (two models for
+    # each of the report's PI designs: the file's, the form table's and the strain sweep's)
+    assert 0 < counts.lin <= 340

@@ -29,7 +29,7 @@ from ...line import Line
 from ...linear.build import ModelCache
 from ...linear.model import zoh
 from ..base import Controller, DesignError, blame, check_material, designs, interpolate, numerics, schedule_radii
-from .sequential import LineTuning, OuterLoop, close_sequentially, fragility
+from .sequential import LinePlants, LineTuning, OuterLoop, close_sequentially, fragility
 from .settings import Coupling, PISettings
 
 __all__ = ["PIGains", "LoopDesign", "PIController", "design_pi", "pi_at_crossover"]
@@ -355,8 +355,9 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
             ))
     tuning, stable = (), None
     if outer and settings.coupling is Coupling.SEQUENTIAL:
-        zones, tuning, stable = close_sequentially(settings, line, material, models, zones, outer,
-                                                   settings.coupling_passes)
+        zones, tuning, stable = close_sequentially(settings, line, material,
+                                                   LinePlants(models, line, material, settings.sample_time), zones,
+                                                   outer, settings.coupling_passes)
     elif outer and settings.coupling is Coupling.AUTO:
         zones, tuning, stable = _auto_coupling(settings, line, material, models, zones, outer)
     zones = [scale_gains(z, settings.gain_scale) for z in zones]
@@ -368,18 +369,19 @@ def _auto_coupling(settings: PISettings, line: Line, material, models: ModelCach
     """``coupling: auto``: keep the zone-at-a-time gains when the whole line's loop stays stable
     under a gain ×2, ×½ or ×e^{±j30°} at each actuator; else re-tune sequentially and keep that
     when it fares better (:attr:`.sequential.Fragility.score`)."""
+    plants = LinePlants(models, line, material, settings.sample_time)
     with numerics("the whole line's loop"):
-        before = fragility(settings, line, material, zones, models)
+        before = fragility(settings, line, material, zones, plants)
     if before.robust:
         return zones, (), True
     try:
-        retuned, tuning, now = close_sequentially(settings, line, material, models, zones, outer,
+        retuned, tuning, now = close_sequentially(settings, line, material, plants, zones, outer,
                                                   settings.coupling_passes)
     except DesignError:  # no PI on the whole line at a crossover the user gave: theirs stays
         return zones, (), before.stable
     if now:
         with numerics("the whole line's loop"):
-            after = fragility(settings, line, material, retuned, models)
+            after = fragility(settings, line, material, retuned, plants)
         if after.score > before.score:
             return retuned, tuning, True
     return zones, (), before.stable

@@ -51,6 +51,26 @@ _LOWER = 0.8
 _TRIES = 30
 
 
+class LinePlants:
+    """The whole line's :class:`~tensionctl.design.interconnect.LinePlant` by roll radii, each
+    built once per design (its linear model from the design's :class:`ModelCache`; radii equal
+    to the line's own share the model the zone-at-a-time design used)."""
+
+    def __init__(self, models: ModelCache, line: Line, material, dt: float | None) -> None:
+        self.models, self.line, self.material, self.dt = models, line, material, dt
+        self._plants: dict[tuple, LinePlant] = {}
+
+    def at(self, R0: float, Rn: float) -> LinePlant:
+        """The plant with the unwind at ``R0`` and the rewind at ``Rn`` (m)."""
+        un, re = self.line.unwind, self.line.rewind
+        radius = {k: v for k, v, now in ((un.name, R0, un.radius), (re.name, Rn, re.radius)) if v != now}
+        key = tuple(sorted(radius.items()))
+        if key not in self._plants:
+            model = self.models.get(radius or None)
+            self._plants[key] = LinePlant.of(self.line, self.material, self.dt, model=model)
+        return self._plants[key]
+
+
 @dataclass
 class OuterLoop:
     """One outer loop (a tension or dancer-position loop) at one schedule radius, as the stage tunes it.
@@ -101,8 +121,8 @@ class LineTuning:
     response: complex
 
 
-def close_sequentially(settings: PISettings, line: Line, material, models: ModelCache, zones: list, loops: list[OuterLoop],
-                       passes: int) -> tuple[list, tuple[LineTuning, ...], bool]:
+def close_sequentially(settings: PISettings, line: Line, material, plants: LinePlants, zones: list,
+                       loops: list[OuterLoop], passes: int) -> tuple[list, tuple[LineTuning, ...], bool]:
     """Re-tune the outer loops ``loops`` of ``zones`` (unscaled :class:`ZoneLoops`, the
     zone-at-a-time design) on the whole line; returns the new zones (the round that fared best
     under the guard, :func:`fragility`), a record per loop and whether that round's whole loop is
@@ -112,16 +132,8 @@ def close_sequentially(settings: PISettings, line: Line, material, models: Model
     Ts = settings.sample_time
     pm_of = {k: _phase_margin(settings, zones[k].zone) for k in {lp.zone for lp in loops}}
     first = {(lp.zone, lp.point): lp.crossover for lp in loops}
-    plants: dict[tuple, LinePlant] = {}
     R_line = (line.unwind.radius, line.rewind.radius)
     roll_index = {line.unwind.name: 0, line.rewind.name: 1}
-
-    def plant_at(roll: str | None, R: float | None) -> LinePlant:
-        key = (roll, R)
-        if key not in plants:
-            model = models.get({roll: R} if roll is not None else None)
-            plants[key] = LinePlant.of(line, material, Ts, model=model)
-        return plants[key]
 
     def with_loop(zs: list, lp: OuterLoop, gains, w: float) -> list:
         z = zs[lp.zone]
@@ -154,7 +166,7 @@ def close_sequentially(settings: PISettings, line: Line, material, models: Model
                     for _ in range(_TRIES):
                         trial = with_loop(zones, lp, PIGains(1.0, 0.0), lp.crossover)
                         K = PIController(settings, line, material, tuple(trial)).as_statespace(radii=radii)
-                        P = close(plant_at(z.roll, R), K).broken_at(z.measured, lp.crossover)
+                        P = close(plants.at(*radii), K).broken_at(z.measured, lp.crossover)
                         try:
                             g = pi_at_crossover(P, lp.crossover, pm_of[lp.zone], Ts, what)
                             break
@@ -168,7 +180,7 @@ def close_sequentially(settings: PISettings, line: Line, material, models: Model
                 zones = with_loop(zones, lp, g, lp.crossover)
                 records[(lp.zone, lp.point)] = LineTuning(z.zone, R, lp.crossover, first[(lp.zone, lp.point)], P)
         with numerics("the whole line's loop"):
-            now = fragility(settings, line, material, zones, models)
+            now = fragility(settings, line, material, zones, plants)
         if best is None or now.score > best[0].score:
             best = (now, zones, tuple(records[k] for k in sorted(records)))
         if now.robust or not any(lp.auto for lp in loops):
@@ -188,7 +200,7 @@ def roll_points(line: Line) -> tuple[tuple[float, float], ...]:
     return tuple(dict.fromkeys(pts))
 
 
-def fragility(settings: PISettings, line: Line, material, zones: list, models: ModelCache) -> Fragility:
+def fragility(settings: PISettings, line: Line, material, zones: list, plants: LinePlants) -> Fragility:
     """:class:`~tensionctl.design.interconnect.Fragility` of the PI of ``zones`` (unscaled) on the
     whole line's exact linear loop, the worst over :func:`roll_points` (the gains scheduled there;
     an actuator's rung is its lowest, the loop stable only when stable at every point)."""
@@ -197,8 +209,7 @@ def fragility(settings: PISettings, line: Line, material, zones: list, models: M
     ctrl = PIController(settings, line, material, tuple(zones))
     worst: Fragility | None = None
     for R0, Rn in roll_points(line):
-        model = models.get({line.unwind.name: R0, line.rewind.name: Rn})
-        fr = ladder(LinePlant.of(line, material, settings.sample_time, model=model), ctrl.as_statespace(radii=(R0, Rn)))
+        fr = ladder(plants.at(R0, Rn), ctrl.as_statespace(radii=(R0, Rn)))
         if not fr.stable:
             return fr
         if worst is None:
