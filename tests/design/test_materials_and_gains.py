@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import re
 
 import numpy as np
 import pytest
@@ -308,6 +309,8 @@ def test_mpc_section_numbers_compare_with_a_tolerance(tmp_path, nonwoven):
     _edit(path, nudge(1 + 1e-12))
     assert isinstance(load_gains(path, nonwoven), type(c))
     _edit(path, nudge(1 + 1e-6))
+    # the settings hold the weight the margin guard chose (the design's input_rate_weight)
+    w = re.escape(f"{c.settings.input_rate_weight:g}")
     with pytest.raises(GainFileError, match=r"controllers\[0\]\.mpc\.weights\.input_rate: is .* but the settings give "
-                                            r"0\.01 for this line \(the MPC is rebuilt from controllers\[0\]\.settings"):
+                                            + w + r" for this line \(the MPC is rebuilt from controllers\[0\]\.settings"):
         load_gains(path, nonwoven)
