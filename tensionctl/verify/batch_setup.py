@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import equations as _eq
 from ..line import Line, RollEquation, RollerKind, Transport
 from ..materials import MaterialKind, material_law
 from ..signals import SignalKind
@@ -246,8 +247,9 @@ def bulk_plans(lines: list[Line], scenario: Scenario, sample_time: float, sample
     # ---- inputs that hold it (operating._compute), the state, the Jacobian and the step count
     R = radius
     J = inertia.copy()
-    for i in (iu, ir):
-        J[i] = inertia[i] + 0.25 * k_rho * (_spow(R[i], 4) - _spow(core[i], 4))
+    for i in (iu, ir):  # Eq. 3 from its one home, in Python floats as the one-line path evaluates it
+        J[i] = np.array([_eq.roll_inertia(float(j), float(k), float(r), float(c))
+                         for j, k, r, c in np.broadcast(inertia[i], k_rho, R[i], core[i])]).reshape(np.shape(J[i]))
     load = _load(v, t, R, J, friction, sign, c_h, k_rho, jdot)
     with np.errstate(divide="ignore", invalid="ignore"):
         u = np.where(gain > 0, -load / (R * gain), 0.0)
