@@ -13,9 +13,9 @@ therefore points numba's cache at a folder named after a digest of every kernel 
 The closed loops are compiled without numba's reference counting (``njit(refcount=False)``):
 they allocate nothing (their caller passes every array, scratch included), so counting the
 references of arrays their caller owns is pure overhead, and it was most of a sample's cost:
-every named tuple of arrays handed to an inlined helper counts each array in it, 5-11x the
-loop's arithmetic on the 5-span line (issue 16; measured against numba structrefs and flat
-arguments in ``benchmarks/bench_kernel_calls.py``).
+every named tuple of arrays handed to an inlined helper counts each array in it, every call;
+the loops ran 7-10x slower with it on the 5-span line (issue 16; measured against numba
+structrefs and flat arguments in ``benchmarks/bench_kernel_calls.py``).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ module does not import numba.  Who packs what:
   :class:`StateSpaceMemory`) — the controller itself (``kernel_arrays`` and
   ``restore_kernel_memory`` of its class);
 * the loop's (:class:`RunSettings`, :class:`Measurements`, :class:`Tables`,
-  :class:`Record`) — :func:`tensionctl.verify.simulate`.
+  :class:`Record`, :class:`Scratch`) — :func:`tensionctl.verify.simulate`.
 
 Arrays are float64 unless marked int (int64) or bool; every array is C-contiguous (numba
 compiles one loop per array layout).
@@ -25,7 +25,7 @@ import numpy as np
 
 __all__ = ["PlantArrays", "FeedforwardArrays", "PIParams", "PIMemory", "LQRParams", "LQRMemory",
            "StateSpaceParams", "StateSpaceMemory", "RunSettings", "Measurements", "Tables", "Record",
-           "contiguous", "ints", "padded"]
+           "Scratch", "contiguous", "ints", "padded", "scratch"]
 
 
 def contiguous(group: NamedTuple) -> NamedTuple:
@@ -230,9 +230,31 @@ class Tables(NamedTuple):
 
 
 class Record(NamedTuple):
-    """What the run records per sample (filled in place)."""
+    """What the run records per sample (filled in place), one row per signal: the rows of a
+    run's result without a transpose."""
 
-    X: np.ndarray      #: (n, n_states)
-    U: np.ndarray      #: (n, n_inputs)
-    HIT: np.ndarray    #: bool (n, n_inputs) saturated
-    DLAM: np.ndarray   #: (n, n_spans) stretch rates
+    X: np.ndarray      #: (n_states, n)
+    U: np.ndarray      #: (n_inputs, n)
+    HIT: np.ndarray    #: bool (n_inputs, n) saturated
+    DLAM: np.ndarray   #: (n_spans, n) stretch rates
+
+
+class Scratch(NamedTuple):
+    """The closed loop's work arrays, allocated by its caller (:func:`scratch`): the loops
+    allocate nothing, so that they compile without reference counting
+    (:func:`tensionctl._jit.njit`)."""
+
+    y: np.ndarray       #: (n_meas,) measurements
+    y_filt: np.ndarray  #: (n_meas,) load-cell filter states
+    u: np.ndarray       #: (n_inputs,) inputs
+    hit: np.ndarray     #: bool (n_inputs,) saturated
+    tau: np.ndarray     #: (n_rollers,) roller torques, N m
+    k1: np.ndarray      #: (n_states,) the first RK4 stage
+    work: np.ndarray    #: (5, n_states) the RK4 stages and the stage state
+    tens: np.ndarray    #: (n_spans,) span tensions
+
+
+def scratch(n_meas: int, n_inputs: int, n_rollers: int, n_states: int, n_spans: int) -> Scratch:
+    """A closed loop's :class:`Scratch` (each array written before it is read)."""
+    return Scratch(np.empty(n_meas), np.empty(n_meas), np.empty(n_inputs), np.zeros(n_inputs, np.bool_),
+                   np.empty(n_rollers), np.empty(n_states), np.empty((5, n_states)), np.empty(n_spans))

@@ -16,9 +16,13 @@ of :func:`tensionctl.verify.simulate`.
 
 The kernels' arguments are the named tuples of :mod:`tensionctl._kernel_types` (``P`` the
 plant, ``FF`` the feed-forward, ``C`` and ``S`` a controller's constants and memory, ``run``,
-``meas``, ``tables`` and ``rec`` the loop's); numba compiles a named tuple as a tuple, so the
-names cost nothing.  The inlined helpers take scalars or single arrays where they can: an array
-handed to an inlined helper costs a reference count per call.
+``meas``, ``tables``, ``rec`` and ``W`` the loop's); numba compiles a named tuple as a tuple, so
+the names cost nothing.  The closed loops allocate nothing (their caller passes ``W``, the
+work arrays) and are compiled without numba's reference counting (:func:`tensionctl._jit.njit`
+``refcount=False``), which would otherwise count every array of every tuple handed to an
+inlined helper, every call: with the counting the loops ran 7-10x slower on the 5-span line
+(issue 16); numba structrefs cut that about 2x; flat arguments cannot be inlined past 30 of them
+(``benchmarks/bench_kernel_calls.py`` measures the three).
 """
 
 from __future__ import annotations
@@ -501,7 +505,7 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
         if not x[nr + j] < stretch_limit:  # the tension limit, through the monotonic law
             return False
     for i in range(x.shape[0]):
-        X[k, i] = x[i]
+        X[i, k] = x[i]
     noise = tables.noise
     for m in range(y.shape[0]):
         if kind[m] == 0:
@@ -536,88 +540,84 @@ def _advance(k: int, x: np.ndarray, u: np.ndarray, hit: np.ndarray, P: tuple, ru
     d = tables.d
     U, HIT, DLAM = rec.U, rec.HIT, rec.DLAM
     nr = tau.shape[0]
-    ns = DLAM.shape[1]
+    ns = DLAM.shape[0]
     for a in range(u.shape[0]):
-        U[k, a] = u[a]
-        HIT[k, a] = hit[a]
+        U[a, k] = u[a]
+        HIT[a, k] = hit[a]
     for i in range(nr):
         tau[i] = d[k, i]
     for a in range(driven.shape[0]):
         tau[driven[a]] = gain[driven[a]] * u[a] + d[k, driven[a]]
-    if k == U.shape[0] - 1:  # last sample: only its stretch rates
+    if k == U.shape[1] - 1:  # last sample: only its stretch rates
         rhs_into(x, tau, P, tens, k1)
         calls = 1
     else:
         calls = rk4_into(x, tau, P, h, substeps, k1, work, tens)
     for j in range(ns):
-        DLAM[k, j] = k1[nr + j]
+        DLAM[j, k] = k1[nr + j]
     return calls
 
 
-@njit(inline=True)
-def _scratch(x: np.ndarray, P: tuple, meas: tuple, rec: tuple) -> tuple:
-    ny, m = meas.kind.shape[0], rec.U.shape[1]
-    return (np.empty(ny), np.empty(ny), np.empty(m), np.zeros(m, np.bool_), np.empty(P.radius.shape[0]),
-            np.empty(x.shape[0]), np.empty((5, x.shape[0])), np.empty(rec.DLAM.shape[1]))
-
-
-@njit
+@njit(refcount=False)
 def run_pi(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
-           FF: tuple) -> tuple:
+           FF: tuple, W: tuple) -> tuple:
     """The closed loop under the PI step (``C``, ``S``, ``FF``: its arrays) from state ``x``
-    (advanced in place); returns ``(samples completed, right-hand-side evaluations)``."""
+    (advanced in place), ``W`` its work arrays (:class:`~tensionctl._kernel_types.Scratch`);
+    returns ``(samples completed, right-hand-side evaluations)``.  Compiled without reference
+    counting (it allocates nothing): counting every array of every named tuple handed to the
+    inlined helpers made it 7-10x slower (issue 16)."""
     if P.damping != 0.0:
-        return _run_pi_damped(x, P, run, meas, tables, rec, C, S, FF)
-    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+        return _run_pi_damped(x, P, run, meas, tables, rec, C, S, FF, W)
+    y, y_filt, u, hit, tau, k1, work, tens = W
     calls = 0
-    for k in range(rec.U.shape[0]):
+    for k in range(rec.U.shape[1]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
             return k, calls
         pi_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec.U.shape[0], calls
+    return rec.U.shape[1], calls
 
 
-@njit
+@njit(refcount=False)
 def _run_pi_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
-                   FF: tuple) -> tuple:
+                   FF: tuple, W: tuple) -> tuple:
     """:func:`run_pi` on a damped web (its own loop: a damping branch in the elastic loop, even
     never taken, cost 6 % there)."""
-    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+    y, y_filt, u, hit, tau, k1, work, tens = W
     calls = 0
-    for k in range(rec.U.shape[0]):
+    for k in range(rec.U.shape[1]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, True):
             return k, calls
         pi_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec.U.shape[0], calls
+    return rec.U.shape[1], calls
 
 
-@njit
+@njit(refcount=False)
 def run_lqr(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
-            FF: tuple) -> tuple:
+            FF: tuple, W: tuple) -> tuple:
     """As :func:`run_pi`, under the LQR step."""
     if P.damping != 0.0:
-        return _run_lqr_damped(x, P, run, meas, tables, rec, C, S, FF)
-    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+        return _run_lqr_damped(x, P, run, meas, tables, rec, C, S, FF, W)
+    y, y_filt, u, hit, tau, k1, work, tens = W
     calls = 0
-    for k in range(rec.U.shape[0]):
+    for k in range(rec.U.shape[1]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
             return k, calls
         lqr_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec.U.shape[0], calls
+    return rec.U.shape[1], calls
 
 
-@njit
+@njit(refcount=False)
 def _run_lqr_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
-                    FF: tuple) -> tuple:
+                    FF: tuple, W: tuple) -> tuple:
     """:func:`run_lqr` on a damped web (see :func:`_run_pi_damped`)."""
-    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+    y, y_filt, u, hit, tau, k1, work, tens = W
     calls = 0
-    for k in range(rec.U.shape[0]):
+    for k in range(rec.U.shape[1]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, True):
             return k, calls
         lqr_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec.U.shape[0], calls
+    return rec.U.shape[1], calls

@@ -1,13 +1,13 @@
-"""Compiled post-processing of a closed-loop run's record: one signal per row, the span tensions
-and the elastodynamic term, in one pass each instead of numpy's temporaries.
+"""Compiled post-processing of a closed-loop run's record: the span tensions and the
+elastodynamic term, in one pass each instead of numpy's temporaries.
 
-The simulator's loops record one row per sample (:class:`~tensionctl._kernel_types.Record`);
-a :class:`~tensionctl.verify.SimulationResult` holds one contiguous array per signal.  These
-kernels turn the first into the second and compute what the result adds from the record, with
-the same arithmetic as the numpy code they replace, operation for operation, so that the
-results are the same to the bit (tested against it in ``tests/verify/test_post.py``):
+The simulator's loops record one row per signal (:class:`~tensionctl._kernel_types.Record`), the
+rows a :class:`~tensionctl.verify.SimulationResult` holds.  These kernels compute what the result
+adds from the record, with the same arithmetic as the numpy code they replace, operation for
+operation, so that the results are the same to the bit (tested against it in
+``tests/verify/test_post.py``):
 
-* :func:`rows_into`: the transpose;
+* :func:`rows_into`: a transpose (the references' table, one row per sample);
 * :func:`tensions_into`: :meth:`tensionctl.NonlinearPlant.tensions` through the kernels'
   :func:`~tensionctl._kernels.span_tension` (the law, and on a damped web ``c λ̇/λ``);
 * :func:`elastodynamic_into`: :func:`tensionctl.verify.result.elastodynamic_term`, with
@@ -36,13 +36,18 @@ def rows_into(A: np.ndarray, last: int, out: np.ndarray) -> None:
 
 
 @njit(refcount=False)
-def tensions_into(X: np.ndarray, last: int, P: tuple, out: np.ndarray) -> None:
-    """Span tensions of the first ``last`` recorded states ``X`` (n, n_states), N, into ``out``
-    (n_spans, >= last): ``out[j, k]`` is span ``j``'s at sample ``k`` (``P`` the plant's
-    :class:`~tensionctl._kernel_types.PlantArrays`)."""
-    ns = P.length.shape[0]
+def tensions_into(X: np.ndarray, last: int, P: tuple, x: np.ndarray, out: np.ndarray) -> None:
+    """Span tensions of the first ``last`` recorded states, N, into ``out`` (n_spans, >= last):
+    ``out[j, k]`` is span ``j``'s at sample ``k``.
+
+    ``X`` (n_states, n) holds one row per state (:class:`~tensionctl._kernel_types.Record`),
+    ``P`` is the plant's :class:`~tensionctl._kernel_types.PlantArrays`, ``x`` (n_states,) scratch
+    for one sample's state.
+    """
+    ns, n = P.length.shape[0], X.shape[0]
     for k in range(last):
-        x = X[k]
+        for i in range(n):
+            x[i] = X[i, k]
         for j in range(ns):
             out[j, k] = span_tension(x, j, P)
 
@@ -56,8 +61,8 @@ def elastodynamic_into(lam: np.ndarray, dlam: np.ndarray, last: int, dt: float, 
     ----------
     lam : ndarray (n_spans, >= last)
         Stretches, one row per span.
-    dlam : ndarray (n, n_spans)
-        Stretch rates as recorded, one row per sample, 1/s.
+    dlam : ndarray (n_spans, >= last)
+        Stretch rates, one row per span, 1/s.
     last : int
         Samples (at least 3; the caller gives zeros below).
     dt : float
@@ -72,12 +77,12 @@ def elastodynamic_into(lam: np.ndarray, dlam: np.ndarray, last: int, dt: float, 
     for j in range(ns):
         for k in range(last):
             if k == 0:
-                dd = (dlam[1, j] - dlam[0, j]) / dt
+                dd = (dlam[j, 1] - dlam[j, 0]) / dt
             elif k == last - 1:
-                dd = (dlam[k, j] - dlam[k - 1, j]) / dt
+                dd = (dlam[j, k] - dlam[j, k - 1]) / dt
             else:
-                dd = (dlam[k + 1, j] - dlam[k - 1, j]) / two_dt
-            ld = dlam[k, j]
+                dd = (dlam[j, k + 1] - dlam[j, k - 1]) / two_dt
+            ld = dlam[j, k]
             lk = lam[j, k]
             f = 0.75 * ld * ld / lk - 0.5 * dd
             lam2 = lk * lk

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit
-from ._kernels import _acceleration, _advance, _observe, _saturate, _scratch, _sign, feedforward_into
+from ._kernels import _acceleration, _advance, _observe, _saturate, _sign, feedforward_into
 
 __all__ = ["ss_step", "run_ss"]
 
@@ -76,34 +76,35 @@ def ss_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
             x[j] = xn[j]
 
 
-@njit
+@njit(refcount=False)
 def run_ss(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
-           FF: tuple) -> tuple:
+           FF: tuple, W: tuple) -> tuple:
     """The closed loop under the state-space step (``C``, ``S``, ``FF``: its arrays) from state
-    ``x`` (advanced in place); returns ``(samples completed, right-hand-side evaluations)``, as
-    :func:`tensionctl._kernels.run_pi`."""
+    ``x`` (advanced in place), ``W`` its work arrays; returns ``(samples completed,
+    right-hand-side evaluations)``, as :func:`tensionctl._kernels.run_pi` (and, as it, compiled
+    without reference counting)."""
     if P.damping != 0.0:
-        return _run_ss_damped(x, P, run, meas, tables, rec, C, S, FF)
-    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+        return _run_ss_damped(x, P, run, meas, tables, rec, C, S, FF, W)
+    y, y_filt, u, hit, tau, k1, work, tens = W
     calls = 0
-    for k in range(rec.U.shape[0]):
+    for k in range(rec.U.shape[1]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
             return k, calls
         ss_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec.U.shape[0], calls
+    return rec.U.shape[1], calls
 
 
-@njit
+@njit(refcount=False)
 def _run_ss_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple, S: tuple,
-                   FF: tuple) -> tuple:
+                   FF: tuple, W: tuple) -> tuple:
     """:func:`run_ss` on a damped web (its own loop, as :func:`tensionctl._kernels._run_pi_damped`:
     ``_observe``'s damping pass is compiled in only here)."""
-    y, y_filt, u, hit, tau, k1, work, tens = _scratch(x, P, meas, rec)
+    y, y_filt, u, hit, tau, k1, work, tens = W
     calls = 0
-    for k in range(rec.U.shape[0]):
+    for k in range(rec.U.shape[1]):
         if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, True):
             return k, calls
         ss_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
-    return rec.U.shape[0], calls
+    return rec.U.shape[1], calls

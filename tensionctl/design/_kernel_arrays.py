@@ -34,7 +34,8 @@ class KernelKind(enum.Enum):
         return _KERNELS[self]()[0]
 
     def loop(self) -> Callable:
-        """The compiled closed loop ``run(x, P, run, meas, tables, rec, C, S, FF)`` (imports numba)."""
+        """The compiled closed loop ``run(x, P, run, meas, tables, rec, C, S, FF, W)`` (imports numba;
+        ``W`` its work arrays, :func:`tensionctl._kernel_types.scratch`)."""
         return _KERNELS[self]()[1]
 
 

@@ -9,7 +9,7 @@ A plant law and span model different from the design's are allowed; that is the 
 
 Two engines run the same loop (:class:`Engine`): PI, LQR and state-space designs run compiled
 (:mod:`tensionctl._kernels`, :mod:`tensionctl._kernels_ss`: plant, RK4 and controller step in
-machine code, about a microsecond per 1 ms sample on a 5-span line; the registry's
+machine code, about 0.3 µs per 1 ms sample on a 5-span line; the registry's
 ``compiled`` methods, each with its :class:`~tensionctl.design._kernel_arrays.KernelKind`),
 MPC and anything else in numpy with the
 controller's own :meth:`~Controller.step`, which is also the reference the compiled engine is
@@ -39,7 +39,7 @@ import numpy as np
 from .. import progress as _progress
 from .. import signals as sig
 from ..design.base import Controller
-from .._kernel_types import Measurements, Record, RunSettings, Tables
+from .._kernel_types import Measurements, PlantArrays, Record, RunSettings, Tables, scratch
 from ..design.registry import method_entry
 from ..line import Line, Transport
 from ..linear import linearize
@@ -47,7 +47,7 @@ from ..materials import MaterialKind
 from ..operating import operating_point
 from ..plant import NonlinearPlant
 from .carriage_metrics import carriage_metrics
-from .result import Event, SimulationResult, elastodynamic_term, zone_metrics
+from .result import Event, SimulationResult, elastodynamic_coefficient, elastodynamic_term, zone_metrics
 from .scenarios import Scenario
 
 __all__ = ["Engine", "Event", "SimulationResult", "SimulationLimitError", "MAX_STEPS", "MAX_RECORD", "RunPlan",
@@ -180,14 +180,15 @@ class _Run:
     last: int = 0
     rhs_calls: int = 0
     compile_time: float = 0.0  # first compiled run in the process: numba's compile or cache load, s
+    kernel_plant: PlantArrays | None = None  # set by a compiled run: its post-processing runs compiled too
     controller_events: list[tuple[int, str]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        p, m = self.plant, self.plant.n_inputs  # rows past ``last`` are never read
-        self.X = np.empty((self.n, p.n_states))
-        self.U = np.empty((self.n, m))
-        self.HIT = np.zeros((self.n, m), bool)
-        self.DLAM = np.empty((self.n, p.n_spans))
+        p, m = self.plant, self.plant.n_inputs  # one row per signal; columns past ``last`` are never read
+        self.X = np.empty((p.n_states, self.n))
+        self.U = np.empty((m, self.n))
+        self.HIT = np.zeros((m, self.n), bool)
+        self.DLAM = np.empty((p.n_spans, self.n))
 
 
 def _rk4(f, x, h, n):
@@ -411,19 +412,21 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
     meas = Measurements(kind=run.meas_kind, index=run.meas_index, is_tension=run.is_t)
     tables = Tables(r=run.r, d=run.d, noise=run.noise)
     rec = Record(X=run.X, U=run.U, HIT=run.HIT, DLAM=run.DLAM)
+    plant = run.plant
+    W = scratch(len(run.meas_kind), run.U.shape[0], plant.n_rollers, plant.n_states, plant.n_spans)
     if not kernel.signatures:  # first use in this process: compile, or load numba's cache, apart
         _progress.compile_notice(kernel)  # one line on stderr (CLI, not --quiet) when there is no cache yet
         t0 = _time.perf_counter()
         kernel(run.plant.x0.copy(), P, settings, meas, Tables(*(a[:1] for a in tables)),
-               Record(*(a[:1].copy() for a in rec)), cs.params, type(cs.state)(*(a.copy() for a in cs.state)),
-               cs.feedforward)
+               Record(*(a[:, :1].copy() for a in rec)), cs.params, type(cs.state)(*(a.copy() for a in cs.state)),
+               cs.feedforward, W)
         run.compile_time = _time.perf_counter() - t0
     x = run.plant.x0.copy()
-    last, calls = kernel(x, P, settings, meas, tables, rec, cs.params, cs.state, cs.feedforward)
-    run.last, run.rhs_calls = int(last), int(calls)
-    hit = run.HIT[: run.last]
-    finish_compiled_step(controller, cs, run.last, int(hit.any(axis=1).sum()),
-                         hit[-1] if run.last else np.zeros(run.U.shape[1], bool))
+    last, calls = kernel(x, P, settings, meas, tables, rec, cs.params, cs.state, cs.feedforward, W)
+    run.last, run.rhs_calls, run.kernel_plant = int(last), int(calls), P
+    hit = run.HIT[:, : run.last]
+    finish_compiled_step(controller, cs, run.last, int(hit.any(axis=0).sum()),
+                         hit[:, -1].copy() if run.last else np.zeros(run.U.shape[0], bool))
     return Engine.COMPILED
 
 
@@ -441,7 +444,7 @@ def _run_python(run: _Run, controller: Controller) -> None:
                 and np.all(x[nr:nr + ns] < run.stretch_limit)):
             run.last = k
             break
-        run.X[k] = x
+        run.X[:, k] = x
         y = np.where(run.meas_kind == 0, tens[np.minimum(run.meas_index, ns - 1)], x[run.meas_index])
         if len(run.noise):
             y = y + run.noise[k]
@@ -450,40 +453,41 @@ def _run_python(run: _Run, controller: Controller) -> None:
             y_filt = y.copy() if y_filt is None else np.where(run.is_t, p * y_filt + (1 - p) * y, y)
             y = y_filt
         u = controller.step(y, run.r[k], dt=Ts)
-        run.U[k] = u
-        run.HIT[k] = [nm in controller.info.saturated for nm in controller.input_names]
+        run.U[:, k] = u
+        run.HIT[:, k] = [nm in controller.info.saturated for nm in controller.input_names]
         if controller.info.status not in ("ok", "solved", "solved inaccurate"):
             run.controller_events.append((k, f"{controller.name}: {controller.info.status}"))
         if k == run.n - 1:
-            run.DLAM[k] = plant.rhs(t, x, u, run.d[k])[plant.layout.block(sig.SignalKind.STRETCH)]
+            run.DLAM[:, k] = plant.rhs(t, x, u, run.d[k])[plant.layout.block(sig.SignalKind.STRETCH)]
             run.rhs_calls += 1
             break
         x, k1 = _rk4(lambda z: plant.rhs(t, z, u, run.d[k]), x, h, run.substeps)
-        run.DLAM[k] = k1[plant.layout.block(sig.SignalKind.STRETCH)]
+        run.DLAM[:, k] = k1[plant.layout.block(sig.SignalKind.STRETCH)]
         run.rhs_calls += 4 * run.substeps
 
 
-def _events(run: _Run, controller: Controller) -> tuple[list[Event], str]:
-    """Events and status from the record, in the order a step-by-step loop meets them."""
+def _events(run: _Run, controller: Controller, X: np.ndarray) -> tuple[list[Event], str]:
+    """Events and status from the record (``X`` its states, one row each), in the order a
+    step-by-step loop meets them."""
     line, Ts, last = run.line, run.Ts, run.last
-    lam = run.X[:last, run.plant.layout.block(sig.SignalKind.STRETCH)]
-    slack = lam < 1.0
-    prev = np.vstack([np.zeros((1, line.n_spans), bool), slack[:-1]]) if last else slack
+    slack = (X[run.plant.layout.block(sig.SignalKind.STRETCH)] < 1.0).T  # (last, n_spans)
     found: list[tuple[int, int, int, Event]] = []
-    for k, j in zip(*np.nonzero(slack & ~prev)):
-        found.append((k, 0, j, Event(k * Ts, "slack", f"span {line.spans[j].name} went slack")))
-    for k, j in zip(*np.nonzero(~slack & prev)):
-        found.append((k, 1, j, Event(k * Ts, "slack-end", f"span {line.spans[j].name} taut again")))
-    hit = run.HIT[:last]
-    for a, nm in enumerate(controller.input_names):
-        ks = np.nonzero(hit[:, a])[0]
-        if ks.size:
-            found.append((ks[0], 2, a, Event(ks[0] * Ts, "saturation", f"{nm} at its limit")))
+    any_slack = bool(slack.any())
+    if any_slack:
+        prev = np.vstack([np.zeros((1, line.n_spans), bool), slack[:-1]])
+        for k, j in zip(*np.nonzero(slack & ~prev)):
+            found.append((k, 0, j, Event(k * Ts, "slack", f"span {line.spans[j].name} went slack")))
+        for k, j in zip(*np.nonzero(~slack & prev)):
+            found.append((k, 1, j, Event(k * Ts, "slack-end", f"span {line.spans[j].name} taut again")))
+    hit = run.HIT[:, :last]
+    for a in np.nonzero(hit.any(axis=1))[0]:
+        k = int(np.argmax(hit[a]))
+        found.append((k, 2, int(a), Event(k * Ts, "saturation", f"{controller.input_names[a]} at its limit")))
     for i, (k, detail) in enumerate(run.controller_events):
         found.append((k, 3, i, Event(k * Ts, "controller", detail)))
     stopped = False
     for c in line.carriages:  # the plant has no end stops: leaving the stroke is reported, never clipped
-        x = run.X[:last, run.plant.layout.position(c.name)]
+        x = X[run.plant.layout.position(c.name)]
         out = (x < c.stroke[0]) | (x > c.stroke[1])
         ks = np.nonzero(out)[0]
         if ks.size:
@@ -495,7 +499,7 @@ def _events(run: _Run, controller: Controller) -> tuple[list[Event], str]:
         found.append((last, 4, 0, Event(last * Ts, "diverged", "state left the physical range; run stopped")))
     found.sort(key=lambda e: e[:3])
     events = [e[3] for e in found]
-    status = "diverged" if last < run.n else ("slack" if slack.any() else ("end-stop" if stopped else "ok"))
+    status = "diverged" if last < run.n else ("slack" if any_slack else ("end-stop" if stopped else "ok"))
     return events, status
 
 
@@ -515,12 +519,8 @@ def input_info(line: Line, controller: Controller) -> dict[str, dict[str, object
 def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tuple[str, ...], engine: Engine,
             wall: float) -> SimulationResult:
     line, plant, last = run.line, run.plant, run.last
-    X = run.X[:last].T.copy()  # one row per state: every signal below is a contiguous row
+    X, tens, ed, U, r = _rows(run)  # one row per signal: every signal below is a contiguous row
     lam = X[plant.layout.block(sig.SignalKind.STRETCH)]
-    # what acts on the rollers and what the load cells read (on a damped web law(λ) + c λ̇/λ)
-    tens = np.asarray(plant.tensions(run.X[:last]), float).T.reshape(lam.shape)
-    U, r = run.U[:last].T.copy(), run.r[:last].T.copy()
-    ed = elastodynamic_term(line, lam, run.DLAM[:last].T, run.Ts)
     out: dict[str, np.ndarray] = {sig.tension(s.name): tens[j] for j, s in enumerate(line.spans)}
     out.update({sig.speed(name): X[i] for i, name in enumerate(rollers)})
     out.update({nm: U[a] for a, nm in enumerate(controller.input_names)})
@@ -532,7 +532,7 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
     out.update({name: r[k] for k, name in enumerate(run.tracked)})  # r_t_<span>, r_x_<carriage>
     out[sig.SPEED_REFERENCE] = r[-1]
     out.update({f"e_{s.name}": ed[j] for j, s in enumerate(line.spans)})
-    events, status = _events(run, controller)
+    events, status = _events(run, controller, X)
     res = SimulationResult(
         time=np.arange(last) * run.Ts,
         signals=out,
@@ -567,6 +567,31 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
         res.carriages = carriage_metrics(res.time, {**out, **stretches}, line,
                                          float(plant.law.stretch(line.wound_tension)), scenario)
     return res
+
+
+def _rows(run: _Run) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The record one row per signal: the states (n_states, last), the span tensions
+    (n_spans, last), N (what acts on the rollers and what the load cells read: on a damped web
+    ``law(λ) + c λ̇/λ``), the elastodynamic term (n_spans, last), N, the inputs (n_inputs, last)
+    and the references (n_refs, last).
+
+    After a compiled run compiled too (:mod:`tensionctl._kernels_post`: one pass each, no
+    temporaries), else in numpy; the two are the same to the bit (``tests/verify/test_post.py``).
+    """
+    last, plant = run.last, run.plant
+    X, U = run.X[:, :last], run.U[:, :last]  # the record's own rows
+    lam = X[plant.layout.block(sig.SignalKind.STRETCH)]
+    if run.kernel_plant is None or last < 3:
+        tens = np.asarray(plant.tensions(X.T), float).T.reshape(lam.shape)
+        return X, tens, elastodynamic_term(run.line, lam, run.DLAM[:, :last], run.Ts), U, run.r[:last].T.copy()
+    from .._kernels_post import elastodynamic_into, rows_into, tensions_into
+
+    r = np.empty((run.r.shape[1], last))
+    rows_into(run.r, last, r)
+    both = np.empty((2, plant.n_spans, last))  # one block for both: fewer fresh pages to fault in
+    tensions_into(run.X, last, run.kernel_plant, np.empty(plant.n_states), both[0])
+    elastodynamic_into(lam, run.DLAM, last, run.Ts, elastodynamic_coefficient(run.line), both[1])
+    return X, both[0], both[1], U, r
 
 
 def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:

@@ -1,5 +1,5 @@
 """The compiled post-processing of a run's record (:mod:`tensionctl._kernels_post`) against the
-numpy code it replaces, to the bit: the transpose, the span tensions against
+numpy code it replaces, to the bit: the transpose, the span tensions (from one row per state) against
 :meth:`NonlinearPlant.tensions` (every law, span model, elastic and damped webs, carriages) and
 the elastodynamic term against :func:`elastodynamic_term` (numpy's gradient)."""
 
@@ -40,9 +40,9 @@ def test_tensions_and_rows_equal_numpy(path, material, transport, relaxation):
         line = line.replace(web=type(web)(**{**vars(web), "damping": relaxation * web.youngs_modulus * web.area}))
     plant = NonlinearPlant(line, material=material, transport=transport)
     X = _record(plant, 300, 5)
-    last = 257  # rows past it are not read
+    last = 257  # samples past it are not read
     out = np.full((plant.n_spans, last + 3), np.nan)
-    tensions_into(X, last, plant.kernel_arrays(), out)
+    tensions_into(np.ascontiguousarray(X.T), last, plant.kernel_arrays(), np.empty(plant.n_states), out)
     np.testing.assert_array_equal(out[:, :last], plant.tensions(X[:last]).T)
     assert np.isnan(out[:, last:]).all()
     rows = np.full((plant.n_states, last), np.nan)
@@ -58,10 +58,40 @@ def test_elastodynamic_term_equals_numpy(path, last):
     X = _record(plant, last + 5, 11)
     nr, ns = plant.n_rollers, plant.n_spans
     lam = np.ascontiguousarray(X[:, nr:nr + ns].T)
-    dlam = np.random.default_rng(2).standard_normal((last + 5, ns))
+    dlam = np.random.default_rng(2).standard_normal((ns, last + 5))
     dt = 1e-3
     out = np.empty((ns, last))
     elastodynamic_into(lam, dlam, last, dt, elastodynamic_coefficient(line), out)
-    ref = elastodynamic_term(line, lam[:, :last], dlam[:last].T, dt)
+    ref = elastodynamic_term(line, lam[:, :last], dlam[:, :last], dt)
     np.testing.assert_array_equal(out, ref)
     assert np.abs(ref).max() > 0
+
+
+@pytest.mark.parametrize("stem,relaxation", [("opp-film-4roll", 0.0), ("opp-film-spring-dancer", 0.02),
+                                             ("festoon-accumulator", 0.0)])
+def test_a_compiled_runs_rows_equal_the_numpy_post_processing(monkeypatch, stem, relaxation):
+    """The simulator's ``_rows`` after a compiled run (the compiled post-processing) and the same
+    record through the numpy path: every row to the bit (states, tensions, elastodynamic term,
+    inputs, references), on an elastic line, a damped web with a carriage and a festoon."""
+    import sys
+
+    from tensionctl.design import design_controller
+    from tensionctl.verify import builtin_scenario, simulate
+
+    sim = sys.modules["tensionctl.verify.simulate"]
+    design = load_design(next(p for p in DESIGNS if p.stem == stem))
+    line = design.line
+    if relaxation:
+        web = line.web
+        line = line.replace(web=type(web)(**{**vars(web), "damping": relaxation * web.youngs_modulus * web.area}))
+    ctrl = design_controller(next(s for s in design.controllers if s.method.value == "pi"), design.line)
+    runs = []
+    real = sim._result
+    monkeypatch.setattr(sim, "_result", lambda run, *a: runs.append(run) or real(run, *a))
+    res = simulate(line, ctrl, builtin_scenario("setpoint-step", line, duration=1.5))
+    (run,) = runs
+    assert res.meta["engine"] == "compiled" and run.kernel_plant is not None and run.last > 1000
+    compiled = sim._rows(run)
+    run.kernel_plant = None
+    for a, b in zip(compiled, sim._rows(run)):
+        np.testing.assert_array_equal(a, b)
