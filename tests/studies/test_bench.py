@@ -132,7 +132,7 @@ def test_a_full_run_leaves_the_corpus_to_only(monkeypatch):
     ran = []
     for name, attr in (("nonlinear-closed-loop", "bench_nonlinear_closed_loop"), ("scaling", "bench_scaling"),
                        ("mpc-step", "bench_mpc"), ("design-at-scale", "bench_design"), ("tuning", "bench_tuning"),
-                       ("tuning-corpus", "bench_tuning_corpus")):
+                       ("tuning-corpus", "bench_tuning_corpus"), ("monte-carlo", "bench_monte_carlo")):
         monkeypatch.setattr(bench, attr, lambda *a, _n=name, **k: ran.append(_n) or _n)
     assert bench.run_benchmarks() == [n for n in bench.BENCHMARKS if n not in bench.OPT_IN]
     assert bench.run_benchmarks(only="tuning-corpus") == ["tuning-corpus"]
