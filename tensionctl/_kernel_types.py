@@ -219,6 +219,8 @@ class Measurements(NamedTuple):
     kind: np.ndarray        #: int (n_meas,) 0 span tension, 1 roller speed, 2 roll radius
     index: np.ndarray       #: int (n_meas,) the span (tensions), else the state in the plant's layout
     is_tension: np.ndarray  #: bool (n_meas,)
+    gain: np.ndarray        #: (n_meas,) what the sensor reads per unit of the true value: a load cell's calibration
+    #: (:attr:`tensionctl.line.Span.load_cell_gain`), 1 for speeds and states
 
 
 class Tables(NamedTuple):

@@ -490,7 +490,9 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
     """Record the state of sample ``k`` and form the measurements ``y``; False if the state has
     left the physical range (the run stops there).  ``damped_web`` (a constant at each call
     site, so that the elastic loop compiles without the damping pass) adds ``c λ̇/λ`` to the
-    measured tensions."""
+    measured tensions.  Each measurement is its sensor's reading: the true value times
+    ``meas.gain`` (a load cell's calibration; 1, exact in floating point, for the others), then
+    the noise, then the load-cell filter."""
     nr, ns = P.radius.shape[0], P.length.shape[0]
     speed_limit, stretch_limit, lc_pole = run.speed_limit, run.stretch_limit, run.lc_pole
     kind, index, is_t = meas.kind, meas.index, meas.is_tension
@@ -518,7 +520,9 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
         for m in range(y.shape[0]):
             if kind[m] == 0:
                 y[m] = damped(y[m], x, index[m], nr, P.length, P.transport, P.lam_wound, P.damping)
+    gain = meas.gain
     for m in range(y.shape[0]):
+        y[m] = gain[m] * y[m]  # the sensor's calibration, on the damped web's whole reading too
         if noise.shape[0] > 0:
             y[m] = y[m] + noise[k, m]
         if lc_pole != 0.0:

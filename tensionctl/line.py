@@ -54,7 +54,7 @@ class Range(NamedTuple):
     zero: bool = False
 
     def text(self) -> str:
-        span = f"between {_num(self.low)} and {_num(self.high)} {self.unit}"
+        span = f"between {_num(self.low)} and {_num(self.high)} {self.unit}".rstrip()  # a ratio has no unit
         return f"must be 0 or {span}" if self.zero else f"must be {span}"
 
 
@@ -98,6 +98,9 @@ RANGES: dict[str, Range] = {
     "length": Range(1e-3, 1e3, "m", "1 mm between nip rollers to 1 km (festoons and ovens are at most a few 100 m)"),
     "tension": Range(1e-6, 1e7, "N", "0.1 mg of force (below any load cell; fine fibres run at 1e-2) to 10 MN "
                      "(steel strip lines: about 1 MN); the strain check bounds it against the web"),
+    "load_cell_gain": Range(0.5, 2.0, "", "a load cell's calibration, its reading over the true tension (1, the "
+                            "default, is a perfect cell): a cell off by a factor of 2 either way is broken, not "
+                            "miscalibrated (field cells drift by a few per cent)"),
     "damping": Range(1e-12, 1e14, "N s", "Kelvin-Voigt damping c of the web (0, the default, is elastic): the "
                      "relaxation time c/(E A) check bounds it against the web (at most 100 s; films and nonwovens "
                      "measure from milliseconds to some tens of seconds); 1e14 is the stiffest web (E A about 2e12 N) "
@@ -399,17 +402,25 @@ class Span:
     tension : float or None
         Tension setpoint t, N, on the zone's load-cell span; exactly one span per tension
         zone has one.  The other spans of the zone take their steady-state value.
+    load_cell_gain : float
+        The span's load cell reads ``load_cell_gain * t`` (dimensionless; 1, the default, is a
+        perfect cell; :data:`RANGES` bounds it to [0.5, 2]): a calibration error.  Only the
+        verification side sees it (the simulator's measurements, the linear margins of
+        :func:`tensionctl.analysis.loop_model.loop_model`); a design is made as if the cell
+        were perfect, as a designer who does not know the error would.
     """
 
     name: str
     length: float
     tension: float | None = None
+    load_cell_gain: float = 1.0
 
     def __post_init__(self) -> None:
         _check_name("name", self.name)
         _check_number("length", self.length, key="length")
         if self.tension is not None:
             _check_number("tension", self.tension, key="tension")
+        _check_number("load_cell_gain", self.load_cell_gain, key="load_cell_gain")
 
     @property
     def states(self) -> tuple[Signal, ...]:

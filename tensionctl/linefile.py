@@ -70,6 +70,7 @@ class SpanSchema(_Schema):
     name: Name
     length: Number
     tension: Optional[Number] = None
+    load_cell_gain: Number = 1.0  # the span's load cell reads load_cell_gain * t (a calibration error)
 
 
 class CarriageSchema(_Schema):

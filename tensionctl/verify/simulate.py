@@ -52,7 +52,7 @@ from .scenarios import Scenario
 
 __all__ = ["Engine", "Event", "SimulationResult", "SimulationLimitError", "MAX_STEPS", "MAX_RECORD", "RunPlan",
            "plan_run", "sample_cap", "MAX_STEPS_PYTHON", "default_max_steps", "runs_compiled",
-           "elastodynamic_term", "simulate", "simulate_linear", "zone_metrics", "input_info"]
+           "elastodynamic_term", "simulate", "simulate_linear", "zone_metrics", "input_info", "measurement_gains"]
 
 MAX_STEPS = 20_000_000
 """Default cap on the RK4 steps of one run of the compiled engine (:func:`simulate`'s
@@ -182,6 +182,7 @@ class _Run:
     compile_time: float = 0.0  # first compiled run in the process: numba's compile or cache load, s
     kernel_plant: PlantArrays | None = None  # set by a compiled run: its post-processing runs compiled too
     controller_events: list[tuple[int, str]] = field(default_factory=list)
+    meas_gain: np.ndarray | None = None  # (n_meas,) each sensor's reading per unit of the true value (load cells')
 
     def __post_init__(self) -> None:
         p, m = self.plant, self.plant.n_inputs  # one row per signal; columns past ``last`` are never read
@@ -349,6 +350,11 @@ def simulate(
     engine : Engine or str
         ``auto`` (default), ``compiled`` or ``python`` (see :class:`Engine`); both engines give
         the same run to rounding.
+
+    The controller measures what its sensors read: a span's load cell ``load_cell_gain``
+    times the tension (:attr:`~tensionctl.line.Span.load_cell_gain`; on a damped web times
+    ``t_e + c λ̇/λ``), plus the scenario's noise, through its load-cell filter; the result's
+    ``t_<span>`` signals and metrics are the true tensions.
     max_steps : int, optional
         Cap on the run's RK4 steps (samples × substeps; default :data:`MAX_STEPS` on the
         compiled engine, :data:`MAX_STEPS_PYTHON` on the python one); the controller samples are
@@ -380,7 +386,8 @@ def simulate(
                np.array([sig.signal(m).kind is sig.SignalKind.TENSION for m in meas_names]),
                math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0,
                np.column_stack([r_t, r_v]), d, noise, 10 * line.speed + 10,
-               float(plant.law.stretch(100 * (max(base_t.values()) if base_t else 1.0))))
+               float(plant.law.stretch(100 * (max(base_t.values()) if base_t else 1.0))),
+               meas_gain=measurement_gains(line, meas_names))
     controller.reset()
     t0_wall = _time.perf_counter()
     used = _run_compiled(run, controller, engine) if engine is not Engine.PYTHON else None
@@ -409,7 +416,7 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
     settings = RunSettings(h=run.Ts / run.substeps, substeps=np.int64(run.substeps), Ts=run.Ts,
                            speed_limit=run.speed_limit, stretch_limit=run.stretch_limit, lc_pole=run.lc_pole,
                            driven=np.asarray(run.line.driven, np.int64))
-    meas = Measurements(kind=run.meas_kind, index=run.meas_index, is_tension=run.is_t)
+    meas = Measurements(kind=run.meas_kind, index=run.meas_index, is_tension=run.is_t, gain=run.meas_gain)
     tables = Tables(r=run.r, d=run.d, noise=run.noise)
     rec = Record(X=run.X, U=run.U, HIT=run.HIT, DLAM=run.DLAM)
     plant = run.plant
@@ -446,6 +453,7 @@ def _run_python(run: _Run, controller: Controller) -> None:
             break
         run.X[:, k] = x
         y = np.where(run.meas_kind == 0, tens[np.minimum(run.meas_index, ns - 1)], x[run.meas_index])
+        y = run.meas_gain * y  # what the sensors read: a load cell's calibration times the tension
         if len(run.noise):
             y = y + run.noise[k]
         if run.lc_pole:  # first-order load-cell filter on the measured tensions
@@ -616,6 +624,18 @@ def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[n
     return np.array(kind, np.int64), np.array(index, np.int64)
 
 
+def measurement_gains(line: Line, names: tuple[str, ...]) -> np.ndarray:
+    """What each sensor of the measurements ``names`` reads per unit of the true value, shape
+    (len(names),): a span tension's load cell its :attr:`~tensionctl.line.Span.load_cell_gain`,
+    every other measurement 1."""
+    out = np.ones(len(names))
+    for k, nm in enumerate(names):
+        s = sig.signal(nm)
+        if s.kind is sig.SignalKind.TENSION:
+            out[k] = line.spans[line.span_index(s.element)].load_cell_gain
+    return out
+
+
 def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, material=None,
                     max_steps: int | None = None) -> SimulationResult:
     """The same closed loop on the exact linear model (ZOH at the controller period, radius
@@ -651,6 +671,7 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
     noise = np.array([scenario.noise.get(s.kind.value, 0.0) if m and s.kind is not sig.SignalKind.POSITION else 0.0
                       for s, m in zip(meas, in_model)])
     is_t = np.array([s.kind is sig.SignalKind.TENSION for s in meas])
+    gain = measurement_gains(line, names)  # the load cells' calibration, as the nonlinear run's
     lc_pole = math.exp(-Ts / scenario.load_cell_filter) if scenario.load_cell_filter else 0.0
     y_filt = None
     x = np.zeros(model.n_states)
@@ -668,7 +689,7 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
     for k in range(n):
         t = k * Ts
         xa = x_op + x
-        y = np.array([xa[p] if p is not None else R[radius_of[i]] for i, p in enumerate(pick)])
+        y = gain * np.array([xa[p] if p is not None else R[radius_of[i]] for i, p in enumerate(pick)])
         y = y + noise * rng.standard_normal(len(y))
         if lc_pole:
             y_filt = y.copy() if y_filt is None else np.where(is_t, lc_pole * y_filt + (1 - lc_pole) * y, y)
