@@ -75,6 +75,8 @@ class PlantArrays(NamedTuple):
     car_stiffness: np.ndarray  #: (n_carriages,) k, N/m
     car_preload: np.ndarray    #: (n_carriages,) F0, N
     car_geometry: np.ndarray   #: (n_carriages,) g
+    car_gain: np.ndarray       #: (n_carriages,) force gain η, N per unit input (0: a passive carriage)
+    car_input: np.ndarray      #: int (n_carriages,) where the input vector holds each carriage's input (-1: passive)
     car_x: np.ndarray          #: int (n_carriages,) where the layout holds each carriage's position
     car_v: np.ndarray          #: int (n_carriages,) where the layout holds each carriage's speed
 
@@ -250,13 +252,15 @@ class Scratch(NamedTuple):
     y_filt: np.ndarray  #: (n_meas,) load-cell filter states
     u: np.ndarray       #: (n_inputs,) inputs
     hit: np.ndarray     #: bool (n_inputs,) saturated
-    tau: np.ndarray     #: (n_rollers,) roller torques, N m
+    tau: np.ndarray     #: (n_rollers + n_carriages,) roller torques, N m, then the carriages' actuator forces η u, N
     k1: np.ndarray      #: (n_states,) the first RK4 stage
     work: np.ndarray    #: (5, n_states) the RK4 stages and the stage state
     tens: np.ndarray    #: (n_spans,) span tensions
 
 
-def scratch(n_meas: int, n_inputs: int, n_rollers: int, n_states: int, n_spans: int) -> Scratch:
-    """A closed loop's :class:`Scratch` (each array written before it is read)."""
+def scratch(n_meas: int, n_inputs: int, n_rollers: int, n_states: int, n_spans: int,
+            n_carriages: int = 0) -> Scratch:
+    """A closed loop's :class:`Scratch` (each array written before it is read; ``tau`` holds
+    the carriages' actuator forces after the roller torques)."""
     return Scratch(np.empty(n_meas), np.empty(n_meas), np.empty(n_inputs), np.zeros(n_inputs, np.bool_),
-                   np.empty(n_rollers), np.empty(n_states), np.empty((5, n_states)), np.empty(n_spans))
+                   np.empty(n_rollers + n_carriages), np.empty(n_states), np.empty((5, n_states)), np.empty(n_spans))

@@ -107,7 +107,10 @@ def span_tension(x: np.ndarray, j: int, P: tuple) -> float:
 def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray) -> None:
     """``out = ẋ`` at state ``x`` with roller torques ``tau`` (N m; motor plus disturbance).
 
-    ``tens`` (n_spans,) is scratch space; on return it holds the span tensions at ``x``.
+    On a line with carriages ``tau`` holds after the rollers' torques each carriage's actuator
+    force ``η u`` (N, 0 on a passive one; :meth:`NonlinearPlant.kernel_loads`), shape
+    (n_rollers + n_carriages,).  ``tens`` (n_spans,) is scratch space; on return it holds the
+    span tensions at ``x``.
     """
     radius, inertia, friction, roll_sign, core, length = P.radius, P.inertia, P.friction, P.roll_sign, P.core, P.length
     c_h, k_rho, law, stiff, transport, lam_wound, jdot = P.c_h, P.k_rho, P.law, P.stiffness, P.transport, \
@@ -143,7 +146,7 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
         if roll_state[i] >= 0:
             out[roll_state[i]] = _radius_rate(roll_sign[i], c_h, x[i], x[roll_state[i]])
     if P.car_mass.shape[0] > 0:
-        carriages_into(x, P, tens, out)
+        carriages_into(x, P, tau, tens, out)
 
 
 @njit(inline=True)
@@ -180,12 +183,13 @@ def carriage_tensions_into(x: np.ndarray, P: tuple, tens: np.ndarray) -> None:
 
 
 @njit(inline=True)
-def carriages_into(x: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray) -> None:
+def carriages_into(x: np.ndarray, P: tuple, tau: np.ndarray, tens: np.ndarray, out: np.ndarray) -> None:
     """The carriages' part of ``ẋ`` (:mod:`tensionctl.carriage`), after :func:`rhs_into` has
     written the fixed-span model everywhere: the spans on a carriage get their stretch rate at
     their length now with the moving-roller term (on a damped web, their tension with it,
     which :func:`carriage_tensions_into` gave the rollers before); each carriage's
-    ``ẍ = (F0 - g Σ t_j - c ẋ - k x)/m`` (``tens`` the span tensions)."""
+    ``ẍ = (F0 + η u - g Σ t_j - c ẋ - k x)/m`` (``tens`` the span tensions, ``tau[n_rollers + k]``
+    carriage ``k``'s actuator force ``η u``, N)."""
     nr = P.radius.shape[0]
     ns = P.length.shape[0]
     nc = P.car_mass.shape[0]
@@ -200,7 +204,7 @@ def carriages_into(x: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray) -
                 total += tens[j]
         xs, vs = P.car_x[k], P.car_v[k]
         out[xs] = x[vs]
-        out[vs] = _carriage_acceleration(P.car_preload[k], total, x[xs], x[vs], P.car_mass[k], P.car_damping[k],
+        out[vs] = _carriage_acceleration(P.car_preload[k] + tau[nr + k], total, x[xs], x[vs], P.car_mass[k], P.car_damping[k],
                                          P.car_stiffness[k], P.car_geometry[k])
 
 
@@ -296,6 +300,8 @@ def feedforward_into(FF: tuple, r_t: np.ndarray, v_line: float, accel: float, R0
         for a in range(u0.shape[0]):
             out[a] = u0[a]
         return
+    for a in range(FF.driven.shape[0], out.shape[0]):  # an actuated carriage's input: 0 at steady state
+        out[a] = 0.0
     radius, inertia, friction, gain, roll_sign, core = FF.radius, FF.inertia, FF.friction, FF.gain, FF.roll_sign, \
         FF.core
     ratio, driven = FF.ratio, FF.driven
@@ -538,12 +544,13 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
 def _advance(k: int, x: np.ndarray, u: np.ndarray, hit: np.ndarray, P: tuple, run: tuple, tables: tuple,
              rec: tuple, tau: np.ndarray, k1: np.ndarray, work: np.ndarray, tens: np.ndarray) -> int:
     """Record the inputs of sample ``k`` and integrate to the next sample with them held;
-    returns the right-hand-side evaluations spent."""
+    returns the right-hand-side evaluations spent.  ``tau``: the rollers' torques, then the
+    carriages' actuator forces ``η u`` (the inputs after the motors', ``P.car_input``)."""
     gain = P.gain
     h, substeps, driven = run.h, run.substeps, run.driven
     d = tables.d
     U, HIT, DLAM = rec.U, rec.HIT, rec.DLAM
-    nr = tau.shape[0]
+    nr = P.radius.shape[0]
     ns = DLAM.shape[0]
     for a in range(u.shape[0]):
         U[a, k] = u[a]
@@ -552,6 +559,8 @@ def _advance(k: int, x: np.ndarray, u: np.ndarray, hit: np.ndarray, P: tuple, ru
         tau[i] = d[k, i]
     for a in range(driven.shape[0]):
         tau[driven[a]] = gain[driven[a]] * u[a] + d[k, driven[a]]
+    for c in range(P.car_mass.shape[0]):  # an actuated carriage's force η u (0 on a passive one)
+        tau[nr + c] = P.car_gain[c] * u[P.car_input[c]] if P.car_input[c] >= 0 else 0.0
     if k == U.shape[1] - 1:  # last sample: only its stretch rates
         rhs_into(x, tau, P, tens, k1)
         calls = 1

@@ -126,6 +126,7 @@ def _carriage_arrays(line: Line) -> dict[str, np.ndarray]:
         "car_stiffness": np.array([c.stiffness for c in cars], float),
         "car_preload": np.array([c.preload for c in cars], float),
         "car_geometry": np.array([c.geometry for c in cars], float),
+        "car_gain": np.array([c.force_gain or 0.0 for c in cars], float),
     }
 
 
@@ -161,6 +162,8 @@ class LineArrays:
         Geometry factor g of each span's carriage (0 for a fixed span).
     car_mass, car_damping, car_stiffness, car_preload, car_geometry : ndarray (n_carriages,)
         Each carriage's m (kg), c (N s/m), k (N/m), F0 (N) and g (:class:`~tensionctl.carriage.Carriage`).
+    car_gain : ndarray (n_carriages,)
+        Each carriage's force gain η, N per unit input (0 for a passive carriage).
     """
 
     radius: np.ndarray
@@ -181,6 +184,7 @@ class LineArrays:
     car_stiffness: np.ndarray = field(default_factory=lambda: np.zeros(0))
     car_preload: np.ndarray = field(default_factory=lambda: np.zeros(0))
     car_geometry: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    car_gain: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
     def from_line(cls, line: Line) -> "LineArrays":

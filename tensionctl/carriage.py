@@ -8,7 +8,13 @@ the mass balance holds for a moving roller as it stands, MODEL.md).  Newton's la
 (Pagilla, Siraskar & Dwivedula 2007, "Decentralized control of web processing lines";
 Kuhm & Knittel 2010 for the festoon)::
 
-    m ẍ = F - g Σ_j t_j - c ẋ - k x,        F = F0 (preload: weights, a cylinder at constant pressure)
+    m ẍ = F - g Σ_j t_j - c ẋ - k x,        F = F0 + η u
+
+with ``F0`` the preload (weights, a spring's preload, a cylinder at constant pressure) and, on an
+*actuated* carriage (an active dancer: a force actuator such as a voice coil, a linear motor or a
+servo-valve cylinder; Dwivedula & Pagilla 2008), ``η u`` the actuator's force for the input
+``u_<carriage>`` (``η`` the force gain, N per unit input; ``u = 0`` at steady state, so the
+operating point is the passive carriage's).
 
 A dancer is a carriage with two spans (before and after its roller), a festoon with N strands a
 carriage with N spans.  The rollers on a carriage are ordinary idle or driven rollers (their
@@ -72,6 +78,13 @@ class Carriage:
         carriage here while the load sets the tension).  None: the carriage floats at
         ``x = (F0 - g Σ t_j)/k`` given the zone's tension setpoint (a spring-loaded dancer; needs
         ``stiffness > 0``).
+    force_gain : float or None
+        Force gain η of the carriage's actuator, N per unit input: the load is
+        ``F = F0 + η u_<name>``.  None (the default): a passive carriage, no input.
+    force_limit : float or None
+        The largest force the actuator gives, N (``|η u| <= force_limit``; its rating: a
+        cylinder's area times its pressure range, a voice coil's peak force).  Given with
+        ``force_gain`` and only with it; controllers clip ``u_<name>`` at ``force_limit / η``.
     """
 
     name: str
@@ -83,6 +96,8 @@ class Carriage:
     stiffness: float = 0.0
     geometry: float = 1.0
     position: float | None = None
+    force_gain: float | None = None
+    force_limit: float | None = None
 
     def __post_init__(self) -> None:
         from .line import _check_name  # the line's name rule (line imports this module)
@@ -116,11 +131,44 @@ class Carriage:
             if not lo < p < hi:
                 raise LineError("position", f"setpoint {p:g} m is not inside the stroke [{lo:g}, {hi:g}] m")
             object.__setattr__(self, "position", float(p))
+        self._check_actuator()
+
+    def _check_actuator(self) -> None:
+        """``force_gain`` and ``force_limit`` come together, finite and positive (a negative gain
+        is a sign convention the file should not carry: F pushes towards longer spans)."""
+        if (self.force_gain is None) != (self.force_limit is None):
+            given, missing = ("force_gain", "force_limit") if self.force_limit is None else ("force_limit", "force_gain")
+            raise LineError(missing, f"an actuated carriage needs both force_gain and force_limit ({given} is given, "
+                            f"{missing} is not); a passive carriage has neither")
+        if self.force_gain is None:
+            return
+        _in_range("force_gain", self.force_gain, 1e-9, 1e9, "N per unit input")
+        _in_range("force_limit", self.force_limit, 1e-6, 1e8, "N")
+        object.__setattr__(self, "force_gain", float(self.force_gain))
+        object.__setattr__(self, "force_limit", float(self.force_limit))
 
     @property
     def states(self) -> tuple[Signal, ...]:
         """The plant states this carriage declares: its position and its speed."""
         return (Signal(SignalKind.POSITION, self.name), Signal(SignalKind.CARRIAGE_SPEED, self.name))
+
+    @property
+    def actuated(self) -> bool:
+        """True for a carriage with a force actuator (:attr:`force_gain` given): it has an input."""
+        return self.force_gain is not None
+
+    @property
+    def input_limit(self) -> float:
+        """The largest ``|u_<name>|``, in input units: ``force_limit / force_gain``.
+
+        Raises
+        ------
+        ValueError
+            For a passive carriage (it has no input).
+        """
+        if self.force_gain is None or self.force_limit is None:
+            raise ValueError(f"carriage {self.name!r} is passive: it has no input")
+        return self.force_limit / self.force_gain
 
     @property
     def position_controlled(self) -> bool:

@@ -933,6 +933,19 @@ class Line:
         """Indices of the rollers with a torque input, in web order (rolls included)."""
         return tuple(i for i, r in enumerate(self.rollers) if r.is_driven)
 
+    @functools.cached_property
+    def actuated(self) -> tuple[int, ...]:
+        """Indices in :attr:`carriages` of the actuated carriages (a force input each), in order:
+        their inputs ``u_<carriage>`` follow the driven rollers' in every input vector."""
+        return tuple(k for k, c in enumerate(self.carriages) if c.actuated)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Every input of the line: ``u_<roller>`` of the driven rollers (web order), then
+        ``u_<carriage>`` of the actuated carriages."""
+        return tuple(Signal(SignalKind.INPUT, self.rollers[i].name).name for i in self.driven) + tuple(
+            Signal(SignalKind.INPUT, self.carriages[k].name).name for k in self.actuated)
+
     @property
     def master_index(self) -> int:
         return self.roller_index(self.master)

@@ -83,6 +83,8 @@ class CarriageSchema(_Schema):
     stiffness: Number = 0.0
     geometry: Number = 1.0
     position: Optional[Number] = None
+    force_gain: Optional[Number] = None  # an actuated carriage (active dancer): N per unit input
+    force_limit: Optional[Number] = None  # its actuator's largest force, N
 
 
 class LineSchema(_Schema):

@@ -9,7 +9,9 @@ State (in this order)::
          xdot_<carriage> for every carriage] m/s   carriage speeds
 
 Inputs ``u_<roller>`` for every driven roller (unwind and rewind included): the motor input,
-torque = torque_gain × u.  Optional torque disturbances ``d_<roller>`` (N m) act on every roller.
+torque = torque_gain × u; then ``u_<carriage>`` for every actuated carriage (an active dancer):
+its actuator's force ``force_gain × u`` adds to the preload (:attr:`Line.input_names`).
+Optional torque disturbances ``d_<roller>`` (N m) act on every roller.
 
 Equations: roller speeds (paper Eqs. 1, 3, 4; see :mod:`tensionctl._physics`), roll radii
 (Eqs. 2, 5) and the stretch of each span:
@@ -21,7 +23,8 @@ Equations: roller speeds (paper Eqs. 1, 3, 4; see :mod:`tensionctl._physics`), r
 On a carriage (a dancer, an accumulator: :mod:`tensionctl.carriage`) a span is ``L_j + g x``
 long and its stretch rate gains the moving-roller term ``λ_j g ẋ / L_j(t)`` (Eq. 12's
 ``ℓ̇_p``; the mass balance ``d/dt(L/λ) = v_in/λ_in - v_out/λ`` gives the same); the carriage
-obeys ``m ẍ = F0 - g Σ t_j - c ẋ - k x``.
+obeys ``m ẍ = F - g Σ t_j - c ẋ - k x`` with ``F = F0 + η u_<carriage>`` (``η u`` only on an
+actuated carriage).
 
 Tension follows from stretch by the material law, so a slack span (λ < 1, zero tension)
 needs no special treatment.  A viscoelastic web (line key ``web.damping``, c in N s; a
@@ -99,7 +102,8 @@ class NonlinearPlant:
         self._lam_wound = float(self.law.stretch(line.wound_tension))
 
         self.state_names: tuple[str, ...] = self.layout.names
-        self.input_names: tuple[str, ...] = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
+        self.input_names: tuple[str, ...] = line.input_names
+        self._actuated = np.array(line.actuated, dtype=int)
         self.disturbance_names: tuple[str, ...] = tuple(sig.disturbance(r.name) for r in line.rollers)
 
         self.operating_point: OperatingPoint = operating_point(line, self.law.kind, self.transport)
@@ -108,7 +112,9 @@ class NonlinearPlant:
                   SignalKind.RADIUS: {r.name: r.radius for r in line.rolls}, SignalKind.POSITION: op.position,
                   SignalKind.CARRIAGE_SPEED: {c.name: 0.0 for c in line.carriages}}
         self.x0: Array = np.array([steady[s.kind][s.element] for s in self.layout.signals], float)
-        self.u0: Array = np.array([op.torque[line.rollers[i].name] for i in line.driven], float)
+        # an actuated carriage's steady input is 0: its preload carries the spans' steady tensions
+        self.u0: Array = np.array([op.torque[line.rollers[i].name] for i in line.driven]
+                                  + [0.0] * len(line.actuated), float)
 
     # ------------------------------------------------------------ helpers
     @property
@@ -221,10 +227,31 @@ class NonlinearPlant:
 
     def _torque(self, u: ArrayLike, d: ArrayLike | None) -> Array:
         tau = np.zeros(self.n_rollers)
-        tau[self._driven] = self._arr.gain[self._driven] * np.asarray(u, float)
+        tau[self._driven] = self._arr.gain[self._driven] * np.asarray(u, float)[: len(self._driven)]
         if d is not None:
             tau += np.asarray(d, float)
         return tau
+
+    def actuator_forces(self, u: ArrayLike) -> Array:
+        """The actuators' forces ``η u_<carriage>`` of every carriage, N, shape (n_carriages,)
+        (0 on a passive one); ``u`` all the inputs, in :attr:`input_names` order."""
+        a = self._arr
+        F = np.zeros(a.n_carriages)
+        if len(self._actuated):
+            F[self._actuated] = a.car_gain[self._actuated] * np.asarray(u, float)[len(self._driven):]
+        return F
+
+    def forces(self, u: ArrayLike) -> Array:
+        """The load ``F = F0 + η u_<carriage>`` of every carriage, N, shape (n_carriages,)
+        (``F0`` alone on a passive one); ``u`` all the inputs, in :attr:`input_names` order."""
+        return self._arr.car_preload + self.actuator_forces(u)
+
+    def kernel_loads(self, u: ArrayLike, d: ArrayLike | None = None) -> Array:
+        """What the compiled right-hand side takes for inputs ``u`` and torque disturbances ``d``
+        (:func:`tensionctl._kernels.rhs_into`'s ``tau``): every roller's torque (N m), then
+        every carriage's actuator force ``η u`` (N; 0 on a passive one), shape
+        (n_rollers + n_carriages,)."""
+        return np.concatenate((self._torque(u, d), self.actuator_forces(u)))
 
     def _lam_in(self, lam: Array) -> Array:
         return np.concatenate(([self._lam_wound], lam[:-1]))
@@ -239,7 +266,8 @@ class NonlinearPlant:
             Time, s (the model is autonomous; kept for ODE-solver signatures).
         x : array_like (n_states,)
         u : array_like (n_inputs,)
-            Motor inputs of the driven rollers, in ``input_names`` order.
+            Motor inputs of the driven rollers, then the actuated carriages' force inputs, in
+            ``input_names`` order.
         d : array_like (n_rollers,), optional
             Torque disturbances, N m, in ``disturbance_names`` order.
         """
@@ -257,7 +285,7 @@ class NonlinearPlant:
         if not a.n_carriages:
             return np.concatenate((dv, dlam, [dR0, dRn]))
         xc, xd = x[self._ix], x[self._ixd]
-        ddx = eq.carriage_acceleration(a.car_preload, a.tension_sums(tension), xc, xd, a.car_mass, a.car_damping,
+        ddx = eq.carriage_acceleration(self.forces(u), a.tension_sums(tension), xc, xd, a.car_mass, a.car_damping,
                                        a.car_stiffness, a.car_geometry)
         return np.concatenate((dv, dlam, [dR0, dRn], xd, ddx))
 
@@ -342,11 +370,17 @@ class NonlinearPlant:
         return jac
 
     def input_jacobian(self, t: float, x: ArrayLike, u: ArrayLike | None = None) -> Array:
-        """``∂f/∂u``, shape (n_states, n_inputs): ``η_i R_i / J_i`` on the driven speeds."""
+        """``∂f/∂u``, shape (n_states, n_inputs): ``η_i R_i / J_i`` on the driven speeds, and
+        ``η_k / m_k`` on an actuated carriage's speed (``ẍ = (F0 + η u - ...)/m``)."""
         _, _, R = self.split(x)
-        J = self._arr.inertias(R)
+        a = self._arr
+        J = a.inertias(R)
         B = np.zeros((self.n_states, self.n_inputs))
-        B[self._driven, np.arange(self.n_inputs)] = self._arr.gain[self._driven] * R[self._driven] / J[self._driven]
+        nd = len(self._driven)
+        B[self._driven, np.arange(nd)] = a.gain[self._driven] * R[self._driven] / J[self._driven]
+        act = self._actuated
+        if len(act):
+            B[self._ixd.start + act, nd + np.arange(len(act))] = a.car_gain[act] / a.car_mass[act]
         return B
 
     def disturbance_jacobian(self, t: float, x: ArrayLike) -> Array:
@@ -381,7 +415,9 @@ class NonlinearPlant:
                                 np.int64),
             span_carriage=a.span_carriage.astype(np.int64), span_geometry=a.span_geometry, car_mass=a.car_mass,
             car_damping=a.car_damping, car_stiffness=a.car_stiffness, car_preload=a.car_preload,
-            car_geometry=a.car_geometry,
+            car_geometry=a.car_geometry, car_gain=a.car_gain,
+            car_input=np.array([len(self._driven) + list(self._actuated).index(k) if k in self._actuated else -1
+                                for k in range(a.n_carriages)], np.int64),
             car_x=np.arange(self._ix.start, self._ix.stop, dtype=np.int64),
             car_v=np.arange(self._ixd.start, self._ixd.stop, dtype=np.int64)))
 

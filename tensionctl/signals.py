@@ -11,6 +11,7 @@ python-control labels show::
     R_<roll>       roll radius, m                  (a plant state; a measurement)
     t_<span>       span tension, N                 (a measurement: the load cell)
     u_<roller>     motor input of a driven roller  (torque = torque_gain × u)
+    u_<carriage>   force input of an actuated carriage (force = force_gain × u; the inputs after the motors')
     d_<roller>     torque disturbance, N m
     r_t_<span>     tension setpoint of a zone, N   (a reference)
     r_v            line speed, m/s                 (a reference: the master's surface speed)
@@ -27,7 +28,7 @@ import functools
 from dataclasses import dataclass
 
 __all__ = ["SignalKind", "Signal", "signal", "speed", "stretch", "radius", "tension", "motor_input",
-           "disturbance", "tension_reference", "SPEED_REFERENCE", "position", "carriage_speed", "carriage_force", "position_reference"]
+           "force_input", "disturbance", "tension_reference", "SPEED_REFERENCE", "position", "carriage_speed", "carriage_force", "position_reference"]
 
 
 class SignalKind(enum.Enum):
@@ -152,6 +153,12 @@ def tension(span: str) -> str:
 def motor_input(roller: str) -> str:
     """``u_<roller>``."""
     return Signal(SignalKind.INPUT, roller).name
+
+
+def force_input(carriage: str) -> str:
+    """``u_<carriage>``: the input of an actuated carriage (names are unique across rollers,
+    spans and carriages, so it cannot clash with a motor's)."""
+    return Signal(SignalKind.INPUT, carriage).name
 
 
 def disturbance(roller: str) -> str:

@@ -73,7 +73,7 @@ def test_the_equations_agree_with_finite_differences_and_the_kernel(line):
             K.rhs_into(x, tau, P, tens, out)
 
         out, tens = np.zeros(p.n_states), np.zeros(p.n_spans)
-        rhs(x, p._torque(p.u0, None), p.kernel_arrays(), tens, out)
+        rhs(x, p.kernel_loads(p.u0), p.kernel_arrays(), tens, out)  # torques, then carriage forces
         assert np.array_equal(out, p.rhs(0.0, x, p.u0))
 
 

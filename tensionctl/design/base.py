@@ -160,9 +160,12 @@ class StepInfo:
 
 
 def torque_limits(line: Line, op: OperatingPoint, given: Mapping[str, float]) -> np.ndarray:
-    """Largest |u| per driven roller: the given ones, else a default that does not depend on the
-    rolls' current radii: 3 × the largest of the steady input and the input for 1 m/s², over the
-    rolls at core and at full radius."""
+    """Largest |u| per input (:attr:`Line.input_names`).  Driven rollers: the given ones, else a
+    default that does not depend on the rolls' current radii: 3 × the largest of the steady
+    input and the input for 1 m/s², over the rolls at core and at full radius.  Actuated
+    carriages, after them: their actuator's rating in input units, ``force_limit / force_gain``
+    (:attr:`Carriage.input_limit`; a line-file fact, not a controller setting: the steady input
+    is 0, so no default could follow from the operating point)."""
     ends = [line.with_radii({line.rollers[k].name: getattr(line.rollers[k], attr) for k in line.iter_rolls()})
             for attr in ("core_radius", "full_radius")]
     ops = [operating_point(ln, op.material, op.transport) for ln in ends]
@@ -175,6 +178,7 @@ def torque_limits(line: Line, op: OperatingPoint, given: Mapping[str, float]) ->
         need = [abs(o.torque[r.name]) for o in ops]
         need += [ln.roll_inertia(i) / (r.torque_gain * ln.rollers[i].radius) * 1.0 for ln in ends]
         out.append(3.0 * max(need))
+    out += [line.carriages[k].input_limit for k in line.actuated]
     return np.array(out)
 
 
@@ -257,7 +261,10 @@ class Feedforward:
         v = self._ratio * v_line
         load = a.load(v, self.tensions(r_t), R, J)
         d = self._driven
-        return eq.feedforward_input(load[d], J[d], self._ratio[d], accel, R[d], a.gain[d])
+        u = eq.feedforward_input(load[d], J[d], self._ratio[d], accel, R[d], a.gain[d])
+        if self.line.actuated:  # an actuated carriage: 0 (its preload carries the steady tensions)
+            u = np.concatenate((u, np.zeros(len(self.line.actuated))))
+        return u
 
 
 class Controller(ABC):
@@ -276,7 +283,7 @@ class Controller(ABC):
         s; None for a continuous design (its :meth:`step` then integrates with the step's ``dt``).
     input_names, measurement_names, reference_names : tuple of str
     limits : ndarray
-        Largest |u| per driven roller.
+        Largest |u| per input: the driven rollers', then the actuated carriages'.
     info : StepInfo
     """
 
@@ -293,12 +300,12 @@ class Controller(ABC):
             raise DesignError(f"the line has no operating point on the {MaterialKind(material).value} law the "
                               f"design uses: {exc}", "material") from None
         self.ff = Feedforward(line, self.op)
-        self.input_names = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
+        self.input_names = line.input_names  # the motors', then the actuated carriages' force inputs
         self.reference_names = tuple(
             line.zone_reference(z).name for z in line.zones if line.zone_reference(z) is not None
         ) + (sig.SPEED_REFERENCE,)
-        self.u0 = np.array([self.op.torque[line.rollers[i].name] for i in line.driven])
-        for name, lim, u in zip(self.input_names, self.limits, self.u0):
+        self.u0 = np.array([self.op.torque[line.rollers[i].name] for i in line.driven] + [0.0] * len(line.actuated))
+        for name, lim, u in zip(self.input_names[:len(line.driven)], self.limits, self.u0):
             if not lim > abs(u):
                 roller = sig.signal(name).element
                 given = roller in settings.torque_limits

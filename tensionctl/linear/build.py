@@ -7,7 +7,9 @@ then, for a zone with a carriage (a dancer, an accumulator), the carriage's posi
 ``x_<carriage>`` and speed ``xdot_<carriage>``: the paper's block structure
 ``M_i ż_i = C_i z_i + Σ A_ij z_j + B_i u_i`` holds as it stands, the carriage couples only to
 its own zone's tensions (its spans lie in one zone), so a zone's block grows by two states and
-no new coupling appears between zones.
+no new coupling appears between zones.  An actuated carriage's force input ``u_<carriage>``
+(an active dancer) is a second input of its zone's block, ``η/m`` on its own speed row: ``B_i``
+gains a column and the blocks stay decoupled in their inputs.
 
 Damped webs (``web.damping`` c > 0, Kelvin-Voigt): the tension states stay the elastic tensions
 ``t_e = law(λ)``; the span tension that acts on the rollers and that a load cell measures is
@@ -142,7 +144,7 @@ def _seed_rows(line: Line, layout: StateLayout, material: MaterialKind, t_ref: f
     n, n_r = len(layout.names), line.n_rollers
     M = np.zeros(n)
     C = np.zeros((n, n))
-    Bu = np.zeros((n, len(line.driven)))
+    Bu = np.zeros((n, len(line.input_names)))  # the motors, then the actuated carriages
     Bd = np.zeros((n, n_r))
     # spans, Eq. 26 linearised: γ δt̃' = κ̄ (δṽ_down - δṽ_up), κ̄ with the span's own stretch
     for j, s in enumerate(line.spans):
@@ -191,6 +193,8 @@ def _seed_rows(line: Line, layout: StateLayout, material: MaterialKind, t_ref: f
             C[row, down] += a * zeta
             C[row, up] -= a * zeta
     _seed_carriage_rows(line, layout, par, M, C, T)
+    for a, k in enumerate(line.actuated):  # m δx̃dot' = ... + η u / v_ref (an active dancer's force)
+        Bu[layout.carriage_speed[k], len(line.driven) + a] = line.carriages[k].force_gain / par.v_ref
     return M, C, Bu, Bd, T, par.t_ref, par.v_ref
 
 
@@ -200,7 +204,8 @@ def _seed_carriage_rows(line: Line, layout: StateLayout, par, M: np.ndarray, C: 
     Span rows: Eq. 12's moving-roller term, ``γ δt̃' = κ̄ (δṽ_down - δṽ_up + g δx̃dot)`` (γ at
     the file's span lengths); a damped span's tension ``t̃_e + ζ(...)`` carries it too.  Carriage
     rows: ``δx̃' = δx̃dot`` and ``m δx̃dot' = -(t_ref/v_ref) g Σ δt̃_j - c δx̃dot - k δx̃`` (Newton's
-    law on the carriage divided by ``v_ref``).
+    law on the carriage divided by ``v_ref``; an actuated carriage's ``+ η u / v_ref`` is its
+    input column, written by :func:`_seed_rows`).
     """
     for k, c in enumerate(line.carriages):
         ix, iv = layout.position[k], layout.carriage_speed[k]
@@ -333,7 +338,7 @@ def linearize(
 
 def _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd, T) -> LinearModel:
     names = layout.names
-    inputs = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
+    inputs = line.input_names  # the motors, then the actuated carriages' force inputs
     dist = tuple(sig.disturbance(r.name) for r in line.rollers)
     outputs = [sig.tension(line.spans[z.setpoint_span].name) for z in line.zones if z.setpoint_span is not None]
     outputs += [sig.speed(line.rollers[i].name) for i in line.driven]
@@ -357,17 +362,19 @@ def _assemble(line, form, mat, tr, scaled, t_ref, v_ref, layout, M, C, Bu, Bd, T
             other = line.zones[k]
             couplings[other.name] = C[np.ix_(rows, np.array(layout.zone_states[other.name]))].copy()
         dcols = [*z.idlers, z.roller]
-        ucol = list(line.driven).index(z.roller)
+        ucols = [list(line.driven).index(z.roller)]
+        if z.carriage is not None and z.carriage in line.actuated:  # an active dancer: its own zone's input
+            ucols.append(len(line.driven) + line.actuated.index(z.carriage))
         blocks[z.name] = ZoneBlock(
             name=z.name,
             kind=z.kind,
             states=tuple(names[r] for r in rows),
-            inputs=(inputs[ucol],),
+            inputs=tuple(inputs[c] for c in ucols),
             disturbances=tuple(dist[i] for i in dcols),
             outputs=tuple(o for o in outputs if o in own),
             M=np.diag(M[rows]),
             C=C[np.ix_(rows, rows)].copy(),
-            B=Bu[rows][:, [ucol]].copy(),
+            B=Bu[rows][:, ucols].copy(),
             E=Bd[rows][:, dcols].copy(),
             A=freeze(couplings),
         )

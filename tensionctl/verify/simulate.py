@@ -420,7 +420,8 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
     tables = Tables(r=run.r, d=run.d, noise=run.noise)
     rec = Record(X=run.X, U=run.U, HIT=run.HIT, DLAM=run.DLAM)
     plant = run.plant
-    W = scratch(len(run.meas_kind), run.U.shape[0], plant.n_rollers, plant.n_states, plant.n_spans)
+    W = scratch(len(run.meas_kind), run.U.shape[0], plant.n_rollers, plant.n_states, plant.n_spans,
+                len(run.line.carriages))
     if not kernel.signatures:  # first use in this process: compile, or load numba's cache, apart
         _progress.compile_notice(kernel)  # one line on stderr (CLI, not --quiet) when there is no cache yet
         t0 = _time.perf_counter()
@@ -514,13 +515,19 @@ def _events(run: _Run, controller: Controller, X: np.ndarray) -> tuple[list[Even
 def input_info(line: Line, controller: Controller) -> dict[str, dict[str, object]]:
     """Per motor input ``u_<roller>`` of ``controller``: its ``roller``, ``torque_gain`` (N m of
     roller torque per unit of input, so that the torque is ``torque_gain * u``) and ``limit``
-    (largest ``|u|`` the controller commands, in units of input).  A run's JSON metadata carries
+    (largest ``|u|`` the controller commands, in units of input); per force input
+    ``u_<carriage>`` of an actuated carriage its ``carriage``, ``force_gain`` (N per unit) and
+    ``limit``.  A run's JSON metadata carries
     it (``inputs``) so that a plot of the run can draw torques with their limits."""
     gains = {r.name: r.torque_gain for r in line.rollers}
+    forces = {c.name: c.force_gain for c in line.carriages if c.actuated}
     out = {}
     for name, lim in zip(controller.input_names, controller.limits):
-        roller = sig.signal(name).element
-        out[name] = {"roller": roller, "torque_gain": float(gains[roller]), "limit": float(lim)}
+        element = sig.signal(name).element
+        if element in forces:  # an actuated carriage's input: force = force_gain * u, N
+            out[name] = {"carriage": element, "force_gain": float(forces[element]), "limit": float(lim)}
+        else:
+            out[name] = {"roller": element, "torque_gain": float(gains[element]), "limit": float(lim)}
     return out
 
 
@@ -533,10 +540,13 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
     out.update({sig.speed(name): X[i] for i, name in enumerate(rollers)})
     out.update({nm: U[a] for a, nm in enumerate(controller.input_names)})
     out.update({sig.radius(r.name): X[plant.layout.radius(r.name)] for r in line.rolls})
-    for c in line.carriages:  # x_, xdot_ and the load F_ (the preload: carriages are passive)
+    for c in line.carriages:  # x_, xdot_ and the load F_ = F0 + η u_<carriage> (F0 on a passive one)
         out[sig.position(c.name)] = X[plant.layout.position(c.name)]
         out[sig.carriage_speed(c.name)] = X[plant.layout.carriage_speed(c.name)]
-        out[sig.carriage_force(c.name)] = np.full(last, float(c.preload))
+        F = np.full(last, float(c.preload))
+        if c.actuated:
+            F = F + c.force_gain * U[controller.input_names.index(sig.force_input(c.name))]
+        out[sig.carriage_force(c.name)] = F
     out.update({name: r[k] for k, name in enumerate(run.tracked)})  # r_t_<span>, r_x_<carriage>
     out[sig.SPEED_REFERENCE] = r[-1]
     out.update({f"e_{s.name}": ed[j] for j, s in enumerate(line.spans)})
@@ -656,7 +666,7 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
     m = len(model.inputs)
     x_op = np.array([model.x_op[s] for s in model.states])
     op = operating_point(line, material)
-    u_op = np.array([op.torque[line.rollers[i].name] for i in line.driven])
+    u_op = np.array([op.torque[line.rollers[i].name] for i in line.driven] + [0.0] * len(line.actuated))
     rollers = tuple(r.name for r in line.rollers)
     names = controller.measurement_names
     col = {s: k for k, s in enumerate(model.states)}

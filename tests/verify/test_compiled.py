@@ -62,7 +62,7 @@ def test_plant_kernel_equals_the_numpy_plant(path, material, transport, roll, re
         u = plant.u0 * (1 + rng.standard_normal(plant.n_inputs))
         d = rng.standard_normal(plant.n_rollers)
         ref = plant.rhs(0.0, x, u, d)
-        rhs_into(x, plant._torque(u, d), P, tens, out)
+        rhs_into(x, plant.kernel_loads(u, d), P, tens, out)
         # each component is a handful of roundings of terms no larger than the largest term
         scale = np.abs(ref).max()
         np.testing.assert_allclose(out, ref, rtol=1e-13, atol=64 * EPS * scale)
@@ -268,6 +268,6 @@ def test_the_kernels_know_every_material_law():
         P = plant.kernel_arrays()
         out, tens = np.empty(plant.n_states), np.empty(plant.n_spans)
         x = plant.x0 * (1 + 1e-4 * np.arange(plant.n_states))
-        rhs_into(x, plant._torque(plant.u0, None), P, tens, out)
+        rhs_into(x, plant.kernel_loads(plant.u0), P, tens, out)
         ref = plant.rhs(0.0, x, plant.u0)
         np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max(), err_msg=kind.value)

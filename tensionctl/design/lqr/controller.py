@@ -233,8 +233,8 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
     material = check_material(line, settings.material)
     Ts = settings.sample_time
     op = operating_point(line, material)
-    inputs = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
-    limits = dict(zip(inputs, torque_limits(line, op, settings.torque_limits)))
+    # the motors, then the actuated carriages' force inputs (Bryson on the force limit)
+    limits = dict(zip(line.input_names, torque_limits(line, op, settings.torque_limits)))
     regulated = _regulated(line)
     blocks, designs = [], []
     models = ModelCache(line, material)
@@ -273,7 +273,7 @@ def design_lqr(settings: LQRSettings, line: Line) -> "LQRController":
                     Ci = np.zeros((1, len(blk.states)))
                     Ci[0, blk.states.index(integ[0])] = 1.0
                     Aa, Ba = _augment(A, B, Ci, Ts)
-                    Q, R = _weights(line, blk.states, integ, op, settings, np.array([limits[blk.inputs[0]]]))
+                    Q, R = _weights(line, blk.states, integ, op, settings, np.array([limits[u] for u in blk.inputs]))
                     P, K, R = _guarded(Aa, Ba, Q, R, Ts, where, settings.guard_margins)
                 designs.append(LQRDesign(z.name, float(R_) if roll else None, Aa, Ba, Q, R, P, K, bool(Ts)))
                 Ks.append(K)
