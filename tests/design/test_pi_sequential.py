@@ -292,3 +292,52 @@ def test_on_random_lines_the_default_pi_fares_no_worse_and_the_two_verdicts_agre
     for ctrl in (zone, auto):
         nominal = ladder(LinePlant.of(line, ctrl.material, 1e-3), ctrl.as_statespace())
         assert nominal.stable == loop_report(ctrl, line).stable
+
+
+def _worst_over_roll(ctrl, line):
+    """``(stable everywhere, worst gain margin dB, worst phase margin deg)`` of ``ctrl`` over
+    :func:`roll_points` (loop_report at the line with those radii)."""
+    from tensionctl.design.pi.sequential import roll_points
+
+    reps = [loop_report(ctrl, _at_radii(line, *p)) for p in roll_points(line)]
+    return (all(r.stable for r in reps), min(r.gain_margin_db for r in reps), min(r.phase_margin_deg for r in reps))
+
+
+def test_the_unscheduled_loops_are_retuned_where_the_roll_makes_the_line_unstable():
+    """A 15-span aluminium foil: the zone-at-a-time PI, and the sequential stage tuned at the
+    file's radii, are both unstable with the unwind at its core and the rewind full (a slow mode
+    of the downstream zones' tensions, 12 rad/s); tuned at that end of the roll, the default is
+    stable at every roll point (loop_report; 2.8 dB and 19.7 deg at its weakest actuators, measured
+    2026-12-25: stable, not yet robust)."""
+    line = _foil(15)
+    zone = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
+    assert not _worst_over_roll(zone, line)[0]
+    at_file = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="sequential"), line)
+    assert not _worst_over_roll(at_file, line)[0]
+    pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3), line)
+    stable, gm, pm = _worst_over_roll(pi, line)
+    assert pi.line_stable and stable and gm > 2.0 and pm > 15.0, (gm, pm)
+
+
+def test_the_master_speed_loop_is_retuned_when_it_fails_the_guard():
+    """The generated 8-span film at 5 m/s: with the master's speed loop as specified (60 deg at
+    40 rad/s, here fixed by a ``loops`` override, which the stage never touches) its loop on the
+    whole line crosses unity again at a few rad/s with under 25 deg; the default re-tunes it
+    (:data:`MASTER_VARIANTS`) and keeps at least 6 dB and 30 deg at every actuator over the roll
+    (loop_report).  The loop design it records is the one the controller runs."""
+    from tensionctl.design.pi.sequential import MASTER_VARIANTS
+
+    line = generated_line(8, 5.0)
+    master = line.master
+    held = tc.design_controller(PISettings(name="pi", sample_time=1e-3, loops={master: PILoop(phase_margin=60.0)}), line)
+    stable, _, pm = _worst_over_roll(held, line)
+    assert stable and pm < 25.0
+    pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3), line)
+    stable, gm, pm = _worst_over_roll(pi, line)
+    assert stable and gm >= 6.0 and pm >= 30.0, (gm, pm)
+    [speed] = [d for d in pi.designs if d.zone == master and d.loop == "speed"]
+    [z] = [z for z in pi.zones if z.zone == master]
+    assert z.speed == (speed.gains,)
+    assert (speed.crossover / 40.0, speed.phase_margin - 60.0) in [(f, min(d, 20.0)) for f, d in MASTER_VARIANTS]
+    held_speed = next(z for z in held.zones if z.zone == master).speed
+    assert held_speed != z.speed

@@ -29,7 +29,8 @@ from ...line import Line
 from ...linear.build import ModelCache
 from ...linear.model import zoh
 from ..base import Controller, DesignError, blame, check_material, designs, interpolate, numerics, schedule_radii
-from .sequential import LinePlants, LineTuning, OuterLoop, close_sequentially, fragility
+from ..interconnect import Fragility
+from .sequential import LinePlants, LineTuning, OuterLoop, close_sequentially, fragility, retune_master, weakest_point
 from .settings import Coupling, PISettings
 
 __all__ = ["PIGains", "LoopDesign", "PIController", "design_pi", "pi_at_crossover"]
@@ -205,6 +206,16 @@ def _auto_tension_loop(zm, g, wv, pm, Ts, filter_ratio, what):
     raise DesignError(f"{what}: no stable tension crossover found down to {w:.3g} rad/s; give tension_bandwidth")
 
 
+def speed_loop(zm: _ZoneModel, wv: float, pm: float, Ts: float | None, what: str):
+    """The speed PI of a zone's roller at crossover ``wv`` (rad/s) and phase margin ``pm``
+    (degrees) on its own speed equation: ``(A, B, C, gains)``, the plant it was tuned on and the
+    gains; a :class:`DesignError` naming ``what`` when no PI reaches it or its loop is unstable."""
+    A, B, C = _speed_plant(zm, Ts)
+    g = pi_at_crossover(_response(A, B, C, wv, Ts), wv, pm, Ts, what)
+    _check_closed_loop(A, B, C, g, Ts, what)
+    return A, B, C, g
+
+
 def _pi_response(g: PIGains, w: float, Ts: float | None) -> complex:
     if Ts:
         return g.kp + g.ki * Ts / (cmath.exp(1j * w * Ts) - 1.0)
@@ -307,13 +318,12 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
             with numerics(f"{where}: linear model"):
                 zm = _ZoneModel(models, z, {roll: float(R)} if roll else None)
             with numerics(f"{where}: speed loop"), blame(wv_field):
-                A, B, C = _speed_plant(zm, Ts)
                 hand = spec is not None and spec.kp_speed is not None
-                g = PIGains(spec.kp_speed, spec.ki_speed) if hand else pi_at_crossover(
-                    _response(A, B, C, wv, Ts), wv, pm, Ts, f"zone {z.name!r} speed loop at R = {R:.4g} m"
-                )
-                if not hand:  # hand-entered gains are the user's; `tensionctl check` judges them
-                    _check_closed_loop(A, B, C, g, Ts, f"zone {z.name!r} speed loop at R = {R:.4g} m")
+                if hand:  # hand-entered gains are the user's; `tensionctl check` judges them
+                    A, B, C = _speed_plant(zm, Ts)
+                    g = PIGains(spec.kp_speed, spec.ki_speed)
+                else:
+                    A, B, C, g = speed_loop(zm, wv, pm, Ts, f"zone {z.name!r} speed loop at R = {R:.4g} m")
             speed_g.append(g)
             designs.append(LoopDesign(z.name, "speed", float(R) if roll else None, _ss(A, B, C, Ts), g,
                                       None if hand else wv, None if hand else pm))
@@ -359,32 +369,41 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
                                                    LinePlants(models, line, material, settings.sample_time), zones,
                                                    outer, settings.coupling_passes)
     elif outer and settings.coupling is Coupling.AUTO:
-        zones, tuning, stable = _auto_coupling(settings, line, material, models, zones, outer)
+        plants = LinePlants(models, line, material, Ts)
+        zones, tuning, fr = _auto_coupling(settings, line, material, plants, zones, outer)
+        zones, designs, fr = retune_master(settings, line, models, plants, zones, designs, fr)
+        stable = fr.stable
     zones = [scale_gains(z, settings.gain_scale) for z in zones]
     return PIController(settings, line, material, tuple(zones), tuple(designs), tuning, stable)
 
 
-def _auto_coupling(settings: PISettings, line: Line, material, models: ModelCache, zones: list,
-                   outer: list) -> tuple[list, tuple, bool]:
+def _auto_coupling(settings: PISettings, line: Line, material, plants: LinePlants, zones: list,
+                   outer: list) -> tuple[list, tuple, Fragility]:
     """``coupling: auto``: keep the zone-at-a-time gains when the whole line's loop stays stable
-    under a gain ×2, ×½ or ×e^{±j30°} at each actuator; else re-tune sequentially and keep that
-    when it fares better (:attr:`.sequential.Fragility.score`)."""
-    plants = LinePlants(models, line, material, settings.sample_time)
+    under a gain ×2, ×½ or ×e^{±j30°} at each actuator over the roll; else re-tune sequentially
+    (tuned at the file's radii, then at the roll point where the loop fares worst) and keep the
+    result that fares best (:attr:`.sequential.Fragility.score`).  Returns the zones, the
+    stage's record and their :class:`Fragility`."""
     with numerics("the whole line's loop"):
-        before = fragility(settings, line, material, zones, plants)
+        before, weakest = weakest_point(settings, line, material, zones, plants)
     if before.robust:
-        return zones, (), True
-    try:
-        retuned, tuning, now = close_sequentially(settings, line, material, plants, zones, outer,
-                                                  settings.coupling_passes)
-    except DesignError:  # no PI on the whole line at a crossover the user gave: theirs stays
-        return zones, (), before.stable
-    if now:
-        with numerics("the whole line's loop"):
-            after = fragility(settings, line, material, retuned, plants)
-        if after.score > before.score:
-            return retuned, tuning, True
-    return zones, (), before.stable
+        return zones, (), before
+    own = (line.unwind.radius, line.rewind.radius)
+    best = (before, zones, ())
+    for at in dict.fromkeys((own, weakest)):  # tuned at the file's radii, then where the loop fares worst
+        try:
+            retuned, tuning, now = close_sequentially(settings, line, material, plants, zones,
+                                                      [replace(lp) for lp in outer], settings.coupling_passes, at)
+        except DesignError:  # no PI on the whole line at a crossover the user gave: theirs stays
+            break
+        if now:
+            with numerics("the whole line's loop"):
+                after = fragility(settings, line, material, retuned, plants)
+            if after.score > best[0].score:
+                best = (after, retuned, tuning)
+        if best[0].robust:
+            break
+    return best[1], best[2], best[0]
 
 
 def _position_feedforward(line: Line, z: "ZoneLoops") -> float:

@@ -35,12 +35,14 @@ with the other roll at its current radius.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
+from ... import signals as sig
 from ...line import Line
 from ...linear.build import ModelCache
 from ..base import DesignError, blame, numerics
-from ..interconnect import Fragility, LinePlant, close, ladder
+from ..interconnect import WANTED, Fragility, LinePlant, close, ladder
 from .settings import PISettings
 
 ROUNDS = 4
@@ -122,17 +124,22 @@ class LineTuning:
 
 
 def close_sequentially(settings: PISettings, line: Line, material, plants: LinePlants, zones: list,
-                       loops: list[OuterLoop], passes: int) -> tuple[list, tuple[LineTuning, ...], bool]:
+                       loops: list[OuterLoop], passes: int,
+                       at: tuple[float, float] | None = None) -> tuple[list, tuple[LineTuning, ...], bool]:
     """Re-tune the outer loops ``loops`` of ``zones`` (unscaled :class:`ZoneLoops`, the
     zone-at-a-time design) on the whole line; returns the new zones (the round that fared best
     under the guard, :func:`fragility`), a record per loop and whether that round's whole loop is
-    stable at every :func:`roll_points` point."""
+    stable at every :func:`roll_points` point.
+
+    ``at``: the roll radii ``(R_unwind, R_rewind)``, m, at which the unscheduled loops are tuned
+    (and the other roll stands while a scheduled roll zone is tuned at its schedule radii);
+    default the line's own.  ``loops``' crossovers are lowered in place."""
     from .controller import PIController, PIGains, pi_at_crossover
 
     Ts = settings.sample_time
     pm_of = {k: _phase_margin(settings, zones[k].zone) for k in {lp.zone for lp in loops}}
     first = {(lp.zone, lp.point): lp.crossover for lp in loops}
-    R_line = (line.unwind.radius, line.rewind.radius)
+    R_line = (line.unwind.radius, line.rewind.radius) if at is None else (float(at[0]), float(at[1]))
     roll_index = {line.unwind.name: 0, line.rewind.name: 1}
 
     def with_loop(zs: list, lp: OuterLoop, gains, w: float) -> list:
@@ -191,6 +198,67 @@ def close_sequentially(settings: PISettings, line: Line, material, plants: LineP
     return best[1], best[2], best[0].stable
 
 
+MASTER_VARIANTS = ((1.0, 10.0), (1.0, 15.0), (1.5, 0.0), (1.5, 10.0), (2.0, 0.0))
+"""The master's speed loop tried in turn when it fails the guard on the whole line: (factor on
+the speed crossover, degrees added to the phase margin, at most :data:`MASTER_PM_MAX`)."""
+
+MASTER_PM_MAX = 80.0
+
+
+def retune_master(settings: PISettings, line: Line, models: ModelCache, plants: LinePlants, zones: list,
+                  designs: list, now: Fragility) -> tuple[list, list, Fragility]:
+    """Re-tune the master's speed loop when it is the actuator that fails the guard on the whole line.
+
+    The master is speed-controlled only, and every tension loop of the line holds its web to it:
+    below the tension crossovers the neighbouring drives follow the master, so its loop sees the
+    inertia of the line they move with it and crosses unity a second time, at a few rad/s, where
+    its speed PI's integral action leaves little phase (14.8-22° on generated 8- and 15-span film
+    lines at 5 m/s).  A PI zero further below the crossover (a larger phase margin) or a faster
+    speed loop restores that phase.  Tried in turn (:data:`MASTER_VARIANTS`) only when the
+    master's rung is below :data:`~tensionctl.design.interconnect.WANTED` and its speed loop is
+    the design's own (no ``loops.<master>`` override, no hand gains); the first variant that
+    passes the guard is kept, else the best that fares better than the gains as they were
+    (:attr:`Fragility.score`), else those.  Returns the zones, the loop designs (the master's
+    speed design replaced by the one kept) and their :class:`Fragility`."""
+    from .controller import LoopDesign, _ss, _ZoneModel, speed_loop
+
+    zone = next((z for z in line.zones if line.zone_output(z) is None), None)
+    if zone is None or settings.loops.get(zone.name) is not None:
+        return zones, designs, now
+    label = sig.motor_input(line.rollers[zone.roller].name)
+    if not now.stable or now.levels.get(label, WANTED) >= WANTED:  # an unstable loop is not the master's to fix
+        return zones, designs, now
+    k = next(i for i, z in enumerate(zones) if z.zone == zone.name)
+    z = zones[k]
+    Ts = settings.sample_time
+    best = (now, zones, designs)
+    for factor, more in MASTER_VARIANTS:
+        wv, pm = factor * settings.speed_bandwidth, min(MASTER_PM_MAX, settings.phase_margin + more)
+        if Ts and wv >= 0.5 * math.pi / Ts:
+            continue
+        gains, loops = [], []
+        try:
+            for R in z.radii:
+                zm = _ZoneModel(models, zone, {z.roll: float(R)} if z.roll else None)
+                with numerics(f"zone {zone.name!r} speed loop"):
+                    A, B, C, g = speed_loop(zm, wv, pm, Ts, f"zone {zone.name!r} speed loop")
+                gains.append(g)
+                loops.append(LoopDesign(zone.name, "speed", float(R) if z.roll else None, _ss(A, B, C, Ts), g, wv, pm))
+        except DesignError:
+            continue
+        trial = list(zones)
+        trial[k] = replace(z, speed=tuple(gains))
+        with numerics("the whole line's loop"):
+            fr = fragility(settings, line, plants.material, trial, plants)
+        if fr.score > best[0].score:
+            kept = [d for d in designs if not (d.zone == zone.name and d.loop == "speed")]
+            at = next(i for i, d in enumerate(designs) if d.zone == zone.name and d.loop == "speed")
+            best = (fr, trial, kept[:at] + loops + kept[at:])
+        if fr.robust:
+            break
+    return best[1], best[2], best[0]
+
+
 def roll_points(line: Line) -> tuple[tuple[float, float], ...]:
     """The roll radii ``(R_unwind, R_rewind)`` at which a PI is judged: the line's own, then the
     ends of a roll (unwind full with the rewind at its core, and the reverse), where the rolls'
@@ -204,20 +272,30 @@ def fragility(settings: PISettings, line: Line, material, zones: list, plants: L
     """:class:`~tensionctl.design.interconnect.Fragility` of the PI of ``zones`` (unscaled) on the
     whole line's exact linear loop, the worst over :func:`roll_points` (the gains scheduled there;
     an actuator's rung is its lowest, the loop stable only when stable at every point)."""
+    return weakest_point(settings, line, material, zones, plants)[0]
+
+
+def weakest_point(settings: PISettings, line: Line, material, zones: list,
+                  plants: LinePlants) -> tuple[Fragility, tuple[float, float]]:
+    """:func:`fragility` and the :func:`roll_points` point that fares worst there (the first
+    where the loop is unstable, else the lowest :attr:`Fragility.score`)."""
     from .controller import PIController
 
     ctrl = PIController(settings, line, material, tuple(zones))
     worst: Fragility | None = None
+    weakest: tuple[Fragility, tuple[float, float]] | None = None
     for R0, Rn in roll_points(line):
         fr = ladder(plants.at(R0, Rn), ctrl.as_statespace(radii=(R0, Rn)))
         if not fr.stable:
-            return fr
+            return fr, (R0, Rn)
+        if weakest is None or fr.score < weakest[0].score:
+            weakest = (fr, (R0, Rn))
         if worst is None:
             worst = fr
         else:
             worst = Fragility(True, {k: min(v, fr.levels[k]) for k, v in worst.levels.items()},
                               min(worst.together, fr.together))
-    return worst
+    return worst, weakest[1]
 
 
 def _phase_margin(settings: PISettings, zone: str) -> float:

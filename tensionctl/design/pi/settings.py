@@ -82,10 +82,13 @@ class PISettings(_Settings):
     zone-at-a-time design, every outer loop not given by hand is re-tuned at its crossover on the
     whole line's exact linear model with every other loop closed (passes over all zones; a
     crossover no PI reaches there is lowered when it was chosen automatically).  ``auto``
-    (default): the same, but only when the zone-at-a-time gains leave the whole line's loop
-    unstable at the line's radii, and kept only when it makes that loop stable (re-tuning a
-    stable loop at one frequency per loop can cost margin elsewhere, for example at the master).
-    ``zone``: the zone-at-a-time design only (the paper's decomposition, couplings ignored)."""
+    (default): the same, but only when the zone-at-a-time gains fail the guard on the whole line
+    (stable under a gain ×2, ×½ or ×e^{±j30°} at each actuator, at the file's radii and both ends
+    of the roll), tuned at the file's radii and then at the roll point that fares worst, and kept
+    only when it fares better (re-tuning a robust loop at one frequency per loop can cost margin
+    elsewhere); then, when the master is the actuator that fails the guard, its speed loop is
+    re-tuned (:data:`~tensionctl.design.pi.sequential.MASTER_VARIANTS`).  ``zone``: the
+    zone-at-a-time design only (the paper's decomposition, couplings ignored)."""
     coupling_passes: Annotated[int, Strict(), Field(ge=1, le=10)] = 2
     """Passes of the sequential stage over all outer loops."""
     gain_scale: dict[Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+\.(kp|ki)_(speed|tension)$")],
