@@ -112,6 +112,11 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     (n_rollers + n_carriages,).  ``tens`` (n_spans,) is scratch space; on return it holds the
     span tensions at ``x``.
     """
+    ie, v_ie, arm = P.ecc_roller, 0.0, 1.0
+    if ie >= 0:  # an eccentric roll (tensionctl.eccentric): the spans see the web's speed v R_eff / R
+        v_ie = x[ie]
+        arm = 1.0 + P.ecc_e * math.sin(x[P.ecc_state] + P.ecc_phase) / x[P.roll_state[ie]]
+        x[ie] = v_ie * arm
     radius, inertia, friction, roll_sign, core, length = P.radius, P.inertia, P.friction, P.roll_sign, P.core, P.length
     c_h, k_rho, law, stiff, transport, lam_wound, jdot = P.c_h, P.k_rho, P.law, P.stiffness, P.transport, \
         P.lam_wound, P.jdot
@@ -147,6 +152,28 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
             out[roll_state[i]] = _radius_rate(roll_sign[i], c_h, x[i], x[roll_state[i]])
     if P.car_mass.shape[0] > 0:
         carriages_into(x, P, tau, tens, out)
+
+    if ie >= 0:  # its own speed back, and its rows at it
+        x[ie] = v_ie
+        eccentric_roll_into(x, tau, P, tens, out, ie, arm)
+
+
+@njit(inline=True)
+def eccentric_roll_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray, i: int,
+                        arm: float) -> None:
+    """The eccentric roll ``i``'s rows of ``ẋ`` (:mod:`tensionctl.eccentric`), after :func:`rhs_into`
+    has written the round plant's at the web's speed: its speed (Eqs. 1, 4 with the tension's
+    moment arm ``R_eff = arm R``), its radius (Eqs. 2, 5) and its angle ``θ̇ = v/R``, at its true
+    speed ``x[i]``; ``tens`` the span tensions."""
+    ns = P.length.shape[0]
+    R = x[P.roll_state[i]]
+    J = _roll_inertia(P.inertia[i], P.k_rho, R, P.core[i])
+    t_down = arm * tens[i] if i < ns else 0.0
+    t_up = arm * tens[i - 1] if i >= 1 else 0.0
+    load = _roller_load(x[i], t_down, t_up, R, _winding(J, R, P.k_rho, P.jdot), P.friction[i], P.roll_sign[i], P.c_h)
+    out[i] = _speed_rate(load, tau[i], R, J)
+    out[P.roll_state[i]] = _radius_rate(P.roll_sign[i], P.c_h, x[i], R)
+    out[P.ecc_state] = x[i] / R
 
 
 @njit(inline=True)

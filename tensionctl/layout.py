@@ -3,7 +3,8 @@
 Every roller declares its surface speed, every span its stretch, every roll (unwind, rewind)
 its radius (:attr:`tensionctl.line.Roller.states`, :attr:`tensionctl.line.Span.states`), every
 carriage its position and speed (:attr:`tensionctl.carriage.Carriage.states`).  The layout
-orders them by kind (speeds, stretches, radii, carriage positions, carriage speeds: each kind
+orders them by kind (speeds, stretches, radii, carriage positions, carriage speeds, and the angle
+of an eccentric roll, :mod:`tensionctl.eccentric`, which a run's scenario adds: each kind
 one contiguous block, which the
 compiled kernels and the linear models rely on) and in web order within a kind.  Code asks the
 layout for "the radius of roll X" (:meth:`PlantLayout.radius`), never an index or a name prefix.
@@ -20,7 +21,7 @@ from .signals import Signal, SignalKind, signal
 __all__ = ["PlantLayout", "STATE_KINDS"]
 
 STATE_KINDS: tuple[SignalKind, ...] = (SignalKind.SPEED, SignalKind.STRETCH, SignalKind.RADIUS, SignalKind.POSITION,
-                                       SignalKind.CARRIAGE_SPEED)
+                                       SignalKind.CARRIAGE_SPEED, SignalKind.ANGLE)
 """The kinds of plant state, in the order of their blocks in the state vector."""
 
 

@@ -41,8 +41,10 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import eccentric as _ecc
 from . import equations as eq
 from ._kernel_types import PlantArrays, contiguous
+from .eccentric import EccentricRoll
 from ._physics import LineArrays, damped_tension, damped_tension_partials, stretch_rate_ratio
 from . import signals as sig
 from .line import Line, Transport
@@ -65,6 +67,10 @@ class NonlinearPlant:
         Tension-stretch law of the plant; default the line's.
     transport : Transport or str, optional
         Span model; default the line's.
+    eccentric : EccentricRoll, optional
+        An out-of-round roll (:mod:`tensionctl.eccentric`, set by a run's scenario): the plant
+        gets its angle ``theta_<roll>`` as one more state, last, and the spans see the web's
+        speed at ``R + e sin(θ + φ)``; default none.
 
     Attributes
     ----------
@@ -84,6 +90,7 @@ class NonlinearPlant:
         line: Line,
         material: MaterialKind | str | None = None,
         transport: Transport | str | None = None,
+        eccentric: EccentricRoll | None = None,
     ) -> None:
         self.line = line
         self.law: MaterialLaw = line.web.law(material)
@@ -91,7 +98,10 @@ class NonlinearPlant:
         self._arr = LineArrays.from_line(line)
         n_r, n_s = line.n_rollers, line.n_spans
         self.n_rollers, self.n_spans = n_r, n_s
-        self.layout = line.layout
+        self.eccentric = eccentric
+        # an eccentric roll: the round line's states, then its angle; the round plant gives the rest
+        self.layout = line.layout if eccentric is None else eccentric.layout(line.layout)
+        self._round = None if eccentric is None else NonlinearPlant(line, material, transport)
         self.n_states = len(self.layout)
         self._v = self.layout.block(SignalKind.SPEED)
         self._lam = self.layout.block(SignalKind.STRETCH)
@@ -110,7 +120,8 @@ class NonlinearPlant:
         op = self.operating_point
         steady = {SignalKind.SPEED: op.speed, SignalKind.STRETCH: op.stretch,
                   SignalKind.RADIUS: {r.name: r.radius for r in line.rolls}, SignalKind.POSITION: op.position,
-                  SignalKind.CARRIAGE_SPEED: {c.name: 0.0 for c in line.carriages}}
+                  SignalKind.CARRIAGE_SPEED: {c.name: 0.0 for c in line.carriages},
+                  SignalKind.ANGLE: {} if eccentric is None else {eccentric.roller: 0.0}}
         self.x0: Array = np.array([steady[s.kind][s.element] for s in self.layout.signals], float)
         # an actuated carriage's steady input is 0: its preload carries the spans' steady tensions
         self.u0: Array = np.array([op.torque[line.rollers[i].name] for i in line.driven]
@@ -163,6 +174,8 @@ class NonlinearPlant:
     def stretch_rates(self, x: ArrayLike) -> Array:
         """``λ̇/λ`` of every span at state(s) ``x`` (last axis), 1/s, from the span model."""
         x = np.asarray(x, float)
+        if self.eccentric is not None:  # the spans see the web's speed at the eccentric roll
+            return np.apply_along_axis(lambda z: self._round.stretch_rates(_ecc.web_state(self, z)), -1, x)
         lam = x[..., self._lam]
         return stretch_rate_ratio(x[..., self._v], lam, *self._moving_in(x, lam))
 
@@ -271,6 +284,8 @@ class NonlinearPlant:
         d : array_like (n_rollers,), optional
             Torque disturbances, N m, in ``disturbance_names`` order.
         """
+        if self.eccentric is not None:
+            return _ecc.rhs(self, t, x, u, d)
         x = np.asarray(x, float)
         v, lam, R = self.split(x)
         a = self._arr
@@ -296,6 +311,8 @@ class NonlinearPlant:
         (:meth:`tension_jacobian`): besides ``dt/dλ`` the speed-to-speed terms ``± c R²/(J L)``
         of the spans on either side (and, mass balance, the upstream stretch's term).
         """
+        if self.eccentric is not None:
+            return _ecc.jacobian(self, t, x, u, d)
         x = np.asarray(x, float)
         v, lam, R = self.split(x)
         a = self._arr
@@ -419,7 +436,15 @@ class NonlinearPlant:
             car_input=np.array([len(self._driven) + list(self._actuated).index(k) if k in self._actuated else -1
                                 for k in range(a.n_carriages)], np.int64),
             car_x=np.arange(self._ix.start, self._ix.stop, dtype=np.int64),
-            car_v=np.arange(self._ixd.start, self._ixd.stop, dtype=np.int64)))
+            car_v=np.arange(self._ixd.start, self._ixd.stop, dtype=np.int64), **self._eccentric_arrays()))
+
+    def _eccentric_arrays(self) -> dict[str, float | int]:
+        """The eccentric roll's fields of :class:`PlantArrays` (none: the defaults, a round plant)."""
+        ecc = self.eccentric
+        if ecc is None:
+            return {}
+        return {"ecc_roller": self.line.roller_index(ecc.roller), "ecc_state": self.layout.index(ecc.angle_signal()),
+                "ecc_e": float(ecc.eccentricity), "ecc_phase": float(ecc.phase)}
 
     def signals(self, x: ArrayLike) -> dict[str, float]:
         """Named values at state ``x``: the states plus the tensions ``t_<span>`` (N, damping

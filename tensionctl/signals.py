@@ -19,6 +19,7 @@ python-control labels show::
     xdot_<carriage> carriage speed, m/s            (a plant state)
     F_<carriage>   load force on a carriage, N     (a reported signal)
     r_x_<carriage> position setpoint of a carriage, m (a reference: a zone that holds its dancer)
+    theta_<roll>   rotation angle of an eccentric roll, rad (a plant state when a run's scenario sets one)
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ class SignalKind(enum.Enum):
     POSITION_REFERENCE = "r_x"
     CARRIAGE_SPEED = "xdot"
     CARRIAGE_FORCE = "F"
+    ANGLE = "theta"
 
     @property
     def unit(self) -> str:
@@ -65,13 +67,13 @@ class SignalKind(enum.Enum):
 _UNITS = {SignalKind.SPEED: "m/s", SignalKind.STRETCH: "1", SignalKind.RADIUS: "m", SignalKind.TENSION: "N",
           SignalKind.INPUT: "1", SignalKind.DISTURBANCE: "N m", SignalKind.TENSION_REFERENCE: "N",
           SignalKind.SPEED_REFERENCE: "m/s", SignalKind.POSITION: "m", SignalKind.POSITION_REFERENCE: "m", SignalKind.CARRIAGE_SPEED: "m/s",
-          SignalKind.CARRIAGE_FORCE: "N"}
+          SignalKind.CARRIAGE_FORCE: "N", SignalKind.ANGLE: "rad"}
 _WORDS = {SignalKind.SPEED: "surface speed of roller {}", SignalKind.STRETCH: "stretch of span {}",
           SignalKind.RADIUS: "radius of roll {}", SignalKind.TENSION: "tension of span {}",
           SignalKind.INPUT: "motor input of roller {}", SignalKind.DISTURBANCE: "torque disturbance on roller {}",
           SignalKind.TENSION_REFERENCE: "tension setpoint of span {}", SignalKind.SPEED_REFERENCE: "line speed",
           SignalKind.POSITION: "position of carriage {}", SignalKind.POSITION_REFERENCE: "position setpoint of carriage {}", SignalKind.CARRIAGE_SPEED: "speed of carriage {}",
-          SignalKind.CARRIAGE_FORCE: "load force on carriage {}"}
+          SignalKind.CARRIAGE_FORCE: "load force on carriage {}", SignalKind.ANGLE: "rotation angle of roll {}"}
 # longest prefix first: "r_t_" before "t_"
 _PREFIXES = sorted((k for k in SignalKind if k is not SignalKind.SPEED_REFERENCE), key=lambda k: -len(k.value))
 
@@ -127,7 +129,7 @@ def signal(name: str) -> Signal:
         if name.startswith(prefix) and len(name) > len(prefix):
             return Signal(kind, name[len(prefix):])
     raise ValueError(f"{name!r} is not a signal name (v_<roller>, lambda_<span>, R_<roll>, t_<span>, "
-                     "u_<roller>, d_<roller>, r_t_<span>, x_<carriage>, xdot_<carriage>, F_<carriage>, r_x_<carriage> or r_v)")
+                     "u_<roller>, d_<roller>, r_t_<span>, x_<carriage>, xdot_<carriage>, F_<carriage>, r_x_<carriage>, theta_<roll> or r_v)")
 
 
 def speed(roller: str) -> str:

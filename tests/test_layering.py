@@ -14,7 +14,7 @@ LAYERS: list[set[str]] = [
     # the model: elements, laws, file, physics, plant, scaling, the compiled kernels
     {"_version", "errors", "_json", "materials", "equations", "line", "linefile", "forms", "operating", "_physics",
      "plant", "scaling", "tables", "_jit", "_kernels", "_kernels_ss", "_kernel_types", "signals", "layout", "progress",
-     "_kernels_batch", "_batch_types", "carriage", "_blas", "_kernels_post"},
+     "_kernels_batch", "_batch_types", "carriage", "_blas", "_kernels_post", "eccentric"},
     {"linear"},
     {"design"},
     {"analysis", "verify"},  # side by side: neither imports the other (test_siblings_do_not_import_each_other)

@@ -193,7 +193,8 @@ def setup_sweep(sd: SweepDesign, controller: str, scenarios: Sequence[str], *, s
     engine = Engine(engine)
     ctrl, _ = controller_for(design, design.controllers[index], index, file, progress=progress)
     if engine == Engine.BATCHED:
-        why = batch_unsupported(design.line, ctrl)
+        why = batch_unsupported(design.line, ctrl) or next(
+            (w for sc in found if (w := batch_unsupported(design.line, ctrl, sc))), None)
         if why:
             raise LineFileError(file, f"controllers[{index}]", f"the batched kernel cannot run this sweep: {why}")
     Ts = sample_time or ctrl.sample_time or 1e-3
@@ -240,7 +241,7 @@ def run_chunk(setup: SweepSetup, first: int, values: np.ndarray) -> list[dict[st
     valid = [k for k, ln in enumerate(lines) if ln is not None]
     for sc in setup.scenarios:
         good = [lines[k] for k in valid]
-        batched = setup.engine != Engine.ONE and not batch_unsupported(setup.line, setup.controller)
+        batched = setup.engine != Engine.ONE and not batch_unsupported(setup.line, setup.controller, sc)
         if batched:
             sums = run_batched(good, setup.controller, sc, setup.sample_time, [noise[k] for k in valid])
         else:

@@ -113,8 +113,12 @@ def run_one(line: Line, controller: Controller, scenario: Scenario, sample_time:
     return summary_of(simulate(line, controller, scenario, sample_time=sample_time))
 
 
-def batch_unsupported(line: Line, controller: Controller) -> str | None:
-    """Why the batched kernel cannot run ``controller`` on ``line`` (None: it can)."""
+def batch_unsupported(line: Line, controller: Controller, scenario: Scenario | None = None) -> str | None:
+    """Why the batched kernel cannot run ``controller`` on ``line`` (through ``scenario``, when
+    given) (None: it can)."""
+    if scenario is not None and scenario.eccentric is not None:
+        return (f"scenario {scenario.name!r} has an eccentric roll ({scenario.eccentric.roller}): the batched kernel "
+                "models round rolls only")
     try:
         method = method_entry(controller).method.value
     except KeyError:
@@ -171,7 +175,7 @@ def run_batched(lines: list[Line], controller: Controller, scenario: Scenario,
     """
     if not lines:
         return []
-    why = batch_unsupported(lines[0], controller)
+    why = batch_unsupported(lines[0], controller, scenario)
     if why:
         raise BatchUnsupported(why)
     from .batch_setup import has_unmodelled_fields

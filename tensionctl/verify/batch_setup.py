@@ -146,6 +146,8 @@ def bulk_unsupported(line: Line, scenario: Scenario | None = None) -> str | None
         return "a damped web"
     if scenario is not None and scenario.radii:
         return "a scenario that sets the roll radii"
+    if scenario is not None and scenario.eccentric is not None:
+        return "a scenario with an eccentric roll"
     for z in line.zones:
         if z.setpoint_span is not None and z.setpoint_span != z.spans[0]:
             return f"zone {z.name!r} has spans upstream of its load cell (found by a root search)"

@@ -64,6 +64,10 @@ class SimulationResult:
         Per carriage (dancer, accumulator): travel against its stroke, peak speed, the web mass
         check and, in a roll change, the other zones' tension deviation and the stopping end's
         lowest speed (:mod:`tensionctl.verify.carriage_metrics`); empty without carriages.
+    eccentric : dict span -> dict
+        With an eccentric roll (:mod:`tensionctl.eccentric`): per span its tension ripple at the
+        rotation frequency, ``ripple_N``, ``ripple_pct``, ``rotation_hz`` and ``revolutions``
+        (:mod:`tensionctl.verify.eccentric_metrics`); empty otherwise.
     """
 
     time: np.ndarray
@@ -74,6 +78,7 @@ class SimulationResult:
     counters: dict[str, float] = field(default_factory=dict)
     meta: dict[str, object] = field(default_factory=dict)
     carriages: dict[str, dict[str, float]] = field(default_factory=dict)
+    eccentric: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -97,6 +102,7 @@ class SimulationResult:
             "metrics": self.metrics,
             "counters": self.counters,
             **({"carriages": self.carriages} if self.carriages else {}),
+            **({"eccentric": self.eccentric} if self.eccentric else {}),
             **self.meta,
             "units": column_units(["time", *names]),
         }

@@ -16,10 +16,12 @@ from typing import Annotated, Any, Mapping, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
+from ..eccentric import DEFAULT_ECCENTRICITY, MAX_ECCENTRICITY_OF_CORE, MAX_ECCENTRICITY_OF_SPAN, EccentricRoll, \
+    eccentric_roll
 from ..errors import LineError
 from ..line import Line
 
-__all__ = ["Step", "Ramp", "RollChange", "roll_change_profile", "Scenario", "ScenarioKind", "builtin_scenario", "scenarios_from", "find_scenario",
+__all__ = ["Step", "Ramp", "RollChange", "EccentricRoll", "roll_change_profile", "Scenario", "ScenarioKind", "builtin_scenario", "scenarios_from", "find_scenario",
            "MAX_DURATION"]
 
 MAX_DURATION = 1e5
@@ -185,6 +187,10 @@ class Scenario:
     load_cell_filter : float or None
         Time constant of a first-order filter on every measured tension (the load cell and its
         amplifier), s; None for none.
+    eccentric : EccentricRoll or None
+        An out-of-round roll for the whole run (:mod:`tensionctl.eccentric`: the plant gets its
+        angle as a state, and the run reports each span's tension ripple at the rotation
+        frequency); None: every roll is round.
     """
 
     name: str
@@ -197,6 +203,7 @@ class Scenario:
     seed: int = 0
     load_cell_filter: float | None = None
     position_changes: Mapping[str, tuple] = field(default_factory=dict)
+    eccentric: EccentricRoll | None = None
 
     def __post_init__(self) -> None:
         d = self.duration
@@ -262,6 +269,7 @@ class ScenarioKind(str, enum.Enum):
     RUN_DOWN = "run-down"
     LARGE_STRAIN = "large-strain"
     ROLL_CHANGE = "roll-change"
+    ECCENTRIC_ROLL = "eccentric-roll"
 
 
 def builtin_scenario(kind: ScenarioKind | str, line: Line, duration: float | None = None) -> Scenario:
@@ -278,6 +286,11 @@ def builtin_scenario(kind: ScenarioKind | str, line: Line, duration: float | Non
     * ``roll-change``: the first accumulator a zone holds at a position supplies the web while
       its zone's drive ramps to standstill over 1 s from 1 s, holds for half of the stop its
       stroke allows, and ramps back (:class:`RollChange`); 4 s after.
+    * ``eccentric-roll``: the unwind out of round by :data:`~tensionctl.eccentric.DEFAULT_ECCENTRICITY`
+      (0.2 mm, a typical wound roll's run-out; less where the line's core or first span is too
+      small for it: half the largest the model allows), phase 0, at constant references; long
+      enough (10 s at least) that its second half, where the ripple is measured, holds 10
+      revolutions at the starting radius.
     * ``default``: the setpoint step, then the speed ramp.
 
     ``duration`` (s) replaces the scenario's own; it must be positive, finite and at most
@@ -313,6 +326,13 @@ def builtin_scenario(kind: ScenarioKind | str, line: Line, duration: float | Non
         hold = max(0.5 * (room / rate - ramp), 0.0)
         prof = roll_change_profile(line, c.name, 1.0, ramp, hold)
         return Scenario("roll-change", _length(prof.end + 4.0), position_changes={c.name: (prof,)})
+    if kind is ScenarioKind.ECCENTRIC_ROLL:
+        u = line.unwind
+        e = min(DEFAULT_ECCENTRICITY, 0.5 * MAX_ECCENTRICITY_OF_CORE * u.core_radius,
+                0.5 * MAX_ECCENTRICITY_OF_SPAN * line.spans[0].length)
+        revolution = 2.0 * math.pi * u.radius / line.speed
+        return Scenario("eccentric-roll", _length(max(10.0, min(20.0 * revolution, MAX_DURATION))),
+                        eccentric=eccentric_roll(line, u.name, e))
     if kind is ScenarioKind.LARGE_STRAIN:
         return Scenario("large-strain", _length(8.0), {s.name: (Ramp(1.0, 3.0, 0.5 * s.tension),) for s in zones})
     dv = 0.2 * line.speed
@@ -371,6 +391,12 @@ class _RollChange(_S):
     hold: _NonNeg
 
 
+class _EccentricRoll(_S):
+    roller: str
+    eccentricity: _NonNeg
+    phase: _Num = 0.0
+
+
 class _Noise(_S):
     tension: _NonNeg = 0.0
     speed: _NonNeg = 0.0
@@ -391,6 +417,7 @@ class ScenarioSchema(_S):
     load_cell_filter: Optional[_Pos] = None
     seed: Annotated[int, Strict(), Field(ge=0)] = 0
     roll_change: Optional[_RollChange] = None
+    eccentric_roll: Optional[_EccentricRoll] = None
 
 
 def scenarios_from(raw: Any, line: Line) -> tuple[Scenario, ...]:
@@ -455,6 +482,13 @@ def scenarios_from(raw: Any, line: Line) -> tuple[Scenario, ...]:
                 raise LineError(f"{path}.roll_change", f"the roll change ends at {prof.end:g} s, after the scenario's "
                                 f"duration {sc.duration:g} s")
             positions[rc.carriage] = (prof,)
+        ecc = None
+        if sc.eccentric_roll is not None:
+            er = sc.eccentric_roll
+            try:
+                ecc = eccentric_roll(line.with_radii(dict(sc.radii)), er.roller, er.eccentricity, er.phase)
+            except LineError as exc:
+                raise LineError(f"{path}.eccentric_roll.{exc.path}", exc.problem) from None
         out.append(Scenario(
             name=sc.name,
             duration=sc.duration,
@@ -467,6 +501,7 @@ def scenarios_from(raw: Any, line: Line) -> tuple[Scenario, ...]:
             seed=sc.seed,
             load_cell_filter=sc.load_cell_filter,
             position_changes=positions,
+            eccentric=ecc,
         ))
     return tuple(out)
 

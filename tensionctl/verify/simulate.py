@@ -47,6 +47,7 @@ from ..materials import MaterialKind
 from ..operating import operating_point
 from ..plant import NonlinearPlant
 from .carriage_metrics import carriage_metrics
+from .eccentric_metrics import ripple_metrics
 from .result import Event, SimulationResult, elastodynamic_coefficient, elastodynamic_term, zone_metrics
 from .scenarios import Scenario
 
@@ -289,7 +290,7 @@ def plan_run(line: Line, scenario: Scenario, sample_time: float, *, material: Ma
     n = _samples(scenario, Ts, cap, "scenario")
     if scenario.radii:
         line = line.with_radii(dict(scenario.radii))
-    plant = NonlinearPlant(line, material=material, transport=transport)
+    plant = NonlinearPlant(line, material=material, transport=transport, eccentric=scenario.eccentric)
     # recorded per sample: states, inputs (and their saturation), span rates, references,
     # disturbances and noise; the result holds about as much again as named signals
     n_refs = sum(z.setpoint_span is not None for z in line.zones) + 1
@@ -579,6 +580,10 @@ def _result(run: _Run, controller: Controller, scenario: Scenario, rollers: tupl
             "inputs": input_info(line, controller),
         },
     )
+    if scenario.eccentric is not None:  # the eccentric roll's angle, and each span's ripple at its rotation
+        angle = scenario.eccentric.angle_signal()
+        out[angle.name] = X[plant.layout.index(angle)]
+        res.eccentric = ripple_metrics(res.time, out, line, scenario, plant.operating_point.tension)
     res.metrics = zone_metrics(res, line, controller, scenario)
     if line.carriages:  # the mass check reads the stretches
         stretches = {sig.stretch(sp.name): lam[j] for j, sp in enumerate(line.spans)}
@@ -655,6 +660,9 @@ def simulate_linear(line: Line, controller: Controller, scenario: Scenario, *, m
     the elastodynamic term.  Its samples are capped as :func:`simulate`'s on the python engine (a
     tenth of ``max_steps``, default :data:`MAX_STEPS_PYTHON`), before the run starts
     (:class:`SimulationLimitError`)."""
+    if scenario.eccentric is not None:
+        raise ValueError(f"scenario {scenario.name!r} has an eccentric roll, which the linear model (radius and "
+                         "angle frozen) does not hold: run it on the nonlinear plant (simulate)")
     cap = _check_cap(max_steps, python=True)
     Ts = controller.sample_time or 1e-3
     n = _samples(scenario, Ts, cap, "scenario")
