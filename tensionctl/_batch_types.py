@@ -61,6 +61,8 @@ class BatchTables(NamedTuple):
     meas_kind: np.ndarray   #: int (n_meas,) 0 span tension, 1 roller speed, 2 roll radius
     meas_index: np.ndarray  #: int (n_meas,) the span (tensions), else the state
     is_tension: np.ndarray  #: bool (n_meas,)
+    meas_gain: np.ndarray   #: (n_meas, B) each run's sensor reading per unit of the true value: a load cell's
+    #: calibration (:attr:`tensionctl.line.Span.load_cell_gain`), 1 for speeds and radii
 
 
 class BatchPIMemory(NamedTuple):

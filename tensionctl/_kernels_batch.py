@@ -17,7 +17,8 @@ peaks, the first slack and saturation samples, and where each run stopped; no ti
 
 Supported: the cascaded PI (any schedule, filters, feed-forward on or off) on an elastic web
 (Neo-Hookean or Hookean, kinematic or mass-balance spans, either roll equation) with rollers,
-spans and rolls only.  :mod:`tensionctl.verify.batch` refuses anything else before calling it.
+spans and rolls only; each run's load cells with their own gains (``BatchTables.meas_gain``).
+:mod:`tensionctl.verify.batch` refuses anything else before calling it.
 """
 
 from __future__ import annotations
@@ -199,7 +200,7 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
     tcut, rcut, limits = C.tcut, C.rcut, C.limits
     It, Iv, tf, rf, last_v = S.It, S.Iv, S.tf, S.rf, S.last_v
     nt, nd = tz.shape[0], ratio.shape[0]
-    kind, index, is_t, z, sd = tab.meas_kind, tab.meas_index, tab.is_tension, tab.z, tab.noise_sd
+    kind, index, is_t, z, sd, mg = tab.meas_kind, tab.meas_index, tab.is_tension, tab.z, tab.noise_sd, tab.meas_gain
     nm = kind.shape[0]
     n = tab.r_t.shape[0]
     dt, lc_pole = run.Ts, run.lc_pole
@@ -262,9 +263,9 @@ def run_pi_batch(x: np.ndarray, P: tuple, run: tuple, tab: tuple, C: tuple, S: t
             return k
         for m in range(nm):
             km, im = kind[m], index[m]
-            if km == 0:
+            if km == 0:  # a load cell: its reading, its own gain times the tension
                 for b in range(B):
-                    y[m, b] = tension(x[nr + im, b], law, stiff[b])
+                    y[m, b] = mg[m, b] * tension(x[nr + im, b], law, stiff[b])
             else:
                 for b in range(B):
                     y[m, b] = x[im, b]

@@ -907,9 +907,11 @@ def sweep_cmd(file: str, name: str, samples: int, seed: int, scenarios: tuple[st
       speed: {range: [1.0, 3.0]}      # line speed, m/s
       friction: {relative: 0.5}       # every roller's, each drawn on its own
       rollers: {unwind: {radius: {range: core-to-full}}}
-      spans: {s1: {length: {absolute: 0.02}}}
+      spans: {s1: {length: {absolute: 0.02}}, s3: {load_cell_gain: {range: [0.97, 1.03]}}}
+      load_cell_gain: {relative: 0.02}   # every zone's load cell (reads g t), each on its own
 
     Also: inertia, torque_gain, span_length, density, width, wound_tension, load_cell_noise.
+    The design does not know a load cell's gain; every point's runs and margins see it.
     Each point runs every --scenario; DIR gets samples.parquet and samples.csv (a row per point:
     parameters, status, events, per-zone metrics, margins, whether it meets FILE's
     requirements), summary.json and summary.md (yield, worst points, Spearman rank correlations)

@@ -4,8 +4,9 @@ sensitivity evaluators), which both read it and import nothing of each other for
 
 The plant is the exact linear model of the line (the chosen material law, current radii) in
 physical units, measured as its sensors read it (:meth:`LinearModel.measurement_matrix`: on a
-damped web a load cell reads ``t_e + c λ̇/λ``, not the tension state t_e); sampled designs see
-its zero-order-hold discretisation.  The controller is its linear form
+damped web a load cell reads ``t_e + c λ̇/λ``, not the tension state t_e; and a cell reads its
+:attr:`~tensionctl.line.Span.load_cell_gain` times that, so that the loop broken at an input
+sees the gain); sampled designs see its zero-order-hold discretisation.  The controller is its linear form
 (:meth:`Controller.as_statespace`), references held.
 """
 
@@ -122,8 +123,13 @@ def loop_model(controller: Controller, line: Line | None = None, material: Mater
     B = model.B_u.toarray() / model.M[:, None]
     meas = [n for n in K.input_labels if not sig.signal(n).kind.is_reference]
     # the plant's measured signals: a tension is the load cell's reading (on a damped web
-    # t_e + c λ̇/λ, with speed entries), a speed its state
+    # t_e + c λ̇/λ, with speed entries) times the cell's gain (its calibration error, which the
+    # controller was designed without), a speed its state
     Cm = model.measurement_matrix(meas)
+    for k, name in enumerate(meas):
+        s = sig.signal(name)
+        if s.kind is sig.SignalKind.TENSION:
+            Cm[k] *= line.spans[line.span_index(s.element)].load_cell_gain
     order = [model.inputs.index(u) for u in K.output_labels]
     Ac, Bc = A, B[:, order]
     Bd = model.B_d.toarray() / model.M[:, None] if disturbances else None

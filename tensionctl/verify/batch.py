@@ -40,7 +40,7 @@ from ..plant import NonlinearPlant
 from .metrics import SETTLING_BAND, changes
 from .result import ZoneWindows, metric_windows
 from .scenarios import Scenario
-from .simulate import MAX_STEPS, _measurement_index, plan_run, simulate
+from .simulate import MAX_STEPS, _measurement_index, measurement_gains, plan_run, simulate
 
 __all__ = ["DROPPED", "Status", "RunSummary", "batch_unsupported", "BatchUnsupported", "run_one", "run_batched",
            "summary_of", "with_noise"]
@@ -314,11 +314,12 @@ def _run_group(lines: list[Line], plants: _Plants, controller: Controller, scena
                 sd[m, b] = scenario.noise.get("t", 0.0) if noise[b] is None else noise[b]
             elif k is sig.SignalKind.SPEED:
                 sd[m, b] = scenario.noise.get("v", 0.0)
+    gains = np.ascontiguousarray(np.column_stack([measurement_gains(ln, names) for ln in lines]))  # (n_meas, B)
     z = np.random.default_rng(scenario.seed).standard_normal((n, len(names))) if np.any(sd) \
         else np.zeros((0, len(names)))
     tables = BatchTables(r_t=np.ascontiguousarray(r_t), dv=np.ascontiguousarray(dv),
                          speed=np.array([ln.speed for ln in lines]), d=np.ascontiguousarray(d), z=z,
-                         noise_sd=sd, meas_kind=kind, meas_index=index,
+                         noise_sd=sd, meas_kind=kind, meas_index=index, meas_gain=gains,
                          is_tension=np.array([k is sig.SignalKind.TENSION for k in kinds]))
     run = BatchRun(h=Ts / substeps, substeps=np.int64(substeps), Ts=Ts,
                    speed_limit=10 * tables.speed + 10, stretch_limit=plants.stretch_limit,
@@ -380,7 +381,7 @@ def _speed_changes(r_v: np.ndarray) -> tuple[int, ...]:
 
 
 _PER_RUN = {"BatchPlant": ("radius", "inertia", "friction", "gain", "length", "c_h", "k_rho", "stiffness", "lam_wound"),
-            "BatchRun": ("speed_limit", "stretch_limit"), "BatchTables": ("speed", "noise_sd"),
+            "BatchRun": ("speed_limit", "stretch_limit"), "BatchTables": ("speed", "noise_sd", "meas_gain"),
             "BatchPIMemory": ("It", "Iv", "tf", "rf", "last_v")}
 """The fields of the kernel's arguments that hold one value per run (on their last axis)."""
 

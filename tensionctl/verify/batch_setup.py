@@ -96,7 +96,7 @@ MODELLED = {
     "Web": {"material", "youngs_modulus", "width", "thickness", "density", "damping"},
     "Roller": {"name", "kind", "radius", "inertia", "friction", "torque_gain", "core_radius", "full_radius",
                "rated_torque", "rated_speed", "gear_ratio"},
-    "Span": {"name", "length", "tension"},
+    "Span": {"name", "length", "tension", "load_cell_gain"},  # the gain: the kernel's measurement (meas_gain)
 }
 """The fields of a line's elements that the batched kernel and this module know (carriages and a
 damped web are refused on their own).  A field added to the model later (an eccentric unwind, an

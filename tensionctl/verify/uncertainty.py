@@ -26,14 +26,19 @@ Keys (all optional; SI units)::
       inertia: {relative: 0.2}             # every roller's constant inertia, each on its own
       torque_gain: {relative: 0.1}         # every drive's torque gain, each on its own
       span_length: {relative: 0.05}        # every span's length, each on its own
+      load_cell_gain: {relative: 0.02}     # every load cell's gain (a zone's setpoint span), each on its own
       rollers:                             # one roller's own (replaces the every-roller spread)
         unwind: {radius: {range: core-to-full}, friction: {relative: 1.0}}
       spans:
         s1: {length: {absolute: 0.02}}
+        s3: {load_cell_gain: {range: [0.97, 1.03]}}   # any span's cell (an LQR measures every span)
 
-Left out on purpose: the load cells' gain (the simulator measures the plant's tension with no
-gain to vary; it needs a hook in the measurement of :mod:`tensionctl._kernels`), and the core
-radius (a roll's geometry, not a parameter that drifts).
+A load cell's gain (:attr:`tensionctl.line.Span.load_cell_gain`, unit 1: the cell reads
+``g t``) is a calibration error: the controller is designed on the file's line as it is (its
+designer does not know the error), and each point's simulator and linear margins see the
+point's gain.  Its spread must stay inside the gain's plausible range [0.5, 2].
+
+Left out on purpose: the core radius (a roll's geometry, not a parameter that drifts).
 
 The sample is drawn in one piece for all its points from the seed (:func:`draw_sample`), so a
 point's parameters depend on the seed, the section and its index only: never on how a sweep
@@ -53,7 +58,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict
 
 from ..design.settings import section_from
 from ..errors import LineError
-from ..line import Line
+from ..line import RANGES, Line
 
 __all__ = ["Distribution", "SamplingMethod", "Parameter", "UncertaintySettings", "uncertainty_from",
            "parameters", "draw_sample", "apply_point", "NORMAL_TRUNCATION", "MAX_SAMPLES"]
@@ -139,6 +144,7 @@ class _RollerSpreads(BaseModel):
 class _SpanSpreads(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     length: Optional[Spread] = None
+    load_cell_gain: Optional[Spread] = None
 
 
 class UncertaintySettings(BaseModel):
@@ -154,6 +160,7 @@ class UncertaintySettings(BaseModel):
     inertia: Optional[Spread] = None
     torque_gain: Optional[Spread] = None
     span_length: Optional[Spread] = None
+    load_cell_gain: Optional[Spread] = None
     rollers: dict[str, _RollerSpreads] = {}
     spans: dict[str, _SpanSpreads] = {}
 
@@ -166,7 +173,8 @@ class Parameter:
     ----------
     name : str
         Its column in the results: ``web.youngs_modulus``, ``speed``, ``wound_tension``,
-        ``load_cell_noise``, ``rollers.<name>.<field>``, ``spans.<name>.length``.
+        ``load_cell_noise``, ``rollers.<name>.<field>``, ``spans.<name>.length``,
+        ``spans.<name>.load_cell_gain``.
     nominal : float
         The design file's value, in the parameter's unit.
     distribution : Distribution
@@ -198,9 +206,10 @@ class Parameter:
 
 _UNITS = {"youngs_modulus": "Pa", "width": "m", "thickness": "m", "density": "kg/m3", "speed": "m/s",
           "wound_tension": "N", "load_cell_noise": "N", "friction": "N m s", "inertia": "kg m2", "torque_gain": "N m",
-          "radius": "m", "length": "m"}
+          "radius": "m", "length": "m", "load_cell_gain": "1"}
 
-_POSITIVE = {"youngs_modulus", "width", "thickness", "density", "speed", "inertia", "torque_gain", "radius", "length"}
+_POSITIVE = {"youngs_modulus", "width", "thickness", "density", "speed", "inertia", "torque_gain", "radius", "length",
+             "load_cell_gain"}
 
 
 def _parameter(name: str, key: str, nominal: float, spread: Spread, path: str,
@@ -234,8 +243,12 @@ def _parameter(name: str, key: str, nominal: float, spread: Spread, path: str,
     strict = key in _POSITIVE  # else a quantity that may be 0 (friction, wound tension, noise) but not below
     if (low <= 0.0) if strict else (low < 0.0):
         what = "above 0" if strict else "at least 0"
-        raise LineError(path, f"reaches {low:.6g} {_UNITS.get(key, '')}".rstrip() + f"; {key} must stay {what}"
+        unit = _UNITS.get(key, "")
+        raise LineError(path, f"reaches {low:.6g} {'' if unit == '1' else unit}".rstrip() + f"; {key} must stay {what}"
                         + (" (a normal spread is truncated at ±3 sd)" if normal else ""))
+    if key == "load_cell_gain" and not (RANGES[key].low <= low and high <= RANGES[key].high):
+        raise LineError(path, f"[{low:.6g}, {high:.6g}] leaves a load cell's plausible gain [{RANGES[key].low:g}, "
+                        f"{RANGES[key].high:g}]" + (" (a normal spread is truncated at ±3 sd)" if normal else ""))
     if bounds is not None and (low < bounds[0] * (1 - 1e-12) or high > bounds[1] * (1 + 1e-12)):
         raise LineError(path, f"[{low:.6g}, {high:.6g}] m leaves the roll's [core {bounds[0]:.6g}, full "
                         f"{bounds[1]:.6g}] m")
@@ -259,7 +272,8 @@ def uncertainty_from(raw: Any, line: Line, nominal_noise: float = 0.0) -> Uncert
 
 def parameters(settings: UncertaintySettings, line: Line, nominal_noise: float = 0.0) -> tuple[Parameter, ...]:
     """The varied parameters, in a fixed order (web, speed, wound tension, noise, rollers in
-    line order, spans in line order): the columns of the sample.
+    line order, spans in line order, each span's length then its load cell's gain): the columns
+    of the sample.
 
     ``nominal_noise`` is the scenario's load-cell noise sd (N), the nominal of ``load_cell_noise``.
     """
@@ -299,12 +313,19 @@ def parameters(settings: UncertaintySettings, line: Line, nominal_noise: float =
     for name in settings.spans:
         if name not in spans:
             raise LineError(f"uncertainty.spans.{name}", f"no such span; spans: {', '.join(spans)}")
-    for s in line.spans:
+    cells = {z.setpoint_span for z in line.zones if z.setpoint_span is not None}
+    for j, s in enumerate(line.spans):
         own = settings.spans.get(s.name, _SpanSpreads())
         sp, path = (own.length, f"uncertainty.spans.{s.name}.length") if own.length is not None else \
             (settings.span_length, "uncertainty.span_length")
         if sp is not None:
             out.append(_parameter(f"spans.{s.name}.length", "length", s.length, sp, path))
+        # the every-cell spread: the spans that carry a zone's load cell; a span's own, any span
+        sp, path = (own.load_cell_gain, f"uncertainty.spans.{s.name}.load_cell_gain") \
+            if own.load_cell_gain is not None else \
+            ((settings.load_cell_gain, "uncertainty.load_cell_gain") if j in cells else (None, ""))
+        if sp is not None:
+            out.append(_parameter(f"spans.{s.name}.load_cell_gain", "load_cell_gain", s.load_cell_gain, sp, path))
     return tuple(out)
 
 

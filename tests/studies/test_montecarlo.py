@@ -154,6 +154,28 @@ def test_summary_is_what_the_table_says(in_process):
     assert not math.isnan(summary["metrics"]["setpoint-step.iae_total"]["median"])
 
 
+def test_a_load_cells_gain_alone_is_the_parameter_that_matters(tmp_path: Path):
+    """Only the rewind zone's load cell varies (its gain from 1 to 1.3): its column is in the
+    table as drawn, the runs are batched, and the rank correlation names it, strongly (the true
+    tension settles at setpoint / g, so the IAE grows with g)."""
+    data = yaml.safe_load(SHIPPED.read_text(encoding="utf-8"))
+    data["uncertainty"] = {"spans": {"s3": {"load_cell_gain": {"range": [1.0, 1.3]}}}}
+    path = tmp_path / "gain.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False, allow_unicode=True), encoding="utf-8")
+    res = run_sweep(load_sweep_design(path), "pi", tmp_path / "out", workers=0, **{**KW, "samples": 16})
+    t = res.table
+    col = t["spans.s3.load_cell_gain"]
+    assert sorted(np.floor((col - 1.0) / 0.3 * 16).astype(int)) == list(range(16))  # one point per stratum
+    assert set(t["setpoint-step.engine"]) == {"batched"}
+    summary = json.loads((res.folder / "summary.json").read_text())
+    rho = summary["spearman"]["setpoint-step.iae_total"]
+    assert list(rho) == ["spans.s3.load_cell_gain"] and rho["spans.s3.load_cell_gain"] > 0.9
+    assert summary["most_influential"][0] == "spans.s3.load_cell_gain"
+    other = run_sweep(load_sweep_design(path), "pi", tmp_path / "chunks5", workers=0, summary=False,
+                      **{**KW, "samples": 16, "chunk": 5})
+    _equal_tables(other.table, t)  # another cut into chunks, the same rows (1 or 2 workers: the test above)
+
+
 def test_the_command_line(design_file: Path, tmp_path: Path):
     out = tmp_path / "cli"
     args = ["sweep", str(design_file), "--controller", "pi", "--samples", "6", "--seed", "1", "--scenario",

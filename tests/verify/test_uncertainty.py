@@ -6,6 +6,7 @@ exactly the point's values."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -105,6 +106,29 @@ def test_every_roller_spreads_skip_rollers_without_a_motor_and_own_spreads_repla
     assert len(lead) == 1 and (lead[0].low, lead[0].high) == pytest.approx((4e-4, 6e-4), rel=1e-12)
     gain = next(p for p in _params({"torque_gain": {"relative": 0.1}}) if p.name == "rollers.unwind.torque_gain")
     assert gain.nominal == 1.0  # a roll without a torque_gain has the default 1
+
+
+def test_every_cell_spread_covers_the_load_cells_and_a_spans_own_any_span():
+    """``load_cell_gain`` varies each zone's load cell (its setpoint span: s1, s3) on its own,
+    unit 1, around the file's gain; a span's own spread replaces it, and any span may have one
+    (an LQR measures every tension)."""
+    line = LINE.replace(spans=tuple(replace(s, load_cell_gain=1.04) if s.name == "s3" else s for s in LINE.spans))
+    ps = parameters(uncertainty_from({"load_cell_gain": {"relative": 0.02}}, line), line)
+    assert [p.name for p in ps] == ["spans.s1.load_cell_gain", "spans.s3.load_cell_gain"]
+    assert [p.unit for p in ps] == ["1", "1"]
+    assert [(p.nominal, p.low, p.high) for p in ps] == [pytest.approx((1.0, 0.98, 1.02), rel=1e-15),
+                                                       pytest.approx((1.04, 1.04 * 0.98, 1.04 * 1.02), rel=1e-15)]
+    own = _params({"load_cell_gain": {"relative": 0.02}, "span_length": {"relative": 0.01},
+                   "spans": {"s2": {"load_cell_gain": {"range": [0.9, 1.1]}},
+                             "s3": {"load_cell_gain": {"absolute": 0.05}}}})
+    names = [p.name for p in own]
+    assert names == ["spans.s1.length", "spans.s1.load_cell_gain", "spans.s2.length", "spans.s2.load_cell_gain",
+                     "spans.s3.length", "spans.s3.load_cell_gain"]
+    s3 = own[names.index("spans.s3.load_cell_gain")]
+    assert (s3.low, s3.high) == pytest.approx((0.95, 1.05), rel=1e-15)
+    v = draw_sample(own, 4, seed=1)[2]
+    at, _ = apply_point(LINE, own, v)
+    assert [s.load_cell_gain for s in at.spans] == [float(v[1]), float(v[3]), float(v[5])]
 
 
 def test_a_point_is_exactly_its_values_on_the_line():
