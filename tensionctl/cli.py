@@ -486,6 +486,8 @@ def design(file: str, names: tuple[str, ...], output: str) -> None:
     for c in built:
         click.echo(f"{c.name}: {c.settings.method.value}, {c.material.value}, "
                    f"sample time {c.sample_time if c.sample_time else 'continuous'}")
+        for w in c.warnings:
+            click.echo(f"{file}: controller {c.name!r}: warning: {w}", err=True)
     click.echo(f"wrote {output}")
 
 

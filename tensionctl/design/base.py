@@ -344,6 +344,13 @@ class Controller(ABC):
 
     # ---------------------------------------------------------- helpers
     @property
+    def warnings(self) -> tuple[str, ...]:
+        """What the design found wrong with its own result and could not mend (one sentence
+        each; empty when nothing): the controller is still built, and ``tensionctl design``
+        prints these on stderr so that no gain file leaves with a silent defect."""
+        return ()
+
+    @property
     def form(self) -> ModelForm:
         """The model form the design used (law, span model, roll equation)."""
         return ModelForm.of(self.line, self.material)

@@ -79,6 +79,12 @@ class BenchResult:
 def generated_line(n_spans: int, speed: float = 1.0) -> Line:
     """A film line of ``n_spans`` spans: unwind, then idle and driven rollers alternating
     (master the first driven one), rewind; 20 N setpoints."""
+    return line_from_mapping(generated_mapping(n_spans, speed))
+
+
+def generated_mapping(n_spans: int, speed: float = 1.0) -> dict:
+    """:func:`generated_line`'s line file, as the mapping a design file's ``line`` section holds
+    (under the key ``line``)."""
     rollers = [{"name": "unwind", "kind": "unwind", "core_radius": 0.04, "radius": 0.08, "inertia": 8e-3,
                 "friction": 1e-3}]
     for i in range(1, n_spans):
@@ -91,8 +97,7 @@ def generated_line(n_spans: int, speed: float = 1.0) -> Line:
     for a in driven[:-1]:
         spans[a]["tension"] = 20.0
     web = {"material": "neo-hookean", "youngs_modulus": 2.0e9, "width": 0.3, "thickness": 2.0e-5, "density": 905}
-    return line_from_mapping({"line": {"name": f"generated-{n_spans}", "web": web, "speed": speed,
-                                       "rollers": rollers, "spans": spans}})
+    return {"line": {"name": f"generated-{n_spans}", "web": web, "speed": speed, "rollers": rollers, "spans": spans}}
 
 
 def _timed(fn: Callable[[], object], repeat: int = 1) -> tuple[float, object]:

@@ -341,3 +341,31 @@ def test_the_master_speed_loop_is_retuned_when_it_fails_the_guard():
     assert (speed.crossover / 40.0, speed.phase_margin - 60.0) in [(f, min(d, 20.0)) for f, d in MASTER_VARIANTS]
     held_speed = next(z for z in held.zones if z.zone == master).speed
     assert held_speed != z.speed
+
+
+def test_a_design_that_stays_unstable_on_the_whole_line_says_so(tmp_path):
+    """A user's tension crossover is never lowered: at 6 rad/s on the generated 9-span film the
+    whole line's loop stays unstable (loop_report, at the file's radii or an end of the roll).
+    The controller is built, but it carries a warning and ``tensionctl design`` prints it on
+    stderr (the gain file is written: the user asked for these gains); the default design of the
+    same line has no warning."""
+    import yaml
+
+    from tensionctl.cli import cli
+    from tensionctl.design.pi.sequential import roll_points
+    from tensionctl.studies.bench import generated_mapping
+
+    from lines import cli_runner, stderr_of
+
+    line = generated_line(9)
+    pi = tc.design_controller(PISettings(name="pi", sample_time=1e-3, tension_bandwidth=6.0), line)
+    assert pi.line_stable is False and len(pi.warnings) == 1
+    assert not all(loop_report(pi, _at_radii(line, *p)).stable for p in roll_points(line))
+    assert tc.design_controller(PISettings(name="pi", sample_time=1e-3), line).warnings == ()
+    design = {**generated_mapping(9), "controllers": [{"name": "pi", "method": "pi", "tension_bandwidth": 6.0}]}
+    path = tmp_path / "gen9.yaml"
+    path.write_text(yaml.safe_dump(design))
+    out = cli_runner().invoke(cli, ["design", str(path), "-o", str(tmp_path / "gains.yaml")])
+    assert out.exit_code == 0 and (tmp_path / "gains.yaml").is_file()
+    err = stderr_of(out)
+    assert f"{path}: controller 'pi': warning: the whole line's linear loop" in err and "do not run" in err

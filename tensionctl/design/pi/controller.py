@@ -467,6 +467,14 @@ class PIController(Controller):
         self._reset_state()
 
     @property
+    def warnings(self) -> tuple[str, ...]:
+        if self.line_stable is not False:
+            return ()
+        return ("the whole line's linear loop (every zone closed, the exact model) is unstable at the file's "
+                "radii or at an end of the roll, and the coupling stage found no stable gains: do not run these "
+                "gains; `tensionctl check` shows where, and a lower tension_bandwidth or tensionctl tune may help",)
+
+    @property
     def measurement_names(self) -> tuple[str, ...]:
         return (
             tuple(self.zones[k].measured for k in self._tz)
