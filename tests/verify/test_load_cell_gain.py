@@ -19,7 +19,7 @@ from tensionctl.design._kernel_arrays import compiled_step
 from tensionctl.design.gains import design_controller
 from tensionctl.errors import LineError, LineFileError
 from tensionctl.line import Span
-from tensionctl.verify import Scenario, Step, simulate
+from tensionctl.verify import Scenario, Step, simulate, simulate_linear
 from tensionctl.verify.batch import run_batched, run_one
 
 pytest.importorskip("numba")
@@ -59,6 +59,11 @@ def test_an_integrating_loop_settles_at_the_setpoint_over_the_gain(film):
         assert abs(t[-1] - setpoint / gain) <= tol, (span, t[-1], setpoint / gain, tol)
         assert abs(tf[q] - setpoint) <= gain * tol, (span, tf[q], setpoint)  # the reading
         assert abs(setpoint / 1.05 - setpoint) > 100 * tol  # a gain missed or misplaced would fail by far
+    lin = simulate_linear(_with_gains(line, {"s3": g}), ctrl, Scenario("hold", 8.0))  # the linear model's loop too
+    t, setpoint = lin["t_s3"], line.spans[line.span_index("s3")].tension
+    residue = float(np.abs(t[last] - t[-1]).max())
+    assert residue < 1e-4 * setpoint
+    assert abs(t[-1] - setpoint / g) <= 10.0 * residue + 1e-9 * setpoint, (t[-1], setpoint / g)
 
 
 def test_a_gain_of_one_is_the_run_without_it_to_the_bit(film):
