@@ -290,6 +290,7 @@ class Controller(ABC):
     def __init__(self, settings: ControllerSettings, line: Line, material: MaterialKind) -> None:
         self.name = settings.name
         self.settings = settings
+        self._warnings: tuple[str, ...] | None = None
         self.line = line
         self.material = material
         self.sample_time = settings.sample_time
@@ -345,10 +346,20 @@ class Controller(ABC):
     # ---------------------------------------------------------- helpers
     @property
     def warnings(self) -> tuple[str, ...]:
-        """What the design found wrong with its own result and could not mend (one sentence
-        each; empty when nothing): the controller is still built, and ``tensionctl design``
-        prints these on stderr so that no gain file leaves with a silent defect."""
-        return ()
+        """What is wrong with the design that it could not mend (one sentence each; empty when
+        nothing): the controller is still built, and ``tensionctl design`` prints these on
+        stderr so that no gain file leaves with a silent defect.  Here: its linear form closed
+        around the whole line's exact linear model (couplings between zones included) is
+        unstable at the line's radii or at an end of the roll
+        (:func:`~tensionctl.design.interconnect.unstable_points`); judged on first use."""
+        if self._warnings is None:
+            from .interconnect import instability_warnings, unstable_points
+
+            try:
+                self._warnings = instability_warnings(self.line, unstable_points(self))
+            except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+                self._warnings = (f"the whole line's linear loop could not be judged ({exc})",)
+        return self._warnings
 
     @property
     def form(self) -> ModelForm:

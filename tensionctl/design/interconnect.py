@@ -5,7 +5,10 @@ zone-at-a-time (paper) decomposition ignores: the LQR's interconnected check, an
 sequential loop closing (:mod:`tensionctl.design.pi.controller`).  The analysis layer's
 :func:`tensionctl.analysis.loop_model.loop_model` builds the same loop for margins and Bode plots;
 this module sits below it (the design layer may not import the analysis layer), and the two are
-held equal by ``tests/design/test_interconnect.py``.
+held equal by ``tests/test_examples.py::test_interconnect_equals_the_loop_model`` and
+``tests/design/test_pi_sequential.py`` (the closed loop's poles; the loop broken at a measurement
+against python-control's ``interconnect``), and ``tests/design/test_design_warnings.py`` holds
+:func:`unstable_points` to ``loop_report``'s verdict per roll point.
 
 Plant: the exact linear model of the line (the given law, current radii) in physical units,
 ``ẋ = A x + B u`` (zero-order hold at the controller's sample time when it is sampled), measured as
@@ -31,7 +34,7 @@ from ..linear.model import zoh
 from ..materials import MaterialKind
 
 __all__ = ["LinePlant", "ClosedLoop", "close", "GUARD_GAINS", "stable_under", "fragile_inputs", "Fragility",
-           "ladder", "RUNGS", "WANTED"]
+           "ladder", "RUNGS", "WANTED", "roll_points", "unstable_points", "instability_warnings"]
 
 GUARD_GAINS: tuple[complex, ...] = (2.0, 0.5, cmath.exp(1j * math.pi / 6), cmath.exp(-1j * math.pi / 6))
 """Gains at an actuator under which a loop should stay stable: 2 and 1/2 (a gain margin of 6 dB
@@ -273,3 +276,41 @@ def ladder(plant: LinePlant, K: control.StateSpace) -> Fragility:
         return lo
 
     return Fragility(True, {name: highest(j) for j, name in enumerate(K.output_labels)}, highest(None))
+
+
+def roll_points(line: Line) -> tuple[tuple[float, float], ...]:
+    """The roll radii ``(R_unwind, R_rewind)``, m, at which a design is judged on the whole line:
+    the line's own, then the ends of a roll (unwind full with the rewind at its core, and the
+    reverse), where the rolls' inertia and radius are furthest apart."""
+    un, re = line.unwind, line.rewind
+    pts = [(un.radius, re.radius), (un.full_radius, re.core_radius), (un.core_radius, re.full_radius)]
+    return tuple(dict.fromkeys(pts))
+
+
+def unstable_points(controller, material: MaterialKind | str | None = None) -> tuple[tuple[float, float], ...]:
+    """The :func:`roll_points` of the controller's line at which its linear form (gains scheduled
+    there: ``as_statespace(radii=...)``), closed around the whole line's exact linear model on
+    ``material`` (default the controller's) at those radii, is unstable."""
+    line = controller.line
+    law = controller.material if material is None else material
+    un, re = line.unwind, line.rewind
+    out = []
+    for R0, Rn in roll_points(line):
+        radius = {k: v for k, v, now in ((un.name, R0, un.radius), (re.name, Rn, re.radius)) if v != now}
+        model = linearize(line, "exact", material=law, scaled=False, radius=radius or None)
+        plant = LinePlant.of(line, law, controller.sample_time, model=model)
+        if not close(plant, controller.as_statespace(radii=(R0, Rn))).stable:
+            out.append((R0, Rn))
+    return tuple(out)
+
+
+def instability_warnings(line: Line, points: tuple[tuple[float, float], ...]) -> tuple[str, ...]:
+    """:attr:`Controller.warnings <tensionctl.design.base.Controller.warnings>`'s sentence for a
+    loop unstable at ``points`` (:func:`unstable_points`); empty when there are none."""
+    if not points:
+        return ()
+    where = "; ".join(f"{line.unwind.name} at R = {R0:.4g} m and {line.rewind.name} at R = {Rn:.4g} m"
+                      for R0, Rn in points)
+    return (f"the whole line's linear loop (every zone closed, the exact model) is unstable with {where}: do not "
+            "run these gains; `tensionctl check` shows the margins, and a slower design (a lower bandwidth, "
+            "larger input weights) or `tensionctl tune` may help",)

@@ -250,7 +250,7 @@ def test_the_default_pi_is_judged_over_the_roll():
     """The generated 7-span film line's zone-at-a-time PI is stable at the file's radii but
     unstable at an end of the roll; the default judges the ends of the roll too
     (:func:`roll_points`) and its PI is stable at each (loop_report at those radii)."""
-    from tensionctl.design.pi.sequential import roll_points
+    from tensionctl.design.interconnect import roll_points
 
     line = generated_line(7)
     zone = tc.design_controller(PISettings(name="pi", sample_time=1e-3, coupling="zone"), line)
@@ -297,7 +297,7 @@ def test_on_random_lines_the_default_pi_fares_no_worse_and_the_two_verdicts_agre
 def _worst_over_roll(ctrl, line):
     """``(stable everywhere, worst gain margin dB, worst phase margin deg)`` of ``ctrl`` over
     :func:`roll_points` (loop_report at the line with those radii)."""
-    from tensionctl.design.pi.sequential import roll_points
+    from tensionctl.design.interconnect import roll_points
 
     reps = [loop_report(ctrl, _at_radii(line, *p)) for p in roll_points(line)]
     return (all(r.stable for r in reps), min(r.gain_margin_db for r in reps), min(r.phase_margin_deg for r in reps))
@@ -352,7 +352,7 @@ def test_a_design_that_stays_unstable_on_the_whole_line_says_so(tmp_path):
     import yaml
 
     from tensionctl.cli import cli
-    from tensionctl.design.pi.sequential import roll_points
+    from tensionctl.design.interconnect import roll_points
     from tensionctl.studies.bench import generated_mapping
 
     from lines import cli_runner, stderr_of

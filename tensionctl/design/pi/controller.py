@@ -454,7 +454,7 @@ class PIController(Controller):
         first stage, these the gains the controller runs (before ``gain_scale``)."""
         self.line_stable = line_stable
         """Whether the whole line's linear loop is stable at the line's radii and both ends of the
-        roll (:func:`.sequential.roll_points`), as the ``coupling`` stage judged it (None:
+        roll (:func:`~tensionctl.design.interconnect.roll_points`), as the ``coupling`` stage judged it (None:
         ``coupling: zone``, or no outer loop to judge)."""
         if [z.roller for z in zones] != [line.rollers[i].name for i in line.driven]:
             raise ValueError("PI zones must be given in the line's driven-roller order")
@@ -468,11 +468,9 @@ class PIController(Controller):
 
     @property
     def warnings(self) -> tuple[str, ...]:
-        if self.line_stable is not False:
+        if self.line_stable:  # the coupling stage judged the same loop at the same points
             return ()
-        return ("the whole line's linear loop (every zone closed, the exact model) is unstable at the file's "
-                "radii or at an end of the roll, and the coupling stage found no stable gains: do not run these "
-                "gains; `tensionctl check` shows where, and a lower tension_bandwidth or tensionctl tune may help",)
+        return super().warnings
 
     @property
     def measurement_names(self) -> tuple[str, ...]:

@@ -42,7 +42,7 @@ from ... import signals as sig
 from ...line import Line
 from ...linear.build import ModelCache
 from ..base import DesignError, blame, numerics
-from ..interconnect import WANTED, Fragility, LinePlant, close, ladder
+from ..interconnect import WANTED, Fragility, LinePlant, close, ladder, roll_points
 from .settings import PISettings
 
 ROUNDS = 4
@@ -257,15 +257,6 @@ def retune_master(settings: PISettings, line: Line, models: ModelCache, plants: 
         if fr.robust:
             break
     return best[1], best[2], best[0]
-
-
-def roll_points(line: Line) -> tuple[tuple[float, float], ...]:
-    """The roll radii ``(R_unwind, R_rewind)`` at which a PI is judged: the line's own, then the
-    ends of a roll (unwind full with the rewind at its core, and the reverse), where the rolls'
-    inertia and radius are furthest apart."""
-    un, re = line.unwind, line.rewind
-    pts = [(un.radius, re.radius), (un.full_radius, re.core_radius), (un.core_radius, re.full_radius)]
-    return tuple(dict.fromkeys(pts))
 
 
 def fragility(settings: PISettings, line: Line, material, zones: list, plants: LinePlants) -> Fragility:
