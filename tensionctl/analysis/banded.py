@@ -10,21 +10,27 @@ whose Schur complement on the ``w`` block is the return difference ``I + L = I -
 A_ol)⁻¹ B_ol``, so that ``S = (I + L)⁻¹`` is the ``w`` block of ``M⁻¹`` (``det M = det(zI -
 A_cl)``: ``M`` is regular wherever the closed loop has no pole).  A chain of zones couples only
 neighbours; the zero-order hold spreads that over a few states (its entries fall off faster than
-exponentially), so that with the entries below ``_DROP`` of their row dropped and the unknowns in
-reverse Cuthill-McKee order ``M`` is banded (half-bandwidth 15 of 601 unknowns at 101 zones), and
-block tridiagonal in blocks of that size.  Then
+exponentially), so that with the entries below ``_DROP`` of their row dropped ``M`` is block
+tridiagonal in the order of :func:`_blocked_order`, each block coupled to its neighbours only
+(blocks of up to 18 of 601 unknowns for the decentralised LQR at 101 zones, of 27 of 361 for the
+PI at 40 zones).  Then
 
 * ``S_ii`` (every ``i``) are diagonal entries of ``M⁻¹``: the recursive Green's function
   (forward ``g_k = (M_kk - M_k,k-1 g_k-1 M_k-1,k)⁻¹``, backward ``G_kk = g_k + g_k M_k,k+1
-  G_k+1,k+1 M_k+1,k g_k``), O(N b³) for N blocks of b (at 101 zones about 0.8 M complex
-  multiply-adds per frequency, against 5 M for the open-loop modal product and the inversion);
+  G_k+1,k+1 M_k+1,k g_k``), O(Σ b_k³) for blocks of b_k;
 * the full ``S`` is ``M⁻¹ E_w`` on the ``w`` rows (block forward and back substitution with the
   ``m`` unit columns, O(N b² m)).
 
 Each is a few batched (F, b, b) LAPACK and BLAS calls per block.  No pivoting between blocks (LU
-with partial pivoting within each), so the evaluator checks itself on the
-loop matrix with every entry kept at two frequencies (one step of iterative refinement) and is
-not used when that finds an error above ``_CHECK_RTOL`` (``usable``).
+with partial pivoting within each): every inverse is of a Schur complement of a leading block of
+``M``.  Such a leading part is near singular at low frequency when it cuts a controller's loop:
+an integrator whose output row (``w``) or measured states lie in a later block is an open
+integrator there, with a pivot of order ``|z - 1|`` (two in series, PI: ``|z - 1|²``, 1e-12 at
+1e-3 rad/s), and the sweeps lose that many digits.  :func:`_blocked_order` keeps every
+controller's states, the plant inputs it drives and the states it measures in one block, so that
+each leading part holds whole loops.  The evaluator checks itself on the loop matrix with every
+entry kept at two frequencies (one step of iterative refinement) and is not used when that finds
+an error above ``_CHECK_RTOL`` (``usable``).
 """
 
 from __future__ import annotations
@@ -41,14 +47,23 @@ _DROP = 1e-17
 """Entries of the loop matrix below this fraction of the largest entry of their row (or of 1,
 the scale of ``zI``) are dropped: a row-wise relative perturbation below 1e-15."""
 _MAX_BLOCK_SHARE = 0.25
-"""Largest half-bandwidth, as a share of the unknowns, for which the block recursion pays."""
+"""Largest block, as a share of the unknowns, for which the block recursion pays."""
 _CHECK_RTOL = 1e-9
-"""Largest error of ``S`` against dense solves at the check frequencies (max-norm relative to
-``max(1, |S|)``; and of each ``S_ii`` relative to ``|S_ii|``)."""
+"""Largest error of ``S`` at the check frequencies: max-norm relative to ``max(1, |S|)``, and
+each ``S_ii`` relative to ``max(|S_ii|, _S_FLOOR)``."""
+_S_FLOOR = 1e-5
+"""Below it an ``S_ii`` is held to an absolute error (``_CHECK_RTOL`` times it: 1e-14) instead of a
+relative one.  Integral action drives ``S_ii`` towards 0 at low frequency (like ω², 2e-8 at 1e-3
+rad/s, for the cascaded PI loops), where no solve in double precision keeps it to 1e-9 of itself:
+against a reference refined with its residual in extended precision, dense solves of the loop
+matrix and of the closed loop miss ``S_ii`` by 1-2e-15 there, relative 4-10e-8, and these sweeps
+by 6e-16 (30-zone PI line, 1e-3 and 1e-4 rad/s; ``tests/analysis/test_margins_banded.py``)."""
 _CHUNK = 32
 """Frequencies per batched diagonal sweep (the N × chunk × b × b work arrays stay a few MB)."""
 _CHUNK_FULL = 16
 """Frequencies per batched sweep for the full ``S`` (its chains N × chunk × b × m: a few MB)."""
+_FIRST_BLOCKS = 24
+"""Sizes of the first block (in groups of :func:`_blocked_order`) tried for the partition."""
 
 
 class BandedSensitivity:
@@ -69,21 +84,20 @@ class BandedSensitivity:
     Attributes
     ----------
     usable : bool
-        Banded enough to pay (half-bandwidth at most ``_MAX_BLOCK_SHARE`` of the unknowns) and
-        its error estimated below ``_CHECK_RTOL`` at the check frequencies (:meth:`_check`).  When False no
-        evaluation may be made.
+        Banded enough to pay (largest block at most ``_MAX_BLOCK_SHARE`` of the unknowns) and its
+        error estimated below ``_CHECK_RTOL`` at the check frequencies (:meth:`_check`).  When
+        False no evaluation may be made.
     block : int
-        Block size (the half-bandwidth), 0 when not banded.
+        Largest block size, 0 when not banded.
+    blocks : tuple of int
+        Every block's size (empty when not banded).
     error : float
         Largest error found at the check frequencies (inf if not checked).
     """
 
     def __init__(self, lm: LoopModel, poles: np.ndarray | None = None, check: bool = True):
-        from scipy.sparse import csr_matrix
-        from scipy.sparse.csgraph import reverse_cuthill_mckee
-
         self.dt, self.m = lm.dt, len(lm.inputs)
-        self.usable, self.block, self.error = False, 0, math.inf
+        self.usable, self.block, self.blocks, self.error = False, 0, (), math.inf
         n, nk, m = lm.A.shape[0], lm.Ak.shape[0], self.m
         self._lm, self._poles = lm, poles
         self._n_plant = n
@@ -93,34 +107,29 @@ class BandedSensitivity:
         C_ol = np.hstack([lm.Dk @ lm.Cm, lm.Ck])
         # M(z) = z E - K:  K = [[A_ol, -B_ol], [-C_ol, -I]]
         K_all = np.block([[A_ol, -B_ol], [-C_ol, -np.eye(m)]])
-        K = K_all
-        na = K.shape[0]
+        na = K_all.shape[0]
         E = np.r_[np.ones(n + nk), np.zeros(m)]
-        scale = np.maximum(np.abs(K).max(axis=1), E)
-        K = np.where(np.abs(K) > _DROP * scale[:, None], K, 0.0)
-        pattern = csr_matrix((K != 0) | np.eye(na, dtype=bool))
-        perm = np.asarray(reverse_cuthill_mckee(csr_matrix(pattern + pattern.T), symmetric_mode=True))
-        r, c = np.nonzero(K[np.ix_(perm, perm)])
-        b = max(1, int(np.abs(r - c).max(initial=0)))
-        if b > _MAX_BLOCK_SHARE * na:
+        scale = np.maximum(np.abs(K_all).max(axis=1), E)
+        K = np.where(np.abs(K_all) > _DROP * scale[:, None], K_all, 0.0)
+        perm, starts = _blocked_order(K != 0, n)
+        sizes = np.diff(starts)
+        if sizes.max() > _MAX_BLOCK_SHARE * na:
             return
-        N = -(-na // b)
-        size = N * b
-        Kp = np.zeros((size, size))
-        Kp[:na, :na] = K[np.ix_(perm, perm)]
-        K_full = np.zeros((size, size))
-        K_full[:na, :na] = K_all[np.ix_(perm, perm)]
-        Ep = np.r_[E[perm], np.ones(size - na)]  # padding: M = z there, decoupled
-        blocks = np.arange(N) * b
-        self._Kd = np.stack([Kp[s:s + b, s:s + b] for s in blocks])
-        self._Mu = -np.stack([Kp[s:s + b, s + b:s + 2 * b] for s in blocks[:-1]])  # M_k,k+1
-        self._Ml = -np.stack([Kp[s + b:s + 2 * b, s:s + b] for s in blocks[:-1]])  # M_k+1,k
-        self._Ed = np.stack([np.diag(Ep[s:s + b]) for s in blocks])
-        self._Ep = Ep
+        N = len(sizes)
+        Kp = K[np.ix_(perm, perm)]
+        K_full = K_all[np.ix_(perm, perm)]
+        Ep = E[perm]
+        sl = [slice(int(starts[k]), int(starts[k + 1])) for k in range(N)]
+        self._Kd = [np.ascontiguousarray(Kp[s, s]) for s in sl]
+        self._Mu = [np.ascontiguousarray(-Kp[sl[k], sl[k + 1]]) for k in range(N - 1)]  # M_k,k+1
+        self._Ml = [np.ascontiguousarray(-Kp[sl[k + 1], sl[k]]) for k in range(N - 1)]  # M_k+1,k
+        self._zd = [np.nonzero(Ep[s])[0] for s in sl]  # local unknowns with z on the diagonal
+        self._sl, self._Ep = sl, Ep
         self._wpos = np.argsort(perm)[n + nk:]  # position of plant input i in the blocked order
-        self._Ew = np.zeros((size, m))
+        self._Ew = np.zeros((na, m))
         self._Ew[self._wpos, np.arange(m)] = 1.0
-        blk, loc = np.divmod(self._wpos, b)
+        blk = np.searchsorted(starts, self._wpos, side="right") - 1
+        loc = self._wpos - starts[blk]
         mw = int(np.bincount(blk, minlength=N).max(initial=0))
         self._wloc = np.zeros((N, mw), int)  # local rows of each block's plant inputs (padded with 0)
         slot = np.empty(m, int)
@@ -129,7 +138,7 @@ class BandedSensitivity:
             slot[at] = np.arange(at.size)
             self._wloc[k, :at.size] = loc[at]
         self._wslot = blk * mw + slot  # plant input i in the (N mw) stack of the blocks' input rows
-        self._N, self.block = N, b
+        self._N, self.block, self.blocks = N, int(sizes.max()), tuple(int(s) for s in sizes)
         if not check:
             self.usable = True
             return
@@ -142,52 +151,54 @@ class BandedSensitivity:
         w = np.asarray(w, float)
         return np.exp(1j * w * self.dt) if self.dt else 1j * w
 
-    def _forward(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``g_k`` (N, F, b, b) and ``M_k+1,k g_k`` (N - 1, F, b, b) at the points ``z``; a point
-        where a pivot block is singular gets nan (``S`` there: nan)."""
-        N, b, F = self._N, self.block, len(z)
-        g = np.empty((N, F, b, b), complex)
-        Y = np.empty((max(N - 1, 0), F, b, b), complex)
+    def _forward(self, z: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """``g_k`` (N of (F, b_k, b_k)) and ``Y_k = M_k+1,k g_k`` (N - 1 of (F, b_k+1, b_k)) at
+        the points ``z``; a point where a pivot block is singular gets nan (``S`` there: nan)."""
+        N = self._N
+        g: list[np.ndarray] = []
+        Y: list[np.ndarray] = []
         for k in range(N):
-            D = z[:, None, None] * self._Ed[k] - self._Kd[k]
+            D = -self._Kd[k].astype(complex)[None].repeat(len(z), axis=0)
+            d = self._zd[k]
+            D[:, d, d] += z[:, None]
             if k:
                 D -= Y[k - 1] @ self._Mu[k - 1]
-            g[k] = _inv(D)
+            g.append(_inv(D))
             if k < N - 1:
-                np.matmul(self._Ml[k], g[k], out=Y[k])
+                Y.append(self._Ml[k] @ g[k])
         return g, Y
 
     def _diagonal(self, z: np.ndarray) -> np.ndarray:
         """``S_ii`` at the points ``z`` (F,), shape (F, m)."""
-        N, b, F = self._N, self.block, len(z)
-        out = np.empty((F, N, b), complex)
+        N, F = self._N, len(z)
+        out = np.empty((F, len(self._Ep)), complex)
         with np.errstate(invalid="ignore", over="ignore"):
             g, Y = self._forward(z)
             G = g[N - 1]
-            out[:, N - 1] = np.diagonal(G, axis1=1, axis2=2)
+            out[:, self._sl[N - 1]] = np.diagonal(G, axis1=1, axis2=2)
             for k in range(N - 2, -1, -1):
                 G = g[k] + (g[k] @ self._Mu[k]) @ (G @ Y[k])
-                out[:, k] = np.diagonal(G, axis1=1, axis2=2)
-        return out.reshape(F, N * b)[:, self._wpos]
+                out[:, self._sl[k]] = np.diagonal(G, axis1=1, axis2=2)
+        return out[:, self._wpos]
 
     def _solve(self, z: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """``M(z)⁻¹ rhs`` at the points ``z`` (F,) by block forward and back substitution; ``rhs``
-        shape (N b, r) (the same at every point) or (F, N b, r); returns (F, N b, r) in the blocked
-        order.  The real coupling blocks multiply the complex vectors as real arrays (half the
-        flops)."""
-        N, b, F = self._N, self.block, len(z)
-        rhs = np.broadcast_to(rhs, (F,) + rhs.shape[-2:]).reshape(F, N, b, -1)
-        r = rhs.shape[-1]
+        shape (n_a, r) (the same at every point) or (F, n_a, r); returns (F, n_a, r) in the
+        blocked order."""
+        N, F, sl = self._N, len(z), self._sl
+        rhs = np.broadcast_to(rhs, (F,) + rhs.shape[-2:])
+        out = np.empty(rhs.shape, complex)
         with np.errstate(invalid="ignore", over="ignore"):
             g, _ = self._forward(z)
-            x = np.empty((N, F, b, r), complex)
-            x[0] = g[0] @ rhs[:, 0]
+            x = [g[0] @ rhs[:, sl[0]]]
             for k in range(1, N):
-                t = rhs[:, k] - _real_times(self._Ml[k - 1], x[k - 1])
-                np.matmul(g[k], t, out=x[k])
+                t = rhs[:, sl[k]] - _real_times(self._Ml[k - 1], x[k - 1])
+                x.append(g[k] @ t)
             for k in range(N - 2, -1, -1):  # x_k = y_k - g_k M_k,k+1 x_k+1
-                x[k] -= g[k] @ _real_times(self._Mu[k], x[k + 1])
-        return np.moveaxis(x, 1, 0).reshape(F, N * b, r)
+                x[k] = x[k] - g[k] @ _real_times(self._Mu[k], x[k + 1])
+            for k in range(N):
+                out[:, sl[k]] = x[k]
+        return out
 
     def _full(self, z: np.ndarray) -> np.ndarray:
         """``S`` at the points ``z`` (F,), shape (F, m, m): the ``w`` rows and columns of ``M⁻¹``.
@@ -195,10 +206,10 @@ class BandedSensitivity:
         The backward sweep of :meth:`_diagonal` gives each ``G_kk`` (``G = M⁻¹``); the blocks off
         the diagonal follow from ``G_kl = -g_k M_k,k+1 G_k+1,l`` (k < l) and ``G_kl = -G_k,l+1
         M_l+1,l g_l`` (k > l), carried along the chain only on the columns (rows) of the plant
-        inputs: ``U_k = [G_kl W_l]_(l >= k)``, shape (b, mw (N - k)), and ``L_l = [W_kᵀ G_kl]_(k >=
-        l)``, shape (mw (N - l), b) (``W_k``: the unit columns of block ``k``'s inputs, ``mw`` at
-        most).  About N² b² mw / 2 multiply-adds for each chain, against N b² m twice for block
-        substitution with the ``m`` unit columns (:meth:`_solve`)."""
+        inputs: ``U_k = [G_kl W_l]_(l >= k)``, shape (b_k, mw (N - k)), and ``L_l = [W_kᵀ
+        G_kl]_(k >= l)``, shape (mw (N - l), b_l) (``W_k``: the unit columns of block ``k``'s
+        inputs, ``mw`` at most).  About N² b² mw / 2 multiply-adds for each chain, against N b² m
+        twice for block substitution with the ``m`` unit columns (:meth:`_solve`)."""
         N, F = self._N, len(z)
         mw = self._wloc.shape[1]
         out = np.empty((F, N, mw, N, mw), complex)
@@ -231,7 +242,8 @@ class BandedSensitivity:
         stability boundary (given the poles), estimated by one step of iterative refinement on the
         loop matrix with every entry kept (``K_full``, blocked order): the residual
         ``R = M_full X - E_w`` of the computed ``X = M⁻¹ E_w``, solved again, is the error of
-        ``X``; also the diagonal sweep against the columns' ``S_ii``."""
+        ``X``; also the diagonal sweep against the columns' ``S_ii`` (each ``S_ii`` relative to
+        ``max(|S_ii|, _S_FLOOR)``)."""
         p = self._poles
         if p is not None and p.size:
             w_pole = abs(np.angle(p[np.argmax(np.abs(p))])) / self.dt if self.dt else abs(p[np.argmax(p.real)].imag)
@@ -245,12 +257,12 @@ class BandedSensitivity:
         R = (z[:, None, None] * self._Ep[None, :, None]) * X - _real_times(K_full, X) - self._Ew
         dX = self._solve(z, R)[:, self._wpos, :]
         S = X[:, self._wpos, :]
-        tiny = np.finfo(float).tiny
         Sd = np.diagonal(S, axis1=1, axis2=2)
         ref_d = Sd - np.diagonal(dX, axis1=1, axis2=2)
+        scale_d = np.maximum(np.abs(ref_d), _S_FLOOR)
         err = max(float(np.abs(dX).max()) / max(1.0, float(np.abs(S).max())),
-                  float(np.max(np.abs(dX[:, np.arange(self.m), np.arange(self.m)]) / np.maximum(np.abs(ref_d), tiny))),
-                  float(np.max(np.abs(d - Sd) / np.maximum(np.abs(ref_d), tiny))))
+                  float(np.max(np.abs(dX[:, np.arange(self.m), np.arange(self.m)]) / scale_d)),
+                  float(np.max(np.abs(d - Sd) / scale_d)))
         return err if np.isfinite(err) else math.inf
 
     # -- the evaluator interface ----------------------------------------------------------------------
@@ -293,6 +305,69 @@ def _real_times(M: np.ndarray, X: np.ndarray) -> np.ndarray:
     on the interleaved real and imaginary parts."""
     X = np.ascontiguousarray(X)
     return (M @ X.view(float)).view(complex)
+
+
+def _blocked_order(nz: np.ndarray, n: int, grouped: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """An order of the loop matrix's unknowns and its partition into blocks such that every
+    nonzero couples a block to itself or to a neighbour.
+
+    The unknowns are grouped first: each controller row and each plant-input row (rows ``n`` on:
+    ``Ak``, ``Bk Cm``, ``C_ol``) joins the unknowns it couples, so that a group holds a
+    controller's states, the plant inputs it drives and the plant states it measures (one zone of
+    a decentralised controller).  The groups are ordered by reverse Cuthill-McKee on the graph of
+    their couplings and cut into blocks of whole groups, each block the groups that the one before
+    reaches beyond itself (a level structure); the first block's size is chosen among
+    ``_FIRST_BLOCKS`` for the least ``Σ b_k³`` (the sweeps' cost).
+
+    Parameters
+    ----------
+    nz : ndarray of bool, shape (n_a, n_a)
+        The loop matrix's nonzeros (entries dropped already).
+    n : int
+        Plant states (the first ``n`` unknowns).
+    grouped : bool
+        Group the unknowns as above (False: every unknown its own group, reverse Cuthill-McKee on
+        the unknowns themselves, the order before the groups: only for the tests, which show its
+        error).
+
+    Returns
+    -------
+    perm : ndarray of int, shape (n_a,)
+        Unknown at each position.
+    starts : ndarray of int, shape (N + 1,)
+        Positions where the blocks start, and ``n_a``.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components, reverse_cuthill_mckee
+
+    na = nz.shape[0]
+    eye = np.eye(na, dtype=bool)
+    ctl = eye.copy()
+    if grouped:
+        ctl[n:] |= nz[n:]
+    ng, lab = connected_components(csr_matrix(ctl), directed=False)
+    pattern = csr_matrix(nz | eye)
+    member = csr_matrix((np.ones(na), (np.arange(na), lab)), shape=(na, ng))
+    coupled = (member.T @ (pattern + pattern.T) @ member).tocsr()
+    order = np.asarray(reverse_cuthill_mckee(coupled, symmetric_mode=True))
+    rank = np.empty(ng, int)
+    rank[order] = np.arange(ng)
+    perm = np.lexsort((np.arange(na), rank[lab]))
+    size = np.bincount(rank[lab], minlength=ng)
+    pairs = coupled.tocoo()
+    reach = np.arange(ng)
+    np.maximum.at(reach, rank[pairs.row], rank[pairs.col])
+    reach = np.maximum.accumulate(reach)  # furthest group coupled to any group up to this one
+    ends = np.r_[0, np.cumsum(size)]
+    best, best_cuts = math.inf, np.array([0, ng])
+    for first in range(1, min(ng, _FIRST_BLOCKS) + 1):
+        cuts = [0, first]
+        while cuts[-1] < ng:
+            cuts.append(min(ng, max(int(reach[cuts[-1] - 1]) + 1, cuts[-1] + 1)))
+        cost = float((np.diff(ends[cuts]).astype(float) ** 3).sum())
+        if cost < best:
+            best, best_cuts = cost, np.asarray(cuts)
+    return perm, ends[best_cuts]
 
 
 def _inv(D: np.ndarray) -> np.ndarray:

@@ -7,10 +7,17 @@ open-loop modal plant is held to its matrices (measured ~1e-11); the loop report
 ~1e-12).  The margins against the dense one-loop-at-a-time reference and the closed-loop
 eigenvalues are in test_margins_scale.py and test_margins_eigen.py (their long lines now take
 this path).
+
+The true error of ``S`` (the self-check's estimate and the PI loops at 40 zones) is measured
+against :func:`_refined_S`: the loop matrix written out here from the loop model's matrices
+(every entry kept, no ordering, no blocks), solved densely and refined with its residual in
+extended precision (``np.clongdouble``, 64-bit significand on x86-64), which shares nothing
+with the sweeps.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -19,7 +26,7 @@ import pytest
 from tensionctl import design_controller
 from tensionctl.analysis import banded
 from tensionctl.analysis.banded import BandedSensitivity
-from tensionctl.analysis.loops import InputSensitivity, _closed, actuator_loop, loop_model, loop_report
+from tensionctl.analysis.loops import InputSensitivity, _closed, loop_model, loop_report
 from tensionctl.analysis.sensitivity import PlantModalSensitivity
 from tensionctl.design.settings import LQRSettings, PISettings
 from tensionctl.studies.bench import generated_line
@@ -41,6 +48,42 @@ def _dense_S(lm, w):
         z = np.exp(1j * wk * lm.dt) if lm.dt else 1j * wk
         out.append(np.eye(len(lm.inputs)) + Cz @ np.linalg.solve(z * np.eye(n) - A, Bw))
     return np.array(out)
+
+
+def _refined_S(lm, w):
+    """``S`` at ``w`` (rad/s, shape (F,)), shape (F, m, m): the plant-input rows and columns of
+    ``M(z)⁻¹`` (module docstring of :mod:`tensionctl.analysis.banded`), dense LU solves refined
+    three times with the residual in extended precision."""
+    n, nk, m = lm.A.shape[0], lm.Ak.shape[0], len(lm.inputs)
+    K = np.block([[lm.A, np.zeros((n, nk)), -lm.B], [lm.Bk @ lm.Cm, lm.Ak, np.zeros((nk, m))],
+                  [-lm.Dk @ lm.Cm, -lm.Ck, -np.eye(m)]])
+    E = np.r_[np.ones(n + nk), np.zeros(m)]
+    Ew = np.zeros((K.shape[0], m))
+    Ew[n + nk + np.arange(m), np.arange(m)] = 1.0
+    K_ext, E_ext = K.astype(np.longdouble), E.astype(np.longdouble)
+    out = []
+    for wk in w:
+        z = np.exp(1j * wk * lm.dt)
+        z_ext = np.exp(1j * np.longdouble(wk) * np.longdouble(lm.dt))
+        M = z * np.diag(E) - K
+        X = np.linalg.solve(M, Ew)
+        for _ in range(3):
+            X_ext = X.astype(np.clongdouble)
+            R = (z_ext * E_ext[:, None]) * X_ext - K_ext @ X_ext - Ew
+            X = X - np.linalg.solve(M, R.astype(complex))
+        out.append(X[n + nk:])
+    return np.array(out)
+
+
+def _error(S, d, ref):
+    """The self-check's measure of the error of ``S`` (F, m, m) and ``d`` (F, m, its diagonal as
+    swept) against ``ref``: max-norm relative to ``max(1, |S|)``, each ``S_ii`` relative to
+    ``max(|S_ii|, banded._S_FLOOR)``."""
+    rd = np.diagonal(ref, axis1=1, axis2=2)
+    scale = np.maximum(np.abs(rd), banded._S_FLOOR)
+    full = max(float(np.abs(S[k] - ref[k]).max()) / max(1.0, float(np.abs(ref[k]).max())) for k in range(len(ref)))
+    return max(full, float(np.max(np.abs(np.diagonal(S, axis1=1, axis2=2) - rd) / scale)),
+               float(np.max(np.abs(d - rd) / scale)))
 
 
 @pytest.mark.parametrize("spans,speed,kind", LINES, ids=[f"{s}spans-{v}mps-{k}" for s, v, k in LINES])
@@ -80,37 +123,72 @@ def test_banded_sensitivity_equals_the_open_loop_modal_path():
     assert ev.flops_per_frequency(diagonal=True) == pm.flops_per_frequency(diagonal=True)
 
 
-def test_short_lines_are_not_banded_and_pi_loops_are_refused_by_the_check():
-    # short lines: half-bandwidth above a quarter of the unknowns (the closed loop is modal there)
+def test_short_lines_are_not_banded():
+    # short lines: a block above a quarter of the unknowns (the closed loop is modal there)
     short = BandedSensitivity(loop_model(design_controller(_settings("lqr"), generated_line(11)), disturbances=False))
-    assert not short.usable and short.block == 0
-    # decentralised PI at 30 zones: the block sweeps (no pivoting between blocks) were measured
-    # off by ~1e-6; the check sees it and the report takes the open-loop modal path
-    pi = BandedSensitivity(loop_model(design_controller(_settings("pi"), generated_line(59)), disturbances=False))
-    assert not pi.usable and RTOL < pi.error < math.inf
+    assert not short.usable and short.block == 0 and short.blocks == ()
 
 
-@pytest.mark.parametrize("kind", ["pi", "lqr"])
-def test_the_banded_self_check_estimates_its_true_error(kind):
-    # the self-check's estimate (one step of refinement on the full loop matrix) against the true
-    # error of the unchecked sweeps' S_ii at its low check frequency, 1e-3 rad/s, where the error
-    # is largest: the reference is each input's loop broken with every other loop closed
-    # (actuator_loop, a dense solve), S_ii = 1 / (1 + L_i).  Measured: PI 1.37e-6 both ways
-    # (refused: its leading blocks' inverses grow like 1/w^2 towards z = 1, 2.4e11 at 1e-3 rad/s,
-    # against 1/w for the LQR, 1.1e7; no pivoting between blocks keeps that growth), LQR 4.12e-10
-    # both ways (accepted).  A sweep that went wrong unseen would fail the factor 2 here.
+def _pi_zones(spans):
+    # zone-at-a-time PI (coupling: zone): the sweeps see the same kind of loop (two integrators in
+    # cascade per zone) as after the whole-line guard, which costs 15-20 s at 40 zones here; this
+    # loop is unstable (spectral radius 1.004 at 40 zones), and S is still defined (no pole on
+    # the unit circle)
+    return loop_model(design_controller(PISettings(name="pi", schedule_points=1, coupling="zone"),
+                                        generated_line(spans)), disturbances=False)
+
+
+def test_pi_loops_at_40_zones_take_the_banded_path_and_equal_a_refined_reference():
+    # The PI loops at 30 zones and more were refused by the check before (error ~2e-6): with the
+    # unknowns in reverse Cuthill-McKee order, a block boundary left an integrator's state in a
+    # leading block and its output row in a later one, an open integrator there (pivots of order
+    # |z - 1|², 3e-11 at 1e-3 rad/s).  Each controller's unknowns, its plant input and the states
+    # it measures now share a block.  The sweeps' answer equals the refined reference to the
+    # check's own estimate; a sweep or an order that went wrong would be refused by the check
+    # (usable False) or be off here.
+    lm = _pi_zones(79)
+    assert len(lm.inputs) == 41  # 40 tension zones and the master speed
+    ev = BandedSensitivity(lm, InputSensitivity(lm, try_modal=False).poles)
+    na = lm.A.shape[0] + lm.Ak.shape[0] + len(lm.inputs)
+    assert ev.usable and ev.error <= banded._CHECK_RTOL
+    assert ev.block <= 0.1 * na and sum(ev.blocks) == na  # banded: blocks of 27 of 361 unknowns
+    rng = np.random.default_rng(40)
+    w = np.r_[1e-3, np.exp(rng.uniform(math.log(1e-4), math.log(math.pi / lm.dt), 5))]
+    ref = _refined_S(lm, w)
+    err = _error(ev.sensitivity(w), ev.sensitivity_diagonal(w), ref)
+    assert err <= max(2.0 * ev.error, 1e-13), (err, ev.error)
+    # and the dense closed loop, the path the report took before: the same S to the error the
+    # dense solves make (S_ii of 2e-8 at 1e-3 rad/s: 4e-8 of itself, an absolute 1e-15)
+    dense = _dense_S(lm, w)
+    assert _error(dense, np.diagonal(dense, axis1=1, axis2=2), ref) <= 1e-9
+    assert np.abs(ev.sensitivity(w) - dense).max() <= 1e-12
+
+
+@pytest.mark.parametrize("kind,grouped", [("pi", False), ("pi", True), ("lqr", True)],
+                         ids=["pi-unknowns-ordered-alone", "pi", "lqr"])
+def test_the_banded_self_check_estimates_its_true_error(kind, grouped, monkeypatch):
+    # the self-check's estimate (one step of refinement on the full loop matrix, at 1e-3 rad/s
+    # and at the pole nearest the stability boundary) against the true error of the unchecked
+    # sweeps there, measured against the extended-precision reference, at 30 zones.  The PI
+    # loops with every unknown ordered on its own (the order before the groups: an integrator
+    # and its output row in different blocks) lose digits, measured 1.1e-8 (refused); with the
+    # groups 7e-11 (PI) and 5e-11 (LQR).  Above 1e-10 the estimate follows the true error (a
+    # sweep that went wrong unseen would fail the factor); below, at rounding level, one step of
+    # refinement in double precision need not see all of it (LQR: 6e-13 estimated), and only its
+    # being small is asserted.
+    monkeypatch.setattr(banded, "_blocked_order", functools.partial(banded._blocked_order, grouped=grouped))
     lm = loop_model(design_controller(_settings(kind), generated_line(59)), disturbances=False)
-    checked = BandedSensitivity(lm, InputSensitivity(lm, try_modal=False).poles)
-    d = BandedSensitivity(lm, check=False).sensitivity_diagonal(np.array([1e-3]))[0]
-    z = np.exp(1j * 1e-3 * lm.dt)
-    ref = []
-    for i in range(len(lm.inputs)):
-        L = actuator_loop(lm, i)
-        A, B, C, D = (np.asarray(x) for x in (L.A, L.B, L.C, L.D))
-        ref.append(1.0 / (1.0 + (C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B) + D)[0, 0]))
-    true = float(np.max(np.abs(d - np.array(ref)) / np.abs(ref)))
-    assert 0.5 * true <= checked.error <= 2.0 * true + 1e-13
-    assert checked.usable == (kind == "lqr") and checked.usable == (checked.error <= banded._CHECK_RTOL)
+    poles = InputSensitivity(lm, try_modal=False).poles
+    checked = BandedSensitivity(lm, poles)
+    p = poles[np.argmax(np.abs(poles))]
+    w = np.array([1e-3, max(abs(np.angle(p)) / lm.dt, 1e-2)])
+    ev = BandedSensitivity(lm, check=False)
+    true = _error(ev.sensitivity(w), ev.sensitivity_diagonal(w), _refined_S(lm, w))
+    if grouped:
+        assert true <= 1e-10 and checked.error <= 1e-10 and checked.usable, (true, checked.error)
+    else:
+        assert true > RTOL and not checked.usable
+        assert 0.25 * true <= checked.error <= 4.0 * true, (true, checked.error)
 
 
 def test_banded_check_refuses_a_loop_matrix_with_too_much_dropped(monkeypatch):
