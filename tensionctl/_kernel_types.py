@@ -79,8 +79,8 @@ class PlantArrays(NamedTuple):
     car_input: np.ndarray      #: int (n_carriages,) where the input vector holds each carriage's input (-1: passive)
     car_x: np.ndarray          #: int (n_carriages,) where the layout holds each carriage's position
     car_v: np.ndarray          #: int (n_carriages,) where the layout holds each carriage's speed
-    ecc_roller: int = -1       #: the eccentric roll (:mod:`tensionctl.eccentric`), -1: every roll is round
-    ecc_state: int = -1        #: where the layout holds its angle θ
+    ecc_index: np.ndarray = np.zeros(0, np.int64)  #: int (2,) the eccentric roll (:mod:`tensionctl.eccentric`) and
+    #: where the layout holds its angle θ; empty (0,): every roll is round
     ecc_e: float = 0.0         #: its eccentricity e, m
     ecc_phase: float = 0.0     #: its phase φ, rad: the web leaves it at R + e sin(θ + φ)
 

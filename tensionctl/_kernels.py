@@ -35,7 +35,7 @@ from . import equations as _eq
 from ._jit import njit
 
 __all__ = ["damped", "feedforward_into", "lqr_step", "pi_step", "rhs_into", "rk4_into", "run_lqr", "run_pi",
-           "span_tension", "tension"]
+           "span_tension", "tension", "rhs_eccentric_into", "run_pi_eccentric", "run_lqr_eccentric"]
 
 
 # ------------------------------------------------------------------------------------ plant
@@ -112,11 +112,6 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     (n_rollers + n_carriages,).  ``tens`` (n_spans,) is scratch space; on return it holds the
     span tensions at ``x``.
     """
-    ie, v_ie, arm = P.ecc_roller, 0.0, 1.0
-    if ie >= 0:  # an eccentric roll (tensionctl.eccentric): the spans see the web's speed v R_eff / R
-        v_ie = x[ie]
-        arm = 1.0 + P.ecc_e * math.sin(x[P.ecc_state] + P.ecc_phase) / x[P.roll_state[ie]]
-        x[ie] = v_ie * arm
     radius, inertia, friction, roll_sign, core, length = P.radius, P.inertia, P.friction, P.roll_sign, P.core, P.length
     c_h, k_rho, law, stiff, transport, lam_wound, jdot = P.c_h, P.k_rho, P.law, P.stiffness, P.transport, \
         P.lam_wound, P.jdot
@@ -153,18 +148,30 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     if P.car_mass.shape[0] > 0:
         carriages_into(x, P, tau, tens, out)
 
-    if ie >= 0:  # its own speed back, and its rows at it
-        x[ie] = v_ie
-        eccentric_roll_into(x, tau, P, tens, out, ie, arm)
+
+@njit(inline=True)
+def rhs_eccentric_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray) -> None:
+    """:func:`rhs_into` of a plant with an eccentric roll (:mod:`tensionctl.eccentric`; ``P.ecc_index``
+    the roll and its angle): the round plant's ``ẋ`` with the web's speed at the roll,
+    ``v R_eff/R``, swapped into ``x`` for the spans, then the roll's own rows at its true speed
+    (:func:`eccentric_roll_into`); ``x`` is left as it was.  Only the eccentric loops call it, so
+    the round plant's loops compile as they were."""
+    ie = P.ecc_index[0]
+    v = x[ie]
+    arm = 1.0 + P.ecc_e * math.sin(x[P.ecc_index[1]] + P.ecc_phase) / x[P.roll_state[ie]]
+    x[ie] = v * arm
+    rhs_into(x, tau, P, tens, out)
+    x[ie] = v
+    eccentric_roll_into(x, tau, P, tens, out, ie, arm)
 
 
 @njit(inline=True)
 def eccentric_roll_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray, i: int,
                         arm: float) -> None:
     """The eccentric roll ``i``'s rows of ``ẋ`` (:mod:`tensionctl.eccentric`), after :func:`rhs_into`
-    has written the round plant's at the web's speed: its speed (Eqs. 1, 4 with the tension's
-    moment arm ``R_eff = arm R``), its radius (Eqs. 2, 5) and its angle ``θ̇ = v/R``, at its true
-    speed ``x[i]``; ``tens`` the span tensions."""
+    has written the round plant's at the web's speed (:func:`rhs_eccentric_into`): its speed
+    (Eqs. 1, 4 with the tension's moment arm ``R_eff = arm R``), its radius (Eqs. 2, 5) and its
+    angle ``θ̇ = v/R``, at its true speed ``x[i]``; ``tens`` the span tensions."""
     ns = P.length.shape[0]
     R = x[P.roll_state[i]]
     J = _roll_inertia(P.inertia[i], P.k_rho, R, P.core[i])
@@ -173,7 +180,7 @@ def eccentric_roll_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarr
     load = _roller_load(x[i], t_down, t_up, R, _winding(J, R, P.k_rho, P.jdot), P.friction[i], P.roll_sign[i], P.c_h)
     out[i] = _speed_rate(load, tau[i], R, J)
     out[P.roll_state[i]] = _radius_rate(P.roll_sign[i], P.c_h, x[i], R)
-    out[P.ecc_state] = x[i] / R
+    out[P.ecc_index[1]] = x[i] / R
 
 
 @njit(inline=True)
@@ -237,13 +244,15 @@ def carriages_into(x: np.ndarray, P: tuple, tau: np.ndarray, tens: np.ndarray, o
 
 @njit(inline=True)
 def rk4_into(x: np.ndarray, tau: np.ndarray, P: tuple, h: float, steps: int, k1_out: np.ndarray,
-             work: np.ndarray, tens: np.ndarray) -> int:
+             work: np.ndarray, tens: np.ndarray, eccentric: bool = False) -> int:
     """Advance ``x`` in place by ``steps`` classical RK4 steps of ``h`` s with ``tau`` held.
 
     ``k1_out`` receives ``ẋ`` at the initial state (the first stage); ``work`` is scratch of
     shape (5, n_states): the four stages and the stage state.  One call site of the
     right-hand side (the stages loop), so that it is compiled once.  Returns the number of
-    right-hand-side evaluations.
+    right-hand-side evaluations.  ``eccentric`` (a constant at each call site: only the
+    eccentric loops pass True, so the others compile without it) takes
+    :func:`rhs_eccentric_into` for the right-hand side.
     """
     n = x.shape[0]
     xt = work[4]
@@ -252,7 +261,10 @@ def rk4_into(x: np.ndarray, tau: np.ndarray, P: tuple, h: float, steps: int, k1_
             xt[i] = x[i]
         for stage in range(4):
             k = work[stage]
-            rhs_into(xt, tau, P, tens, k)
+            if eccentric:
+                rhs_eccentric_into(xt, tau, P, tens, k)
+            else:
+                rhs_into(xt, tau, P, tens, k)
             c = h if stage == 2 else 0.5 * h
             if stage < 3:
                 for i in range(n):
@@ -569,10 +581,12 @@ def _observe(k: int, x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: t
 
 @njit(inline=True)
 def _advance(k: int, x: np.ndarray, u: np.ndarray, hit: np.ndarray, P: tuple, run: tuple, tables: tuple,
-             rec: tuple, tau: np.ndarray, k1: np.ndarray, work: np.ndarray, tens: np.ndarray) -> int:
+             rec: tuple, tau: np.ndarray, k1: np.ndarray, work: np.ndarray, tens: np.ndarray,
+             eccentric: bool = False) -> int:
     """Record the inputs of sample ``k`` and integrate to the next sample with them held;
     returns the right-hand-side evaluations spent.  ``tau``: the rollers' torques, then the
-    carriages' actuator forces ``η u`` (the inputs after the motors', ``P.car_input``)."""
+    carriages' actuator forces ``η u`` (the inputs after the motors', ``P.car_input``).
+    ``eccentric``: the plant has an eccentric roll (:func:`rk4_into`)."""
     gain = P.gain
     h, substeps, driven = run.h, run.substeps, run.driven
     d = tables.d
@@ -589,10 +603,13 @@ def _advance(k: int, x: np.ndarray, u: np.ndarray, hit: np.ndarray, P: tuple, ru
     for c in range(P.car_mass.shape[0]):  # an actuated carriage's force η u (0 on a passive one)
         tau[nr + c] = P.car_gain[c] * u[P.car_input[c]] if P.car_input[c] >= 0 else 0.0
     if k == U.shape[1] - 1:  # last sample: only its stretch rates
-        rhs_into(x, tau, P, tens, k1)
+        if eccentric:
+            rhs_eccentric_into(x, tau, P, tens, k1)
+        else:
+            rhs_into(x, tau, P, tens, k1)
         calls = 1
     else:
-        calls = rk4_into(x, tau, P, h, substeps, k1, work, tens)
+        calls = rk4_into(x, tau, P, h, substeps, k1, work, tens, eccentric)
     for j in range(ns):
         DLAM[j, k] = k1[nr + j]
     return calls
@@ -660,4 +677,34 @@ def _run_lqr_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tu
             return k, calls
         lqr_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
+    return rec.U.shape[1], calls
+
+
+@njit(refcount=False)
+def run_pi_eccentric(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple,
+                     S: tuple, FF: tuple, W: tuple) -> tuple:
+    """:func:`run_pi` on a plant with an eccentric roll (:mod:`tensionctl.eccentric`; an elastic web):
+    its own loop, which the simulator picks (:meth:`~tensionctl.design._kernel_arrays.KernelKind.loop`),
+    so that the round plant's loops are compiled as they were."""
+    y, y_filt, u, hit, tau, k1, work, tens = W
+    calls = 0
+    for k in range(rec.U.shape[1]):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
+            return k, calls
+        pi_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
+        calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens, True)
+    return rec.U.shape[1], calls
+
+
+@njit(refcount=False)
+def run_lqr_eccentric(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple,
+                      S: tuple, FF: tuple, W: tuple) -> tuple:
+    """:func:`run_lqr` on a plant with an eccentric roll (see :func:`run_pi_eccentric`)."""
+    y, y_filt, u, hit, tau, k1, work, tens = W
+    calls = 0
+    for k in range(rec.U.shape[1]):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
+            return k, calls
+        lqr_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
+        calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens, True)
     return rec.U.shape[1], calls

@@ -20,7 +20,7 @@ import numpy as np
 from ._jit import njit
 from ._kernels import _acceleration, _advance, _observe, _saturate, _sign, feedforward_into
 
-__all__ = ["ss_step", "run_ss"]
+__all__ = ["ss_step", "run_ss", "run_ss_eccentric"]
 
 
 @njit(inline=True)
@@ -107,4 +107,19 @@ def _run_ss_damped(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tup
             return k, calls
         ss_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
         calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens)
+    return rec.U.shape[1], calls
+
+
+@njit(refcount=False)
+def run_ss_eccentric(x: np.ndarray, P: tuple, run: tuple, meas: tuple, tables: tuple, rec: tuple, C: tuple,
+                     S: tuple, FF: tuple, W: tuple) -> tuple:
+    """:func:`run_ss` on a plant with an eccentric roll (an elastic web; its own loop, as
+    :func:`tensionctl._kernels.run_pi_eccentric`)."""
+    y, y_filt, u, hit, tau, k1, work, tens = W
+    calls = 0
+    for k in range(rec.U.shape[1]):
+        if not _observe(k, x, P, run, meas, tables, rec, y, y_filt, False):
+            return k, calls
+        ss_step(y, tables.r[k], run.Ts, C, S, FF, u, hit)
+        calls += _advance(k, x, u, hit, P, run, tables, rec, tau, k1, work, tens, True)
     return rec.U.shape[1], calls

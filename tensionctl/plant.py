@@ -438,13 +438,13 @@ class NonlinearPlant:
             car_x=np.arange(self._ix.start, self._ix.stop, dtype=np.int64),
             car_v=np.arange(self._ixd.start, self._ixd.stop, dtype=np.int64), **self._eccentric_arrays()))
 
-    def _eccentric_arrays(self) -> dict[str, float | int]:
+    def _eccentric_arrays(self) -> dict[str, float | np.ndarray]:
         """The eccentric roll's fields of :class:`PlantArrays` (none: the defaults, a round plant)."""
         ecc = self.eccentric
         if ecc is None:
             return {}
-        return {"ecc_roller": self.line.roller_index(ecc.roller), "ecc_state": self.layout.index(ecc.angle_signal()),
-                "ecc_e": float(ecc.eccentricity), "ecc_phase": float(ecc.phase)}
+        index = np.array([self.line.roller_index(ecc.roller), self.layout.index(ecc.angle_signal())], np.int64)
+        return {"ecc_index": index, "ecc_e": float(ecc.eccentricity), "ecc_phase": float(ecc.phase)}
 
     def signals(self, x: ArrayLike) -> dict[str, float]:
         """Named values at state ``x``: the states plus the tensions ``t_<span>`` (N, damping

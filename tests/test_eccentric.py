@@ -169,11 +169,15 @@ def test_the_jacobian_check_sees_a_wrong_angle_entry(film):
 @pytest.mark.parametrize("roll", ["unwind", "rewind"])
 def test_the_plant_kernel_equals_the_numpy_plant(line, transport, roll):
     pytest.importorskip("numba")
-    from tensionctl._kernels import rhs_into
+    from tensionctl._kernels import rhs_eccentric_into
 
     p = NonlinearPlant(line, transport=transport, eccentric=EccentricRoll(roll, 1e-3, 0.4))
     P = p.kernel_arrays()
-    assert (P.ecc_roller, P.ecc_state) == (line.roller_index(roll), p.n_states - 1)
+    assert tuple(P.ecc_index) == (line.roller_index(roll), p.n_states - 1)
+    assert NonlinearPlant(line).kernel_arrays().ecc_index.shape == (0,)  # a round plant's
+    for a in P:  # the kernels' types: contiguous float64/int64 arrays and Python floats, as a round plant's
+        assert (isinstance(a, np.ndarray) and a.flags.c_contiguous and a.dtype in (np.float64, np.int64)) \
+            or type(a) is float, type(a)
     loads = getattr(p, "kernel_loads", None)  # the rollers' torques (and any carriage's actuator force)
     rng = np.random.default_rng(7)
     out, tens = np.empty(p.n_states), np.empty(p.n_spans)
@@ -183,6 +187,6 @@ def test_the_plant_kernel_equals_the_numpy_plant(line, transport, roll):
         u = p.u0 * (1 + rng.standard_normal(p.n_inputs))
         d = rng.standard_normal(p.n_rollers)
         ref = p.rhs(0.0, x, u, d)
-        rhs_into(x, loads(u, d) if loads else p._torque(u, d), P, tens, out)
+        rhs_eccentric_into(x, loads(u, d) if loads else p._torque(u, d), P, tens, out)
         np.testing.assert_array_equal(x, keep)  # the roll's speed is put back
         np.testing.assert_allclose(out, ref, rtol=1e-13, atol=64 * EPS * np.abs(ref).max())

@@ -33,10 +33,11 @@ class KernelKind(enum.Enum):
         """The compiled step ``step(y, r, dt, C, S, FF, u, hit)`` (imports numba)."""
         return _KERNELS[self]()[0]
 
-    def loop(self) -> Callable:
+    def loop(self, eccentric: bool = False) -> Callable:
         """The compiled closed loop ``run(x, P, run, meas, tables, rec, C, S, FF, W)`` (imports numba;
-        ``W`` its work arrays, :func:`tensionctl._kernel_types.scratch`)."""
-        return _KERNELS[self]()[1]
+        ``W`` its work arrays, :func:`tensionctl._kernel_types.scratch`); ``eccentric``: the loop for
+        a plant with an eccentric roll (:mod:`tensionctl.eccentric`), compiled apart."""
+        return _KERNELS[self]()[2 if eccentric else 1]
 
 
 @dataclass(frozen=True)
@@ -50,30 +51,30 @@ class CompiledStep:
     feedforward: FeedforwardArrays
 
 
-def _pi_kernels() -> tuple[Callable, Callable]:
-    from .._kernels import pi_step, run_pi
+def _pi_kernels() -> tuple[Callable, Callable, Callable]:
+    from .._kernels import pi_step, run_pi, run_pi_eccentric
 
-    return pi_step, run_pi
-
-
-def _lqr_kernels() -> tuple[Callable, Callable]:
-    from .._kernels import lqr_step, run_lqr
-
-    return lqr_step, run_lqr
+    return pi_step, run_pi, run_pi_eccentric
 
 
-def _statespace_kernels() -> tuple[Callable, Callable]:
-    from .._kernels_ss import run_ss, ss_step
+def _lqr_kernels() -> tuple[Callable, Callable, Callable]:
+    from .._kernels import lqr_step, run_lqr, run_lqr_eccentric
 
-    return ss_step, run_ss
+    return lqr_step, run_lqr, run_lqr_eccentric
 
 
-_KERNELS: dict[KernelKind, Callable[[], tuple[Callable, Callable]]] = {
+def _statespace_kernels() -> tuple[Callable, Callable, Callable]:
+    from .._kernels_ss import run_ss, run_ss_eccentric, ss_step
+
+    return ss_step, run_ss, run_ss_eccentric
+
+
+_KERNELS: dict[KernelKind, Callable[[], tuple[Callable, Callable, Callable]]] = {
     KernelKind.PI: _pi_kernels,
     KernelKind.LQR: _lqr_kernels,
     KernelKind.STATESPACE: _statespace_kernels,
 }
-"""Each kind's ``(step, loop)`` kernels (imported when asked: they import numba)."""
+"""Each kind's ``(step, loop, eccentric loop)`` kernels (imported when asked: they import numba)."""
 
 
 def compiled_step(ctrl: Controller, dt: float | None = None) -> CompiledStep | None:
