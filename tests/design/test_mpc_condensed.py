@@ -157,6 +157,30 @@ def test_a_failed_dual_solve_falls_back_to_daqp(line4):
     assert binding > 0 and calls and sources.count("daqp") == len(calls) and "dual" not in sources
 
 
+def test_the_compiled_region_test_equals_its_numpy_form(line4):
+    # the active-set test of each step's region (compiled, multipliers by the triangular solves of
+    # W_SS's Cholesky factor) against its numpy form (without numba: scipy's cho_solve) on the
+    # binding square wave: the same verdict, the same solution
+    base = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15), line4)
+    ctrl = design_mpc(MPCSettings(name="mpc", sample_time=0.01, horizon=15, torque_limits=_tight_limits(base)), line4)
+    r0 = ctrl.references_at_operating_point()
+    qp, held, failed, region = ctrl.qp, 0, 0, None
+    for _ in _closed_loop(ctrl, lambda k: r0 * (1.1 if k % 20 < 10 else 0.9), 60):
+        # the region this step started from, on this step's data (it fails where the set moved)
+        tested, region, p = region, qp._region, ctrl._p
+        if tested is None:
+            continue
+        a, b = qp._test(tested, p), qp._test_numpy(tested, p)
+        assert (a is None) == (b is None)
+        if a is not None:
+            held += 1
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        else:
+            failed += 1
+        np.testing.assert_allclose(tested.L @ tested.L.T, qp.W[np.ix_(tested.rows, tested.rows)], rtol=1e-12)
+    assert held and failed  # both verdicts seen
+
+
 def test_the_compiled_dual_solve_equals_its_python_form(line4):
     # the kernel as plain Python (its loops run by the interpreter) on the data of steps where the
     # last active set's test failed, from the active set the compiled solve started from

@@ -148,12 +148,13 @@ def prediction_matrices(A: np.ndarray, B: np.ndarray, horizon: int) -> tuple[np.
     return Fx, Fd, H
 
 
-def _region_test(MaT, ma, p, rows, bound, side, inv, WT, rlo, rhi, ZuT, zu, HAT, ptol, dtol, a, r, lam, z):  # pragma: no cover
+def _region_test(MaT, ma, p, rows, bound, side, L, W, rlo, rhi, ZuT, zu, AH, ptol, dtol, a, r, lam, z):  # pragma: no cover
     """Whether the active set of a :class:`_Region` is optimal for data ``p``; the solution in
     ``z`` if so (``a``, ``r``, ``lam`` are work arrays). The matrices come transposed (``MaT`` is
-    ``Ma'``), so that every product is a sum of contiguous rows (vectorised without reordering
-    any sum). Plain Python, compiled with numba by :func:`_region_kernel`; the same arithmetic as
-    :meth:`CondensedQP._test_numpy`."""
+    ``Ma'``; the rows of the symmetric ``W`` and of ``AH`` are the columns needed), so that every
+    product is a sum of contiguous rows (vectorised without reordering any sum); the multipliers
+    by the two triangular solves of ``W_SS``'s Cholesky factor ``L``. Plain Python, compiled with
+    numba by :func:`_region_kernel`; the same arithmetic as :meth:`CondensedQP._test_numpy`."""
     n_p, nr = MaT.shape
     a[:] = ma
     for j in range(n_p):
@@ -163,17 +164,24 @@ def _region_test(MaT, ma, p, rows, bound, side, inv, WT, rlo, rhi, ZuT, zu, HAT,
     nS = rows.shape[0]
     for k in range(nS):
         r[k] = a[rows[k]] - bound[k]
+    for k in range(nS):  # L y = r
+        acc = r[k]
+        for j in range(k):
+            acc -= L[k, j] * lam[j]
+        lam[k] = acc / L[k, k]
+    for k in range(nS - 1, -1, -1):  # L' λ = y
+        acc = lam[k]
+        for j in range(k + 1, nS):
+            acc -= L[j, k] * lam[j]
+        lam[k] = acc / L[k, k]
     for k in range(nS):
-        acc = 0.0
-        for j in range(nS):
-            acc += inv[k, j] * r[j]
-        lam[k] = acc
-        if side[k] * acc < -dtol:
+        if side[k] * lam[k] < -dtol:
             return False
     for k in range(nS):
         lk = lam[k]
+        row = W[rows[k]]
         for i in range(nr):
-            a[i] -= WT[k, i] * lk
+            a[i] -= row[i] * lk
     for i in range(nr):
         if not (a[i] >= rlo[i] - ptol and a[i] <= rhi[i] + ptol):
             return False
@@ -188,8 +196,9 @@ def _region_test(MaT, ma, p, rows, bound, side, inv, WT, rlo, rhi, ZuT, zu, HAT,
             z[i] += ZuT[j, i] * pj
     for k in range(nS):
         lk = lam[k]
+        row = AH[rows[k]]
         for i in range(nz):
-            z[i] -= HAT[k, i] * lk
+            z[i] -= row[i] * lk
     return True
 
 
@@ -217,9 +226,7 @@ class _Region:
     rows: np.ndarray  # active constraints (indices into the rows of A_all)
     bound: np.ndarray  # the bound each holds at (constant: rlo or rhi)
     side: np.ndarray  # +1 upper bound active (multiplier ≥ 0), -1 lower (≤ 0)
-    inv: np.ndarray  # (W_SS)⁻¹
-    WT: np.ndarray  # W[S, :] = W[:, S]': every row's response to the multipliers
-    HAT: np.ndarray  # (A_all H⁻¹)[S, :]: the solution's response to them
+    L: np.ndarray  # Cholesky factor of W_SS (lower); W[S, :] and (A_all H⁻¹)[S, :] are read from the QP's
 
 
 class CondensedQP:
@@ -363,33 +370,35 @@ class CondensedQP:
         if len(d) and d.min() < 1e-7 * d.max():  # nearly dependent: leave it to DAQP
             return None
         bound = np.where(side > 0, self.rhi[rows], self.rlo[rows])
-        return _Region(rows, bound, side, np.linalg.inv(Wss), self.W[rows], self.AH[rows])
+        return _Region(rows, bound, side, L)
 
     def _test(self, region: _Region, p: np.ndarray) -> np.ndarray | None:
         """The solution if ``region``'s active set is optimal for data ``p``, else None."""
         if self._kernel is None:
             return self._test_numpy(region, p)
         z = np.empty(self.nz)
-        ok = self._kernel(self.MaT, self.ma, p, region.rows, region.bound, region.side, region.inv, region.WT,
-                          self.rlo, self.rhi, self.ZuT, self.zu, region.HAT, _PRIMAL_TOL, _DUAL_TOL, self._a, self._r,
+        ok = self._kernel(self.MaT, self.ma, p, region.rows, region.bound, region.side, region.L, self.W,
+                          self.rlo, self.rhi, self.ZuT, self.zu, self.AH, _PRIMAL_TOL, _DUAL_TOL, self._a, self._r,
                           self._lam, z)
         return z if ok else None
 
     def _test_numpy(self, region: _Region, p: np.ndarray) -> np.ndarray | None:
         """:meth:`_test` in numpy (without numba)."""
+        from scipy.linalg import cho_solve
+
         a = self.Ma @ p
         a += self.ma
-        lam = region.inv @ (a[region.rows] - region.bound)
+        lam = cho_solve((region.L, True), a[region.rows] - region.bound)
         if not np.all(region.side * lam >= -_DUAL_TOL):  # (NaN fails)
             return None
-        a -= lam @ region.WT
+        a -= lam @ self.W[region.rows]
         if not np.all((a >= self.rlo - _PRIMAL_TOL) & (a <= self.rhi + _PRIMAL_TOL)):
             return None
-        if not np.all(np.abs(a[region.rows] - region.bound) <= _PRIMAL_TOL):  # ill-conditioned: W_SS⁻¹ inexact
+        if not np.all(np.abs(a[region.rows] - region.bound) <= _PRIMAL_TOL):  # ill-conditioned: λ inexact
             return None
         z = self.Zu @ p
         z += self.zu
-        z -= lam @ region.HAT
+        z -= lam @ self.AH[region.rows]
         return z
 
     def solve(self, p: np.ndarray, hot: bool = True) -> tuple[np.ndarray | None, str]:
@@ -430,13 +439,14 @@ class CondensedQP:
         return np.array(x), "solved"
 
     def _keep_region_set(self, region: _Region) -> None:
-        """Start the next dual solve from ``region``'s active set."""
+        """Start the next dual solve from ``region``'s active set, with its factor of ``W_SS``."""
         k = len(region.rows)
         self._kept_region = region
         if k <= len(self._as_rows):
             if not (k == self._as_n and np.array_equal(self._as_rows[:k], region.rows)
                     and np.array_equal(self._as_side[:k], region.side)):
-                self._as_factored = False
+                self._dual_work[0][:k, :k] = region.L  # the same rows in the same order
+                self._as_factored = True
             self._as_n = k
             self._as_rows[:k], self._as_side[:k] = region.rows, region.side
 
