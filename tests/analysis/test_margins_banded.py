@@ -164,6 +164,12 @@ def test_pi_loops_at_40_zones_take_the_banded_path_and_equal_a_refined_reference
     assert np.abs(ev.sensitivity(w) - dense).max() <= 1e-12
 
 
+@functools.cache
+def _thirty_zones(kind):
+    # designed once for both PI cases (the whole-line guard costs 5-7 s of CPU at 30 zones)
+    return loop_model(design_controller(_settings(kind), generated_line(59)), disturbances=False)
+
+
 @pytest.mark.parametrize("kind,grouped", [("pi", False), ("pi", True), ("lqr", True)],
                          ids=["pi-unknowns-ordered-alone", "pi", "lqr"])
 def test_the_banded_self_check_estimates_its_true_error(kind, grouped, monkeypatch):
@@ -177,7 +183,7 @@ def test_the_banded_self_check_estimates_its_true_error(kind, grouped, monkeypat
     # refinement in double precision need not see all of it (LQR: 6e-13 estimated), and only its
     # being small is asserted.
     monkeypatch.setattr(banded, "_blocked_order", functools.partial(banded._blocked_order, grouped=grouped))
-    lm = loop_model(design_controller(_settings(kind), generated_line(59)), disturbances=False)
+    lm = _thirty_zones(kind)
     poles = InputSensitivity(lm, try_modal=False).poles
     checked = BandedSensitivity(lm, poles)
     p = poles[np.argmax(np.abs(poles))]
