@@ -121,6 +121,11 @@ class PIParams(NamedTuple):
     rcut: np.ndarray     #: (nt, P) setpoint prefilter cut-off, rad/s (inf: none)
     limits: np.ndarray   #: (nd,) torque limits
     ffx: np.ndarray      #: (nt,) speed feed-forward per unit rate of the prefiltered reference (±g N on a held carriage's zone, 0 otherwise)
+    act_u: np.ndarray    #: int (na,) each active dancer's input (:mod:`tensionctl.design.pi.active`)
+    act_t: np.ndarray    #: int (na,) the tension loop (and measurement) it reads
+    act_v: np.ndarray    #: int (na,) where the measurements hold its carriage speed
+    act_kt: np.ndarray   #: (na,) K_t / η, input per N of tension error
+    act_kv: np.ndarray   #: (na,) c_a / η, input per m/s of carriage speed
 
 
 class PIMemory(NamedTuple):
@@ -137,7 +142,7 @@ class PIMemory(NamedTuple):
     kpv: np.ndarray      #: (nd,) scratch: scheduled speed-loop gains
     kiv: np.ndarray      #: (nd,)
     e_v: np.ndarray      #: (nd,) scratch: speed errors
-    push: np.ndarray     #: (nd,) scratch: sign of each clipped input's excess
+    push: np.ndarray     #: (n_inputs,) scratch: sign of each clipped input's excess
     e_t: np.ndarray      #: (nt,) scratch: tension errors
     kpt: np.ndarray      #: (nt,) scratch: scheduled tension-loop gains
     kit: np.ndarray      #: (nt,)

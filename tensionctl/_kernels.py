@@ -399,7 +399,7 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
     tcut, rcut, limits = C.tcut, C.rcut, C.limits
     It, Iv, tf, rf, mem, poles = S.It, S.Iv, S.tf, S.rf, S.mem, S.poles
     nt, nd = tz.shape[0], ratio.shape[0]
-    R0, Rn = y[nt + nd], y[nt + nd + 1]
+    R0, Rn = y[y.shape[0] - 2], y[y.shape[0] - 1]  # after the active dancers' carriage speeds
     v_line = r[nt]
     dv, kpv, kiv, e_v, push = S.dv, S.kpv, S.kiv, S.e_v, S.push  # scratch
     e_t, kpt, kit = S.e_t, S.kpt, S.kit
@@ -440,6 +440,9 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
         kiv[a] = _at(kv[a, j, 1], kv[a, j1, 1], w, exact)
         e_v[a] = ratio[a] * v_line + dv[a] - y[nt + a]
         u[a] = u[a] + kpv[a] * e_v[a] + Iv[a]
+    for m in range(C.act_u.shape[0]):  # an active dancer: η u = -K_t (t_m - r_f) - c_a ẋ
+        q = C.act_t[m]
+        u[C.act_u[m]] = -(C.act_kt[m] * (y[q] - rf[q]) + C.act_kv[m] * y[C.act_v[m]])
     _saturate(u, limits, hit, push)
     for a in range(nd):  # anti-windup: hold an integrator that would push a clipped input further
         if not (hit[a] and _sign(kiv[a] * e_v[a]) == push[a]):

@@ -50,6 +50,7 @@ from .base import Controller, DesignError, check_material, design_line
 from .lqr import LQRBlock, LQRController, linearize_layout
 from .mpc import MPCController, design_mpc
 from .pi import PIController, PIGains, ZoneLoops
+from .pi.active import ActiveLoop
 from .registry import METHODS, method_entry
 from .settings import (ControllerSettings, LQRSettings, Method, MPCSettings, PISettings, StateSpaceSettings,
                        controller_settings, plain_schema_error)
@@ -177,6 +178,13 @@ def _pi_document(c: PIController) -> dict[str, Any]:
             entry["tension_loop"] = gains(z.tension, "m/s per N", "m/s per N s")
             entry["load_cell_filter_rad_s"] = None if z.tension_filter is None else _f(z.tension_filter)
             entry["reference_filter_rad_s"] = None if z.reference_filter is None else _f(z.reference_filter)
+        if z.active is not None:  # only on an active dancer's zone: other gain files stay as they were
+            a = z.active
+            entry["active_dancer"] = {
+                "carriage": a.carriage, "input": a.input, "measured": [sig.tension(a.load_cell), a.speed_measurement],
+                "law": "u = -(tension_gain (t - r_f) + speed_gain xdot) / force_gain;  r_f the prefiltered setpoint",
+                "force_gain": a.force_gain, "tension_gain": a.tension_gain, "speed_gain": a.speed_gain,
+                "units": "force_gain N per unit input, tension_gain N per N, speed_gain N s/m"}
         loops.append(entry)
     return {"loops": loops}
 
@@ -315,6 +323,17 @@ class _LoopGains(_Strict):
     discrete: Optional[_DiscreteGains] = None
 
 
+class _ActiveDancerDoc(_Strict):
+    carriage: str
+    input: str
+    measured: list[str]
+    law: str
+    force_gain: _Number
+    tension_gain: _Number
+    speed_gain: _Number
+    units: str
+
+
 class _PILoop(_Strict):
     zone: str
     actuated: str
@@ -325,6 +344,7 @@ class _PILoop(_Strict):
     tension_loop: Optional[_LoopGains] = None
     load_cell_filter_rad_s: Optional[list[_Number]] = None
     reference_filter_rad_s: Optional[list[_Number]] = None
+    active_dancer: Optional[_ActiveDancerDoc] = None
 
 
 class _PIDoc(_Strict):
@@ -574,6 +594,7 @@ def _rebuild_pi(entry: _Controller, settings: PISettings, line: Line, material: 
             tension_filter=tuple(lp.load_cell_filter_rad_s) if lp.load_cell_filter_rad_s else None,
             reference_filter=tuple(lp.reference_filter_rad_s) if lp.reference_filter_rad_s else None,
             carriage=held,
+            active=_rebuild_active(lp, z, settings, line, p),
         ))
     try:
         return PIController(settings, line, material, tuple(zones))
@@ -581,6 +602,37 @@ def _rebuild_pi(entry: _Controller, settings: PISettings, line: Line, material: 
         raise
     except (ValueError, KeyError) as exc:
         raise LineError(f"{path}.pi.loops", f"does not fit this line: {exc}") from None
+
+
+def _rebuild_active(lp: _PILoop, z, settings: PISettings, line: Line, path: str) -> ActiveLoop | None:
+    """A zone's active-dancer loop from its gain-file entry: present exactly where the design
+    would have one (an actuated carriage on a zone with a load cell, ``active_dancer`` set), on
+    the line's carriage, its force gain and measurements."""
+    c = line.carriages[z.carriage] if z.carriage is not None else None
+    expected = (settings.active_dancer is not None and c is not None and c.actuated and z.setpoint_span is not None)
+    a = lp.active_dancer
+    if a is None:
+        if expected:
+            raise LineError(f"{path}.active_dancer", f"required: carriage {c.name!r} of zone {z.name!r} is actuated "
+                            "and the settings' active_dancer is set")
+        return None
+    if not expected:
+        raise LineError(f"{path}.active_dancer", f"zone {z.name!r} has no active dancer here (an actuated carriage "
+                        "under a load cell, with the settings' active_dancer set): delete this block")
+    load_cell = line.spans[z.setpoint_span].name
+    want = {"carriage": c.name, "input": sig.force_input(c.name),
+            "measured": [sig.tension(load_cell), sig.carriage_speed(c.name)]}
+    for key, value in want.items():
+        if getattr(a, key) != value:
+            raise LineError(f"{path}.active_dancer.{key}", f"expected {value!r} (zone {z.name!r} of this line), "
+                            f"got {getattr(a, key)!r}")
+    if not _close(a.force_gain, c.force_gain):
+        raise LineError(f"{path}.active_dancer.force_gain", f"is {a.force_gain!r} but the line's carriage "
+                        f"{c.name!r} has force_gain {c.force_gain!r}")
+    for key in ("tension_gain", "speed_gain"):
+        if getattr(a, key) < 0:
+            raise LineError(f"{path}.active_dancer.{key}", f"must be >= 0 (got {getattr(a, key)!r})")
+    return ActiveLoop(c.name, load_cell, float(c.force_gain), float(a.tension_gain), float(a.speed_gain))
 
 
 def _check_discrete(loop: _LoopGains, Ts: float | None, path: str, loop_name: str, n: int) -> None:
@@ -611,7 +663,7 @@ def _rebuild_lqr(entry: _Controller, settings: LQRSettings, line: Line, material
         raise LineError(f"{path}.lqr.structure", f"is {entry.lqr.structure!r} but the settings give "
                         f"{settings.structure.value!r}")
     states = linearize_layout(line)
-    inputs = tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
+    inputs = line.input_names  # the motors, then the actuated carriages' force inputs
     rolls = (None, line.unwind.name, line.rewind.name)
     blocks, driven = [], []
     for i, b in enumerate(entry.lqr.blocks):

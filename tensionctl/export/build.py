@@ -678,6 +678,12 @@ def build_program(ctrl: Controller, qp_iterations: int | None = None) -> StepPro
     why = refusal(method, ctrl.sample_time, ctrl.name)
     if why is not None:
         raise why
+    if ctrl.line.actuated:  # the exported steps write the motors' inputs only (issue 15's force input: not yet)
+        forces = ", ".join(n for n in ctrl.input_names if signal(n).element in
+                           {ctrl.line.carriages[k].name for k in ctrl.line.actuated})
+        raise ExportError(f"line {ctrl.line.name!r} has an actuated carriage: the exported step has no force input "
+                          f"({forces}); C and Structured Text export the motor inputs only. Export a design whose "
+                          "carriages are passive (no force_gain)", "line.carriages", ctrl.name)
     Ts = ctrl.sample_time
     if isinstance(ctrl, MPCController):
         if ctrl.solver_kind is not MPCSolver.DAQP:

@@ -31,6 +31,7 @@ from ...linear.model import zoh
 from ..base import Controller, DesignError, blame, check_material, designs, interpolate, numerics, schedule_radii
 from ..interconnect import Fragility
 from .sequential import LinePlants, LineTuning, OuterLoop, close_sequentially, fragility, retune_master, weakest_point
+from .active import ActiveLoop, close_active, design_active_loop
 from .settings import Coupling, PISettings
 
 __all__ = ["PIGains", "LoopDesign", "PIController", "design_pi", "pi_at_crossover"]
@@ -108,14 +109,15 @@ def pi_at_crossover(P: complex, w: float, phase_margin_deg: float, Ts: float | N
 
 
 class _ZoneModel:
-    """The zone's own linear model (couplings ignored), physical units."""
+    """The zone's own linear model (couplings ignored), physical units, as its drive sees it:
+    ``B`` the drive's column, with the zone's active-dancer loop (``active``) closed."""
 
-    def __init__(self, models: ModelCache, zone, radius: dict | None) -> None:
+    def __init__(self, models: ModelCache, zone, radius: dict | None, active: ActiveLoop | None = None) -> None:
         line = models.line
         model = models.get(radius)
         blk = model.zones[zone.name]
         Minv = np.linalg.inv(blk.M)
-        self.A, self.B = Minv @ blk.C, Minv @ blk.B
+        self.A, self.B = close_active(Minv @ blk.C, Minv @ blk.B, blk.states, blk.inputs, active)
         self.states = blk.states
         self.iv = blk.states.index(sig.speed(line.rollers[zone.roller].name))
         out = line.zone_output(zone)  # the load-cell tension, or the position of the carriage the zone holds
@@ -277,6 +279,9 @@ class ZoneLoops:
     """The carriage whose position the outer loop holds (the classical dancer-position loop: the
     zone's drive trims its speed to keep the dancer at its setpoint while the load sets the
     tension); None for a tension loop."""
+    active: ActiveLoop | None = None
+    """The active-dancer loop on the zone's actuated carriage (:mod:`.active`); None: none (a
+    passive carriage, or no carriage)."""
 
     @property
     def measured(self) -> str | None:
@@ -313,10 +318,14 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
         roll = roller.name if roller.is_roll else None
         radii = schedule_radii(line, z.roller, settings.schedule_points) if roll else np.array([roller.radius])
         speed_g, tension_g, filters, prefilters = [], [], [], []
+        with numerics(f"zone {z.name!r}: active dancer"):  # on an actuated carriage (radius-independent)
+            blk0 = models.get(None).zones[z.name]
+            active = design_active_loop(line, z, np.linalg.solve(blk0.M, blk0.C), blk0.states,
+                                        settings.active_dancer, Ts)
         for R in radii:
             where = f"zone {z.name!r}" + (f" at R = {R:.4g} m" if roll else "")
             with numerics(f"{where}: linear model"):
-                zm = _ZoneModel(models, z, {roll: float(R)} if roll else None)
+                zm = _ZoneModel(models, z, {roll: float(R)} if roll else None, active)
             with numerics(f"{where}: speed loop"), blame(wv_field):
                 hand = spec is not None and spec.kp_speed is not None
                 if hand:  # hand-entered gains are the user's; `tensionctl check` judges them
@@ -362,6 +371,7 @@ def design_pi(settings: PISettings, line: Line) -> "PIController":
                 tension_filter=tuple(filters) if (filters and filters[0] is not None) else None,
                 reference_filter=tuple(prefilters) if (prefilters and prefilters[0] is not None) else None,
                 carriage=line.carriages[z.carriage].name if z.setpoint_span is None and z.carriage is not None else None,
+                active=active,
             ))
     tuning, stable = (), None
     if outer and settings.coupling is Coupling.SEQUENTIAL:
@@ -460,6 +470,14 @@ class PIController(Controller):
             raise ValueError("PI zones must be given in the line's driven-roller order")
         self._tz = [k for k, z in enumerate(zones) if z.measured is not None]  # outer-loop zones, driven index
         self._ffx = np.array([_position_feedforward(line, zones[k]) for k in self._tz], float)
+        # active dancers (:mod:`.active`): u_<carriage> = -(K_t (t_m - r_f) + c_a ẋ) / η on the
+        # load cell of their zone's tension loop and the carriage's speed
+        act = [(k, z.active) for k, z in enumerate(zones) if z.active is not None]
+        self._active = tuple(a for _, a in act)
+        self._act_t = np.array([self._tz.index(k) for k, _ in act], int)
+        self._act_u = np.array([self.input_names.index(a.input) for a in self._active], int)
+        self._act_kt = np.array([a.tension_gain / a.force_gain for a in self._active], float)
+        self._act_kv = np.array([a.speed_gain / a.force_gain for a in self._active], float)
         self._ratio = self.ff.speed_ratio[list(line.driven)]
         roll_names = (line.unwind.name, line.rewind.name)
         self._roll_col = [None if z.roll is None else roll_names.index(z.roll) for z in zones]
@@ -477,6 +495,7 @@ class PIController(Controller):
         return (
             tuple(self.zones[k].measured for k in self._tz)
             + tuple(sig.speed(z.roller) for z in self.zones)
+            + tuple(a.speed_measurement for a in self._active)
             + (sig.radius(self.line.unwind.name), sig.radius(self.line.rewind.name))
         )
 
@@ -541,7 +560,10 @@ class PIController(Controller):
                           col=ints([-1 if c is None else c for c in self._roll_col]),
                           npts=ints([len(z.radii) for z in zones]), radii=radii, kv=kv, kt=kt,
                           tcut=cutoffs("tension_filter"), rcut=cutoffs("reference_filter"),
-                          limits=np.asarray(self.limits, float), ffx=np.asarray(self._ffx, float))
+                          limits=np.asarray(self.limits, float), ffx=np.asarray(self._ffx, float),
+                          act_u=ints(self._act_u), act_t=ints(self._act_t),
+                          act_v=ints(len(tz) + len(zones) + np.arange(len(self._active))),
+                          act_kt=np.asarray(self._act_kt, float), act_kv=np.asarray(self._act_kv, float))
         nt, nd = len(tz), len(zones)
         first = self._tf is None
         state = PIMemory(It=self._It.copy(), Iv=self._Iv.copy(),
@@ -549,7 +571,8 @@ class PIController(Controller):
                          mem=np.array([math.nan if self._last_v_ref is None else self._last_v_ref,
                                        1.0 if first else 0.0]),
                          poles=np.full((nt, 6), math.nan), t_work=np.zeros(self.line.n_spans),
-                         dv=np.zeros(nd), kpv=np.zeros(nd), kiv=np.zeros(nd), e_v=np.zeros(nd), push=np.zeros(nd),
+                         dv=np.zeros(nd), kpv=np.zeros(nd), kiv=np.zeros(nd), e_v=np.zeros(nd),
+                         push=np.zeros(len(self.input_names)),
                          e_t=np.zeros(nt), kpt=np.zeros(nt), kit=np.zeros(nt))
         return contiguous(params), contiguous(state)
 
@@ -564,7 +587,8 @@ class PIController(Controller):
         y = self._vector(measurements, self.measurement_names)
         r = self._vector(references, self.reference_names)
         nt = len(self._tz)
-        t_meas, v_meas, (R0, Rn) = y[:nt], y[nt:-2], y[-2:]
+        nd, na = len(self.zones), len(self._active)
+        t_meas, v_meas, xd_meas, (R0, Rn) = y[:nt], y[nt:nt + nd], y[nt + nd:nt + nd + na], y[-2:]
         r_t, v_line = r[:-1], r[-1]
         kpv, kiv, kpt, kit = self.gains_at(R0, Rn)
         if self._tf is None:
@@ -585,10 +609,13 @@ class PIController(Controller):
         e_v = self._ratio * v_line + dv - v_meas
         accel = self._acceleration(v_line, dt)
         u_ff = self.ff(r_t, v_line, accel, R0, Rn) if self.settings.feedforward else self.u0
-        u = u_ff + kpv * e_v + self._Iv
+        u = np.array(u_ff, float)  # the motors' feed-forward; 0 for the carriages' force inputs
+        u[:nd] = u[:nd] + kpv * e_v + self._Iv
+        if na:  # the active dancers (:mod:`.active`)
+            u[self._act_u] = -(self._act_kt * (t_meas[self._act_t] - self._rf[self._act_t]) + self._act_kv * xd_meas)
         u_sat, hit = self._saturate(u)
         push = np.sign(u - u_sat)  # direction of the violated limit (0 if none)
-        grow_v = hit & (np.sign(kiv * e_v) == push)
+        grow_v = hit[:nd] & (np.sign(kiv * e_v) == push[:nd])
         self._Iv += np.where(grow_v, 0.0, dt * kiv * e_v)
         grow_t = hit[self._tz] & (np.sign(kit * e_t * kpv[self._tz]) == push[self._tz])
         self._It += np.where(grow_t, 0.0, dt * kit * e_t)
@@ -608,14 +635,15 @@ class PIController(Controller):
         Af, Bf, Cf, Df, fz = _filter_bank(self.filters_at(R0, Rn), T)
         Ar, Br, Cr, Dr, rz = _filter_bank(self.filters_at(R0, Rn, "reference_filter"), T)
         nf, nr = len(fz), len(rz)
-        nw = 2 * nt + nd + 1  # inputs: t (nt), v (nd), r_t (nt), r_v
+        na = len(self._active)
+        nw = 2 * nt + nd + na + 1  # inputs: t (nt), v (nd), the active dancers' ẋ (na), r_t (nt), r_v
         Z = np.zeros((nd, nt))
         Z[self._tz, np.arange(nt)] = 1.0
         # states x = [xf (nf), xr (nr), I_t (nt), I_v (nd)]
         sel_t = np.zeros((nt, nw))
         sel_t[:, :nt] = np.eye(nt)
         sel_r = np.zeros((nt, nw))
-        sel_r[:, nt + nd : 2 * nt + nd] = np.eye(nt)
+        sel_r[:, nt + nd + na : 2 * nt + nd + na] = np.eye(nt)
         # e_t = r_f - t_f = Et_w w + Et_x x
         Et_w = Dr @ sel_r - Df @ sel_t
         Et_x = np.hstack([-Cf, Cr, np.zeros((nt, nt + nd))])
@@ -639,6 +667,8 @@ class PIController(Controller):
         # u = kp_v e_v + I_v
         C = np.diag(kpv) @ Ev_x + Iv_x
         D = np.diag(kpv) @ Ev_w
+        if len(self.input_names) > nd:  # the carriages' force inputs: 0, or an active dancer's law
+            C, D = self._active_rows(C, D, sel_t, sel_r, Cr, Dr, nf, nw)
         nfr = nf + nr
         A_filt = np.zeros((nfr, nfr + nt + nd))
         A_filt[:nf, :nf], A_filt[nf:nfr, nf:nfr] = Af, Ar
@@ -661,6 +691,26 @@ class PIController(Controller):
             Bd = np.vstack([B_filt, T * B_int])
             return control.ss(Ad, Bd, C, D, T, **names)
         return control.ss(np.vstack([A_filt, A_int]), np.vstack([B_filt, B_int]), C, D, **names)
+
+
+    def _active_rows(self, C: np.ndarray, D: np.ndarray, sel_t: np.ndarray, sel_r: np.ndarray, Cr: np.ndarray,
+                     Dr: np.ndarray, nf: int, nw: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`as_statespace`'s output rows with the carriages' force inputs appended: an
+        active dancer's ``u = -(K_t (t_m - r_f) + c_a ẋ)/η`` (``r_f = Cr x_r + Dr r``, its
+        zone's prefiltered setpoint), 0 for a carriage without one."""
+        nt, nd, na = len(self._tz), len(self.zones), len(self._active)
+        n_in = len(self.input_names)
+        Cf, Df = np.zeros((n_in, C.shape[1])), np.zeros((n_in, nw))
+        Cf[:nd], Df[:nd] = C, D
+        Rx = np.hstack([np.zeros((nt, nf)), Cr, np.zeros((nt, C.shape[1] - nf - Cr.shape[1]))])
+        Rw = Dr @ sel_r
+        for m in range(na):
+            q, i = self._act_t[m], self._act_u[m]
+            sel_v = np.zeros(nw)
+            sel_v[nt + nd + m] = 1.0
+            Cf[i] = self._act_kt[m] * Rx[q]
+            Df[i] = -self._act_kt[m] * (sel_t[q] - Rw[q]) - self._act_kv[m] * sel_v
+        return Cf, Df
 
 
 def _filter_bank(cutoffs: np.ndarray, T: float | None):

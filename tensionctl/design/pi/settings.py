@@ -45,6 +45,27 @@ class PILoop(BaseModel):
     """Hand-entered tension-loop integral gain, (m/s) per N s."""
 
 
+class ActiveDancer(BaseModel):
+    """The active-dancer loop of a zone whose carriage is actuated (``force_gain``): the force
+    input feeds back the zone's load-cell tension error and the carriage speed
+    (:mod:`tensionctl.design.pi.active`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    frequency_ratio: Annotated[float, Strict(), Field(gt=1, le=20, allow_inf_nan=False)] = 3.0
+    """The carriage's natural frequency with the loop closed over the passive one's: the
+    tension feedback makes the spans' pull on the carriage ``1 + K_F`` times larger, as if its
+    mass were that much smaller, so the dancer absorbs entry-speed disturbances up to this
+    many times higher a frequency."""
+    damping_ratio: Annotated[float, Strict(), Field(gt=0, le=2, allow_inf_nan=False)] = 0.7
+    """Damping ratio of that mode, from the carriage-speed feedback (added to the guide's).  The
+    speed feedback also resists the slow carriage motion by which a passive dancer absorbs
+    low-frequency disturbances; less of it lowers the tension's peak response but costs the
+    force loop its phase margin (designs/opp-film-active-dancer.yaml, ratio 3, tensionctl check,
+    2026-12-25: 0.4 kept 26.6 deg, 0.7 45.9 deg, 1.0 52.5 deg; the peak per unit entry
+    disturbance rose 1.95, 2.44, 3.14 N per N m, against 47 for the passive dancer)."""
+
+
 class PISettings(_Settings):
     """Cascaded PI: per zone an outer tension PI feeding the speed reference of an inner
     speed PI on the owning roller; a speed PI on the master.  Tuned for a crossover and a
@@ -91,6 +112,11 @@ class PISettings(_Settings):
     zone-at-a-time design only (the paper's decomposition, couplings ignored)."""
     coupling_passes: Annotated[int, Strict(), Field(ge=1, le=10)] = 2
     """Passes of the sequential stage over all outer loops."""
+    active_dancer: Optional[ActiveDancer] = ActiveDancer()
+    """The active-dancer loop on every actuated carriage (``force_gain`` in the line file) of a
+    zone under tension control (its load cell measures the error the loop feeds back); null: the
+    carriage's force input stays 0 (a passive dancer).  A zone that holds its carriage at a
+    position has no load cell: its carriage stays passive."""
     gain_scale: dict[Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_-]+\.(kp|ki)_(speed|tension)$")],
                      Annotated[float, Strict(), Field(gt=0, le=1e6, allow_inf_nan=False)]] = {}
     """Multipliers on the tuned gains of a zone at every schedule radius, ``<zone>.kp_speed``,
