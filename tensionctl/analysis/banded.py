@@ -56,8 +56,9 @@ _S_FLOOR = 1e-5
 relative one.  Integral action drives ``S_ii`` towards 0 at low frequency (like ω², 2e-8 at 1e-3
 rad/s, for the cascaded PI loops), where no solve in double precision keeps it to 1e-9 of itself:
 against a reference refined with its residual in extended precision, dense solves of the loop
-matrix and of the closed loop miss ``S_ii`` by 1-2e-15 there, relative 4-10e-8, and these sweeps
-by 6e-16 (30-zone PI line, 1e-3 and 1e-4 rad/s; ``tests/analysis/test_margins_banded.py``)."""
+matrix and of the closed loop miss ``S_ii`` by 0.7-2.2e-15 there (at 1e-3 rad/s 1e-7 and 4e-8 of
+itself), these sweeps by 4-6e-16 (measured on the 30-zone PI line at 1e-3 and 1e-4 rad/s; the
+40-zone test of ``tests/analysis/test_margins_banded.py`` holds both to this measure)."""
 _CHUNK = 32
 """Frequencies per batched diagonal sweep (the N × chunk × b × b work arrays stay a few MB)."""
 _CHUNK_FULL = 16
