@@ -279,3 +279,35 @@ def test_a_too_fast_active_mode_is_refused_naming_the_setting(line):
     with pytest.raises(DesignError) as err:
         tc.design_controller(s, line)
     assert err.value.field == "active_dancer.frequency_ratio" and "Nyquist" in str(err.value)
+
+
+# ------------------------------------------------------------ lines nobody tuned by hand
+@pytest.mark.parametrize("case", [(7, 1), (6, 3)], ids=["7span-seed1", "6span-seed3"])
+def test_the_defaults_hold_on_generated_spring_dancer_lines_with_an_actuator(case):
+    """The benchmark's generated film lines with a spring-loaded dancer (tests/test_carriage_generated.py),
+    its carriage actuated: the default PI (active loop) and LQR give a stable whole-line loop with
+    6 dB and 30 deg; where the default ratio would drive a web-roller mode of the zone unstable
+    the design lowers it, to the largest of its 0.9 steps that keeps the zone's modes stable."""
+    from test_carriage_generated import _dancer_line
+    from tensionctl.analysis.loops import loop_report
+    from tensionctl.design.pi.active import close_active, design_active_loop
+    from tensionctl.design.settings import LQRSettings, PISettings
+
+    base = _dancer_line(*case, False)
+    line = base.replace(carriages=(dataclasses.replace(base.carriages[0], force_gain=ETA, force_limit=100.0),))
+    for settings in (PISettings(name="pi", sample_time=1e-3), LQRSettings(name="lqr", sample_time=1e-3)):
+        ctrl = tc.design_controller(settings, line)
+        rep = loop_report(ctrl, line)
+        assert rep.stable and rep.gain_margin_db >= 6.0 and rep.phase_margin_deg >= 30.0, (settings.name, rep)
+        if settings.name == "pi":
+            zone = next(z for z in line.zones if z.carriage is not None)
+            a = next(z.active for z in ctrl.zones if z.zone == zone.name)
+            assert a is not None
+            ratio = a.active_frequency / a.passive_frequency
+            blk = tc.linearize(line).zones[zone.name]
+            A, B = np.linalg.solve(blk.M, blk.C), np.linalg.solve(blk.M, blk.B)
+            abscissa = np.linalg.eigvals(close_active(A, B, blk.states, blk.inputs, a)[0]).real.max()
+            assert abscissa < 0.0
+            if ratio < ActiveDancer().frequency_ratio - 1e-12:  # lowered: one step up drives a mode unstable
+                up = design_active_loop(line, zone, A, blk.states, ActiveDancer(frequency_ratio=ratio / 0.9), None)
+                assert up.active_frequency / up.passive_frequency < ratio / 0.9 - 1e-12

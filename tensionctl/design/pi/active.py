@@ -22,7 +22,9 @@ frequency ``ω_n = sqrt((k + k_s)/m)`` (``k_s = g² Σ λ_j t'(λ_j)/L_j``, the 
 above ``ω_n`` its mass keeps it still and the spans take the speed difference); with the loop
 the band reaches ``ω_a = sqrt((k + (1 + K_F) k_s)/m)``.  The design picks ``ω_a = r ω_n``
 (``frequency_ratio`` r), which fixes ``1 + K_F = (m ω_a² - k)/k_s``, and damps that mode to
-``damping_ratio`` ζ: ``c + c_a = 2 ζ m ω_a``.  The tension loop above it is tuned on the zone
+``damping_ratio`` ζ: ``c + c_a = 2 ζ m ω_a``.  The tension feedback also acts on the zone's
+web-roller modes: when one of them turns unstable in the zone's own model (the drive's loop
+open) the ratio is lowered by steps of 0.9 until none does.  The tension loop above it is tuned on the zone
 with this loop closed.  ``k_s`` comes from the zone's exact linear block, the design's law:
 ``g Σ_j ∂ṫ_j/∂ẋ`` (each span's tension rate per unit carriage speed is ``t'(λ) λ g / L``).
 """
@@ -101,7 +103,8 @@ def design_active_loop(line: Line, zone: Zone, A: np.ndarray, states: tuple[str,
     ------
     DesignError
         (field ``active_dancer.frequency_ratio``) when the active mode would lie above a fifth of
-        the Nyquist frequency, or the spans' stiffness is not positive.
+        the Nyquist frequency or no ratio above 1 leaves the zone's modes stable; (field
+        ``active_dancer``) when the spans' stiffness is not positive.
     """
     if spec is None or zone.carriage is None or zone.carriage not in line.actuated or zone.setpoint_span is None:
         return None
@@ -118,10 +121,27 @@ def design_active_loop(line: Line, zone: Zone, A: np.ndarray, states: tuple[str,
                           f"its natural frequency {w_n:.4g}) is above a fifth of the Nyquist frequency "
                           f"{math.pi / sample_time:.4g} rad/s: lower frequency_ratio or the sample time",
                           "active_dancer.frequency_ratio")
-    one_plus_kf = (c.mass * w_a**2 - c.stiffness) / k_s
-    speed_gain = max(0.0, 2.0 * spec.damping_ratio * c.mass * w_a - c.damping)
-    return ActiveLoop(c.name, line.spans[zone.setpoint_span].name, float(c.force_gain),
-                      float((one_plus_kf - 1.0) * c.geometry * len(c.spans)), float(speed_gain), w_n, w_a)
+    load_cell = line.spans[zone.setpoint_span].name
+    inputs = (sig.motor_input(line.rollers[zone.roller].name), sig.force_input(c.name))
+    B = np.zeros((len(states), 2))
+    B[iv, 1] = c.force_gain / c.mass
+    ratio = spec.frequency_ratio
+    while True:  # the largest ratio (down by 0.9 a step) that leaves the zone's own modes stable
+        w_a = ratio * w_n
+        one_plus_kf = (c.mass * w_a**2 - c.stiffness) / k_s
+        loop = ActiveLoop(c.name, load_cell, float(c.force_gain), float((one_plus_kf - 1.0) * c.geometry * len(c.spans)),
+                          float(max(0.0, 2.0 * spec.damping_ratio * c.mass * w_a - c.damping)), w_n, w_a)
+        # the tension feedback can also drive a web-roller mode of the zone near ω_a: judged with
+        # the drive's loop open (cautious: with the drive's speed held instead, a generated
+        # 6-span line passed this and then had no stable tension crossover)
+        if np.linalg.eigvals(close_active(A, B, states, inputs, loop)[0]).real.max() < 0.0:
+            return loop
+        ratio *= 0.9
+        if ratio <= 1.0:
+            raise DesignError(f"carriage {c.name!r}: every active-dancer loop from frequency_ratio "
+                              f"{spec.frequency_ratio:g} down to 1 leaves a mode of zone {zone.name!r} unstable "
+                              "(its tension feedback drives a web-roller mode); set active_dancer: null",
+                              "active_dancer.frequency_ratio")
 
 
 def close_active(A: np.ndarray, B: np.ndarray, states: tuple[str, ...], inputs: tuple[str, ...],

@@ -53,7 +53,8 @@ class ActiveDancer(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     frequency_ratio: Annotated[float, Strict(), Field(gt=1, le=20, allow_inf_nan=False)] = 3.0
-    """The carriage's natural frequency with the loop closed over the passive one's: the
+    """The carriage's natural frequency with the loop closed over the passive one's (at most:
+    lowered by steps of 0.9 where it would drive a web-roller mode of the zone unstable): the
     tension feedback makes the spans' pull on the carriage ``1 + K_F`` times larger, as if its
     mass were that much smaller, so the dancer absorbs entry-speed disturbances up to this
     many times higher a frequency."""
