@@ -224,3 +224,22 @@ def test_the_compiled_right_hand_side_equals_the_numpy_plant_with_a_force_input(
         rhs_into(x, loads, P, tens, out)
         ref = p.rhs(0.0, x, u, d)
         np.testing.assert_allclose(out, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+
+
+def test_the_batched_paths_refuse_an_actuated_carriage_and_the_one_run_path_runs_it():
+    """The batched kernel has no carriages (verify/batch_setup.py): an actuated one is refused by
+    both its checks, never run as a fixed idler or a passive dancer; the one-run path runs it."""
+    from tensionctl.verify.batch import BatchUnsupported, Status, batch_unsupported, run_batched, run_one
+    from tensionctl.verify.batch_setup import bulk_unsupported
+    from tensionctl.verify.scenarios import builtin_scenario
+
+    design = tc.load_design(ROOT / "designs" / "opp-film-active-dancer.yaml")
+    line = design.line
+    assert line.actuated == (0,)
+    pi = tc.design_controller(design.controller("pi"), line)
+    assert "carriages" in bulk_unsupported(line)
+    assert "carriages" in batch_unsupported(line, pi)
+    sc = builtin_scenario("setpoint-step", line, 0.2)
+    with pytest.raises(BatchUnsupported, match="carriages"):
+        run_batched([line], pi, sc)
+    assert run_one(line, pi, sc).status is Status.OK
