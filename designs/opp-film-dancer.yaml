@@ -70,6 +70,13 @@ requirements:
   phase_margin_deg: 30
   disk_margin: 0.1
   step: {overshoot_pct: 30, settling_time: 2.0, duration: 5.0}   # the rewind zone's tension step
+  # The unwind 0.2 mm out of round (scenario runout): every span's tension ripple at the roll's
+  # rotation frequency (2.3 Hz full, 4.2 Hz at the core) within 1 % of its steady tension (chosen:
+  # a tight converting-line tolerance).  Measured over the roll and the four plant forms: 0.62 %
+  # worst (s1, the roll near its core; PI and LQR alike), 0.25 % with the roll full.  The same line
+  # with its idler fixed (opp-film-4roll.yaml) ripples 1.7 % in s1 with the roll full
+  # (tests/verify/test_eccentric_run.py: the dancer cuts the ripple 7x in s1, 8.5x in s3).
+  eccentric_roll: {ripple_pct: 1.0, scenario: runout}
 
 # A run with realistic sensors: +1 N on the rewind zone, load-cell noise and filtering.
 scenarios:
@@ -78,3 +85,8 @@ scenarios:
     tension_steps: [{span: s3, time: 1.0, size: 1.0}]
     noise: {tension: 0.02, speed: 1.0e-4}     # N, m/s (1 sigma)
     load_cell_filter: 0.002                   # s, load-cell amplifier time constant
+  # An out-of-round unwind: 0.2 mm run-out (a typical wound roll's; the built-in eccentric-roll's),
+  # long enough that the run's second half holds 11-20 whole revolutions over the roll.
+  - name: runout
+    duration: 10.0
+    eccentric_roll: {roller: unwind, eccentricity: 2.0e-4, phase: 0.0}   # m, rad

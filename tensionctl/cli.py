@@ -699,6 +699,13 @@ def simulate_cmd(file: str, name: str, gains: str | None, scenario: str, materia
                f"({res.meta['engine']} engine)")
     click.echo(format_table(["zone", "IAE N s", "overshoot %", "settle s", "ramp dev %", "regulation dev %", "peak input",
                              "elastodyn./t"], rows))
+    if res.eccentric:  # an eccentric roll: each span's tension ripple at its rotation frequency
+        ecc = run.eccentric
+        m0 = next(iter(res.eccentric.values()))
+        click.echo(f"eccentric {ecc.roller}: e = {ecc.eccentricity * 1e3:g} mm, {m0['rotation_hz']:.4g} Hz, ripple "
+                   f"fitted over {m0['revolutions']:g} whole revolutions of the run's second half")
+        click.echo(format_table(["span", "ripple N", "ripple %"],
+                                [[s, m["ripple_N"], m["ripple_pct"]] for s, m in res.eccentric.items()]))
     for e in res.events[:20]:
         click.echo(f"  t = {e.time:.3f} s  {e.kind}: {e.detail}")
     if step_req is not None:  # what the plot draws as the step's limits

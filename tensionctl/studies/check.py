@@ -30,7 +30,8 @@ from ..errors import LineError, LineFileError, OperatingPointError
 from ..forms import ModelForm
 from ..line import Line
 from ..verify.envelope import EnvelopePoint, envelope_from, envelope_points
-from ..verify.requirements import Requirements, RollChangeRequirements, StepRequirements, requirements_from
+from ..verify.requirements import EccentricRollRequirements, Requirements, RollChangeRequirements, StepRequirements, \
+    requirements_from
 from ..verify.scenarios import RollChange, Scenario, builtin_scenario, scenarios_from
 from ..verify.simulate import SimulationLimitError, plan_run, simulate
 from .tune import controller_for
@@ -99,6 +100,11 @@ class CheckRow:
     """Worst tension deviation of the other zones in the roll change, % (nan: not required)."""
     roll_change_stroke_margin: float = math.nan
     """Smallest distance of the carriage to its end stops in the roll change, m (nan: not required)."""
+    ripple_pct: float = math.nan
+    """Largest tension ripple at the eccentric roll's rotation frequency, % of the span's steady
+    tension, over the spans and the envelope (nan: not required)."""
+    ripple_span: str = ""
+    ripple_point: str = ""
     actuators: list[ActuatorMargins] = field(default_factory=list)
     """Every actuator's margins at the line as written (the envelope's first point); the row's
     worst values are over the whole envelope (:attr:`envelope`, ``*_point``)."""
@@ -181,6 +187,8 @@ class CheckRow:
                 **({"roll_change_tension_dev_pct": f(self.roll_change_dev_pct),
                     "roll_change_stroke_margin_m": f(self.roll_change_stroke_margin)}
                    if not math.isnan(self.roll_change_dev_pct) else {}),
+                **({"eccentric_ripple_pct": f(self.ripple_pct), "eccentric_ripple_span": self.ripple_span or None}
+                   if not math.isnan(self.ripple_pct) else {}),
                 "requirements": self.requirements,
                 "envelope_points": self.points,
                 "worst_points": {"gain_margin": self.gm_point or None, "phase_margin": self.pm_point or None,
@@ -235,6 +243,8 @@ def _limits(req: Requirements) -> dict[str, Any]:
         out["step"] = req.step.model_dump()
     if req.roll_change is not None:
         out["roll_change"] = req.roll_change.model_dump()
+    if req.eccentric_roll is not None:
+        out["eccentric_roll"] = req.eccentric_roll.model_dump()
     return out
 
 
@@ -332,6 +342,52 @@ def _roll_change_scenario(design: Design, req: Requirements) -> Scenario | None:
         raise LineError("requirements.roll_change", exc.problem) from None
 
 
+def _eccentric_scenario(design: Design, req: Requirements) -> Scenario | None:
+    """The scenario an ``eccentric_roll`` requirement runs: the one it names, the design file's
+    first with an eccentric roll, else the built-in ``eccentric-roll`` (None when no controller
+    requires one)."""
+    wanted = [r.eccentric_roll for r in [req, *req.controllers.values()] if r.eccentric_roll is not None]
+    if not wanted:
+        return None
+    found = scenarios_from(design.scenarios, design.line)
+    name = next((w.scenario for w in wanted if w.scenario), None)
+    if name is not None:
+        for sc in found:
+            if sc.name == name:
+                if sc.eccentric is None:
+                    raise LineError("requirements.eccentric_roll.scenario", f"scenario {name!r} has no eccentric_roll")
+                return sc
+        raise LineError("requirements.eccentric_roll.scenario", f"no scenario {name!r} in the design file "
+                        f"(its scenarios: {', '.join(s.name for s in found) or 'none'})")
+    for sc in found:
+        if sc.eccentric is not None:
+            return sc
+    try:
+        return builtin_scenario("eccentric-roll", design.line)
+    except LineError as exc:
+        raise LineError("requirements.eccentric_roll", exc.problem) from None
+
+
+def _judge_eccentric(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint],
+                     req: EccentricRollRequirements, scenario: Scenario) -> None:
+    """The eccentric roll on the nonlinear plant of ``form`` at every envelope point: the largest
+    tension ripple of any span at the rotation frequency (:mod:`tensionctl.verify.eccentric_metrics`),
+    with its span and point, against the requirement."""
+    worst, span, where = -math.inf, "", ""
+    for p in points:
+        plant = form.on(p.line)
+        res = simulate(plant, ctrl, scenario, material=form.material)
+        if res.status != "ok":
+            row.failures.append(f"eccentric-roll run {res.status}" + (f" ({p.label})" if len(points) > 1 else ""))
+        for name, m in res.eccentric.items():
+            if not m["ripple_pct"] <= worst:  # nan (not one revolution measured) is the worst
+                worst, span, where = m["ripple_pct"], name, p.label
+    row.ripple_pct, row.ripple_span, row.ripple_point = worst, span, where
+    if req.ripple_pct is not None and not worst <= req.ripple_pct:
+        row.failures.append(f"eccentric roll: tension ripple {worst:.3g} % > {req.ripple_pct:g} in {span}"
+                            + _point_suffix(row, where))
+
+
 def _judge_roll_change(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint],
                        req: RollChangeRequirements, scenario: Scenario) -> None:
     """The roll change on the nonlinear plant of ``form`` at every envelope point: the other
@@ -383,6 +439,7 @@ def check_design(design: Design, gains: str | None = None,
                    if c.name not in held]
     points = envelope_points(line, envelope_from(design.envelope))
     roll_change = _roll_change_scenario(design, req_all)
+    eccentric = _eccentric_scenario(design, req_all)
     plants = PlantModels()  # every controller is closed around the same plants: each linearised once
     rows: list[CheckRow] = []
     total = sum(len(req_all.for_controller(s.name).forms(line)) for s in chosen)
@@ -417,6 +474,8 @@ def check_design(design: Design, gains: str | None = None,
                     _judge_step(row, ctrl, form, points, req.step)
                 if req.roll_change is not None and row.stable:
                     _judge_roll_change(row, ctrl, form, points, req.roll_change, roll_change)
+                if req.eccentric_roll is not None and row.stable:
+                    _judge_eccentric(row, ctrl, form, points, req.eccentric_roll, eccentric)
                 rows.append(row)
                 bar.advance()
     return CheckReport(file, rows, skipped)

@@ -40,7 +40,9 @@ def _scenario(sc: Scenario) -> dict[str, Any]:
             "tension_changes": {span: _profile(ch) for span, ch in sc.tension_changes.items()},
             "speed_changes": _profile(sc.speed_changes),
             "torque_disturbances": {r: _profile(ch) for r, ch in sc.torque_disturbances.items()},
-            "radii": dict(sc.radii), "noise": dict(sc.noise), "load_cell_filter": sc.load_cell_filter}
+            "radii": dict(sc.radii), "noise": dict(sc.noise), "load_cell_filter": sc.load_cell_filter,
+            "eccentric_roll": None if sc.eccentric is None else
+            {"roller": sc.eccentric.roller, "eccentricity": sc.eccentric.eccentricity, "phase": sc.eccentric.phase}}
 
 
 def design_summary(design: Design, file: str | None = None) -> dict[str, Any]:
@@ -175,6 +177,9 @@ def summary_text(summary: dict[str, Any]) -> str:
                 what.append("radii " + ", ".join(f"{k} {v:g} m" for k, v in s["radii"].items()))
             if s["load_cell_filter"]:
                 what.append(f"load-cell filter {s['load_cell_filter']:g} s")
+            if s["eccentric_roll"]:
+                ecc = s["eccentric_roll"]
+                what.append(f"{ecc['roller']} out of round by {ecc['eccentricity'] * 1e3:g} mm (phase {ecc['phase']:g} rad)")
             rows.append([s["name"], s["duration"], "; ".join(what) or "(steady)"])
         out.append(format_table(["scenario", "duration s", "what happens"], rows))
     else:

@@ -25,6 +25,12 @@ the plant forms to hold them on, and per-controller overrides (read by ``check``
         stroke_margin: 0.0     # m the carriage keeps from its end stops (default 0: inside)
         scenario: splice       # a design-file scenario with a roll_change (default: the
                                # file's first one, else the built-in roll-change)
+      eccentric_roll:          # optional: an out-of-round roll on the nonlinear plant of every
+                               # plant form and envelope point
+        ripple_pct: 1.0        # every span's tension ripple at the rotation frequency, % of its
+                               # steady tension
+        scenario: runout       # a design-file scenario with an eccentric_roll (default: the
+                               # file's first one, else the built-in eccentric-roll)
       controllers:             # optional per-controller overrides of the keys above
         mpc: {phase_margin_deg: 10}
 """
@@ -42,7 +48,8 @@ from ..line import Line, RollEquation, Transport
 from ..materials import MaterialKind
 from .scenarios import MAX_DURATION
 
-__all__ = ["Requirements", "RollChangeRequirements", "StepRequirements", "requirements_from"]
+__all__ = ["Requirements", "RollChangeRequirements", "EccentricRollRequirements", "StepRequirements",
+           "requirements_from"]
 
 NonNegative = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)]
 Positive = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
@@ -68,6 +75,16 @@ class RollChangeRequirements(BaseModel):
     built-in ``roll-change``."""
 
 
+class EccentricRollRequirements(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    ripple_pct: Optional[Positive] = None
+    """Largest tension ripple of any span at the eccentric roll's rotation frequency, % of the
+    span's steady tension (:mod:`tensionctl.verify.eccentric_metrics`; None: not required)."""
+    scenario: Optional[Annotated[str, Strict()]] = None
+    """A design-file scenario with an ``eccentric_roll``; None: the file's first one, else the
+    built-in ``eccentric-roll``."""
+
+
 class _Limits(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     gain_margin_db: Optional[NonNegative] = None
@@ -77,6 +94,7 @@ class _Limits(BaseModel):
     disk_margin: Optional[NonNegative] = None
     step: Optional[StepRequirements] = None
     roll_change: Optional[RollChangeRequirements] = None
+    eccentric_roll: Optional[EccentricRollRequirements] = None
 
 
 class _Form(BaseModel):
@@ -118,6 +136,7 @@ class Requirements(BaseModel):
     ``roll_equations``."""
     step: Optional[StepRequirements] = None
     roll_change: Optional[RollChangeRequirements] = None
+    eccentric_roll: Optional[EccentricRollRequirements] = None
     controllers: dict[str, _Limits] = {}
 
     def forms(self, line: Line) -> list[ModelForm]:
@@ -140,6 +159,8 @@ class Requirements(BaseModel):
             changes["step"] = over.step
         if over.roll_change is not None:
             changes["roll_change"] = over.roll_change
+        if over.eccentric_roll is not None:
+            changes["eccentric_roll"] = over.eccentric_roll
         return self.model_copy(update=changes)
 
 

@@ -7,6 +7,7 @@ fixed idler, and the batched kernel's refusal."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -183,3 +184,81 @@ def test_the_batched_kernel_refuses_an_eccentric_run(fixed):
     assert "eccentric" in bulk_unsupported(d.line, sc)
     with pytest.raises(BatchUnsupported, match="eccentric"):
         run_batched([d.line, d.line], ctrl, sc)
+
+
+def test_the_requirement_fails_a_ripple_the_run_does_not_hold(dancer):
+    from tensionctl.forms import ModelForm
+    from tensionctl.studies.check import CheckRow, _judge_eccentric
+    from tensionctl.verify.envelope import envelope_from, envelope_points
+    from tensionctl.verify.requirements import EccentricRollRequirements
+
+    d, ctrl = dancer
+    sc = Scenario("ecc", 10.0, eccentric=EccentricRoll("unwind", 2e-4))
+    worst = max(m["ripple_pct"] for m in simulate(d.line, ctrl, sc).eccentric.values())
+    points = envelope_points(d.line, envelope_from(None))[:1]
+    form = ModelForm.of(d.line)
+    for limit, fails in ((2 * worst, 0), (0.5 * worst, 1)):
+        row = CheckRow("f", ctrl.name, "pi", form.material.value, True, 0, 0, 0, "")
+        _judge_eccentric(row, ctrl, form, points, EccentricRollRequirements(ripple_pct=limit), sc)
+        assert len(row.failures) == fails, row.failures
+        assert row.ripple_pct == pytest.approx(worst, rel=1e-9) and row.ripple_span == "s1"
+        assert row.as_dict()["eccentric_ripple_pct"] == pytest.approx(worst, rel=1e-9)
+    if fails:
+        assert "tension ripple" in row.failures[0] and "s1" in row.failures[0]
+
+
+def test_the_requirement_names_its_scenario_field(dancer):
+    from tensionctl.errors import LineError
+    from tensionctl.studies.check import _eccentric_scenario
+    from tensionctl.verify.requirements import requirements_from
+
+    d, _ = dancer
+    raw = [{"name": "plain", "duration": 2.0},
+           {"name": "runout", "duration": 4.0, "eccentric_roll": {"roller": "unwind", "eccentricity": 1e-4}}]
+    design = dataclasses.replace(d, scenarios=raw)
+
+    def with_req(req):
+        return dataclasses.replace(design, requirements={"eccentric_roll": req})
+
+    assert _eccentric_scenario(with_req({"ripple_pct": 1.0}), requirements_from(with_req({"ripple_pct": 1.0}))).name \
+        == "runout"  # the file's first with an eccentric roll
+    for name, words in (("plain", "has no eccentric_roll"), ("nope", "no scenario 'nope'")):
+        dd = with_req({"ripple_pct": 1.0, "scenario": name})
+        with pytest.raises(LineError, match=words) as info:
+            _eccentric_scenario(dd, requirements_from(dd))
+        assert info.value.path == "requirements.eccentric_roll.scenario"
+    bare = dataclasses.replace(d, scenarios=None, requirements={"eccentric_roll": {"ripple_pct": 1.0}})
+    assert _eccentric_scenario(bare, requirements_from(bare)).name == "eccentric-roll"  # the built-in
+    with pytest.raises(LineError, match="ripple_pct"):
+        requirements_from(with_req({"ripple_pct": -1.0}))
+
+
+def test_simulate_prints_the_ripple(tmp_path):
+    from lines import cli_runner
+    from tensionctl.cli import cli
+
+    res = cli_runner().invoke(cli, ["simulate", str(DESIGNS / "opp-film-dancer.yaml"), "--controller", "pi",
+                                     "--scenario", "eccentric-roll", "--duration", "4", "-o", str(tmp_path)])
+    assert res.exit_code == 0, res.output + res.stderr
+    assert "eccentric unwind: e = 0.2 mm" in res.output and "ripple %" in res.output
+    bad = tmp_path / "bad.yaml"
+    text = (DESIGNS / "opp-film-dancer.yaml").read_text()
+    bad.write_text(text.replace("scenarios:\n", "scenarios:\n  - {name: bad, duration: 2.0, eccentric_roll: "
+                                "{roller: lead, eccentricity: 1.0e-4}}\n", 1))
+    res = cli_runner().invoke(cli, ["simulate", str(bad), "--controller", "pi", "--scenario", "bad"])
+    assert res.exit_code == 2 and "scenarios[0].eccentric_roll.roller" in res.stderr and "not a roll" in res.stderr
+
+
+def test_both_engines_give_the_same_eccentric_run_under_a_state_space_controller(fixed):
+    from tensionctl.design import StateSpaceController
+
+    d, _ = fixed
+    ss = StateSpaceController.from_controller(design_controller(d.controller("lqr"), d.line))
+    sc = Scenario("ecc", 1.0, eccentric=EccentricRoll("unwind", 3e-4, 2.0))
+    a = simulate(d.line, ss, sc, engine="python")
+    b = simulate(d.line, ss, sc, engine="compiled")
+    assert (a.meta["engine"], b.meta["engine"]) == ("python", "compiled")
+    for name in a.signals:
+        scale = np.abs(a[name]).max()
+        tol = 1e-6 if name.startswith("e_") else 1e-9
+        np.testing.assert_allclose(b[name], a[name], rtol=0, atol=tol * scale + 1e-300, err_msg=name)
