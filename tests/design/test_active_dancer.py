@@ -311,3 +311,20 @@ def test_the_defaults_hold_on_generated_spring_dancer_lines_with_an_actuator(cas
             if ratio < ActiveDancer().frequency_ratio - 1e-12:  # lowered: one step up drives a mode unstable
                 up = design_active_loop(line, zone, A, blk.states, ActiveDancer(frequency_ratio=ratio / 0.9), None)
                 assert up.active_frequency / up.passive_frequency < ratio / 0.9 - 1e-12
+
+
+def test_the_active_pi_runs_as_a_generic_state_space_controller(line):
+    """``method: statespace`` takes the force input as an output (``Line.input_names``): the PI's
+    linear form with its active loop (unscheduled, so that the form is the law at every radius),
+    run as a state-space controller, gives the PI's own run."""
+    from tensionctl.design.statespace import StateSpaceController
+
+    s = tc.load_design(SPRING).controller("pi").model_copy(update={"schedule_points": 1})
+    pi = tc.design_controller(s, line)
+    ss = StateSpaceController.from_controller(pi)
+    assert ss.input_names == line.input_names
+    sc = Scenario("step", 0.3, torque_disturbances={"unwind": (Step(0.05, 0.02),)})
+    a, b = simulate(line, ss, sc, engine="compiled"), simulate(line, pi, sc, engine="compiled")
+    for name, base in (("t_s1", 14.0), ("u_dancer", 0.0), ("x_dancer", float(np.asarray(b.signals["x_dancer"])[0]))):
+        ya, yb = np.asarray(a.signals[name]) - base, np.asarray(b.signals[name]) - base
+        assert np.abs(yb).max() > 0 and np.abs(ya - yb).max() <= 1e-6 * np.abs(yb).max(), name

@@ -162,11 +162,12 @@ def line_signals(line: Line) -> tuple[tuple[str, ...], tuple[str, ...], tuple[st
     """``(measurements, references, inputs)`` of ``line`` in the controllers' convention: every
     ``t_<span>`` and ``v_<roller>`` (and ``x_<carriage>``, ``xdot_<carriage>`` of every carriage);
     ``r_t_<span>`` of every tension zone, ``r_x_<carriage>`` of every zone holding its carriage,
-    and ``r_v``; ``u_<roller>`` of every driven roller (:class:`~tensionctl.design.base.Controller`)."""
+    and ``r_v``; ``u_<roller>`` of every driven roller, then ``u_<carriage>`` of every actuated
+    carriage (:attr:`Line.input_names`, :class:`~tensionctl.design.base.Controller`)."""
     meas = tuple(sig.tension(sp.name) for sp in line.spans) + tuple(sig.speed(r.name) for r in line.rollers)
     meas += tuple(n for c in line.carriages for n in (sig.position(c.name), sig.carriage_speed(c.name)))
     refs = tuple(line.zone_reference(z).name for z in line.zones if line.zone_reference(z) is not None)
-    return meas, refs + (sig.SPEED_REFERENCE,), tuple(sig.motor_input(line.rollers[i].name) for i in line.driven)
+    return meas, refs + (sig.SPEED_REFERENCE,), line.input_names
 
 
 def _kind(name: str) -> sig.SignalKind | None:
@@ -195,9 +196,10 @@ def statespace_signal_problem(s: StateSpaceSettings, line: Line) -> tuple[str, s
                           "(give zero columns of B and D for one it ignores)")
     for j, name in enumerate(s.outputs):
         if name not in outs:
-            return f"outputs[{j}]", f"{name!r} is not the input of a driven roller; outputs: {', '.join(outs)}"
+            return f"outputs[{j}]", (f"{name!r} is not the input of a driven roller or an actuated carriage; "
+                                     f"outputs: {', '.join(outs)}")
     missing = [u for u in outs if u not in s.outputs]
     if missing:
-        return "outputs", (f"missing {', '.join(missing)}: the controller drives every driven roller "
-                           "(give zero rows of C and D for one it leaves alone)")
+        return "outputs", (f"missing {', '.join(missing)}: the controller drives every driven roller and actuated "
+                           "carriage (give zero rows of C and D for one it leaves alone)")
     return None
