@@ -53,8 +53,11 @@ class LoopModel:
     Bc: np.ndarray | None = None
     """Continuous plant input matrix, shape (n, m), columns in ``inputs`` order."""
     Ct: np.ndarray | None = None
-    """Measured span tensions (what a load cell reads: damping included) in the plant states,
-    shape (n_spans, n), span order; None: the tension states themselves."""
+    """The span tensions a load cell measures (on a damped web ``t_e + c λ̇/λ``, not the state
+    t_e) in the plant states, shape (n_spans, n), span order; None: the tension states themselves.
+    The true tensions, without a cell's :attr:`~tensionctl.line.Span.load_cell_gain` (which
+    ``Cm``, the controller's reading, carries): the disturbance-to-tension transfers are of the
+    web's tension."""
     spans: tuple[str, ...] = ()
     """Span names, the rows of ``Ct``."""
 
