@@ -854,12 +854,15 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
              "stiffness", "transport", "lam_wound", "jdot", "damping", "roll_state")
     carriage_fields = ("span_carriage", "span_geometry", "car_mass", "car_damping", "car_stiffness", "car_preload",
                        "car_geometry", "car_gain", "car_input", "car_x", "car_v")
+    eccentric_fields = ("ecc_index", "ecc_e", "ecc_phase")  # empty for the round rolls this writer builds
     if line.actuated:  # the FMU's inputs are the motors' (issue 15's force input: not yet)
         names = ", ".join(line.carriages[k].name for k in line.actuated)
         raise ExportError(f"line {line.name!r} has an actuated carriage ({names}): the FMU has no force input for "
                           "it; export a line whose carriages are passive (no force_gain)", "line.carriages")
-    if P._fields != known + carriage_fields:  # a plant parameter the C source below would not carry
-        raise ExportError(f"the plant's kernel arrays are {P._fields}, the FMU writer knows {known + carriage_fields}; "
+    if P._fields != known + carriage_fields + eccentric_fields or len(P.ecc_index):
+        # a plant parameter the C source below would not carry (an eccentric roll: not written)
+        raise ExportError(f"the plant's kernel arrays are {P._fields}, the FMU writer knows "
+                          f"{known + carriage_fields + eccentric_fields} with every roll round; "
                           "update tensionctl/export/fmu.py")
     nr, ns = len(P.radius), len(P.length)
     if [plant.layout.radius(r.name) for r in line.rolls] != [nr + ns, nr + ns + 1]:
