@@ -245,11 +245,20 @@ def test_the_lqr_and_the_mpc_take_the_force_input_in_the_zones_block(line, name)
 def test_every_gain_file_records_the_force_input_and_the_pi_active_loop_round_trips(tmp_path, line, pis):
     from tensionctl.design.gains import load_gains, write_gains
 
+    from tensionctl.design.settings import MPCSettings
+    from tensionctl.design.statespace import StateSpaceController
+
     lqr = tc.design_controller(tc.load_design(SPRING).controller("lqr"), line)
-    f = write_gains([pis["active"], lqr], line, tmp_path / "g.yaml")
+    mpc = tc.design_controller(MPCSettings(name="mpc", sample_time=0.002), line)
+    ss = StateSpaceController.from_controller(pis["active"], name="ss")
+    f = write_gains([pis["active"], lqr, mpc, ss], line, tmp_path / "g.yaml")
     doc = read_yaml(f)
-    for entry in doc["controllers"]:
+    for entry in doc["controllers"]:  # every method records the force input and its limit
         assert entry["torque_limits"]["u_dancer"] == LIMIT / ETA
+    assert doc["controllers"][2]["mpc"]["constraints"]["torque_limit"]["u_dancer"] == LIMIT / ETA
+    assert doc["controllers"][3]["statespace"]["outputs"][-1] == "u_dancer"
+    for name in ("mpc", "ss"):
+        assert load_gains(f, line, name).input_names == line.input_names
     loop = doc["controllers"][0]["pi"]["loops"][0]["active_dancer"]
     assert loop["input"] == "u_dancer" and loop["measured"] == ["t_s1", "xdot_dancer"]
     assert doc["controllers"][1]["lqr"]["blocks"][0]["inputs"] == ["u_unwind", "u_dancer"]
