@@ -412,7 +412,8 @@ def _run_compiled(run: _Run, controller: Controller, engine: Engine) -> Engine |
         return None
     from ..design._kernel_arrays import finish_compiled_step
 
-    kernel = cs.kind.loop(run.plant.eccentric is not None)  # the kind names its closed-loop kernel
+    # the kind names its closed-loop kernel (an eccentric roll's loop compiled apart)
+    kernel = cs.kind.loop(eccentric=True) if run.plant.eccentric is not None else cs.kind.loop()
     P = run.plant.kernel_arrays()
     settings = RunSettings(h=run.Ts / run.substeps, substeps=np.int64(run.substeps), Ts=run.Ts,
                            speed_limit=run.speed_limit, stretch_limit=run.stretch_limit, lc_pole=run.lc_pole,
