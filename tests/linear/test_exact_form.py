@@ -59,13 +59,18 @@ def test_exact_form_matches_central_differences_of_the_plant(path, law):
     A = model.A.toarray()
     scale = np.abs(A).max(axis=1, keepdims=True)
     np.testing.assert_allclose(A / scale, jn / scale, atol=1e-6, rtol=0)
-    # input matrix: one column per driven roller, η R / J
+    # input matrix: one column per driven roller, η R / J; then per actuated carriage η / m
     Bu = model.B.toarray()[:, : len(model.inputs)]
+    carriages = {c.name: c for c in line.carriages if c.actuated}
     for k, name in enumerate(model.inputs):
-        roller = name[2:]
-        i = line.roller_index(roller)
-        row = model.states.index(f"v_{roller}")
-        expected = line.rollers[i].torque_gain * line.rollers[i].radius / line.roll_inertia(i)
+        element = name[2:]
+        if element in carriages:
+            row = model.states.index(f"xdot_{element}")
+            expected = carriages[element].force_gain / carriages[element].mass
+        else:
+            i = line.roller_index(element)
+            row = model.states.index(f"v_{element}")
+            expected = line.rollers[i].torque_gain * line.rollers[i].radius / line.roll_inertia(i)
         assert Bu[row, k] == pytest.approx(expected, rel=1e-14)
         assert np.count_nonzero(Bu[:, k]) == 1
 
