@@ -262,3 +262,25 @@ def test_both_engines_give_the_same_eccentric_run_under_a_state_space_controller
         scale = np.abs(a[name]).max()
         tol = 1e-6 if name.startswith("e_") else 1e-9
         np.testing.assert_allclose(b[name], a[name], rtol=0, atol=tol * scale + 1e-300, err_msg=name)
+
+
+def test_a_sweep_runs_an_eccentric_scenario_one_line_at_a_time(tmp_path):
+    import yaml
+
+    from tensionctl.errors import LineFileError
+    from tensionctl.studies.montecarlo import load_sweep_design, run_sweep
+
+    data = yaml.safe_load((DESIGNS / "opp-film-4roll.yaml").read_text(encoding="utf-8"))
+    data["uncertainty"] = {"web": {"youngs_modulus": {"relative": 0.2}}}
+    data["scenarios"] = [{"name": "ecc", "duration": 2.0, "eccentric_roll": {"roller": "unwind", "eccentricity": 2e-4}},
+                         {"name": "plain", "duration": 2.0, "tension_steps": [{"span": "s1", "time": 0.5, "size": 1.0}]}]
+    path = tmp_path / "film-ecc.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False, allow_unicode=True), encoding="utf-8")
+    sd = load_sweep_design(path)
+    res = run_sweep(sd, "pi", tmp_path / "sweep", workers=0, samples=3, seed=1, scenarios=("ecc", "plain"), chunk=3,
+                    summary=False)
+    assert set(res.table["ecc.engine"]) == {"compiled"}  # the one-run path, not the batched kernel
+    assert set(res.table["plain.engine"]) == {"batched"}
+    with pytest.raises(LineFileError, match="eccentric"):
+        run_sweep(sd, "pi", tmp_path / "refused", workers=0, samples=3, seed=1, scenarios=("ecc",), chunk=3,
+                  engine="batched", summary=False)
