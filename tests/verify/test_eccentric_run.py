@@ -44,7 +44,8 @@ def ripple_reference(line, ctrl, ecc: EccentricRoll, omega: float) -> dict[str, 
     """Each span's tension amplitude (N) at ``omega`` (rad/s) from the linear closed loop: the
     exact linear model with one more input, the eccentricity's equivalent disturbance to first
     order in ``e`` (the web speed ``ω e sin(θ + φ)`` into the spans' rows where the roll's speed
-    enters them, and the torque ``t e sin(θ + φ)`` of the tension's moment arm on the roll),
+    enters them, and the torque ``± t e sin(θ + φ)`` of the tension's moment arm on the roll: the
+    unwind's span pulls it forward, the rewind's back),
     discretised by ZOH for a sampled controller and closed with the controller's
     ``as_statespace()`` by python-control's ``interconnect``."""
     model = linearize(line)
@@ -54,8 +55,9 @@ def ripple_reference(line, ctrl, ecc: EccentricRoll, omega: float) -> dict[str, 
     tension_rows = np.array([sig.signal(s).kind is sig.SignalKind.TENSION for s in states])
     web_speed = np.where(tension_rows, A[:, iv], 0.0)
     cols = list(model.inputs + model.disturbances)
-    span = line.spans[0] if line.roller_index(ecc.roller) == 0 else line.spans[-1]
-    t0 = model.x_op[sig.tension(span.name)]
+    unwind = line.roller_index(ecc.roller) == 0  # its span leaves it (t_down); the rewind's arrives (t_up)
+    span = line.spans[0] if unwind else line.spans[-1]
+    t0 = (1.0 if unwind else -1.0) * model.x_op[sig.tension(span.name)]
     b = ecc.eccentricity * (t0 * B[:, cols.index(sig.disturbance(ecc.roller))] + omega * web_speed)
     plant = control.ss(A, np.column_stack([B, b]), model._ss_output_matrix(), 0, inputs=cols + ["w_ecc"],
                        outputs=list(model.ss_outputs), states=states)
@@ -118,20 +120,23 @@ def test_both_engines_give_the_same_eccentric_run_under_the_lqr(dancer):
         np.testing.assert_allclose(b[name], a[name], rtol=0, atol=tol * scale + 1e-300, err_msg=name)
 
 
+@pytest.mark.parametrize("roll", ["unwind", "rewind"])
 @pytest.mark.parametrize("which", ["fixed", "dancer"])
-def test_the_ripple_is_the_linear_closed_loops_response_and_grows_with_e(which, request):
+def test_the_ripple_is_the_linear_closed_loops_response_and_grows_with_e(which, roll, request):
     d, ctrl = request.getfixturevalue(which)
     per_e = []
     for e in (5e-5, 2e-4):
-        sc = Scenario("ecc", 10.0, eccentric=EccentricRoll("unwind", e, 0.4))
+        sc = Scenario("ecc", 10.0, eccentric=EccentricRoll(roll, e, 0.4))
         r = simulate(d.line, ctrl, sc, engine="compiled")
         assert r.status == "ok"
         omega = 2 * math.pi * r.eccentric["s1"]["rotation_hz"]
-        assert omega == pytest.approx(d.line.speed / d.line.unwind.radius, rel=0.01)  # ω = v/R, R barely shrinks
+        R = next(x for x in d.line.rolls if x.name == roll).radius
+        v = r[sig.speed(roll)][0]
+        assert omega == pytest.approx(v / R, rel=0.02)  # ω = v/R, R changes by 1 % in 10 s
         ref = ripple_reference(d.line, ctrl, sc.eccentric, omega)
         for span, m in r.eccentric.items():
             assert m["revolutions"] >= 10
-            assert m["ripple_N"] == pytest.approx(ref[span], rel=0.02), span  # measured: 0.04-0.75 %
+            assert m["ripple_N"] == pytest.approx(ref[span], rel=0.02), span  # measured: 0.04-0.9 %
             base = d.line.spans[d.line.span_index(span)].tension or r[sig.tension(span)][0]
             assert m["ripple_pct"] == pytest.approx(100 * m["ripple_N"] / base, rel=1e-3)
         per_e.append(np.array([m["ripple_N"] / e for m in r.eccentric.values()]))
