@@ -22,7 +22,8 @@ rigid circle and a straight span:
   the tension's power ``t v_web`` equals its torque times ``ω``.
 
 Equivalently, to first order in ``e``: a speed disturbance ``ω e sin(θ + φ)`` at the roll's end
-of its span and a torque disturbance ``t e sin(θ + φ)`` on the roll, periodic at the rotation
+of its span and a torque disturbance ``± t e sin(θ + φ)`` on the roll (``+`` on the unwind, whose
+span leaves it, ``-`` on the rewind, whose span arrives), periodic at the rotation
 frequency ``ω``: the periodic oscillation of tension that Branca, Pagilla & Reid (2013) measure
 and model next to eccentric rollers and out-of-round material rolls.  The roll keeps its inertia on the mean radius (``J(R)``, paper Eq. 3): the
 wound mass's offset ``e`` changes ``J`` by ``m e²``, about ``(e/R)²`` of it (1e-5 at 0.2 mm on a
