@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 from .. import progress as _progress
 from ..analysis.bandwidth import tension_bandwidths
@@ -317,10 +317,13 @@ def _judge_step(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[E
                             + _point_suffix(row, settle_at))
 
 
-def _roll_change_scenario(design: Design, req: Requirements) -> Scenario | None:
-    """The scenario a ``roll_change`` requirement runs: the one it names, the design file's first
-    with a roll change, else the built-in (None when no controller requires one)."""
-    wanted = [r.roll_change for r in [req, *req.controllers.values()] if r.roll_change is not None]
+def _requirement_scenario(design: Design, req: Requirements, field: str, builtin: str,
+                          runs_it: Callable[[Scenario], bool], what: str) -> Scenario | None:
+    """The scenario the requirement ``field`` (``roll_change``, ``eccentric_roll``) runs: the one
+    it names, else the design file's first that ``runs_it``, else the built-in ``builtin`` (None
+    when no controller requires it).  A named scenario that is missing, or that does not run it
+    (it has no ``what``), is a :class:`LineError` naming ``requirements.<field>.scenario``."""
+    wanted = [getattr(r, field) for r in [req, *req.controllers.values()] if getattr(r, field) is not None]
     if not wanted:
         return None
     found = scenarios_from(design.scenarios, design.line)
@@ -328,44 +331,31 @@ def _roll_change_scenario(design: Design, req: Requirements) -> Scenario | None:
     if name is not None:
         for sc in found:
             if sc.name == name:
-                if not any(isinstance(f, RollChange) for fs in sc.position_changes.values() for f in fs):
-                    raise LineError("requirements.roll_change.scenario", f"scenario {name!r} has no roll_change")
+                if not runs_it(sc):
+                    raise LineError(f"requirements.{field}.scenario", f"scenario {name!r} has no {what}")
                 return sc
-        raise LineError("requirements.roll_change.scenario", f"no scenario {name!r} in the design file "
+        raise LineError(f"requirements.{field}.scenario", f"no scenario {name!r} in the design file "
                         f"(its scenarios: {', '.join(s.name for s in found) or 'none'})")
     for sc in found:
-        if any(isinstance(f, RollChange) for fs in sc.position_changes.values() for f in fs):
+        if runs_it(sc):
             return sc
     try:
-        return builtin_scenario("roll-change", design.line)
+        return builtin_scenario(builtin, design.line)
     except LineError as exc:
-        raise LineError("requirements.roll_change", exc.problem) from None
+        raise LineError(f"requirements.{field}", exc.problem) from None
+
+
+def _roll_change_scenario(design: Design, req: Requirements) -> Scenario | None:
+    """The scenario a ``roll_change`` requirement runs (:func:`_requirement_scenario`)."""
+    return _requirement_scenario(
+        design, req, "roll_change", "roll-change",
+        lambda sc: any(isinstance(f, RollChange) for fs in sc.position_changes.values() for f in fs), "roll_change")
 
 
 def _eccentric_scenario(design: Design, req: Requirements) -> Scenario | None:
-    """The scenario an ``eccentric_roll`` requirement runs: the one it names, the design file's
-    first with an eccentric roll, else the built-in ``eccentric-roll`` (None when no controller
-    requires one)."""
-    wanted = [r.eccentric_roll for r in [req, *req.controllers.values()] if r.eccentric_roll is not None]
-    if not wanted:
-        return None
-    found = scenarios_from(design.scenarios, design.line)
-    name = next((w.scenario for w in wanted if w.scenario), None)
-    if name is not None:
-        for sc in found:
-            if sc.name == name:
-                if sc.eccentric is None:
-                    raise LineError("requirements.eccentric_roll.scenario", f"scenario {name!r} has no eccentric_roll")
-                return sc
-        raise LineError("requirements.eccentric_roll.scenario", f"no scenario {name!r} in the design file "
-                        f"(its scenarios: {', '.join(s.name for s in found) or 'none'})")
-    for sc in found:
-        if sc.eccentric is not None:
-            return sc
-    try:
-        return builtin_scenario("eccentric-roll", design.line)
-    except LineError as exc:
-        raise LineError("requirements.eccentric_roll", exc.problem) from None
+    """The scenario an ``eccentric_roll`` requirement runs (:func:`_requirement_scenario`)."""
+    return _requirement_scenario(design, req, "eccentric_roll", "eccentric-roll",
+                                 lambda sc: sc.eccentric is not None, "eccentric_roll")
 
 
 def _judge_eccentric(row: CheckRow, ctrl: Controller, form: ModelForm, points: list[EnvelopePoint],
