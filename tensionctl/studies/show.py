@@ -131,8 +131,9 @@ def _settings_text(settings: dict[str, Any]) -> str:
             parts.append(f"{k} [{len(v)} entries: see --format json]")
         elif v is None:
             parts.append(f"{k} null")
-        elif isinstance(v, dict):
-            inner = ", ".join(f"{a}: {b}" for a, b in v.items())
+        elif isinstance(v, dict):  # a per-zone override's own settings too, as "key value", not a repr
+            inner = ", ".join(f"{a}: {{{_settings_text(b)}}}" if isinstance(b, dict) else f"{a}: {b}"
+                              for a, b in v.items())
             parts.append(f"{k} {{{inner}}}")
         else:
             parts.append(f"{k} {v}")
@@ -157,9 +158,11 @@ def summary_text(summary: dict[str, Any]) -> str:
         out.append("  (none: a line file)")
     r = summary["requirements"]
     out += ["", f"requirements ({'from the file' if r['source'] == 'file' else 'defaults: the file sets none'})"]
-    rows = [[k, v] for k, v in r.items() if k not in ("source", "controllers", "step") and v is not None]
-    if r.get("step"):
-        rows.append(["step", _settings_text({k: v for k, v in r["step"].items() if v is not None})])
+    rows = [[k, v] for k, v in r.items() if k not in ("source", "controllers") and v is not None
+            and not isinstance(v, dict)]
+    for k, v in r.items():  # the sections (step, roll_change, eccentric_roll): their keys, as the step's
+        if k not in ("source", "controllers") and isinstance(v, dict) and v:
+            rows.append([k, _settings_text({kk: vv for kk, vv in v.items() if vv is not None})])
     for name, over in r["controllers"].items():
         rows.append([f"controllers.{name}", _settings_text(over)])
     out.append(format_table(["requirement", "value"], [[k, ", ".join(map(str, v)) if isinstance(v, list) else v]

@@ -196,3 +196,18 @@ def test_show_lists_the_file(tmp_path):
     out = cli_runner().invoke(cli, ["show", str(line_only)])
     assert out.exit_code == 0, stderr_of(out)
     assert "(none: a line file)" in stdout_of(out) and "defaults: the file sets none" in stdout_of(out)
+
+
+def test_show_writes_a_requirement_section_as_its_keys():
+    """``roll_change`` and ``eccentric_roll`` requirements read as the step's do (key value; ...),
+    and a per-zone override's settings (``loops {pull: {speed_bandwidth 80.0}}``) too: no shipped
+    file shows a Python dict."""
+    designs = SHIPPED.parent
+    for name, want in (("festoon-accumulator.yaml", "roll_change       tension_band_pct 2.0; stroke_margin 0.05"),
+                       ("opp-film-dancer.yaml", "eccentric_roll    ripple_pct 1.0; scenario runout")):
+        out = cli_runner().invoke(cli, ["show", str(designs / name)])
+        assert out.exit_code == 0, stderr_of(out)
+        text = stdout_of(out)
+        assert want in text and "{'" not in text, text
+    for path in sorted(designs.glob("*.yaml")):
+        assert "{'" not in stdout_of(cli_runner().invoke(cli, ["show", str(path)])), path.name
