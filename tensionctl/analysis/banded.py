@@ -12,21 +12,34 @@ A_cl)``: ``M`` is regular wherever the closed loop has no pole).  A chain of zon
 neighbours; the zero-order hold spreads that over a few states (its entries fall off faster than
 exponentially), so that with the entries below ``_DROP`` of their row dropped ``M`` is block
 tridiagonal in the order of :func:`_blocked_order`, each block coupled to its neighbours only
-(blocks of up to 18 of 601 unknowns for the decentralised LQR at 101 zones, of 27 of 361 for the
-PI at 40 zones).  Then
+(blocks of up to 18 of 605 unknowns for the decentralised LQR at 101 zones, of 27 of 361 for the
+PI at 40 zones).  The couplings ``M_k,k+1`` and ``M_k+1,k`` are of low numerical rank (4 of 18 on
+the sampled lines, 1-2 continuous): each is factored once, ``M_k,k+1 = Uu_k Vu_kᵀ``, ``M_k+1,k =
+Ul_k Vl_kᵀ`` (:func:`_low_rank`: the dropped singular values put at most ``_ROW_PERTURBATION`` on
+a row, as the dropped entries do), so that the sweeps need each block's Green's function only on
+a few rows and columns: the plant inputs ``W_k`` and the interfaces.  With ``g_k = D_k⁻¹`` the
+forward Green's function and ``G = M⁻¹``:
 
-* ``S_ii`` (every ``i``) are diagonal entries of ``M⁻¹``: the recursive Green's function
-  (forward ``g_k = (M_kk - M_k,k-1 g_k-1 M_k-1,k)⁻¹``, backward ``G_kk = g_k + g_k M_k,k+1
-  G_k+1,k+1 M_k+1,k g_k``), O(Σ b_k³) for blocks of b_k;
-* the full ``S`` is ``M⁻¹ E_w`` on the ``w`` rows (block forward and back substitution with the
-  ``m`` unit columns, O(N b² m)).
+* forward: ``D_k = M_kk - Ul_k-1 Φ_k-1 Vu_k-1ᵀ``, ``Φ_k = Vl_kᵀ g_k Uu_k`` (r × r); per block
+  one solve ``D_k X = C_k`` for the columns ``C_k = [W_k, Ul_k-1, Uu_k]`` and its rows ``R_k =
+  [W_k, Vu_k-1, Vl_k]``: the interface Green's function ``P_k = R_kᵀ g_k C_k`` (``mw + 2r``
+  square, ``mw`` the most inputs in a block);
+* ``S_ii`` (every ``i``): ``G_kk = g_k + g_k Uu_k Ψ_k+1 Vl_kᵀ g_k`` on the rows and columns
+  ``W_k``, ``Ψ_k = Vu_k-1ᵀ G_kk Ul_k-1 = P_k[a, c] + P_k[a, d] Ψ_k+1 P_k[b, c]`` (r × r; rows
+  ``a``, ``b`` of ``Vu_k-1``, ``Vl_k``, columns ``c``, ``d`` of ``Ul_k-1``, ``Uu_k``);
+* the full ``S``: the blocks off the diagonal ``G_kl = -g_k Uu_k Vu_kᵀ G_k+1,l`` (k < l) and
+  ``G_kl = -G_k,l+1 Ul_l Vl_lᵀ g_l`` (k > l) carried along the chain through the interfaces only
+  (:meth:`BandedSensitivity._full`).
 
-Each is a few batched (F, b, b) LAPACK and BLAS calls per block.  No pivoting between blocks (LU
-with partial pivoting within each): every inverse is of a Schur complement of a leading block of
-``M``.  Such a leading part is near singular at low frequency when it cuts a controller's loop:
-an integrator whose output row (``w``) or measured states lie in a later block is an open
-integrator there, with a pivot of order ``|z - 1|`` (two in series, PI: ``|z - 1|²``, 1e-12 at
-1e-3 rad/s), and the sweeps lose that many digits.  :func:`_blocked_order` keeps every
+O(Σ b_k³ / 3 + b_k² (mw + 2r)) per frequency (the solves), against about 5 Σ b_k³ for the
+recursions on whole blocks (explicit inverses and products of b × b).  Each is a few batched
+(F, b, b) LAPACK and BLAS calls per block.  No pivoting between blocks (LU with partial pivoting
+within each): every solve is with a Schur complement of a leading block of ``M``.  Such a
+leading part is near singular at low frequency when it cuts a controller's loop: an integrator
+whose output row (``w``) or measured states lie in a later block is an open integrator there,
+with a pivot of order ``|z - 1|`` (two in series, PI: ``|z - 1|²``, 1e-12 at 1e-3 rad/s), and the
+recursions on whole blocks lost that many digits (1.1e-8 on the 30-zone PI; these sweeps 6e-11
+there, as in the order below).  :func:`_blocked_order` keeps every
 controller's states, the plant inputs it drives and the states it measures in one block, so that
 each leading part holds whole loops.  The evaluator checks itself on the loop matrix with every
 entry kept at two frequencies (one step of iterative refinement) and is not used when that finds
@@ -46,6 +59,10 @@ __all__ = ["BandedSensitivity"]
 _DROP = 1e-17
 """Entries of the loop matrix below this fraction of the largest entry of their row (or of 1,
 the scale of ``zI``) are dropped: a row-wise relative perturbation below 1e-15."""
+_ROW_PERTURBATION = 1e-15
+"""The row-wise perturbation of the loop matrix the sweeps accept (1-norm, relative to the row's
+scale): what the dropped entries can put on a row of up to 100 entries, and the bound on the
+part of each coupling block its low-rank factors leave out (:func:`_low_rank`)."""
 _MAX_BLOCK_SHARE = 0.25
 """Largest block, as a share of the unknowns, for which the block recursion pays."""
 _CHECK_RTOL = 1e-9
@@ -124,7 +141,6 @@ class BandedSensitivity:
         self._Kd = [np.ascontiguousarray(Kp[s, s]) for s in sl]
         self._Mu = [np.ascontiguousarray(-Kp[sl[k], sl[k + 1]]) for k in range(N - 1)]  # M_k,k+1
         self._Ml = [np.ascontiguousarray(-Kp[sl[k + 1], sl[k]]) for k in range(N - 1)]  # M_k+1,k
-        self._zd = [np.nonzero(Ep[s])[0] for s in sl]  # local unknowns with z on the diagonal
         self._sl, self._Ep = sl, Ep
         self._wpos = np.argsort(perm)[n + nk:]  # position of plant input i in the blocked order
         self._Ew = np.zeros((na, m))
@@ -140,11 +156,38 @@ class BandedSensitivity:
             self._wloc[k, :at.size] = loc[at]
         self._wslot = blk * mw + slot  # plant input i in the (N mw) stack of the blocks' input rows
         self._N, self.block, self.blocks = N, int(sizes.max()), tuple(int(s) for s in sizes)
+        self._factor_couplings(scale[perm], mw)
         if not check:
             self.usable = True
             return
         self.error = self._check(K_full)
         self.usable = self.error <= _CHECK_RTOL
+
+    def _factor_couplings(self, scale: np.ndarray, mw: int) -> None:
+        """Each block's rows and columns of its interface Green's function (``_C``, ``_Rt``) from
+        the couplings' low-rank factors (:func:`_low_rank`; ``scale``: every row's scale in the
+        blocked order), padded with zero columns to the largest rank ``_rank``."""
+        N, sl = self._N, self._sl
+        up = [_low_rank(self._Mu[k], scale[sl[k]]) for k in range(N - 1)]  # M_k,k+1 = Uu Vuᵀ
+        lo = [_low_rank(self._Ml[k], scale[sl[k + 1]]) for k in range(N - 1)]  # M_k+1,k = Ul Vlᵀ
+        r = self._rank = max((u.shape[1] for u, _ in up + lo), default=0)
+
+        def pad(X: np.ndarray) -> np.ndarray:
+            return np.hstack([X, np.zeros((X.shape[0], r - X.shape[1]))])
+
+        self._E, self._C, self._Rt, self._Ul, self._VuT = [], [], [], [], []
+        for k in range(N):
+            b = sl[k].stop - sl[k].start
+            none = np.zeros((b, r))
+            W = np.zeros((b, mw))
+            W[self._wloc[k], np.arange(mw)] = 1.0
+            Ul, Vu = (pad(lo[k - 1][0]), pad(up[k - 1][1])) if k else (none, none)
+            Uu, Vl = (pad(up[k][0]), pad(lo[k][1])) if k < N - 1 else (none, none)
+            self._E.append(np.diag(self._Ep[sl[k]]))
+            self._C.append(np.hstack([W, Ul, Uu]))
+            self._Rt.append(np.ascontiguousarray(np.hstack([W, Vu, Vl]).T))
+            self._Ul.append(Ul)
+            self._VuT.append(np.ascontiguousarray(Vu.T))
 
     # -- the recursions ------------------------------------------------------------------------------
 
@@ -152,51 +195,66 @@ class BandedSensitivity:
         w = np.asarray(w, float)
         return np.exp(1j * w * self.dt) if self.dt else 1j * w
 
-    def _forward(self, z: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """``g_k`` (N of (F, b_k, b_k)) and ``Y_k = M_k+1,k g_k`` (N - 1 of (F, b_k+1, b_k)) at
-        the points ``z``; a point where a pivot block is singular gets nan (``S`` there: nan)."""
-        N = self._N
-        g: list[np.ndarray] = []
-        Y: list[np.ndarray] = []
+    def _forward(self, z: np.ndarray, rhs: np.ndarray | None = None):
+        """The forward sweep at the points ``z`` (F,): each block's interface Green's function
+        ``P_k = R_kᵀ g_k C_k``, stacked (N, F, p, p), ``g_k = D_k⁻¹``, ``D_k = M_kk - Ul_k-1
+        Φ_k-1 Vu_k-1ᵀ`` and ``Φ_k = Vl_kᵀ g_k Uu_k`` (rows ``R_k = [W_k, Vu_k-1, Vl_k]``,
+        columns ``C_k = [W_k, Ul_k-1, Uu_k]``: module docstring).  With ``rhs`` (F, n_a, s) also
+        the forward substitution ``y_k = g_k (rhs_k - Ul_k-1 Vl_k-1ᵀ y_k-1)`` and ``g_k Uu_k``
+        (lists of N of (F, b_k, s) and (F, b_k, r)).  A point where a pivot block is singular
+        gets nan (``S`` there: nan)."""
+        N, F, mw, r = self._N, len(z), self._wloc.shape[1], self._rank
+        q, d = mw + 2 * r, slice(mw + r, mw + 2 * r)
+        P = np.empty((N, F, q, q), complex)
+        y: list[np.ndarray] = []
+        gU: list[np.ndarray] = []
         for k in range(N):
-            D = -self._Kd[k].astype(complex)[None].repeat(len(z), axis=0)
-            d = self._zd[k]
-            D[:, d, d] += z[:, None]
+            D = z[:, None, None] * self._E[k] - self._Kd[k]
             if k:
-                D -= Y[k - 1] @ self._Mu[k - 1]
-            g.append(_inv(D))
-            if k < N - 1:
-                Y.append(self._Ml[k] @ g[k])
-        return g, Y
+                D -= (self._Ul[k] @ P[k - 1, :, d, d]) @ self._VuT[k]
+            C = self._C[k]
+            if rhs is not None:
+                t = rhs[:, self._sl[k]]
+                if k:
+                    t = t - _real_times(self._Ul[k], _real_times(self._Rt[k - 1][d], y[k - 1]))
+                C = np.concatenate([np.broadcast_to(C, (F,) + C.shape), t], axis=2)
+            X = _solve_stack(D, C)
+            if rhs is not None:
+                y.append(X[:, :, q:])
+                gU.append(X[:, :, d])
+                X = X[:, :, :q]
+            np.matmul(self._Rt[k], np.ascontiguousarray(X).view(float), out=P[k].view(float))
+        return P, y, gU
 
     def _diagonal(self, z: np.ndarray) -> np.ndarray:
-        """``S_ii`` at the points ``z`` (F,), shape (F, m)."""
-        N, F = self._N, len(z)
-        out = np.empty((F, len(self._Ep)), complex)
+        """``S_ii`` at the points ``z`` (F,), shape (F, m): the ``W_k`` rows and columns of ``G_kk
+        = g_k + g_k Uu_k Ψ_k+1 Vl_kᵀ g_k``, ``Ψ_k+1 = Vu_kᵀ G_k+1,k+1 Ul_k`` (r × r) from the
+        interface Green's functions (``Ψ_k = P_k[a, c] + P_k[a, d] Ψ_k+1 P_k[b, c]``, rows ``a``,
+        ``b`` of ``Vu_k-1``, ``Vl_k`` and columns ``c``, ``d`` of ``Ul_k-1``, ``Uu_k``)."""
+        N, F, mw, r = self._N, len(z), self._wloc.shape[1], self._rank
+        a, b = slice(mw, mw + r), slice(mw + r, mw + 2 * r)
         with np.errstate(invalid="ignore", over="ignore"):
-            g, Y = self._forward(z)
-            G = g[N - 1]
-            out[:, self._sl[N - 1]] = np.diagonal(G, axis1=1, axis2=2)
-            for k in range(N - 2, -1, -1):
-                G = g[k] + (g[k] @ self._Mu[k]) @ (G @ Y[k])
-                out[:, self._sl[k]] = np.diagonal(G, axis1=1, axis2=2)
-        return out[:, self._wpos]
+            P = self._forward(z)[0]
+            psi = np.empty((N, F, r, r), complex)  # psi[k] = Ψ_k+1
+            psi[N - 1] = 0.0
+            for k in range(N - 1, 0, -1):
+                psi[k - 1] = P[k, :, a, a] + (P[k, :, a, b] @ psi[k]) @ P[k, :, b, a]
+            left = P[:, :, :mw, b] @ psi  # (N, F, mw, r)
+            dg = (np.diagonal(P[:, :, :mw, :mw], axis1=2, axis2=3)
+                  + np.einsum("nfir,nfri->nfi", left, P[:, :, b, :mw]))
+        return dg.transpose(1, 0, 2).reshape(F, N * mw)[:, self._wslot]
 
     def _solve(self, z: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        """``M(z)⁻¹ rhs`` at the points ``z`` (F,) by block forward and back substitution; ``rhs``
-        shape (n_a, r) (the same at every point) or (F, n_a, r); returns (F, n_a, r) in the
-        blocked order."""
+        """``M(z)⁻¹ rhs`` at the points ``z`` (F,) by block forward and back substitution on the
+        factored couplings (``x_k = y_k - g_k Uu_k Vu_kᵀ x_k+1``); ``rhs`` shape (n_a, s) (the
+        same at every point) or (F, n_a, s); returns (F, n_a, s) in the blocked order."""
         N, F, sl = self._N, len(z), self._sl
         rhs = np.broadcast_to(rhs, (F,) + rhs.shape[-2:])
         out = np.empty(rhs.shape, complex)
         with np.errstate(invalid="ignore", over="ignore"):
-            g, _ = self._forward(z)
-            x = [g[0] @ rhs[:, sl[0]]]
-            for k in range(1, N):
-                t = rhs[:, sl[k]] - _real_times(self._Ml[k - 1], x[k - 1])
-                x.append(g[k] @ t)
-            for k in range(N - 2, -1, -1):  # x_k = y_k - g_k M_k,k+1 x_k+1
-                x[k] = x[k] - g[k] @ _real_times(self._Mu[k], x[k + 1])
+            _, x, gU = self._forward(z, rhs)
+            for k in range(N - 2, -1, -1):
+                x[k] = x[k] - gU[k] @ _real_times(self._VuT[k + 1], x[k + 1])
             for k in range(N):
                 out[:, sl[k]] = x[k]
         return out
@@ -204,30 +262,33 @@ class BandedSensitivity:
     def _full(self, z: np.ndarray) -> np.ndarray:
         """``S`` at the points ``z`` (F,), shape (F, m, m): the ``w`` rows and columns of ``M⁻¹``.
 
-        The backward sweep of :meth:`_diagonal` gives each ``G_kk`` (``G = M⁻¹``); the blocks off
-        the diagonal follow from ``G_kl = -g_k M_k,k+1 G_k+1,l`` (k < l) and ``G_kl = -G_k,l+1
-        M_l+1,l g_l`` (k > l), carried along the chain only on the columns (rows) of the plant
-        inputs: ``U_k = [G_kl W_l]_(l >= k)``, shape (b_k, mw (N - k)), and ``L_l = [W_kᵀ
-        G_kl]_(k >= l)``, shape (mw (N - l), b_l) (``W_k``: the unit columns of block ``k``'s
-        inputs, ``mw`` at most).  About N² b² mw / 2 multiply-adds for each chain, against N b² m
-        twice for block substitution with the ``m`` unit columns (:meth:`_solve`)."""
-        N, F = self._N, len(z)
-        mw = self._wloc.shape[1]
+        The backward sweep of :meth:`_diagonal`, on each block's ``H_k`` (``G_kk`` on the rows
+        ``[W_k, Vu_k-1]`` and columns ``[W_k, Ul_k-1]``); the blocks off the diagonal follow from
+        ``G_kl = -g_k Uu_k Vu_kᵀ G_k+1,l`` (k < l) and ``G_kl = -G_k,l+1 Ul_l Vl_lᵀ g_l`` (k > l),
+        carried along the chain through the interfaces only: ``T_k = [Vu_k-1ᵀ G_kl W_l]_(l >= k)``,
+        shape (r, mw (N - k)), and ``L_l = [W_kᵀ G_kl Ul_l-1]_(k >= l)``, shape (mw (N - l), r)
+        (``W_k``: the unit columns of block ``k``'s inputs, ``mw`` at most)."""
+        N, F, mw, r = self._N, len(z), self._wloc.shape[1], self._rank
+        wa, a, b = slice(0, mw + r), slice(mw, mw + r), slice(mw + r, mw + 2 * r)
         out = np.empty((F, N, mw, N, mw), complex)
+        T = np.empty((F, r, N * mw), complex)
+        L = np.empty((F, N * mw, r), complex)
         with np.errstate(invalid="ignore", over="ignore"):
-            g, Y = self._forward(z)  # Y_k = M_k+1,k g_k
-            G = g[N - 1]
-            up = G[:, :, self._wloc[N - 1]]  # (F, b, mw): G_kk W_k, then [G_kl W_l]_(l >= k)
-            lo = G[:, self._wloc[N - 1], :]  # (F, mw, b)
-            out[:, N - 1, :, N - 1, :] = up[:, self._wloc[N - 1], :]
-            for k in range(N - 2, -1, -1):
-                gM = g[k] @ self._Mu[k]
-                G = g[k] + gM @ (G @ Y[k])
-                wk = self._wloc[k]
-                up = np.concatenate([G[:, :, wk], -(gM @ up)], axis=2)
-                lo = np.concatenate([G[:, wk, :], -(lo @ Y[k])], axis=1)
-                out[:, k, :, k:, :] = up[:, wk, :].reshape(F, mw, N - k, mw)
-                out[:, k + 1:, :, k, :] = lo[:, mw:, wk].reshape(F, N - k - 1, mw, mw)
+            P = self._forward(z)[0]
+            H = P[N - 1, :, wa, wa]
+            for k in range(N - 1, -1, -1):
+                if k < N - 1:
+                    Pk, rest = P[k], slice((k + 1) * mw, None)
+                    H = Pk[:, wa, wa] + (Pk[:, wa, b] @ H[:, a, a]) @ Pk[:, b, wa]
+                    up = Pk[:, wa, b] @ T[:, :, rest]  # (F, mw + r, mw (N - k - 1))
+                    lo = L[:, rest] @ Pk[:, b, wa]  # (F, mw (N - k - 1), mw + r)
+                    out[:, k, :, k + 1:, :] = -up[:, :mw].reshape(F, mw, N - k - 1, mw)
+                    out[:, k + 1:, :, k, :] = -lo[:, :, :mw].reshape(F, N - k - 1, mw, mw)
+                    T[:, :, rest] = -up[:, mw:]
+                    L[:, rest] = -lo[:, :, mw:]
+                out[:, k, :, k, :] = H[:, :mw, :mw]
+                T[:, :, k * mw:(k + 1) * mw] = H[:, a, :mw]
+                L[:, k * mw:(k + 1) * mw] = H[:, :mw, a]
         flat = out.reshape(F, N * mw, N * mw)
         return flat[:, self._wslot][:, :, self._wslot]
 
@@ -244,7 +305,9 @@ class BandedSensitivity:
         loop matrix with every entry kept (``K_full``, blocked order): the residual
         ``R = M_full X - E_w`` of the computed ``X = M⁻¹ E_w``, solved again, is the error of
         ``X``; also the diagonal sweep against the columns' ``S_ii`` (each ``S_ii`` relative to
-        ``max(|S_ii|, _S_FLOOR)``)."""
+        ``max(|S_ii|, _S_FLOOR)``) and the full sweep against the columns.  The substitution
+        (:meth:`_solve`) works on the factored couplings, as the sweeps do: what their factors
+        leave out shows in the residual."""
         p = self._poles
         if p is not None and p.size:
             w_pole = abs(np.angle(p[np.argmax(np.abs(p))])) / self.dt if self.dt else abs(p[np.argmax(p.real)].imag)
@@ -252,8 +315,8 @@ class BandedSensitivity:
             w_pole = (math.pi / self.dt) * 0.37 if self.dt else 37.0
         z = self._z(np.array([1e-3, max(w_pole, 1e-2)]))
         X = self._solve(z, self._Ew)
-        d = self._diagonal(z)
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(d))):
+        d, full = self._diagonal(z), self._full(z)
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(d)) and np.all(np.isfinite(full))):
             return math.inf
         R = (z[:, None, None] * self._Ep[None, :, None]) * X - _real_times(K_full, X) - self._Ew
         dX = self._solve(z, R)[:, self._wpos, :]
@@ -263,7 +326,8 @@ class BandedSensitivity:
         scale_d = np.maximum(np.abs(ref_d), _S_FLOOR)
         err = max(float(np.abs(dX).max()) / max(1.0, float(np.abs(S).max())),
                   float(np.max(np.abs(dX[:, np.arange(self.m), np.arange(self.m)]) / scale_d)),
-                  float(np.max(np.abs(d - Sd) / scale_d)))
+                  float(np.max(np.abs(d - Sd) / scale_d)),
+                  float(np.abs(full - S).max()) / max(1.0, float(np.abs(S).max())))
         return err if np.isfinite(err) else math.inf
 
     # -- the evaluator interface ----------------------------------------------------------------------
@@ -371,15 +435,35 @@ def _blocked_order(nz: np.ndarray, n: int, grouped: bool = True) -> tuple[np.nda
     return perm, ends[best_cuts]
 
 
-def _inv(D: np.ndarray) -> np.ndarray:
-    """Inverses of the stack ``D`` (F, b, b); nan for a singular one (the others kept)."""
+def _low_rank(M: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Factors ``U`` (p, r), ``V`` (q, r) with ``M ≈ U Vᵀ`` (``M``: a real coupling block, p × q),
+    from the SVD of its nonzero rows and columns, the rank the least for which the dropped
+    singular values put at most ``_ROW_PERTURBATION`` of its scale (``scale``, shape (p,): the
+    rows' scales of the loop matrix) on any row: a row of the dropped part has 2-norm at most
+    ``sqrt(Σ_dropped σ²)``, so 1-norm at most ``sqrt(q_nz)`` times that."""
+    rows, cols = np.nonzero(np.any(M != 0, axis=1))[0], np.nonzero(np.any(M != 0, axis=0))[0]
+    if not rows.size:
+        return np.zeros((M.shape[0], 0)), np.zeros((M.shape[1], 0))
+    u, s, vt = np.linalg.svd(M[np.ix_(rows, cols)], full_matrices=False)
+    tail = np.sqrt(np.cumsum((s**2)[::-1])[::-1])  # tail[j]: the dropped part's norm at rank j
+    bound = _ROW_PERTURBATION * float(scale[rows].min()) / math.sqrt(cols.size)
+    r = int(np.count_nonzero(tail > bound))
+    U, V = np.zeros((M.shape[0], r)), np.zeros((M.shape[1], r))
+    U[rows], V[cols] = u[:, :r] * s[:r], vt[:r].T
+    return U, V
+
+
+def _solve_stack(D: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """``D⁻¹ C`` for the stack ``D`` (F, b, b) and ``C`` (b, q) or (F, b, q); nan for a singular
+    ``D`` (the others kept)."""
     try:
-        return np.linalg.inv(D)
+        return np.linalg.solve(D, C)
     except np.linalg.LinAlgError:
-        out = np.full(D.shape, np.nan, complex)
+        C = np.broadcast_to(C, D.shape[:2] + C.shape[-1:])
+        out = np.full(C.shape, np.nan, complex)
         for f in range(D.shape[0]):
             try:
-                out[f] = np.linalg.inv(D[f])
+                out[f] = np.linalg.solve(D[f], C[f])
             except np.linalg.LinAlgError:
                 pass
         return out

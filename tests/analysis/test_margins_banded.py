@@ -52,8 +52,9 @@ def _dense_S(lm, w):
 
 def _refined_S(lm, w):
     """``S`` at ``w`` (rad/s, shape (F,)), shape (F, m, m): the plant-input rows and columns of
-    ``M(z)⁻¹`` (module docstring of :mod:`tensionctl.analysis.banded`), dense LU solves refined
-    three times with the residual in extended precision."""
+    ``M(z)⁻¹`` (module docstring of :mod:`tensionctl.analysis.banded`; ``z = e^(jω dt)``, or
+    ``jω`` for a continuous loop), dense LU solves refined three times with the residual in
+    extended precision."""
     n, nk, m = lm.A.shape[0], lm.Ak.shape[0], len(lm.inputs)
     K = np.block([[lm.A, np.zeros((n, nk)), -lm.B], [lm.Bk @ lm.Cm, lm.Ak, np.zeros((nk, m))],
                   [-lm.Dk @ lm.Cm, -lm.Ck, -np.eye(m)]])
@@ -63,8 +64,8 @@ def _refined_S(lm, w):
     K_ext, E_ext = K.astype(np.longdouble), E.astype(np.longdouble)
     out = []
     for wk in w:
-        z = np.exp(1j * wk * lm.dt)
-        z_ext = np.exp(1j * np.longdouble(wk) * np.longdouble(lm.dt))
+        z = np.exp(1j * wk * lm.dt) if lm.dt else 1j * wk
+        z_ext = np.exp(1j * np.longdouble(wk) * np.longdouble(lm.dt)) if lm.dt else 1j * np.longdouble(wk)
         M = z * np.diag(E) - K
         X = np.linalg.solve(M, Ew)
         for _ in range(3):
@@ -170,19 +171,36 @@ def _thirty_zones(kind):
     return loop_model(design_controller(_settings(kind), generated_line(59)), disturbances=False)
 
 
-@pytest.mark.parametrize("kind,grouped", [("pi", False), ("pi", True), ("lqr", True)],
-                         ids=["pi-unknowns-ordered-alone", "pi", "lqr"])
-def test_the_banded_self_check_estimates_its_true_error(kind, grouped, monkeypatch):
+def _truncated(rank):
+    """:func:`banded._low_rank` with its factors cut to at most ``rank`` columns (a wrong rank)."""
+    full = banded._low_rank
+
+    def cut(M, scale):
+        U, V = full(M, scale)
+        return U[:, :rank], V[:, :rank]
+    return cut
+
+
+@pytest.mark.parametrize("kind,grouped,rank", [("pi", False, None), ("pi", True, None), ("lqr", True, None),
+                                               ("pi", True, 3), ("lqr", True, 3)],
+                         ids=["pi-unknowns-ordered-alone", "pi", "lqr", "pi-rank-3", "lqr-rank-3"])
+def test_the_banded_self_check_estimates_its_true_error(kind, grouped, rank, monkeypatch):
     # the self-check's estimate (one step of refinement on the full loop matrix, at 1e-3 rad/s
     # and at the pole nearest the stability boundary) against the true error of the unchecked
-    # sweeps there, measured against the extended-precision reference, at 30 zones.  The PI
-    # loops with every unknown ordered on its own (the order before the groups: an integrator
-    # and its output row in different blocks) lose digits, measured 1.1e-8 (refused); with the
-    # groups 7e-11 (PI) and 5e-11 (LQR).  Above 1e-10 the estimate follows the true error (a
-    # sweep that went wrong unseen would fail the factor); below, at rounding level, one step of
-    # refinement in double precision need not see all of it (LQR: 6e-13 estimated), and only its
-    # being small is asserted.
+    # sweeps there, measured against the extended-precision reference, at 30 zones.  With the
+    # groups: 7e-11 (PI) and 5e-11 (LQR).  The PI loops with every unknown ordered on its own
+    # (the order before the groups: an integrator and its output row in different blocks, pivots
+    # of order |z - 1|²) lost digits in the sweeps on whole blocks (explicit inverses of the
+    # pivot blocks: 1.1e-8, refused); the interface sweeps (solves for the few columns the
+    # interfaces need) hold them to 6.3e-11 there, as with the groups.  The couplings' factors
+    # cut to rank 3 (their fourth singular value is 1e-12 of the largest) put 3e-9 (LQR) and
+    # 1e-8 (PI) on S: the check refuses them.  Above 1e-10 the estimate follows the true error
+    # (a sweep that went wrong unseen would fail the factor); below, at rounding level, one step
+    # of refinement in double precision need not see all of it (LQR: 6e-13 estimated), and only
+    # its being small is asserted.
     monkeypatch.setattr(banded, "_blocked_order", functools.partial(banded._blocked_order, grouped=grouped))
+    if rank is not None:
+        monkeypatch.setattr(banded, "_low_rank", _truncated(rank))
     lm = _thirty_zones(kind)
     poles = InputSensitivity(lm, try_modal=False).poles
     checked = BandedSensitivity(lm, poles)
@@ -190,9 +208,11 @@ def test_the_banded_self_check_estimates_its_true_error(kind, grouped, monkeypat
     w = np.array([1e-3, max(abs(np.angle(p)) / lm.dt, 1e-2)])
     ev = BandedSensitivity(lm, check=False)
     true = _error(ev.sensitivity(w), ev.sensitivity_diagonal(w), _refined_S(lm, w))
-    if grouped:
+    if rank is None:
+        assert ev._rank == (4 if grouped else 9)  # the couplings' numerical rank
         assert true <= 1e-10 and checked.error <= 1e-10 and checked.usable, (true, checked.error)
     else:
+        assert ev._rank == rank
         assert true > RTOL and not checked.usable
         assert 0.25 * true <= checked.error <= 4.0 * true, (true, checked.error)
 
@@ -218,3 +238,85 @@ def test_loop_report_banded_equals_the_previous_path():
         np.testing.assert_allclose(a.margins.gain_crossovers, b.margins.gain_crossovers, rtol=RTOL)
         np.testing.assert_allclose(a.margins.phase_crossovers, b.margins.phase_crossovers, rtol=RTOL)
         assert a.disk_margin == pytest.approx(b.disk_margin, rel=RTOL)
+
+
+def _whole_block_S(ev, w):
+    """``S`` (F, m, m) and ``S_ii`` (F, m) at ``w`` (rad/s) by the sweeps on whole blocks (before
+    the couplings were factored): ``g_k = (M_kk - M_k,k-1 g_k-1 M_k-1,k)⁻¹``, ``G_kk = g_k + g_k
+    M_k,k+1 G_k+1,k+1 M_k+1,k g_k`` for ``S_ii``, block substitution with the plant inputs' unit
+    columns for ``S``; on the evaluator's blocks (entries below ``_DROP`` dropped), one
+    frequency at a time."""
+    S, d = [], []
+    for z in ev._z(w):
+        N, sl = ev._N, ev._sl
+        g = []
+        for k in range(N):
+            D = z * np.diag(ev._Ep[sl[k]]) - ev._Kd[k]
+            g.append(np.linalg.inv(D - ev._Ml[k - 1] @ g[k - 1] @ ev._Mu[k - 1] if k else D))
+        G = [g[N - 1]]
+        for k in range(N - 2, -1, -1):
+            G.insert(0, g[k] + g[k] @ ev._Mu[k] @ G[0] @ ev._Ml[k] @ g[k])
+        d.append(np.concatenate([np.diagonal(Gk) for Gk in G])[ev._wpos])
+        y = []
+        for k in range(N):
+            y.append(g[k] @ (ev._Ew[sl[k]] - ev._Ml[k - 1] @ y[k - 1] if k else ev._Ew[sl[k]]))
+        for k in range(N - 2, -1, -1):
+            y[k] = y[k] - g[k] @ ev._Mu[k] @ y[k + 1]
+        S.append(np.concatenate(y)[ev._wpos])
+    return np.array(S), np.array(d)
+
+
+SWEEPS = [(31, "lqr", 1e-3), (61, "lqr", 1e-3), (41, "pi", 1e-3), (41, "lqr", None), (41, "pi", None)]
+
+
+@pytest.mark.parametrize("spans,kind,dt", SWEEPS,
+                         ids=[f"{s}spans-{k}-{'sampled' if dt else 'continuous'}" for s, k, dt in SWEEPS])
+def test_the_interface_sweeps_equal_whole_block_sweeps_and_dense_solves(spans, kind, dt):
+    # the sweeps on the couplings' low-rank factors (interface Green's functions of a few rows
+    # and columns per block) against the same recursions on whole blocks and against dense
+    # solves of the loop matrix with every entry kept, refined in extended precision: S and
+    # each S_ii to the check's tolerance and measure (_CHECK_RTOL), on LQR and zone-at-a-time PI
+    # loops, sampled (couplings of rank 4) and continuous (rank 1-2)
+    settings = (LQRSettings(name="lqr", schedule_points=1, sample_time=dt) if kind == "lqr" else
+                PISettings(name="pi", schedule_points=1, sample_time=dt, coupling="zone"))
+    lm = loop_model(design_controller(settings, generated_line(spans)), disturbances=False)
+    assert lm.dt == dt
+    ev = BandedSensitivity(lm, InputSensitivity(lm, try_modal=False).poles)
+    assert ev.usable and len(ev.blocks) > 3 and 0 < ev._rank < ev.block // 2  # factored: the point
+    rng = np.random.default_rng(spans)
+    top = math.pi / dt if dt else 1e3
+    w = np.r_[1e-3, np.exp(rng.uniform(math.log(1e-4), math.log(top), 6))]
+    S, d = ev.sensitivity(w), ev.sensitivity_diagonal(w)
+    assert _error(S, d, _refined_S(lm, w)) <= banded._CHECK_RTOL
+    S_blocks, d_blocks = _whole_block_S(ev, w)
+    assert _error(S, d, S_blocks) <= banded._CHECK_RTOL
+    assert _error(S_blocks, d_blocks, S) <= banded._CHECK_RTOL  # and the diagonal sweep on whole blocks
+
+
+def test_low_rank_keeps_the_singular_values_above_the_accepted_row_perturbation():
+    # a coupling with zero rows and columns and singular values 1 ... 1e-17 on rows of scale 100
+    # (the zero rows' scale, 1e-3, does not count): the factors keep the singular values whose
+    # dropped tail could put more than _ROW_PERTURBATION of the scale on a row (1-norm), the
+    # least rank that holds every row to it; zero rows and columns stay zero
+    rng = np.random.default_rng(4)
+    q, scale = 6, np.array([100.0, 1e-3, 100, 100, 1e-3, 100, 1e-3, 100])
+    bound = banded._ROW_PERTURBATION * 100
+    U0, _ = np.linalg.qr(rng.standard_normal((5, 5)))
+    V0, _ = np.linalg.qr(rng.standard_normal((q, 5)))
+    for sv, rank in (([1, 1e-3, 1e-8, 1e-11, 1e-15], 4), ([1, 1e-3, 1e-8, 1e-11, 5e-14], 5),
+                     ([1, 1e-3, 1e-8, 3e-14, 1e-17], 3)):
+        sv = np.array(sv)
+        M = np.zeros((8, 9))
+        M[np.ix_([0, 2, 3, 5, 7], [1, 2, 4, 5, 6, 8])] = U0 @ np.diag(sv) @ V0.T
+        U, V = banded._low_rank(M, scale)
+        assert U.shape == (8, rank) and V.shape == (9, rank), sv
+        # the dropped part (from the known singular values) within the bound on every row, and
+        # one singular value fewer would not be (the bound's test: sqrt(q) times its norm)
+        tail = [math.sqrt(q) * float(np.linalg.norm(sv[r:])) for r in (rank, rank - 1)]
+        assert np.abs((U0[:, rank:] * sv[rank:]) @ V0[:, rank:].T).sum(axis=1).max() <= tail[0]
+        assert tail[0] <= bound < tail[1]
+        # and the factors' product is M to that and rounding (1e-16 of the largest, 1)
+        assert np.abs(M - U @ V.T).sum(axis=1).max() <= bound + q * 1e-16
+        assert not U[[1, 4, 6]].any() and not V[[0, 3, 7]].any()
+    U, V = banded._low_rank(np.zeros((3, 4)), np.ones(3))
+    assert U.shape == (3, 0) and V.shape == (4, 0)
