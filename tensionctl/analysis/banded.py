@@ -209,7 +209,8 @@ class BandedSensitivity:
         y: list[np.ndarray] = []
         gU: list[np.ndarray] = []
         for k in range(N):
-            D = z[:, None, None] * self._E[k] - self._Kd[k]
+            D = np.multiply.outer(z, self._E[k])
+            D -= self._Kd[k]
             if k:
                 D -= (self._Ul[k] @ P[k - 1, :, d, d]) @ self._VuT[k]
             C = self._C[k]
@@ -275,17 +276,18 @@ class BandedSensitivity:
         L = np.empty((F, N * mw, r), complex)
         with np.errstate(invalid="ignore", over="ignore"):
             P = self._forward(z)[0]
+            cols, rows = -P[:, :, wa, b], -P[:, :, b, wa]  # -g_k Uu_k, -Vl_kᵀ g_k on the interfaces
             H = P[N - 1, :, wa, wa]
             for k in range(N - 1, -1, -1):
                 if k < N - 1:
-                    Pk, rest = P[k], slice((k + 1) * mw, None)
-                    H = Pk[:, wa, wa] + (Pk[:, wa, b] @ H[:, a, a]) @ Pk[:, b, wa]
-                    up = Pk[:, wa, b] @ T[:, :, rest]  # (F, mw + r, mw (N - k - 1))
-                    lo = L[:, rest] @ Pk[:, b, wa]  # (F, mw (N - k - 1), mw + r)
-                    out[:, k, :, k + 1:, :] = -up[:, :mw].reshape(F, mw, N - k - 1, mw)
-                    out[:, k + 1:, :, k, :] = -lo[:, :, :mw].reshape(F, N - k - 1, mw, mw)
-                    T[:, :, rest] = -up[:, mw:]
-                    L[:, rest] = -lo[:, :, mw:]
+                    rest = slice((k + 1) * mw, None)
+                    H = P[k, :, wa, wa] + (cols[k] @ H[:, a, a]) @ rows[k]
+                    up = cols[k] @ T[:, :, rest]  # (F, mw + r, mw (N - k - 1))
+                    lo = L[:, rest] @ rows[k]  # (F, mw (N - k - 1), mw + r)
+                    out[:, k, :, k + 1:, :] = up[:, :mw].reshape(F, mw, N - k - 1, mw)
+                    out[:, k + 1:, :, k, :] = lo[:, :, :mw].reshape(F, N - k - 1, mw, mw)
+                    T[:, :, rest] = up[:, mw:]
+                    L[:, rest] = lo[:, :, mw:]
                 out[:, k, :, k, :] = H[:, :mw, :mw]
                 T[:, :, k * mw:(k + 1) * mw] = H[:, a, :mw]
                 L[:, k * mw:(k + 1) * mw] = H[:, :mw, a]
