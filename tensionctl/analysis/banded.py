@@ -77,9 +77,10 @@ matrix and of the closed loop miss ``S_ii`` by 0.7-2.2e-15 there (at 1e-3 rad/s 
 itself), these sweeps by 4-6e-16 (measured on the 30-zone PI line at 1e-3 and 1e-4 rad/s; the
 40-zone test of ``tests/analysis/test_margins_banded.py`` holds both to this measure)."""
 _CHUNK = 32
-"""Frequencies per batched diagonal sweep (the N × chunk × b × b work arrays stay a few MB)."""
+"""Frequencies per batched diagonal sweep (the N × chunk × p × p interface Green's functions, p =
+mw + 2r: 2 MB at 101 zones; the chunk size made no measurable difference between 16 and 64)."""
 _CHUNK_FULL = 16
-"""Frequencies per batched sweep for the full ``S`` (its chains N × chunk × b × m: a few MB)."""
+"""Frequencies per batched sweep for the full ``S`` (its chunk × (N mw)² blocks: 3 MB at 101 zones)."""
 _FIRST_BLOCKS = 24
 """Sizes of the first block (in groups of :func:`_blocked_order`) tried for the partition."""
 
@@ -195,7 +196,8 @@ class BandedSensitivity:
         w = np.asarray(w, float)
         return np.exp(1j * w * self.dt) if self.dt else 1j * w
 
-    def _forward(self, z: np.ndarray, rhs: np.ndarray | None = None):
+    def _forward(self, z: np.ndarray, rhs: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
         """The forward sweep at the points ``z`` (F,): each block's interface Green's function
         ``P_k = R_kᵀ g_k C_k``, stacked (N, F, p, p), ``g_k = D_k⁻¹``, ``D_k = M_kk - Ul_k-1
         Φ_k-1 Vu_k-1ᵀ`` and ``Φ_k = Vl_kᵀ g_k Uu_k`` (rows ``R_k = [W_k, Vu_k-1, Vl_k]``,
