@@ -396,8 +396,8 @@ def _blocked_order(nz: np.ndarray, n: int, grouped: bool = True) -> tuple[np.nda
         Plant states (the first ``n`` unknowns).
     grouped : bool
         Group the unknowns as above (False: every unknown its own group, reverse Cuthill-McKee on
-        the unknowns themselves, the order before the groups: only for the tests, which show its
-        error).
+        the unknowns themselves, the order before the groups: only for the tests, which show the
+        digits the recursions on whole blocks lost in it and these sweeps keep).
 
     Returns
     -------
