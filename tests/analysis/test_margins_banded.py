@@ -320,3 +320,22 @@ def test_low_rank_keeps_the_singular_values_above_the_accepted_row_perturbation(
         assert not U[[1, 4, 6]].any() and not V[[0, 3, 7]].any()
     U, V = banded._low_rank(np.zeros((3, 4)), np.ones(3))
     assert U.shape == (3, 0) and V.shape == (4, 0)
+
+
+@pytest.mark.parametrize("sweep", ["_diagonal", "_full"])
+def test_banded_check_refuses_a_sweep_that_disagrees_with_the_substitution(sweep, monkeypatch):
+    # the check holds each sweep to the block substitution's columns (which the residual on the
+    # full loop matrix holds to M): one entry of S_ii, or one coupling S_ij (i != j) of the full
+    # sweep, off by 1e-6 is refused (S_ii relative to max(|S_ii|, _S_FLOOR): 3.5e-3 at 1e-3 rad/s;
+    # S_ij relative to max(1, |S|): 1e-6); unperturbed the same loops pass
+    lm = loop_model(design_controller(_settings("lqr"), generated_line(39)), disturbances=False)
+    assert BandedSensitivity(lm).usable
+    true = getattr(BandedSensitivity, sweep)
+
+    def off(self, z):
+        out = true(self, z).copy()
+        out[(..., 3) if sweep == "_diagonal" else (..., 3, 4)] += 1e-6
+        return out
+    monkeypatch.setattr(BandedSensitivity, sweep, off)
+    ev = BandedSensitivity(lm)
+    assert not ev.usable and ev.error > 100 * banded._CHECK_RTOL
