@@ -79,10 +79,15 @@ def main() -> None:
         print(f"loop_report {name}: best {v.min():.3f} s, median {np.median(v):.3f} s (thread CPU, {len(v)} runs)")
     print(f"ratio A/B of the best: {min(times['A']) / min(times['B']):.2f}")
     a, b = reports["A"], reports["B"]
-    rel = max(abs(x.margins.phase_margin_deg - y.margins.phase_margin_deg) / abs(y.margins.phase_margin_deg)
-              for x, y in zip(a.actuators, b.actuators))
-    print(f"stable {a.stable} {b.stable}; disk margin {a.disk_margin!r} {b.disk_margin!r}; "
-          f"phase margins agree to {rel:.1e} relative")
+    rel = abs(a.disk_margin - b.disk_margin) / abs(b.disk_margin)
+    for x, y in zip(a.actuators, b.actuators):
+        pairs = [(getattr(x.margins, f), getattr(y.margins, f))
+                 for f in ("gain_margin_db", "phase_margin_deg", "delay_margin", "crossover")]
+        for u, v in pairs + [(x.disk_margin, y.disk_margin)]:
+            if np.isfinite(u) or np.isfinite(v):
+                rel = max(rel, abs(u - v) / abs(v) if v else abs(u))
+    print(f"stable {a.stable} {b.stable}; disk margin {a.disk_margin!r} {b.disk_margin!r}; every margin "
+          f"(gain, phase, delay, crossover, disk, per actuator) agrees to {rel:.1e} relative")
     lm = loop_model(ctrl, disturbances=False)
     w = np.geomspace(1e-3, np.pi / lm.dt, 32)
     for name, cls in kinds.items():
