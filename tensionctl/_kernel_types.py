@@ -59,6 +59,9 @@ class PlantArrays(NamedTuple):
     roll_sign: np.ndarray   #: (n_rollers,) -1 unwind, +1 rewind, 0 otherwise
     core: np.ndarray        #: (n_rollers,) core radius r_c of the rolls, m (0 otherwise)
     length: np.ndarray      #: (n_spans,) m
+    inv_length: np.ndarray  #: (n_spans,) 1/length, 1/m (the kernels multiply: one division per run, not per step)
+    inv_inertia: np.ndarray  #: (n_rollers,) 1/inertia, 1/(kg m²) (the fixed rollers'; a roll's inertia varies)
+    inv_lam_wound: float    #: 1/lam_wound
     c_h: float              #: h/(2π), m
     k_rho: float            #: 2πρb, kg/m²
     law: float              #: 0 Neo-Hookean (``stiffness`` = G A), 1 Hookean (E A)

@@ -51,6 +51,9 @@ _feedforward_input = njit(inline=True)(_eq.feedforward_input)
 _radius_rate = njit(inline=True)(_eq.radius_rate)
 _kinematic = njit(inline=True)(_eq.kinematic_relative_rate)
 _mass_balance = njit(inline=True)(_eq.mass_balance_relative_rate)
+_speed_rate_r = njit(inline=True)(_eq.speed_rate_reciprocal)
+_kinematic_r = njit(inline=True)(_eq.kinematic_relative_rate_reciprocal)
+_mass_balance_r = njit(inline=True)(_eq.mass_balance_relative_rate_reciprocal)
 _span_length = njit(inline=True)(_eq.span_length)
 _moving_rate = njit(inline=True)(_eq.moving_length_relative_rate)
 _carriage_acceleration = njit(inline=True)(_eq.carriage_acceleration)
@@ -115,10 +118,19 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
     radius, inertia, friction, roll_sign, core, length = P.radius, P.inertia, P.friction, P.roll_sign, P.core, P.length
     c_h, k_rho, law, stiff, transport, lam_wound, jdot = P.c_h, P.k_rho, P.law, P.stiffness, P.transport, \
         P.lam_wound, P.jdot
+    inv_length, inv_inertia = P.inv_length, P.inv_inertia
     nr = radius.shape[0]
     ns = length.shape[0]
-    for j in range(ns):  # Eqs. 17 / 18
-        tens[j] = tension(x[nr + j], law, stiff)
+    inv_in = P.inv_lam_wound
+    for j in range(ns):  # tensions (Eqs. 17 / 18) and stretch rates λ̇ = λ g (Eq. 12 or the mass balance)
+        lam = x[nr + j]
+        inv = 1.0 / lam  # first: the Neo-Hookean law's 1/λ is then the same value (one division per span)
+        tens[j] = tension(lam, law, stiff)
+        if transport == 0.0:
+            out[nr + j] = lam * _kinematic_r(x[j], x[j + 1], inv_length[j])
+        else:
+            out[nr + j] = lam * _mass_balance_r(lam, inv_in, x[j], x[j + 1], inv_length[j])
+        inv_in = inv
     if P.damping != 0.0:  # a damped web: c λ̇/λ
         for j in range(ns):
             tens[j] = damped(tens[j], x, j, nr, length, transport, lam_wound, P.damping)
@@ -126,22 +138,17 @@ def rhs_into(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np
             carriage_tensions_into(x, P, tens)
     roll_state = P.roll_state
     for i in range(nr):  # roller speeds, Eqs. 1, 3, 4 times R/J
-        R = radius[i]
-        J = inertia[i]
-        if roll_state[i] >= 0:  # a roll: its radius is a state and its inertia grows with it
-            R = x[roll_state[i]]
-            J = _roll_inertia(J, k_rho, R, core[i])
         t_down = tens[i] if i < ns else 0.0
         t_up = tens[i - 1] if i >= 1 else 0.0
-        load = _roller_load(x[i], t_down, t_up, R, _winding(J, R, k_rho, jdot), friction[i], roll_sign[i], c_h)
-        out[i] = _speed_rate(load, tau[i], R, J)
-    for j in range(ns):  # stretches λ̇ = λ g: Eq. 12 (kinematic) or the mass balance
-        lam = x[nr + j]
-        if transport == 0.0:
-            out[nr + j] = lam * _kinematic(x[j], x[j + 1], length[j])
-        else:
-            lam_in = lam_wound if j == 0 else x[nr + j - 1]
-            out[nr + j] = lam * _mass_balance(lam, lam_in, x[j], x[j + 1], length[j])
+        if roll_state[i] >= 0:  # a roll: its radius is a state and its inertia grows with it
+            R = x[roll_state[i]]
+            J = _roll_inertia(inertia[i], k_rho, R, core[i])
+            load = _roller_load(x[i], t_down, t_up, R, _winding(J, R, k_rho, jdot), friction[i], roll_sign[i], c_h)
+            out[i] = _speed_rate(load, tau[i], R, J)
+        else:  # roll_sign 0: no winding term (roller_load takes any finite factor there)
+            R = radius[i]
+            load = _roller_load(x[i], t_down, t_up, R, 0.0, friction[i], roll_sign[i], c_h)
+            out[i] = _speed_rate_r(load, tau[i], R, inv_inertia[i])
     for i in range(nr):  # roll radii, Eqs. 2, 5
         if roll_state[i] >= 0:
             out[roll_state[i]] = _radius_rate(roll_sign[i], c_h, x[i], x[roll_state[i]])

@@ -28,8 +28,8 @@ import math
 import numpy as np
 
 from ._jit import njit
-from ._kernels import _at, _feedforward_input, _kinematic, _mass_balance, _radius_rate, _roll_inertia, \
-    _roller_load, _sign, _speed_rate, _winding, tension
+from ._kernels import _at, _feedforward_input, _kinematic_r, _mass_balance_r, _radius_rate, _roll_inertia, \
+    _roller_load, _sign, _speed_rate, _speed_rate_r, _winding, tension
 
 __all__ = ["rhs_batch", "rk4_batch", "run_pi_batch"]
 
@@ -37,7 +37,9 @@ __all__ = ["rhs_batch", "rk4_batch", "run_pi_batch"]
 @njit(inline=True)
 def rhs_batch(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: np.ndarray) -> None:
     """``out = ẋ`` of every run (``x``, ``tau``, ``out`` with the runs on the last axis), as
-    :func:`tensionctl._kernels.rhs_into` on each; ``tens`` (n_spans, B) scratch."""
+    :func:`tensionctl._kernels.rhs_into` on each, to the bit (the same reciprocal forms: ``1/L``,
+    ``1/J``, ``1/λ_wound`` divided here, the single run's plant holds them); ``tens`` (n_spans, B)
+    scratch."""
     radius, inertia, friction, roll_sign, core, length = P.radius, P.inertia, P.friction, P.roll_sign, P.core, P.length
     c_h, k_rho, law, stiff, transport, lam_wound, jdot = P.c_h, P.k_rho, P.law, P.stiffness, P.transport, \
         P.lam_wound, P.jdot
@@ -61,27 +63,26 @@ def rhs_batch(x: np.ndarray, tau: np.ndarray, P: tuple, tens: np.ndarray, out: n
                 load = _roller_load(x[i, b], t_down, t_up, R, _winding(J, R, k_rho[b], jdot), friction[i, b], sign,
                                     c_h[b])
                 out[i, b] = _speed_rate(load, tau[i, b], R, J)
-        else:
+        else:  # roll_sign 0: no winding term
             for b in range(B):
                 R = radius[i, b]
-                J = inertia[i, b]
                 t_down = tens[jd, b] if has_down else 0.0
                 t_up = tens[ju, b] if has_up else 0.0
-                load = _roller_load(x[i, b], t_down, t_up, R, _winding(J, R, k_rho[b], jdot), friction[i, b], sign,
-                                    c_h[b])
-                out[i, b] = _speed_rate(load, tau[i, b], R, J)
+                load = _roller_load(x[i, b], t_down, t_up, R, 0.0, friction[i, b], sign, c_h[b])
+                out[i, b] = _speed_rate_r(load, tau[i, b], R, 1.0 / inertia[i, b])
     for j in range(ns):  # stretches: Eq. 12 (kinematic) or the mass balance
         if transport == 0.0:
             for b in range(B):
-                out[nr + j, b] = x[nr + j, b] * _kinematic(x[j, b], x[j + 1, b], length[j, b])
+                out[nr + j, b] = x[nr + j, b] * _kinematic_r(x[j, b], x[j + 1, b], 1.0 / length[j, b])
         elif j == 0:
             for b in range(B):
                 lam = x[nr, b]
-                out[nr, b] = lam * _mass_balance(lam, lam_wound[b], x[0, b], x[1, b], length[0, b])
+                out[nr, b] = lam * _mass_balance_r(lam, 1.0 / lam_wound[b], x[0, b], x[1, b], 1.0 / length[0, b])
         else:
             for b in range(B):
                 lam = x[nr + j, b]
-                out[nr + j, b] = lam * _mass_balance(lam, x[nr + j - 1, b], x[j, b], x[j + 1, b], length[j, b])
+                out[nr + j, b] = lam * _mass_balance_r(lam, 1.0 / x[nr + j - 1, b], x[j, b], x[j + 1, b],
+                                                       1.0 / length[j, b])
     for i in range(nr):  # roll radii, Eqs. 2, 5
         rs = roll_state[i]
         if rs >= 0:

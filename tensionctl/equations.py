@@ -27,14 +27,18 @@ __all__ = [
     "roll_inertia", "roll_inertia_slope", "winding_factor", "winding_factor_slope",
     "roller_load", "speed_rate", "feedforward_input", "radius_rate",
     "kinematic_relative_rate", "mass_balance_relative_rate",
+    "speed_rate_reciprocal", "kinematic_relative_rate_reciprocal", "mass_balance_relative_rate_reciprocal",
     "span_length", "moving_length_relative_rate", "carriage_acceleration",
 ]
 
 
 # ------------------------------------------------------------------------- tension laws
 def neo_hookean_tension(lam, GA):
-    """Neo-Hookean tension ``GA (λ - 1/λ²)``, N (paper Eq. 17; valid for ``λ >= 1``)."""
-    return GA * (lam - 1.0 / (lam * lam))
+    """Neo-Hookean tension ``GA (λ - 1/λ²)``, N (paper Eq. 17; valid for ``λ >= 1``).
+
+    Evaluated as ``GA (λ - (1/λ)(1/λ))``: the compiled kernels share the one division ``1/λ``
+    with the next span's mass balance (:func:`mass_balance_relative_rate_reciprocal`)."""
+    return GA * (lam - (1.0 / lam) * (1.0 / lam))
 
 
 def neo_hookean_stiffness(lam, GA):
@@ -94,6 +98,12 @@ def speed_rate(load, torque, R, J):
     return (load + torque * R) / J
 
 
+def speed_rate_reciprocal(load, torque, R, inv_J):
+    """:func:`speed_rate` with ``1/J`` given (``inv_J``, 1/(kg m²)), m/s²: the compiled kernels
+    divide once per run for a roller of fixed inertia instead of once per right-hand side."""
+    return (load + torque * R) * inv_J
+
+
 def feedforward_input(load, J, ratio, accel, R, gain):
     """Motor input ``u = (J ratio a - load)/(R η)`` that gives a roller the surface acceleration
     ``ratio · a`` (``a`` the line's, m/s²; ``ratio`` its steady speed over the line speed)
@@ -114,11 +124,24 @@ def kinematic_relative_rate(v_up, v_down, L):
     return (v_down - v_up) / L
 
 
+def kinematic_relative_rate_reciprocal(v_up, v_down, inv_L):
+    """:func:`kinematic_relative_rate` with ``1/L`` given (``inv_L``, 1/m), 1/s."""
+    return (v_down - v_up) * inv_L
+
+
 def mass_balance_relative_rate(lam, lam_in, v_up, v_down, L):
     """``g = λ̇/λ = (v_down - v_up λ/λ_in)/L`` of a span, 1/s (the mass balance
     ``d/dt(L/λ) = v_up/λ_in - v_down/λ``; ``lam_in`` the stretch of the web entering it; the
     stretch rate is ``λ̇ = λ g``)."""
     return (v_down - v_up * lam / lam_in) / L
+
+
+def mass_balance_relative_rate_reciprocal(lam, inv_lam_in, v_up, v_down, inv_L):
+    """:func:`mass_balance_relative_rate` with the reciprocals given: ``inv_lam_in = 1/λ_in``
+    and ``inv_L = 1/L`` (1/m), 1/s.  The compiled kernels compute each span's ``1/λ`` once per
+    right-hand side (its Neo-Hookean tension needs it too) and ``1/L`` once per run: one
+    division per span instead of three."""
+    return (v_down - v_up * (lam * inv_lam_in)) * inv_L
 
 
 # ---------------------------------------------------------------------------- carriages

@@ -424,7 +424,8 @@ class NonlinearPlant:
         law, attr = kinds[self.law.kind]
         return contiguous(PlantArrays(
             radius=a.radius, inertia=a.inertia, friction=a.friction, gain=a.gain, roll_sign=a.roll_sign,
-            core=a.core, length=a.length, c_h=float(a.c_h), k_rho=float(a.k_rho), law=law,
+            core=a.core, length=a.length, inv_length=1.0 / a.length, inv_inertia=1.0 / a.inertia,
+            inv_lam_wound=1.0 / self._lam_wound, c_h=float(a.c_h), k_rho=float(a.k_rho), law=law,
             stiffness=float(getattr(self.law, attr)),
             transport=0.0 if self.transport is Transport.KINEMATIC else 1.0, lam_wound=self._lam_wound,
             jdot=float(a.jdot), damping=float(a.damping),

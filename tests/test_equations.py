@@ -95,6 +95,47 @@ def test_mass_balance_relative_rate_is_the_conserved_dry_length():
         assert eq.kinematic_relative_rate(v_up, v_down, L) == pytest.approx((v_down - v_up) / L, rel=1e-15)
 
 
+@pytest.mark.parametrize("reciprocal, original, given", [
+    ("speed_rate_reciprocal", "speed_rate", (3,)),
+    ("kinematic_relative_rate_reciprocal", "kinematic_relative_rate", (2,)),
+    ("mass_balance_relative_rate_reciprocal", "mass_balance_relative_rate", (1, 4)),
+])
+def test_the_reciprocal_forms_are_their_equations(reciprocal, original, given):
+    """The kernels' forms with a divisor's reciprocal given (``given``: its positions) equal
+    the equation with the division, to a few roundings, over signs and magnitudes of the
+    other arguments (a wrong term would miss by far more than 1e-14)."""
+    fr, fo = getattr(eq, reciprocal), getattr(eq, original)
+    n = len(inspect.signature(fo).parameters)
+    rng = np.random.default_rng(11)  # its own: the module's stream stays the other tests'
+    for _ in range(200):
+        args = [rng.uniform(-10, 10) * 10 ** rng.uniform(-3, 3) for _ in range(n)]
+        for k in given:
+            args[k] = rng.uniform(0.9, 1.6) * 10 ** rng.uniform(-3, 3)  # a length, stretch or inertia
+        rec = [1.0 / a if k in given else a for k, a in enumerate(args)]
+        ref = fo(*args)
+        scale = max(abs(ref), *(abs(t) for t in _terms(original, args)))
+        assert abs(fr(*rec) - ref) <= 8 * np.finfo(float).eps * scale, (args, fr(*rec), ref)
+
+
+def _terms(name: str, a: list[float]) -> tuple[float, ...]:
+    """The magnitudes the equation ``name`` sums at arguments ``a`` (a cancellation's rounding
+    is relative to them, not to the sum)."""
+    if name == "speed_rate":
+        return a[0] / a[3], a[1] * a[2] / a[3]
+    if name == "kinematic_relative_rate":
+        return a[0] / a[2], a[1] / a[2]
+    return a[3] / a[4], a[2] * a[0] / a[1] / a[4]
+
+
+def test_the_neo_hookean_tension_is_the_law():
+    """Eq. 17 as the kernels evaluate it (``(1/λ)(1/λ)``) against ``1/λ²`` in exact rationals."""
+    from fractions import Fraction
+
+    for lam in np.random.default_rng(12).uniform(1.0, 3.0, 50):
+        exact = Fraction(7.5) * (Fraction(lam) - 1 / Fraction(lam) ** 2)
+        assert abs(eq.neo_hookean_tension(lam, 7.5) - float(exact)) <= 4 * np.finfo(float).eps * 7.5 * lam
+
+
 # --------------------------------------------------------------------- one source, every type
 def _arguments(fn):
     n = len(inspect.signature(fn).parameters)

@@ -85,6 +85,11 @@ class _Var:
     description: str
 
 
+_DERIVED = ("inv_length", "inv_inertia", "inv_lam_wound")
+"""Kernel-array fields that are reciprocals of others (the compiled kernels multiply by them):
+the C source divides by the originals, so they are neither written nor part of the FMU's GUID."""
+
+
 def _identifier(name: str) -> str:
     core = "".join(ch if ch.isalnum() else "_" for ch in name).strip("_")
     return "tc_line_" + (core or "line")
@@ -850,8 +855,8 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
     """
     plant = NonlinearPlant(line, material=material, transport=transport)
     P = plant.kernel_arrays()
-    known = ("radius", "inertia", "friction", "gain", "roll_sign", "core", "length", "c_h", "k_rho", "law",
-             "stiffness", "transport", "lam_wound", "jdot", "damping", "roll_state")
+    known = ("radius", "inertia", "friction", "gain", "roll_sign", "core", "length",
+             *_DERIVED, "c_h", "k_rho", "law", "stiffness", "transport", "lam_wound", "jdot", "damping", "roll_state")
     carriage_fields = ("span_carriage", "span_geometry", "car_mass", "car_damping", "car_stiffness", "car_preload",
                        "car_geometry", "car_gain", "car_input", "car_x", "car_v")
     eccentric_fields = ("ecc_index", "ecc_e", "ecc_phase")  # empty for the round rolls this writer builds
@@ -877,7 +882,7 @@ def export_fmu(line: Line, path: str | os.PathLike[str], material=None, transpor
         raise ExportError("the FMU writer knows plants whose carriage positions and then speeds follow the radii; "
                           "update tensionctl/export/fmu.py for this layout")
     ident = _identifier(line.name)
-    numbers = repr(tuple(np.concatenate([np.ravel(a) for a in P]).tolist()))
+    numbers = repr(tuple(np.concatenate([np.ravel(a) for f, a in zip(P._fields, P) if f not in _DERIVED]).tolist()))
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"tensionctl:{line.name}:{numbers}")) + "}"
     h = _substep(plant)
     variables, where = _variables(plant, P, h)
