@@ -253,9 +253,13 @@ class Scenario:
                 acc = acc + f.on(t)
             return base + acc
 
-        r_t = np.stack([total(base_tension[s], self.tension_changes.get(s, ())) for s in spans], axis=1) \
-            if spans else np.zeros((len(t), 0))
-        d = np.stack([total(0.0, self.torque_disturbances.get(r, ())) for r in rollers], axis=1)
+        r_t = np.empty((len(t), len(spans)))  # filled a column at a time (no stacked copies)
+        for k, s in enumerate(spans):
+            r_t[:, k] = total(base_tension[s], self.tension_changes.get(s, ()))
+        d = np.zeros((len(t), len(rollers)))  # a roller without a disturbance keeps its zeros
+        for i, r in enumerate(rollers):
+            if self.torque_disturbances.get(r):
+                d[:, i] = total(0.0, self.torque_disturbances[r])
         return r_t, total(base_speed, self.speed_changes), d
 
 
