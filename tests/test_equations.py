@@ -144,10 +144,19 @@ def _arguments(fn):
 
 @pytest.mark.parametrize("name", eq.__all__)
 def test_numpy_broadcasts_the_float_results(name):
+    """The same arithmetic on arrays as on floats: to the bit, except that numpy's vectorised
+    ``x**n`` and Python's ``pow`` may differ in the last bit (a quarter of the draws of
+    ``roll_inertia_slope`` did; the test passed only by the draws it got): there to a few
+    roundings of the largest term these arguments give (``1.9**5``; ``roll_inertia`` subtracts
+    two fourth powers)."""
     fn = getattr(eq, name)
     rows = [_arguments(fn) for _ in range(6)]
     vec = fn(*(np.array(col) for col in zip(*rows)))
-    np.testing.assert_array_equal(vec, [fn(*row) for row in rows])
+    ref = np.array([fn(*row) for row in rows])
+    if "**" in inspect.getsource(fn).split('"""')[-1]:  # the body, not the docstring
+        np.testing.assert_allclose(vec, ref, rtol=0, atol=16 * np.finfo(float).eps * 1.9**5)
+    else:
+        np.testing.assert_array_equal(vec, ref)
 
 
 @pytest.mark.parametrize("name", eq.__all__)
