@@ -83,7 +83,8 @@ def design_summary(design: Design, file: str | None = None) -> dict[str, Any]:
         zones.append({"name": z.name, "kind": z.kind.value, "roller": line.rollers[z.roller].name,
                       "spans": [line.spans[j].name for j in z.spans],
                       "setpoint_span": span.name if span is not None else None,
-                      "tension_N": span.tension if span is not None else None})
+                      "tension_N": span.tension if span is not None else None,
+                      "load_cell_gain": span.load_cell_gain if span is not None else None})
     controllers = []
     for c in design.controllers:
         given = c.model_dump(mode="json", exclude_unset=True)  # what the file gives, defaults or not
@@ -145,9 +146,13 @@ def summary_text(summary: dict[str, Any]) -> str:
     ln = summary["line"]
     out = [f"{summary['file']}: line {ln['name']}, {ln['rollers']} rollers, {ln['spans']} spans, "
            f"{ln['speed_m_s']:g} m/s, {ln['material']} web, {ln['transport']} spans", "", "zones"]
-    out.append(format_table(["zone", "kind", "roller", "spans", "setpoint span", "tension N"],
+    gains = any(z["load_cell_gain"] not in (None, 1.0) for z in summary["zones"])  # a column only when one is off 1
+    out.append(format_table(["zone", "kind", "roller", "spans", "setpoint span", "tension N"]
+                            + (["load cell gain"] if gains else []),
                             [[z["name"], z["kind"], z["roller"], ", ".join(z["spans"]) or "-",
-                              z["setpoint_span"] or "(speed)", z["tension_N"]] for z in summary["zones"]]))
+                              z["setpoint_span"] or "(speed)", z["tension_N"]]
+                             + ([z["load_cell_gain"] if z["load_cell_gain"] is not None else "-"] if gains else [])
+                             for z in summary["zones"]]))
     out += ["", "controllers"]
     if summary["controllers"]:
         out.append(format_table(["controller", "method", "design law", "sample time s", "tune", "settings given"],

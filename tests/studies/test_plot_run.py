@@ -198,6 +198,26 @@ def test_show_lists_the_file(tmp_path):
     assert "(none: a line file)" in stdout_of(out) and "defaults: the file sets none" in stdout_of(out)
 
 
+def test_show_lists_a_load_cells_gain(tmp_path):
+    """A load cell off its calibration (``spans[].load_cell_gain``) shows in the zones table and
+    the JSON; a file whose cells all read 1 keeps its table as it was."""
+    raw = yaml.safe_load(SHIPPED.read_text())
+    plain = stdout_of(cli_runner().invoke(cli, ["show", str(SHIPPED)]))
+    assert "load cell gain" not in plain
+    span = next(s for s in raw["line"]["spans"] if s["name"] == "s1")
+    span["load_cell_gain"] = 1.05
+    path = tmp_path / "gain.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    res = cli_runner().invoke(cli, ["show", str(path)])
+    assert res.exit_code == 0, stderr_of(res)
+    rows = stdout_of(res).splitlines()
+    head = next(r for r in rows if "load cell gain" in r)
+    unwind = next(r for r in rows[rows.index(head):] if r.split()[:1] == ["unwind"])
+    assert unwind.split()[-1] == "1.05" and "s1" in unwind, unwind
+    doc = json.loads(stdout_of(cli_runner().invoke(cli, ["show", str(path), "--format", "json"])))
+    assert [z["load_cell_gain"] for z in doc["zones"]] == [1.05, None, 1.0]
+
+
 def test_show_writes_a_requirement_section_as_its_keys():
     """``roll_change`` and ``eccentric_roll`` requirements read as the step's do (key value; ...),
     and a per-zone override's settings (``loops {pull: {speed_bandwidth 80.0}}``) too: no shipped
