@@ -34,7 +34,7 @@ from ..linear.model import zoh
 from ..materials import MaterialKind
 
 __all__ = ["LinePlant", "ClosedLoop", "close", "GUARD_GAINS", "stable_under", "fragile_inputs", "Fragility",
-           "ladder", "RUNGS", "WANTED", "roll_points", "unstable_points", "instability_warnings"]
+           "ladder", "RUNGS", "WANTED", "roll_points", "radius_override", "unstable_points", "instability_warnings"]
 
 GUARD_GAINS: tuple[complex, ...] = (2.0, 0.5, cmath.exp(1j * math.pi / 6), cmath.exp(-1j * math.pi / 6))
 """Gains at an actuator under which a loop should stay stable: 2 and 1/2 (a gain margin of 6 dB
@@ -287,16 +287,22 @@ def roll_points(line: Line) -> tuple[tuple[float, float], ...]:
     return tuple(dict.fromkeys(pts))
 
 
+def radius_override(line: Line, R0: float, Rn: float) -> dict[str, float]:
+    """The rolls whose radius (m) at the roll point ``(R0, Rn)`` (:func:`roll_points`) differs
+    from the line's own, by name: the ``radius`` a linear model takes (empty at the line's own)."""
+    un, re = line.unwind, line.rewind
+    return {k: v for k, v, now in ((un.name, R0, un.radius), (re.name, Rn, re.radius)) if v != now}
+
+
 def unstable_points(controller, material: MaterialKind | str | None = None) -> tuple[tuple[float, float], ...]:
     """The :func:`roll_points` of the controller's line at which its linear form (gains scheduled
     there: ``as_statespace(radii=...)``), closed around the whole line's exact linear model on
     ``material`` (default the controller's) at those radii, is unstable."""
     line = controller.line
     law = controller.material if material is None else material
-    un, re = line.unwind, line.rewind
     out = []
     for R0, Rn in roll_points(line):
-        radius = {k: v for k, v, now in ((un.name, R0, un.radius), (re.name, Rn, re.radius)) if v != now}
+        radius = radius_override(line, R0, Rn)
         model = linearize(line, "exact", material=law, scaled=False, radius=radius or None)
         plant = LinePlant.of(line, law, controller.sample_time, model=model)
         if not close(plant, controller.as_statespace(radii=(R0, Rn))).stable:

@@ -42,7 +42,7 @@ from ... import signals as sig
 from ...line import Line
 from ...linear.build import ModelCache
 from ..base import DesignError, blame, numerics
-from ..interconnect import WANTED, Fragility, LinePlant, close, ladder, roll_points
+from ..interconnect import WANTED, Fragility, LinePlant, close, ladder, radius_override, roll_points
 from .settings import PISettings
 
 ROUNDS = 4
@@ -64,8 +64,7 @@ class LinePlants:
 
     def at(self, R0: float, Rn: float) -> LinePlant:
         """The plant with the unwind at ``R0`` and the rewind at ``Rn`` (m)."""
-        un, re = self.line.unwind, self.line.rewind
-        radius = {k: v for k, v, now in ((un.name, R0, un.radius), (re.name, Rn, re.radius)) if v != now}
+        radius = radius_override(self.line, R0, Rn)
         key = tuple(sorted(radius.items()))
         if key not in self._plants:
             model = self.models.get(radius or None)
