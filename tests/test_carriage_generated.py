@@ -74,7 +74,10 @@ def test_the_equations_agree_with_finite_differences_and_the_kernel(line):
 
         out, tens = np.zeros(p.n_states), np.zeros(p.n_spans)
         rhs(x, p.kernel_loads(p.u0), p.kernel_arrays(), tens, out)  # torques, then carriage forces
-        assert np.array_equal(out, p.rhs(0.0, x, p.u0))
+        ref = p.rhs(0.0, x, p.u0)
+        # to rounding: the kernel multiplies by 1/L and 1/J where the numpy plant divides (0d5a4c5),
+        # the tolerance of the plant kernel's test on every shipped design (test_compiled)
+        np.testing.assert_allclose(out, ref, rtol=1e-13, atol=64 * np.finfo(float).eps * np.abs(ref).max())
 
 
 def test_the_operating_point_balances_the_load(line):
