@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit
-from ._kernels import span_tension
+from ._kernels import span_tension, tension
 
 __all__ = ["elastodynamic_into", "rows_into", "tensions_into"]
 
@@ -45,6 +45,15 @@ def tensions_into(X: np.ndarray, last: int, P: tuple, x: np.ndarray, out: np.nda
     for one sample's state.
     """
     ns, n = P.length.shape[0], X.shape[0]
+    if P.damping == 0.0:  # an elastic web: each tension is the law's at its own stretch, a row at a time
+        nr = P.radius.shape[0]
+        law, stiffness = P.law, P.stiffness
+        for j in range(ns):
+            lam = X[nr + j]
+            row = out[j]
+            for k in range(last):  # branch-free but for the slack test: compiled to vector code
+                row[k] = tension(lam[k], law, stiffness)
+        return
     for k in range(last):
         for i in range(n):
             x[i] = X[i, k]
@@ -75,15 +84,16 @@ def elastodynamic_into(lam: np.ndarray, dlam: np.ndarray, last: int, dt: float, 
     ns = lam.shape[0]
     two_dt = 2.0 * dt
     for j in range(ns):
-        for k in range(last):
-            if k == 0:
-                dd = (dlam[j, 1] - dlam[j, 0]) / dt
-            elif k == last - 1:
-                dd = (dlam[j, k] - dlam[j, k - 1]) / dt
-            else:
-                dd = (dlam[j, k + 1] - dlam[j, k - 1]) / two_dt
-            ld = dlam[j, k]
-            lk = lam[j, k]
-            f = 0.75 * ld * ld / lk - 0.5 * dd
-            lam2 = lk * lk
-            out[j, k] = coef * f / (lam2 * lam2)
+        lr, dr, row = lam[j], dlam[j], out[j]
+        row[0] = _elastodynamic(coef, lr[0], dr[0], (dr[1] - dr[0]) / dt)
+        for k in range(1, last - 1):  # the inside apart from the ends: compiled to vector code
+            row[k] = _elastodynamic(coef, lr[k], dr[k], (dr[k + 1] - dr[k - 1]) / two_dt)
+        row[last - 1] = _elastodynamic(coef, lr[last - 1], dr[last - 1], (dr[last - 1] - dr[last - 2]) / dt)
+
+
+@njit(inline=True)
+def _elastodynamic(coef: float, lk: float, ld: float, dd: float) -> float:
+    """``coef (¾ λ̇²/λ - ½ λ̈) / λ⁴`` at one sample (``lk`` λ, ``ld`` λ̇, ``dd`` λ̈), as numpy forms it."""
+    f = 0.75 * ld * ld / lk - 0.5 * dd
+    lam2 = lk * lk
+    return coef * f / (lam2 * lam2)

@@ -217,6 +217,15 @@ def metric_windows(t: np.ndarray, signals: dict[str, np.ndarray], line: Line, sc
     return out
 
 
+def _peak_ratio(e: np.ndarray, t: np.ndarray) -> float:
+    """``max |e| / max(t, 1e-12)`` over the run (the elastodynamic ratio of one span), with one
+    temporary: ``|e/m|`` is ``|e|/m`` to the bit for ``m > 0``."""
+    buf = np.maximum(t, 1e-12)
+    np.divide(e, buf, out=buf)
+    np.abs(buf, out=buf)
+    return float(buf.max())
+
+
 def zone_metrics(res: SimulationResult, line: Line, controller: Controller,
                  scenario=None) -> dict[str, dict[str, float]]:
     """Per tension zone: IAE, the last setpoint change's overshoot, peak and settling time on its
@@ -250,9 +259,8 @@ def zone_metrics(res: SimulationResult, line: Line, controller: Controller,
         u = res.signals[sig.motor_input(w.roller)]
         m["peak_torque"] = float(np.max(np.abs(u)))
         if all(f"e_{line.spans[j].name}" in res.signals for j in z.spans):
-            ratios = [np.max(np.abs(res.signals[f"e_{line.spans[j].name}"])
-                             / np.maximum(res.signals[sig.tension(line.spans[j].name)], 1e-12)) for j in z.spans]
-            m["elastodynamic_ratio"] = float(max(ratios))
+            m["elastodynamic_ratio"] = max(_peak_ratio(res.signals[f"e_{line.spans[j].name}"],
+                                                       res.signals[sig.tension(line.spans[j].name)]) for j in z.spans)
         else:  # linear-model runs carry no elastodynamic term
             m["elastodynamic_ratio"] = math.nan
         out[z.name] = m

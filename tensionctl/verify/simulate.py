@@ -174,10 +174,14 @@ class _Run:
     noise: np.ndarray  # (n, n_meas) noise samples, or (0, n_meas) for none
     speed_limit: float
     stretch_limit: float  # the stretch at the tension limit: the divergence check compares stretches
+    block: np.ndarray = field(init=False)  # (rows, n): every float row below, one allocation
     X: np.ndarray = field(init=False)
     U: np.ndarray = field(init=False)
     HIT: np.ndarray = field(init=False)
     DLAM: np.ndarray = field(init=False)
+    T: np.ndarray = field(init=False)  # (n_spans, n) span tensions, filled after the loop
+    E: np.ndarray = field(init=False)  # (n_spans, n) elastodynamic term, filled after the loop
+    R: np.ndarray = field(init=False)  # (n_refs, n) the references, a row each, filled after the loop
     last: int = 0
     rhs_calls: int = 0
     compile_time: float = 0.0  # first compiled run in the process: numba's compile or cache load, s
@@ -186,11 +190,15 @@ class _Run:
     meas_gain: np.ndarray | None = None  # (n_meas,) each sensor's reading per unit of the true value (load cells')
 
     def __post_init__(self) -> None:
-        p, m = self.plant, self.plant.n_inputs  # one row per signal; columns past ``last`` are never read
-        self.X = np.empty((p.n_states, self.n))
-        self.U = np.empty((m, self.n))
+        # one row per signal, all the float rows in one block: a fresh block over 4 MB is backed
+        # by huge pages (numpy asks for them), so the run faults its record in a few times in
+        # place of once per 4 kB page of each array (about 3 ms of a 60 s run at 1 kHz on the
+        # 5-span line); columns past ``last`` are never read
+        p, m, ns = self.plant, self.plant.n_inputs, self.plant.n_spans
+        rows = np.cumsum([0, p.n_states, m, ns, ns, ns, self.r.shape[1]])
+        self.block = np.empty((int(rows[-1]), self.n))
+        self.X, self.U, self.DLAM, self.T, self.E, self.R = (self.block[a:b] for a, b in zip(rows[:-1], rows[1:]))
         self.HIT = np.zeros((m, self.n), bool)
-        self.DLAM = np.empty((p.n_spans, self.n))
 
 
 def _rk4(f, x, h, n):
@@ -605,17 +613,18 @@ def _rows(run: _Run) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np
     last, plant = run.last, run.plant
     X, U = run.X[:, :last], run.U[:, :last]  # the record's own rows
     lam = X[plant.layout.block(sig.SignalKind.STRETCH)]
+    T, E, R = run.T[:, :last], run.E[:, :last], run.R[:, :last]  # the rows the record's block holds for them
     if run.kernel_plant is None or last < 3:
-        tens = np.asarray(plant.tensions(X.T), float).T.reshape(lam.shape)
-        return X, tens, elastodynamic_term(run.line, lam, run.DLAM[:, :last], run.Ts), U, run.r[:last].T.copy()
+        T[:] = np.asarray(plant.tensions(X.T), float).T.reshape(lam.shape)
+        E[:] = elastodynamic_term(run.line, lam, run.DLAM[:, :last], run.Ts)
+        R[:] = run.r[:last].T
+        return X, T, E, U, R
     from .._kernels_post import elastodynamic_into, rows_into, tensions_into
 
-    r = np.empty((run.r.shape[1], last))
-    rows_into(run.r, last, r)
-    both = np.empty((2, plant.n_spans, last))  # one block for both: fewer fresh pages to fault in
-    tensions_into(run.X, last, run.kernel_plant, np.empty(plant.n_states), both[0])
-    elastodynamic_into(lam, run.DLAM, last, run.Ts, elastodynamic_coefficient(run.line), both[1])
-    return X, both[0], both[1], U, r
+    rows_into(run.r, last, run.R)
+    tensions_into(run.X, last, run.kernel_plant, np.empty(plant.n_states), run.T)
+    elastodynamic_into(lam, run.DLAM, last, run.Ts, elastodynamic_coefficient(run.line), run.E)
+    return X, T, E, U, R
 
 
 def _measurement_index(plant: NonlinearPlant, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
