@@ -3,6 +3,6 @@
 
 from .controller import LoopDesign, PIController, PIGains, ZoneLoops, design_pi, pi_at_crossover, scale_gains
 from .sequential import LineTuning
-from .settings import Coupling, PILoop, PISettings
+from .settings import Coupling, PILoop, PISettings, Trim
 
-__all__ = ["Coupling", "LineTuning", "LoopDesign", "PIController", "PIGains", "PILoop", "PISettings", "ZoneLoops", "design_pi", "pi_at_crossover", "scale_gains"]
+__all__ = ["Coupling", "LineTuning", "LoopDesign", "PIController", "PIGains", "PILoop", "PISettings", "Trim", "ZoneLoops", "design_pi", "pi_at_crossover", "scale_gains"]

@@ -33,6 +33,7 @@ from ..interconnect import Fragility
 from .sequential import LinePlants, LineTuning, OuterLoop, close_sequentially, fragility, retune_master, weakest_point
 from .active import ActiveLoop, close_active, design_active_loop
 from .settings import Coupling, PISettings
+from .trim import trim_layout, trim_matrix
 
 __all__ = ["PIGains", "LoopDesign", "PIController", "design_pi", "pi_at_crossover"]
 
@@ -482,6 +483,8 @@ class PIController(Controller):
         roll_names = (line.unwind.name, line.rewind.name)
         self._roll_col = [None if z.roll is None else roll_names.index(z.roll) for z in zones]
         self._tables: list | None = None  # gain schedules as arrays, built on first use
+        self._trim = trim_layout(line, settings.trim, self._ratio)
+        self._mixed = not self._trim.identity  # some zone's trim reaches another drive
         self._reset_state()
 
     @property
@@ -539,10 +542,28 @@ class PIController(Controller):
         kt = np.array(kt).reshape(-1, 2)
         return kv[:, 0], kv[:, 1], kt[:, 0], kt[:, 1]
 
+    def trim_matrix(self, R0: float, Rn: float, kpv: np.ndarray | None = None) -> np.ndarray:
+        """The map (nd, nd) from the zones' speed trims to the drives' speed-reference
+        corrections at roll radii ``R0``, ``Rn`` (m) (``settings.trim``,
+        :func:`~tensionctl.design.pi.trim.trim_matrix`; the identity for ``trim: own``);
+        ``kpv``: the speed-loop gains scheduled there, if already at hand."""
+        if not self._mixed:
+            return np.eye(len(self.zones))
+        if kpv is None:
+            kpv = self.gains_at(R0, Rn)[0]
+        radii = (R0, Rn)
+        R = np.array([self.line.rollers[i].radius if c is None else radii[c]
+                      for i, c in zip(self.line.driven, self._roll_col)])
+        return trim_matrix(self._trim, kpv, R)
+
     # ------------------------------------------------------ compiled step
     def kernel_arrays(self, dt: float | None = None) -> tuple[PIParams, PIMemory]:
         """This controller's constants and memory for the compiled step (:func:`tensionctl._kernels.pi_step`;
         ``dt`` unused: the kernel takes the time step at each call)."""
+        if self._mixed:
+            raise ValueError(f"controller {self.name!r}: trim {self.settings.trim.value!r} has no compiled step yet "
+                             "(the simulator's compiled engine, the batched runs and the code export): "
+                             "simulate with engine 'python', or use trim 'own'")
         zones, tz = self.zones, self._tz
         width = max(len(z.radii) for z in zones)
         radii = padded([np.asarray(z.radii, float) for z in zones], width)
@@ -606,6 +627,8 @@ class PIController(Controller):
         dv[self._tz] = kpt * e_t + self._It
         if self._ffx.any():  # a held carriage: the speed its moving setpoint asks of the drive
             dv[self._tz] = dv[self._tz] + self._ffx * (self._rf - rf_old) / dt
+        if self._mixed:  # settings.trim: the zones' trims onto the drives
+            dv = self.trim_matrix(R0, Rn, kpv) @ dv
         e_v = self._ratio * v_line + dv - v_meas
         accel = self._acceleration(v_line, dt)
         u_ff = self.ff(r_t, v_line, accel, R0, Rn) if self.settings.feedforward else self.u0
@@ -639,6 +662,8 @@ class PIController(Controller):
         nw = 2 * nt + nd + na + 1  # inputs: t (nt), v (nd), the active dancers' ẋ (na), r_t (nt), r_v
         Z = np.zeros((nd, nt))
         Z[self._tz, np.arange(nt)] = 1.0
+        if self._mixed:  # settings.trim: the zones' trims onto the drives
+            Z = self.trim_matrix(R0, Rn, kpv) @ Z
         # states x = [xf (nf), xr (nr), I_t (nt), I_v (nd)]
         sel_t = np.zeros((nt, nw))
         sel_t[:, :nt] = np.eye(nt)

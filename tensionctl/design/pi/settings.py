@@ -24,6 +24,19 @@ class Coupling(str, enum.Enum):
     """Zone at a time only, on the zone's own block (the paper's decomposition: couplings ignored)."""
 
 
+class Trim(str, enum.Enum):
+    """Where each outer loop's speed trim goes (``trim``; :mod:`tensionctl.design.pi.trim`)."""
+
+    OWN = "own"
+    """On the zone's own drive only."""
+    PAIR = "pair"
+    """As a pair of equal and opposite forces at the zone's two ends: the zone's drive gets the
+    trim and the drive at the zone's other end (towards the master) minus the trim times the
+    ratio of the two drives' speed-loop forces per m/s (``k_p,v k_τ / R``); a zone whose other
+    end is the master passes its trim on to every drive on its far side instead (the draw
+    cascade, scaled by the speed ratios).  Zones with a carriage keep their trims."""
+
+
 class PILoop(BaseModel):
     """Per-zone overrides of a PI design (any omitted key takes the controller's value)."""
 
@@ -111,6 +124,16 @@ class PISettings(_Settings):
     elsewhere); then, when the master is the actuator that fails the guard, its speed loop is
     re-tuned (:data:`~tensionctl.design.pi.sequential.MASTER_VARIANTS`).  ``zone``: the
     zone-at-a-time design only (the paper's decomposition, couplings ignored)."""
+    trim: Trim = Trim.OWN
+    """Where each outer loop's speed trim goes.  ``own`` (default): on the zone's own drive.
+    ``pair``: as equal and opposite forces at the zone's two ends (the drive at the zone's other
+    end takes the opposite force; next to the master, the draw cascade on the far side), which
+    makes long chains of stiff-web zones string-stable where ``own`` is not: the generated 41-span
+    film line (20 process zones) is unstable under ``own`` at every roll point and keeps 35 dB /
+    45° under ``pair`` (loop_report, worst actuator over the roll).  Opt-in: it lowers the
+    master's phase margin on the generated 5- and 8-span foil lines (43 -> 31°, 45 -> 32°) and
+    changes the shipped designs with three or more tension zones; the compiled step does not
+    have it yet (simulate with ``engine: python``).  :mod:`tensionctl.design.pi.trim`."""
     coupling_passes: Annotated[int, Strict(), Field(ge=1, le=10)] = 2
     """Passes of the sequential stage over all outer loops."""
     active_dancer: Optional[ActiveDancer] = ActiveDancer()
