@@ -139,7 +139,8 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
         ``solver: osqp``.
     ValueError
         For an unknown format or real type, a prefix that is no identifier, a bad
-        ``qp_iterations``, or an MPC in REAL.
+        ``qp_iterations``, an MPC in REAL, or a controller without a compiled step (a PI with
+        ``trim: pair``).
     """
     if format not in FORMATS:
         raise ValueError(f"format must be one of {', '.join(FORMATS)} (got {format!r})")
@@ -152,6 +153,9 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
     if real_type != "LREAL" and controller.settings.method.value == "mpc":
         raise ValueError(f"an MPC exports in LREAL only: its QP solver's tolerances (down to "
                          f"{DEPENDENT_TOL:g}) are far below {real_type}'s precision")
+    if not getattr(controller, "has_compiled_step", True):
+        raise ExportError(f"its step has no compiled form to export yet (trim {controller.settings.trim.value!r}); "
+                          "export it with trim 'own'", "trim", controller.name)
     program = build_program(controller, qp_iterations)
     if format == "c":
         texts = c_sources(program, prefix, __version__)

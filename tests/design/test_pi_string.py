@@ -139,11 +139,23 @@ def test_a_nonlinear_run_of_the_21_span_line_stays_taut(line21, pair21):
     assert np.abs(t[:, late] - ref[late]).max() < 2.0
 
 
-def test_the_compiled_step_refuses_pairs_rather_than_drop_them(pair21, line21):
+def test_what_has_no_compiled_step_runs_on_python_or_is_refused(pair21, line21, tmp_path):
+    """The compiled step has no trim map: the simulator runs the controller's own step (auto),
+    and the compiled engine, the kernel arrays and the code export refuse it rather than drop
+    the map."""
+    from tensionctl.design._kernel_arrays import compiled_step
+    from tensionctl.export import export_controller
+
+    assert not pair21.has_compiled_step and compiled_step(pair21) is None
     with pytest.raises(ValueError, match="trim 'pair' has no compiled step"):
         pair21.kernel_arrays()
-    with pytest.raises(ValueError, match="engine 'python'"):
-        simulate(line21, pair21, builtin_scenario("setpoint-step", line21, 0.01))
+    sc = builtin_scenario("setpoint-step", line21, 0.01)
+    assert simulate(line21, pair21, sc).meta["engine"] == "python"
+    with pytest.raises(ValueError, match="has no compiled step"):
+        simulate(line21, pair21, sc, engine="compiled")
+    with pytest.raises(ValueError, match="no compiled form to export"):
+        export_controller(pair21, "c", tmp_path)
+    assert not any(tmp_path.iterdir())
 
 
 def test_pairs_change_nothing_on_a_two_zone_line():
@@ -160,6 +172,7 @@ def test_pairs_change_nothing_on_a_two_zone_line():
         x, y = own.as_statespace(radii=R), pair.as_statespace(radii=R)
         for m in "ABCD":
             np.testing.assert_array_equal(getattr(x, m), getattr(y, m))
+    assert pair.has_compiled_step
     pair.kernel_arrays()  # nothing to refuse: the compiled step runs it
 
 

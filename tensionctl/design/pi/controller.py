@@ -557,6 +557,13 @@ class PIController(Controller):
         return trim_matrix(self._trim, kpv, R)
 
     # ------------------------------------------------------ compiled step
+    @property
+    def has_compiled_step(self) -> bool:
+        """Whether the compiled step (:func:`tensionctl._kernels.pi_step`) runs this controller:
+        not yet when ``trim`` sends a zone's trim to other drives (the simulator then runs its
+        :meth:`step`, and the batched runs and the code export refuse it)."""
+        return not self._mixed
+
     def kernel_arrays(self, dt: float | None = None) -> tuple[PIParams, PIMemory]:
         """This controller's constants and memory for the compiled step (:func:`tensionctl._kernels.pi_step`;
         ``dt`` unused: the kernel takes the time step at each call)."""
