@@ -129,11 +129,14 @@ class PISettings(_Settings):
     ``pair``: as equal and opposite forces at the zone's two ends (the drive at the zone's other
     end takes the opposite force; next to the master, the draw cascade on the far side), which
     makes long chains of stiff-web zones string-stable where ``own`` is not: the generated 41-span
-    film line (20 process zones) is unstable under ``own`` at every roll point and keeps 35 dB /
-    45° under ``pair`` (loop_report, worst actuator over the roll).  Opt-in: it lowers the
+    film line (21 tension zones) is unstable under ``own`` at every roll point and keeps 16 dB /
+    45° under ``pair``, the 81-span one 13 dB / 45° (loop_report: the smallest gain and phase
+    margins over the actuators and :func:`~tensionctl.design.interconnect.roll_points`).  Opt-in: it lowers the
     master's phase margin on the generated 5- and 8-span foil lines (43 -> 31°, 45 -> 32°) and
-    changes the shipped designs with three or more tension zones; the compiled step does not
-    have it yet (simulate with ``engine: python``).  :mod:`tensionctl.design.pi.trim`."""
+    changes the shipped designs with three or more tension zones (nonwoven-large-strain,
+    process-line-6span: more gain margin, less phase margin).  The compiled step does not have
+    it yet: the simulator runs the controller's own step (the python engine, slower), and the
+    code export and the batched runs refuse it.  :mod:`tensionctl.design.pi.trim`."""
     coupling_passes: Annotated[int, Strict(), Field(ge=1, le=10)] = 2
     """Passes of the sequential stage over all outer loops."""
     active_dancer: Optional[ActiveDancer] = ActiveDancer()

@@ -8,7 +8,8 @@ rollers then move together as one body, and a trim on one drive is a force on th
 changes the tension of every span on both sides of the drive (the neighbouring zone's as much as
 the zone's own), so that on a long chain of zones each loop drives its neighbour's measurement and
 the zone-at-a-time loops go unstable together, in the chain's lowest standing wave (string
-instability: the generated 41-span film line at every roll point, growth 0.4 /s).  Passing the
+instability: the default PI of the generated 41-span film line at every roll point, growth
+3.5 /s: spectral radius 1.0035 at 1 kHz).  Passing the
 trim on to every drive on the zone's far side from the master (the classical draw cascade, which
 keeps the other zones' draws where the drives are stiff speed sources) makes that worse there: a
 39 rad/s mode already at 9 spans (every drive beyond the zone is pushed, so the body still is).
