@@ -129,7 +129,8 @@ def test_the_linear_form_is_the_step_with_pairs():
 def test_a_nonlinear_run_of_the_21_span_line_stays_taut(line21, pair21):
     """The setpoint step (+1 N on every zone at 1 s) and the speed ramp (+20 % from 5 to 7 s) on
     the nonlinear plant: no slack span, every tension within 2 N of its setpoint after 0.5 s.
-    (The own-trim PI of the 41-span line swings by 51 N and goes slack on such a run.)"""
+    (Measured outside the suite, 20 s of this scenario on the 41-span line: the own-trim PI goes
+    slack, 54.6 N off its setpoint; with pairs 1.03 N at most, the python engine, 10 s of CPU.)"""
     res = simulate(line21, pair21, builtin_scenario("default", line21, 9.0), engine="python")
     assert res.status == "ok", res.events
     t = np.array([res.signals[f"t_{s.name}"] for s in line21.spans])
