@@ -79,8 +79,9 @@ controllers:
   # kappa_bar was unstable on the kinematic Neo-Hookean plant with the unwind half empty (horizon
   # 20 or 40 alike, before the margin guard); the kappa_bar* design kept at worst 2.06 dB /
   # 23.7 deg / disk 0.22 with the file's input-change weight 0.01.  The margin guard
-  # (guard_margins, default) raises that weight to 0.64 (6 dB / 30 deg at the design point), and
-  # over the roll and the four forms it keeps 3.76 dB / 28.9 deg / disk 0.354.
+  # (guard_margins, default) raises that weight to 2.56 (6 dB / 30 deg at the design radii and
+  # at both ends of the roll), and over the roll and the four forms it keeps 3.90 dB / 30.6 deg /
+  # disk 0.365 (the kinematic Hookean plant the worst).
   - {name: mpc, method: mpc, material: hookean, sample_time: 0.01, horizon: 40}
 
 requirements:
