@@ -157,6 +157,12 @@ def test_what_has_no_compiled_step_runs_on_python_or_is_refused(pair21, line21, 
     with pytest.raises(ValueError, match="no compiled form to export"):
         export_controller(pair21, "c", tmp_path)
     assert not any(tmp_path.iterdir())
+    # the run is capped as a python run is, and the batched runs (Monte Carlo) say why they refuse
+    from tensionctl.verify.batch import batch_unsupported
+    from tensionctl.verify.simulate import runs_compiled
+
+    assert not runs_compiled(pair21) and runs_compiled(design_controller(PISettings(name="own"), line21))
+    assert "trim: pair" in batch_unsupported(line21, pair21)
 
 
 def test_pairs_change_nothing_on_a_two_zone_line():
