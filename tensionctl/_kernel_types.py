@@ -129,6 +129,10 @@ class PIParams(NamedTuple):
     act_v: np.ndarray    #: int (na,) where the measurements hold its carriage speed
     act_kt: np.ndarray   #: (na,) K_t / η, input per N of tension error
     act_kv: np.ndarray   #: (na,) c_a / η, input per m/s of carriage speed
+    trim_partner: np.ndarray  #: int (nd,) ``trim: pair``: the drive taking the opposite force of each zone's trim, -1 none; empty (0,) when every trim stays on its own drive
+    trim_cascade: np.ndarray  #: (nd, nd) the trim map's fixed part (:class:`~tensionctl.design.pi.trim.TrimLayout`); (0, 0) with ``trim_partner``
+    trim_gain: np.ndarray     #: (nd,) each drive's torque gain, N m per unit input; (0,) with ``trim_partner``
+    trim_radius: np.ndarray   #: (nd,) each drive's radius where no roll schedules it, m; (0,) with ``trim_partner``
 
 
 class PIMemory(NamedTuple):
@@ -149,6 +153,7 @@ class PIMemory(NamedTuple):
     e_t: np.ndarray      #: (nt,) scratch: tension errors
     kpt: np.ndarray      #: (nt,) scratch: scheduled tension-loop gains
     kit: np.ndarray      #: (nt,)
+    dv_out: np.ndarray   #: (nd,) scratch: the drives' trims through the trim map (``trim: pair``)
 
 
 class LQRParams(NamedTuple):

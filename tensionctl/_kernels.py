@@ -436,6 +436,8 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
         if C.ffx[k] != 0.0:  # a held carriage: the speed its moving setpoint asks of the drive
             dv[zi] = dv[zi] + C.ffx[k] * (rf[k] - rf_old) / dt
     mem[1] = 0.0
+    if C.trim_partner.shape[0] > 0:  # trim: pair, the zones' trims through the trim map
+        _trim_into(C, S, R0, Rn)
     accel = _acceleration(mem, v_line, dt)
     feedforward_into(FF, rf, v_line, accel, R0, Rn, S.t_work, u)
     for a in range(nd):
@@ -458,6 +460,35 @@ def pi_step(y: np.ndarray, r: np.ndarray, dt: float, C: tuple, S: tuple, FF: tup
         zi = tz[k]
         if not (hit[zi] and _sign(kit[k] * e_t[k] * kpv[zi]) == push[zi]):
             It[k] += dt * kit[k] * e_t[k]
+
+
+@njit(inline=True)
+def _trim_into(C: tuple, S: tuple, R0: float, Rn: float) -> None:
+    """The drives' speed-reference trims ``T dv`` in place of the zones' ``dv`` (``S.dv``; ``T``
+    :func:`tensionctl.design.pi.trim.trim_matrix` at the speed loops' gains and the drives' radii
+    now: the fixed ``C.trim_cascade``, and minus ``g_k / g_p`` at the partner ``p`` of each
+    paired zone ``k``, ``g = k_p,v η / R``), as :meth:`PIController.step` applies it."""
+    dv, out, kpv = S.dv, S.dv_out, S.kpv
+    col, npts, radii, kv = C.col, C.npts, C.radii, C.kv
+    cascade, partner, tgain, trad = C.trim_cascade, C.trim_partner, C.trim_gain, C.trim_radius
+    nd = dv.shape[0]
+    for a in range(nd):  # every drive's speed-loop gain first: a pair's share needs its partner's
+        n = npts[a]
+        j, w, exact = _where(radii, a, n, _radius(col[a], radii[a, 0], R0, Rn))
+        kpv[a] = _at(kv[a, j, 0], kv[a, min(j + 1, n - 1), 0], w, exact)
+    for i in range(nd):
+        acc = 0.0
+        for k in range(nd):
+            acc += cascade[i, k] * dv[k]
+        out[i] = acc
+    for k in range(nd):
+        p = partner[k]
+        if p >= 0:
+            gk = kpv[k] * tgain[k] / _radius(col[k], trad[k], R0, Rn)
+            gp = kpv[p] * tgain[p] / _radius(col[p], trad[p], R0, Rn)
+            out[p] -= gk / gp * dv[k]
+    for i in range(nd):
+        dv[i] = out[i]
 
 
 @njit(inline=True)

@@ -79,8 +79,7 @@ _KERNELS: dict[KernelKind, Callable[[], tuple[Callable, Callable, Callable]]] = 
 
 def compiled_step(ctrl: Controller, dt: float | None = None) -> CompiledStep | None:
     """The compiled form of ``ctrl``'s step, from its current memory; None for controllers
-    without one (MPC, whose step is a QP solve, any controller no method builds, and one whose
-    ``has_compiled_step`` is False: a PI with ``trim: pair``).
+    without one (MPC, whose step is a QP solve, and any controller no method builds).
 
     ``dt`` (s) is the time step the run will take (the simulator's sample time): a continuous
     state-space controller is discretised at it (default its sample time, else 1 ms); the PI
@@ -92,7 +91,7 @@ def compiled_step(ctrl: Controller, dt: float | None = None) -> CompiledStep | N
         entry = method_entry(ctrl)
     except KeyError:
         return None
-    if not entry.compiled or not getattr(ctrl, "has_compiled_step", True):
+    if not entry.compiled:
         return None
     params, state = ctrl.kernel_arrays(dt)  # each method packs its own
     return CompiledStep(KernelKind(entry.method.value), params, state,

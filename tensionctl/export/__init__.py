@@ -153,7 +153,7 @@ def export_controller(controller: Controller, format: str, directory: str | os.P
     if real_type != "LREAL" and controller.settings.method.value == "mpc":
         raise ValueError(f"an MPC exports in LREAL only: its QP solver's tolerances (down to "
                          f"{DEPENDENT_TOL:g}) are far below {real_type}'s precision")
-    if not getattr(controller, "has_compiled_step", True):
+    if getattr(controller, "trims_reach_other_drives", False):
         raise ExportError(f"its step has no compiled form to export yet (trim {controller.settings.trim.value!r}); "
                           "export it with trim 'own'", "trim", controller.name)
     program = build_program(controller, qp_iterations)

@@ -125,9 +125,9 @@ def batch_unsupported(line: Line, controller: Controller, scenario: Scenario | N
         method = type(controller).__name__
     if method != "pi":
         return f"controller {controller.name!r} is {method}: the batched kernel runs the cascaded PI only"
-    if not getattr(controller, "has_compiled_step", True):
+    if getattr(controller, "trims_reach_other_drives", False):
         return (f"controller {controller.name!r} sends its speed trims to other drives (trim: "
-                f"{controller.settings.trim.value}), which the compiled kernels do not run yet")
+                f"{controller.settings.trim.value}), which the batched kernel does not run yet")
     from .batch_setup import unmodelled
 
     field = unmodelled(line)

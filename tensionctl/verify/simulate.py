@@ -102,8 +102,7 @@ def runs_compiled(controller: Controller, engine: "Engine | str" = "auto") -> bo
     """Whether :func:`simulate` runs ``controller`` on the compiled engine."""
     from .._jit import available
 
-    return (Engine(engine) is not Engine.PYTHON and method_entry(controller).compiled
-            and getattr(controller, "has_compiled_step", True) and available())
+    return Engine(engine) is not Engine.PYTHON and method_entry(controller).compiled and available()
 
 
 def _check_cap(max_steps: int | None, python: bool = False) -> int:

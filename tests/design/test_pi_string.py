@@ -140,28 +140,68 @@ def test_a_nonlinear_run_of_the_21_span_line_stays_taut(line21, pair21):
     assert np.abs(t[:, late] - ref[late]).max() < 2.0
 
 
-def test_what_has_no_compiled_step_runs_on_python_or_is_refused(pair21, line21, tmp_path):
-    """The compiled step has no trim map: the simulator runs the controller's own step (auto),
-    and the compiled engine, the kernel arrays and the code export refuse it rather than drop
-    the map."""
+def test_the_compiled_step_runs_the_trim_map_as_the_controllers_own_step(pair21, line21):
+    """The compiled PI step (``tensionctl._kernels.pi_step`` with ``_trim_into``) against
+    :meth:`PIController.step` over 300 random steps with the roll radii drawn across (and past)
+    the schedules, so that the pairs' force ratios ``k_p η / R`` move; saturating kicks run the
+    anti-windup branches.  Equal to the rounding of the map's sums (numpy's matrix product)."""
+    from tensionctl._kernels import pi_step
     from tensionctl.design._kernel_arrays import compiled_step
-    from tensionctl.export import export_controller
 
-    assert not pair21.has_compiled_step and compiled_step(pair21) is None
-    with pytest.raises(ValueError, match="trim 'pair' has no compiled step"):
-        pair21.kernel_arrays()
-    sc = builtin_scenario("setpoint-step", line21, 0.01)
-    assert simulate(line21, pair21, sc).meta["engine"] == "python"
-    with pytest.raises(ValueError, match="has no compiled step"):
-        simulate(line21, pair21, sc, engine="compiled")
-    with pytest.raises(ValueError, match="no compiled form to export"):
-        export_controller(pair21, "c", tmp_path)
-    assert not any(tmp_path.iterdir())
-    # the run is capped as a python run is, and the batched runs (Monte Carlo) say why they refuse
+    ctrl = pair21
+    assert ctrl.trims_reach_other_drives
+    ctrl.reset()
+    cs = compiled_step(ctrl)
+    assert cs.params.trim_partner.shape == (len(ctrl.zones),) and (cs.params.trim_partner >= 0).any()
+    y0, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
+    dt = ctrl.sample_time or 1e-3
+    rng = np.random.default_rng(5)
+    u, hit = np.empty(len(ctrl.input_names)), np.zeros(len(ctrl.input_names), bool)
+    lo = np.array([line21.unwind.core_radius, line21.rewind.core_radius])
+    hi = np.array([line21.unwind.full_radius, line21.rewind.full_radius])
+    saturated = 0
+    for k in range(300):
+        y = y0 * (1 + 2e-3 * rng.standard_normal(len(y0)))
+        y[-2:] = lo + (hi - lo) * rng.random(2) * 1.2 - 0.1 * (hi - lo)
+        r = r0 * (1 + 2e-3 * rng.standard_normal(len(r0)))
+        if k % 30 == 15:
+            y[:-2] *= 3.0
+        ref = ctrl.step(y, r, dt=dt)
+        pi_step(y, r, dt, cs.params, cs.state, cs.feedforward, u, hit)
+        np.testing.assert_allclose(u, ref, rtol=1e-12, atol=1e-12 * np.abs(ctrl.limits).max())
+        assert tuple(n for n, h in zip(ctrl.input_names, hit) if h) == ctrl.info.saturated
+        saturated += bool(hit.any())
+    assert 0 < saturated < 300
+    # without the map (the own trims' empty layout) the same steps differ: the test sees it
+    own = cs.params._replace(trim_partner=cs.params.trim_partner[:0], trim_cascade=np.zeros((0, 0)))
+    ctrl.reset()
+    cs2 = compiled_step(ctrl)
+    y = y0 * (1 + 1e-2 * rng.standard_normal(len(y0)))
+    ref = ctrl.step(y, r0, dt=dt)
+    pi_step(y, r0, dt, own, cs2.state, cs2.feedforward, u, hit)
+    assert np.abs(u - ref).max() > 1e-6 * np.abs(ref).max()
+
+
+def test_both_engines_run_a_pair_design_alike_and_the_rest_refuse_it(pair21, line21, tmp_path):
+    """A pair design runs compiled by default, the same run as the python engine to test_compiled's
+    tolerance (1e-9 of each signal's scale); the batched runs and the code export, which have no
+    trim map yet, refuse it with the reason."""
+    from tensionctl.export import export_controller
     from tensionctl.verify.batch import batch_unsupported
     from tensionctl.verify.simulate import runs_compiled
 
-    assert not runs_compiled(pair21) and runs_compiled(design_controller(PISettings(name="own"), line21))
+    assert runs_compiled(pair21)
+    sc = builtin_scenario("setpoint-step", line21, 1.5)
+    a = simulate(line21, pair21, sc, engine="python")
+    b = simulate(line21, pair21, sc)
+    assert (a.meta["engine"], b.meta["engine"]) == ("python", "compiled") and a.status == b.status == "ok"
+    for name in a.signals:
+        scale = np.abs(a[name]).max()
+        tol = 1e-6 if name.startswith("e_") else 1e-9
+        np.testing.assert_allclose(b[name], a[name], rtol=0, atol=tol * scale + 1e-300, err_msg=name)
+    with pytest.raises(ValueError, match="no compiled form to export"):
+        export_controller(pair21, "c", tmp_path)
+    assert not any(tmp_path.iterdir())
     assert "trim: pair" in batch_unsupported(line21, pair21)
 
 
@@ -179,8 +219,8 @@ def test_pairs_change_nothing_on_a_two_zone_line():
         x, y = own.as_statespace(radii=R), pair.as_statespace(radii=R)
         for m in "ABCD":
             np.testing.assert_array_equal(getattr(x, m), getattr(y, m))
-    assert pair.has_compiled_step
-    pair.kernel_arrays()  # nothing to refuse: the compiled step runs it
+    assert not pair.trims_reach_other_drives
+    assert pair.kernel_arrays()[0].trim_partner.shape == (0,)  # the compiled step skips the map
 
 
 def test_a_design_file_sets_trim_and_a_bad_value_names_the_field(tmp_path):

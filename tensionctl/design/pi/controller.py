@@ -558,19 +558,15 @@ class PIController(Controller):
 
     # ------------------------------------------------------ compiled step
     @property
-    def has_compiled_step(self) -> bool:
-        """Whether the compiled step (:func:`tensionctl._kernels.pi_step`) runs this controller:
-        not yet when ``trim`` sends a zone's trim to other drives (the simulator then runs its
-        :meth:`step`, and the batched runs and the code export refuse it)."""
-        return not self._mixed
+    def trims_reach_other_drives(self) -> bool:
+        """Whether ``trim`` sends some zone's trim to drives other than its own (``trim: pair``
+        where it applies): the compiled step runs the map (:func:`tensionctl._kernels._trim_into`);
+        the batched runs and the code export do not have it yet and refuse such a controller."""
+        return self._mixed
 
     def kernel_arrays(self, dt: float | None = None) -> tuple[PIParams, PIMemory]:
         """This controller's constants and memory for the compiled step (:func:`tensionctl._kernels.pi_step`;
         ``dt`` unused: the kernel takes the time step at each call)."""
-        if self._mixed:
-            raise ValueError(f"controller {self.name!r}: trim {self.settings.trim.value!r} has no compiled step yet "
-                             "(the simulator's compiled engine, the batched runs and the code export): "
-                             "simulate with engine 'python', or use trim 'own'")
         zones, tz = self.zones, self._tz
         width = max(len(z.radii) for z in zones)
         radii = padded([np.asarray(z.radii, float) for z in zones], width)
@@ -591,7 +587,8 @@ class PIController(Controller):
                           limits=np.asarray(self.limits, float), ffx=np.asarray(self._ffx, float),
                           act_u=ints(self._act_u), act_t=ints(self._act_t),
                           act_v=ints(len(tz) + len(zones) + np.arange(len(self._active))),
-                          act_kt=np.asarray(self._act_kt, float), act_kv=np.asarray(self._act_kv, float))
+                          act_kt=np.asarray(self._act_kt, float), act_kv=np.asarray(self._act_kv, float),
+                          **self._trim_arrays())
         nt, nd = len(tz), len(zones)
         first = self._tf is None
         state = PIMemory(It=self._It.copy(), Iv=self._Iv.copy(),
@@ -601,8 +598,18 @@ class PIController(Controller):
                          poles=np.full((nt, 6), math.nan), t_work=np.zeros(self.line.n_spans),
                          dv=np.zeros(nd), kpv=np.zeros(nd), kiv=np.zeros(nd), e_v=np.zeros(nd),
                          push=np.zeros(len(self.input_names)),
-                         e_t=np.zeros(nt), kpt=np.zeros(nt), kit=np.zeros(nt))
+                         e_t=np.zeros(nt), kpt=np.zeros(nt), kit=np.zeros(nt), dv_out=np.zeros(nd))
         return contiguous(params), contiguous(state)
+
+    def _trim_arrays(self) -> dict[str, np.ndarray]:
+        """:class:`PIParams`' ``trim_*`` fields: the trim map's layout, empty when every trim
+        stays on its own drive (the compiled step then skips the map)."""
+        if not self._mixed:
+            return {"trim_partner": ints([]), "trim_cascade": np.zeros((0, 0)), "trim_gain": np.zeros(0),
+                    "trim_radius": np.zeros(0)}
+        return {"trim_partner": ints(self._trim.partner), "trim_cascade": np.asarray(self._trim.cascade, float),
+                "trim_gain": np.asarray(self._trim.torque_gain, float),
+                "trim_radius": np.array([float(self.line.rollers[i].radius) for i in self.line.driven])}
 
     def restore_kernel_memory(self, S: PIMemory) -> np.ndarray:
         """Take the memory the compiled step left in ``S``; returns its ``mem`` array."""

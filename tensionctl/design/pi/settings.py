@@ -134,9 +134,9 @@ class PISettings(_Settings):
     margins over the actuators and :func:`~tensionctl.design.interconnect.roll_points`).  Opt-in: it lowers the
     master's phase margin on the generated 5- and 8-span foil lines (43 -> 31°, 45 -> 32°) and
     changes the shipped designs with three or more tension zones (nonwoven-large-strain,
-    process-line-6span: more gain margin, less phase margin).  The compiled step does not have
-    it yet: the simulator runs the controller's own step (the python engine, slower), and the
-    code export and the batched runs refuse it.  :mod:`tensionctl.design.pi.trim`."""
+    process-line-6span: more gain margin, less phase margin).  The simulator's compiled step runs
+    it (:func:`tensionctl._kernels._trim_into`); the code export and the batched runs do not have
+    it yet and refuse it.  :mod:`tensionctl.design.pi.trim`."""
     coupling_passes: Annotated[int, Strict(), Field(ge=1, le=10)] = 2
     """Passes of the sequential stage over all outer loops."""
     active_dancer: Optional[ActiveDancer] = ActiveDancer()
