@@ -117,7 +117,7 @@ def _closed_loop_case(line: Line, ctrl, duration: float) -> dict[str, float]:
     (plant + the controller's continuous linear form, RK45 at rtol 1e-7): best wall time of each
     (3 and 2 repeats), the CPU time of tensionctl's run (the calling thread's, best of the same
     repeats: less disturbed than wall time by other work on the machine) and the largest tension
-    difference, N."""
+    difference, N; ``fresh`` the wall time of the first full-length run, not counted."""
     import control
 
     from ..plant import NonlinearPlant
@@ -128,6 +128,12 @@ def _closed_loop_case(line: Line, ctrl, duration: float) -> dict[str, float]:
     sc = Scenario("step", duration, {span: (Step(0.5, 1.0),)})
     # the first call in a process compiles the loop (or loads it from numba's cache): timed apart
     t_first, _ = _timed(lambda: simulate(line, ctrl, Scenario("warm-up", 0.01), sample_time=1e-3))
+    # the first full-length run in a process gets its record's memory fresh from the system (page
+    # faults: about 3300 on this run) and leaves it to the allocator for the next runs, as a
+    # process running many (check, report, sweep) sees them: timed apart, and reported
+    w0 = time.perf_counter()
+    simulate(line, ctrl, sc, sample_time=1e-3)
+    t_fresh = time.perf_counter() - w0
     cpu = math.inf
     wall = math.inf
     res = None
@@ -163,7 +169,7 @@ def _closed_loop_case(line: Line, ctrl, duration: float) -> dict[str, float]:
     t_pc, resp = _timed(lambda: control.input_output_response(
         sys, res.time, 0.0, X0, solve_ivp_kwargs={"rtol": 1e-7, "atol": 1e-10, "method": "RK45"}), repeat=2)
     t_nl = plant.tensions(resp.states[: plant.n_states].T)[:, line.span_index(span)]
-    return {"wall": wall, "cpu": cpu, "python_control": t_pc, "first": t_first,
+    return {"wall": wall, "cpu": cpu, "python_control": t_pc, "first": t_first, "fresh": t_fresh,
             "agree": float(np.max(np.abs(t_nl - res[sig.tension(span)]))), "engine": res.meta["engine"]}
 
 
@@ -184,7 +190,8 @@ def bench_nonlinear_closed_loop(duration: float) -> BenchResult:
     def words(c: dict[str, float]) -> str:
         return (f"{c['wall'] * 1e3:.1f} ms wall ({c['cpu'] * 1e3:.1f} ms CPU), real-time factor "
                 f"{duration / c['wall']:.0f}, {c['python_control'] / c['wall']:.0f}x python-control "
-                f"({c['python_control']:.2f} s), trajectories agree to {c['agree']:.2e} N")
+                f"({c['python_control']:.2f} s), trajectories agree to {c['agree']:.2e} N, the process's first "
+                f"full-length run {c['fresh'] * 1e3:.1f} ms")
 
     return BenchResult(
         "nonlinear closed loop, 5 spans, PI, 1 kHz", pi["wall"], "s", pi["python_control"],
