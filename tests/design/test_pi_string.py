@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from steps import assert_compiled_steps_match, step_differences
 from tensionctl import LineFileError, load_design
 from tensionctl.analysis.loops import loop_report
 from tensionctl.design import PISettings, design_controller
@@ -104,13 +105,7 @@ def test_the_linear_form_is_the_step_with_pairs():
     n = len(ctrl.measurement_names) - 2
     dys = 1e-3 * rng.standard_normal((80, n)) * np.abs(y0[:n])
     drs = 1e-3 * rng.standard_normal((80, len(r0))) * np.abs(r0)
-    runs = []
-    for scale in (1.0, 0.0):
-        ctrl.reset()
-        ctrl.step(y0, r0)
-        runs.append(np.array([ctrl.step(np.concatenate([y0[:n] + scale * dy, y0[-2:]]), r0 + scale * dr)
-                              for dy, dr in zip(dys, drs)]))
-    got = runs[0] - runs[1]
+    got = step_differences(ctrl, y0, r0, dys, drs)
     ss = ctrl.as_statespace(radii=far)
     x = np.zeros(ss.nstates)
     lin = []
@@ -153,25 +148,11 @@ def test_the_compiled_step_runs_the_trim_map_as_the_controllers_own_step(pair21,
     ctrl.reset()
     cs = compiled_step(ctrl)
     assert cs.params.trim_partner.shape == (len(ctrl.zones),) and (cs.params.trim_partner >= 0).any()
+    assert_compiled_steps_match(ctrl, cs, pi_step, line21, steps=300, kick=30, seed=5, past=True)
     y0, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
     dt = ctrl.sample_time or 1e-3
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng(6)
     u, hit = np.empty(len(ctrl.input_names)), np.zeros(len(ctrl.input_names), bool)
-    lo = np.array([line21.unwind.core_radius, line21.rewind.core_radius])
-    hi = np.array([line21.unwind.full_radius, line21.rewind.full_radius])
-    saturated = 0
-    for k in range(300):
-        y = y0 * (1 + 2e-3 * rng.standard_normal(len(y0)))
-        y[-2:] = lo + (hi - lo) * rng.random(2) * 1.2 - 0.1 * (hi - lo)
-        r = r0 * (1 + 2e-3 * rng.standard_normal(len(r0)))
-        if k % 30 == 15:
-            y[:-2] *= 3.0
-        ref = ctrl.step(y, r, dt=dt)
-        pi_step(y, r, dt, cs.params, cs.state, cs.feedforward, u, hit)
-        np.testing.assert_allclose(u, ref, rtol=1e-12, atol=1e-12 * np.abs(ctrl.limits).max())
-        assert tuple(n for n, h in zip(ctrl.input_names, hit) if h) == ctrl.info.saturated
-        saturated += bool(hit.any())
-    assert 0 < saturated < 300
     # without the map (the own trims' empty layout) the same steps differ: the test sees it
     own = cs.params._replace(trim_partner=cs.params.trim_partner[:0], trim_cascade=np.zeros((0, 0)))
     ctrl.reset()

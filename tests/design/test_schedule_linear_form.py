@@ -11,6 +11,7 @@ import pytest
 from tensionctl import load_design
 from tensionctl.design import LQRSettings, PISettings, design_controller
 from tensionctl.verify.envelope import roll_radii
+from steps import step_differences
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -25,13 +26,7 @@ def _response(ctrl, radii, steps=120, seed=1):
     n_meas = len(ctrl.measurement_names) - 2
     dys = 1e-3 * rng.standard_normal((steps, n_meas)) * np.abs(y0[:n_meas])
     drs = 1e-3 * rng.standard_normal((steps, len(r0))) * np.abs(r0)
-    runs = []
-    for scale in (1.0, 0.0):
-        ctrl.reset()
-        ctrl.step(y0, r0)
-        runs.append(np.array([ctrl.step(np.concatenate([y0[:n_meas] + scale * dy, y0[-2:]]), r0 + scale * dr)
-                              for dy, dr in zip(dys, drs)]))
-    return runs[0] - runs[1], dys, drs
+    return step_differences(ctrl, y0, r0, dys, drs), dys, drs
 
 
 def _linear(ss, dys, drs):

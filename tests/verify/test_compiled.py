@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from lines import FILM, NONWOVEN, build
+from steps import assert_compiled_steps_match
 from tensionctl import NonlinearPlant
 from tensionctl.design import LQRSettings, MPCSettings, PISettings, design_controller, load_design
 from tensionctl.design._kernel_arrays import KernelKind, compiled_step
@@ -77,25 +78,7 @@ def test_compiled_steps_equal_the_controllers_own(path, name, roll):
     ctrl.reset()
     cs = compiled_step(ctrl)
     step = pi_step if cs.kind is KernelKind.PI else lqr_step
-    y0, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
-    dt = ctrl.sample_time or 1e-3
-    rng = np.random.default_rng(3)
-    u, hit = np.empty(len(ctrl.input_names)), np.zeros(len(ctrl.input_names), bool)
-    lo = np.array([line.rollers[0].core_radius, line.rollers[-1].core_radius])
-    hi = np.array([line.rollers[0].full_radius, line.rollers[-1].full_radius])
-    saturated = 0
-    for k in range(400):
-        y = y0 * (1 + 2e-3 * rng.standard_normal(len(y0)))
-        y[-2:] = lo + (hi - lo) * rng.random(2) * 1.2 - 0.1 * (hi - lo)  # across (and past) the schedules
-        r = r0 * (1 + 2e-3 * rng.standard_normal(len(r0)))
-        if k % 40 == 20:
-            y[:-2] *= 3.0  # a kick that saturates, so the anti-windup branches run
-        ref = ctrl.step(y, r, dt=dt)
-        step(y, r, dt, cs.params, cs.state, cs.feedforward, u, hit)
-        np.testing.assert_allclose(u, ref, rtol=1e-12, atol=1e-12 * np.abs(ctrl.limits).max())
-        assert tuple(n for n, h in zip(ctrl.input_names, hit) if h) == ctrl.info.saturated
-        saturated += bool(hit.any())
-    assert 0 < saturated < 400  # both branches exercised
+    assert_compiled_steps_match(ctrl, cs, step, line, past=True)  # across (and past) the schedules
 
 
 def _run_both(line, ctrl, sc, **kw):

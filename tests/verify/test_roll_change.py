@@ -14,6 +14,7 @@ import tensionctl as tc
 from tensionctl.errors import LineError
 from tensionctl.verify.scenarios import RollChange, builtin_scenario, find_scenario, roll_change_profile, scenarios_from
 from tensionctl.verify.simulate import simulate
+from steps import step_differences
 
 ROOT = Path(__file__).resolve().parents[2]
 FESTOON = ROOT / "designs" / "festoon-accumulator.yaml"
@@ -150,13 +151,7 @@ def test_the_linear_form_carries_the_position_feedforward(festoon):
     steps = 150
     dys = 1e-3 * rng.standard_normal((steps, n_meas)) * np.maximum(np.abs(y0[:n_meas]), 1e-2)
     drs = 1e-3 * rng.standard_normal((steps, len(r0))) * np.maximum(np.abs(r0), 1.0)
-    runs = []
-    for scale in (1.0, 0.0):
-        ctrl.reset()
-        ctrl.step(y0, r0)
-        runs.append(np.array([ctrl.step(np.concatenate([y0[:n_meas] + scale * dy, y0[-2:]]), r0 + scale * dr)
-                              for dy, dr in zip(dys, drs)]))
-    got = runs[0] - runs[1]
+    got = step_differences(ctrl, y0, r0, dys, drs)
     np.testing.assert_allclose(got, _linear_of(ctrl.as_statespace(), dys, drs), atol=1e-9 * np.abs(got).max())
     # without the feed-forward's rows the two differ: the test sees it
     ctrl._ffx = np.zeros_like(ctrl._ffx)

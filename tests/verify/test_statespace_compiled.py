@@ -9,6 +9,7 @@ import pytest
 from test_compiled import _assert_same_run, _run_both
 
 from lines import FILM, NONWOVEN, build
+from steps import assert_compiled_steps_match
 from tensionctl import NonlinearPlant
 from tensionctl.design import (METHODS, LQRSettings, PISettings, StateSpaceController, design_controller,
                                method_entry)
@@ -58,25 +59,7 @@ def test_the_compiled_step_equals_the_controllers_own(kind, web):
     dt = ctrl.sample_time or 1e-3
     cs = compiled_step(ctrl, dt)
     assert cs.kind is KernelKind.STATESPACE
-    step = cs.kind.step()
-    y0, r0 = ctrl.measurements_at_operating_point(), ctrl.references_at_operating_point()
-    rng = np.random.default_rng(3)
-    u, hit = np.empty(len(ctrl.input_names)), np.zeros(len(ctrl.input_names), bool)
-    lo = np.array([line.rollers[0].core_radius, line.rollers[-1].core_radius])
-    hi = np.array([line.rollers[0].full_radius, line.rollers[-1].full_radius])
-    saturated = 0
-    for k in range(400):
-        y = y0 * (1 + 2e-3 * rng.standard_normal(len(y0)))
-        y[-2:] = lo + (hi - lo) * rng.random(2)
-        r = r0 * (1 + 2e-3 * rng.standard_normal(len(r0)))
-        if k % 40 == 20:
-            y[:-2] *= 3.0  # a kick that saturates, so the anti-windup branches run
-        ref = ctrl.step(y, r, dt=dt)
-        step(y, r, dt, cs.params, cs.state, cs.feedforward, u, hit)
-        np.testing.assert_allclose(u, ref, rtol=1e-12, atol=1e-12 * np.abs(ctrl.limits).max())
-        assert tuple(n for n, h in zip(ctrl.input_names, hit) if h) == ctrl.info.saturated
-        saturated += bool(hit.any())
-    assert 0 < saturated < 400
+    assert_compiled_steps_match(ctrl, cs, cs.kind.step(), line)
     np.testing.assert_allclose(cs.state.x, ctrl.x, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(ctrl.x).max()))
 
 
