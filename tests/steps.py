@@ -51,3 +51,15 @@ def step_differences(ctrl, y0: np.ndarray, r0: np.ndarray, dys: np.ndarray, drs:
         runs.append(np.array([ctrl.step(np.concatenate([y0[:n] + scale * dy, y0[-2:]]), r0 + scale * dr)
                               for dy, dr in zip(dys, drs)]))
     return runs[0] - runs[1]
+
+
+def linear_response(ss, dys: np.ndarray, drs: np.ndarray) -> np.ndarray:
+    """The discrete linear system ``ss``'s outputs from rest over the inputs ``[dy, dr]`` of
+    :func:`step_differences` (steps, n_outputs)."""
+    x = np.zeros(ss.nstates)
+    out = []
+    for dy, dr in zip(dys, drs):
+        w = np.concatenate([dy, dr])
+        out.append(ss.C @ x + ss.D @ w)
+        x = ss.A @ x + ss.B @ w
+    return np.array(out)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from steps import assert_compiled_steps_match, step_differences
+from steps import assert_compiled_steps_match, linear_response, step_differences
 from tensionctl import LineFileError, load_design
 from tensionctl.analysis.loops import loop_report
 from tensionctl.design import PISettings, design_controller
@@ -107,13 +107,7 @@ def test_the_linear_form_is_the_step_with_pairs():
     drs = 1e-3 * rng.standard_normal((80, len(r0))) * np.abs(r0)
     got = step_differences(ctrl, y0, r0, dys, drs)
     ss = ctrl.as_statespace(radii=far)
-    x = np.zeros(ss.nstates)
-    lin = []
-    for dy, dr in zip(dys, drs):
-        w = np.concatenate([dy, dr])
-        lin.append(ss.C @ x + ss.D @ w)
-        x = ss.A @ x + ss.B @ w
-    np.testing.assert_allclose(got, np.array(lin), atol=1e-9 * np.abs(got).max())
+    np.testing.assert_allclose(got, linear_response(ss, dys, drs), atol=1e-9 * np.abs(got).max())
     # and the trims do reach the other drives: the same law without pairs differs
     ctrl_own = design_controller(PISettings(name="pi", coupling="zone", feedforward=False), line)
     own = ctrl_own.as_statespace(radii=far)

@@ -11,7 +11,7 @@ import pytest
 from tensionctl import load_design
 from tensionctl.design import LQRSettings, PISettings, design_controller
 from tensionctl.verify.envelope import roll_radii
-from steps import step_differences
+from steps import linear_response, step_differences
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -29,16 +29,6 @@ def _response(ctrl, radii, steps=120, seed=1):
     return step_differences(ctrl, y0, r0, dys, drs), dys, drs
 
 
-def _linear(ss, dys, drs):
-    x = np.zeros(ss.nstates)
-    out = []
-    for dy, dr in zip(dys, drs):
-        w = np.concatenate([dy, dr])
-        out.append(ss.C @ x + ss.D @ w)
-        x = ss.A @ x + ss.B @ w
-    return np.array(out)
-
-
 @pytest.mark.parametrize("settings", [PISettings(name="pi", feedforward=False),
                                       LQRSettings(name="lqr", feedforward=False)], ids=["pi", "lqr"])
 def test_linear_form_at_other_radii_is_the_step_there(settings):
@@ -47,11 +37,11 @@ def test_linear_form_at_other_radii_is_the_step_there(settings):
     ctrl.limits = ctrl.limits * 1e6  # no saturation: the linear form has none
     far = roll_radii(line, 5)[-1]  # unwind empty, rewind full: far from the file's radii
     got, dys, drs = _response(ctrl, far)
-    there = _linear(ctrl.as_statespace(radii=far), dys, drs)
+    there = linear_response(ctrl.as_statespace(radii=far), dys, drs)
     scale = np.abs(got).max()
     np.testing.assert_allclose(got, there, atol=1e-9 * scale)
     # and the form at the file's radii is a different controller (the schedule matters here)
-    here = _linear(ctrl.as_statespace(), dys, drs)
+    here = linear_response(ctrl.as_statespace(), dys, drs)
     assert np.abs(here - got).max() > 1e-3 * scale
 
 

@@ -14,7 +14,7 @@ import tensionctl as tc
 from tensionctl.errors import LineError
 from tensionctl.verify.scenarios import RollChange, builtin_scenario, find_scenario, roll_change_profile, scenarios_from
 from tensionctl.verify.simulate import simulate
-from steps import step_differences
+from steps import linear_response, step_differences
 
 ROOT = Path(__file__).resolve().parents[2]
 FESTOON = ROOT / "designs" / "festoon-accumulator.yaml"
@@ -152,17 +152,8 @@ def test_the_linear_form_carries_the_position_feedforward(festoon):
     dys = 1e-3 * rng.standard_normal((steps, n_meas)) * np.maximum(np.abs(y0[:n_meas]), 1e-2)
     drs = 1e-3 * rng.standard_normal((steps, len(r0))) * np.maximum(np.abs(r0), 1.0)
     got = step_differences(ctrl, y0, r0, dys, drs)
-    np.testing.assert_allclose(got, _linear_of(ctrl.as_statespace(), dys, drs), atol=1e-9 * np.abs(got).max())
+    np.testing.assert_allclose(got, linear_response(ctrl.as_statespace(), dys, drs), atol=1e-9 * np.abs(got).max())
     # without the feed-forward's rows the two differ: the test sees it
     ctrl._ffx = np.zeros_like(ctrl._ffx)
-    assert np.abs(_linear_of(ctrl.as_statespace(), dys, drs) - got).max() > 1e-3 * np.abs(got).max()
+    assert np.abs(linear_response(ctrl.as_statespace(), dys, drs) - got).max() > 1e-3 * np.abs(got).max()
 
-
-def _linear_of(ss, dys, drs):
-    x = np.zeros(ss.nstates)
-    out = []
-    for dy, dr in zip(dys, drs):
-        w = np.concatenate([dy, dr])
-        out.append(ss.C @ x + ss.D @ w)
-        x = ss.A @ x + ss.B @ w
-    return np.array(out)
