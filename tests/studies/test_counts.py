@@ -108,8 +108,10 @@ def test_one_check(counts):
     assert len(counts.designs) == 4 and max(counts.designs.values()) == 1  # each controller designed once
     assert 0 < counts.op <= 40  # 502 before the cache
     # 149 before the plants were shared between the controllers; 89 before the PI's coupling guard
-    # judged the two ends of the roll (its two PIs' design models there)
-    assert 0 < counts.lin <= 93
+    # judged the two ends of the roll (its two PIs' design models there); 93 before the MPC's
+    # margin guard judged them too (the whole line's plant at both ends: its MPC's, and one
+    # re-linearised law)
+    assert 0 < counts.lin <= 96
 
 
 def test_one_report_designs_each_controller_once(counts, tmp_path):
@@ -121,5 +123,6 @@ def test_one_report_designs_each_controller_once(counts, tmp_path):
     assert sum(counts.designs.values()) <= 4 + 8 + 18
     assert 0 < counts.op <= 134  # 1350 before; 127 before the PI's coupling guard judged the ends of the roll
     # 463 before; 309 before the PI's coupling guard judged the ends of the roll (two models for
-    # each of the report's PI designs: the file's, the form table's and the strain sweep's)
-    assert 0 < counts.lin <= 340
+    # each of the report's PI designs: the file's, the form table's and the strain sweep's); 340
+    # before the MPC's margin guard judged them too (its MPC designs' plants at both ends)
+    assert 0 < counts.lin <= 390
