@@ -84,6 +84,15 @@ class LinePlant:
             A, B = zoh(A, B, dt)
         return cls(model, A, B, dt)
 
+    @classmethod
+    def at_roll_point(cls, line: Line, material: MaterialKind | str | None, dt: float | None, R0: float,
+                      Rn: float) -> "LinePlant":
+        """:meth:`of` with the unwind at ``R0`` and the rewind at ``Rn`` (m; a :func:`roll_points`
+        point): the exact model linearised there (the line's own model at its own radii)."""
+        radius = radius_override(line, R0, Rn)
+        model = linearize(line, "exact", material=material, scaled=False, radius=radius) if radius else None
+        return cls.of(line, material, dt, model=model)
+
 
 @dataclass(frozen=True, eq=False)
 class ClosedLoop:
@@ -302,9 +311,7 @@ def unstable_points(controller, material: MaterialKind | str | None = None) -> t
     law = controller.material if material is None else material
     out = []
     for R0, Rn in roll_points(line):
-        radius = radius_override(line, R0, Rn)
-        model = linearize(line, "exact", material=law, scaled=False, radius=radius or None)
-        plant = LinePlant.of(line, law, controller.sample_time, model=model)
+        plant = LinePlant.at_roll_point(line, law, controller.sample_time, R0, Rn)
         if not close(plant, controller.as_statespace(radii=(R0, Rn))).stable:
             out.append((R0, Rn))
     return tuple(out)

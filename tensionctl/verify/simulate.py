@@ -190,10 +190,10 @@ class _Run:
     meas_gain: np.ndarray | None = None  # (n_meas,) each sensor's reading per unit of the true value (load cells')
 
     def __post_init__(self) -> None:
-        # one row per signal, all the float rows in one block: a fresh block over 4 MB is backed
-        # by huge pages (numpy asks for them), so the run faults its record in a few times in
-        # place of once per 4 kB page of each array (about 3 ms of a 60 s run at 1 kHz on the
-        # 5-span line); columns past ``last`` are never read
+        # one row per signal, all the float rows in one block: the allocator keeps one freed
+        # block for the next run where it returned seven arrays to the system, so repeated runs
+        # fault no fresh pages (60 s at 1 kHz on the 5-span line: about 5000 page faults and
+        # 9-11 ms a run before, 0 from the fourth run); columns past ``last`` are never read
         p, m, ns = self.plant, self.plant.n_inputs, self.plant.n_spans
         rows = np.cumsum([0, p.n_states, m, ns, ns, ns, self.r.shape[1]])
         self.block = np.empty((int(rows[-1]), self.n))

@@ -26,9 +26,8 @@ from __future__ import annotations
 from typing import Callable
 
 from ...line import Line
-from ...linear import linearize
 from ..base import DesignError
-from ..interconnect import Fragility, LinePlant, ladder, radius_override, roll_points
+from ..interconnect import Fragility, LinePlant, ladder, roll_points
 from .settings import MPCSettings
 
 __all__ = ["GUARD_STEPS", "guarded"]
@@ -67,12 +66,7 @@ def _weakest_first(plants: list, point: tuple[float, float]) -> None:
 def _plants(line: Line, material, dt: float) -> list[tuple[tuple[float, float], LinePlant]]:
     """The whole line's plant at each roll point ``(R_unwind, R_rewind)`` (m), the line's own
     first, as a list of ``(point, plant)`` that :func:`_fares` reorders."""
-    out = []
-    for R0, Rn in roll_points(line):
-        radius = radius_override(line, R0, Rn)
-        model = linearize(line, "exact", material=material, scaled=False, radius=radius) if radius else None
-        out.append(((R0, Rn), LinePlant.of(line, material, dt, model=model)))
-    return out
+    return [((R0, Rn), LinePlant.at_roll_point(line, material, dt, R0, Rn)) for R0, Rn in roll_points(line)]
 
 
 def _fares(plants: list, ctrl, floor: tuple[int, int] | None = None) -> Fragility:
